@@ -1,0 +1,251 @@
+// Lockstep ensemble integration: one invocation owns one instance (a lane of
+// operating speeds), state and running reductions stay in the storage buffer
+// between dispatches, only Metrics are read back. Twin of
+// src/solver/{reduce.rs, rk4.rs, lane.rs}.
+
+const BLOCK: u32 = 256u;
+const STATUS_NOT_RUN: u32 = 0u;
+const STATUS_OK: u32 = 1u;
+const STATUS_DIVERGED: u32 = 2u;
+const LANE_RUNNING: u32 = 0u;
+const LANE_DONE: u32 = 1u;
+const LANE_DIVERGED: u32 = 2u;
+
+struct Run {
+    n_discard: u32,
+    n_average: u32,
+    substeps: u32,
+    // samples per dispatch, sized by the host to stay under the loop cap
+    chunk: u32,
+    n_instances: u32,
+    _p0: u32,
+    _p1: u32,
+    _p2: u32,
+}
+
+struct Speed {
+    omega_p: real,
+    // RK4 substep length (s)
+    h: real,
+    inc_sub: u32,
+    inc_half: u32,
+}
+
+// ---- reduce.rs -------------------------------------------------------------
+
+struct Acc {
+    tot_e: real,
+    tot_e2: real,
+    tot_d2: real,
+    blk_e: real,
+    blk_e2: real,
+    blk_d2: real,
+    e_prev: real,
+    min_e: real,
+    max_e: real,
+    min_film: real,
+    max_fen: real,
+    max_fhn: real,
+    max_torque: real,
+    n_sep: u32,
+    n_back: u32,
+}
+
+struct Metrics {
+    rdte: real,
+    odte: real,
+    dte_mean: real,
+    dte_std: real,
+    dte_min: real,
+    dte_max: real,
+    separated_fraction: real,
+    back_contact_fraction: real,
+    min_film: real,
+    max_fen: real,
+    max_fhn: real,
+    max_torque: real,
+    status: u32,
+    diverged_sample: u32,
+}
+
+fn acc_reset(acc: ptr<function, Acc>, e: real) {
+    *acc = Acc(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, e, REAL_MAX, -REAL_MAX, REAL_MAX, 0.0, 0.0, 0.0, 0u, 0u);
+}
+
+fn acc_add(acc: ptr<function, Acc>, p: Params, i: u32, e: real, f: Forces) {
+    let d = e - (*acc).e_prev;
+    (*acc).e_prev = e;
+    (*acc).blk_e = (*acc).blk_e + e;
+    (*acc).blk_e2 = (*acc).blk_e2 + e * e;
+    (*acc).blk_d2 = (*acc).blk_d2 + d * d;
+    if i % BLOCK == 0u {
+        (*acc).tot_e = (*acc).tot_e + (*acc).blk_e;
+        (*acc).tot_e2 = (*acc).tot_e2 + (*acc).blk_e2;
+        (*acc).tot_d2 = (*acc).tot_d2 + (*acc).blk_d2;
+        (*acc).blk_e = 0.0;
+        (*acc).blk_e2 = 0.0;
+        (*acc).blk_d2 = 0.0;
+    }
+    (*acc).min_e = min((*acc).min_e, e);
+    (*acc).max_e = max((*acc).max_e, e);
+    if f.contact == CONTACT_APART {
+        (*acc).n_sep = (*acc).n_sep + 1u;
+    }
+    if f.contact == CONTACT_BACK {
+        (*acc).n_back = (*acc).n_back + 1u;
+    }
+    var film = max(-(e + p.delta_s), 0.0);
+    if (p.flags & FLAG_FILMS_BOTH) != 0u {
+        film = min(film, max(e + p.delta_s + 2.0 * p.b, 0.0));
+    }
+    (*acc).min_film = min((*acc).min_film, film);
+    (*acc).max_fen = max((*acc).max_fen, abs(f.f_en));
+    (*acc).max_fhn = max((*acc).max_fhn, abs(f.f_hn));
+    (*acc).max_torque = max((*acc).max_torque, abs(f.t_mp));
+}
+
+fn acc_finish(acc: Acc, p: Params, n: u32) -> Metrics {
+    let inv_n = 1.0 / real(n);
+    let m = (acc.tot_e + acc.blk_e) * inv_n;
+    let m2 = (acc.tot_e2 + acc.blk_e2) * inv_n;
+    let var_e = max(m2 - m * m, 0.0);
+    let dte_static = p.b + p.delta_s;
+    let mean = dte_static + m;
+    return Metrics(
+        sqrt(mean * mean + var_e),
+        sqrt((acc.tot_d2 + acc.blk_d2) * inv_n),
+        mean,
+        sqrt(var_e),
+        dte_static + acc.min_e,
+        dte_static + acc.max_e,
+        real(acc.n_sep) * inv_n,
+        real(acc.n_back) * inv_n,
+        acc.min_film,
+        acc.max_fen,
+        acc.max_fhn,
+        acc.max_torque,
+        STATUS_OK,
+        0u,
+    );
+}
+
+fn is_sane(p: Params, e: real, v: real) -> bool {
+    return abs(e) <= p.diverge_bound && abs(v) < REAL_MAX;
+}
+
+// ---- rk4.rs ----------------------------------------------------------------
+
+// Counted by the host as `substeps` loop iterations per sample.
+fn rk4_sample(p: Params, sp: Speed, substeps: u32, psi: ptr<function, u32>, e: ptr<function, real>, v: ptr<function, real>) {
+    let h = sp.h;
+    let half = 0.5 * h;
+    let sixth = h / 6.0;
+    for (var n = 0u; n < substeps; n++) {
+        let k1 = rhs(p, *psi, sp.omega_p, *e, *v);
+        let pm = *psi + sp.inc_half;
+        let k2 = rhs(p, pm, sp.omega_p, *e + half * k1.x, *v + half * k1.y);
+        let k3 = rhs(p, pm, sp.omega_p, *e + half * k2.x, *v + half * k2.y);
+        let pe = *psi + sp.inc_sub;
+        let k4 = rhs(p, pe, sp.omega_p, *e + h * k3.x, *v + h * k3.y);
+        *e = *e + sixth * (k1.x + 2.0 * k2.x + 2.0 * k3.x + k4.x);
+        *v = *v + sixth * (k1.y + 2.0 * k2.y + 2.0 * k3.y + k4.y);
+        *psi = pe;
+    }
+}
+
+// ---- lane.rs ---------------------------------------------------------------
+
+struct State {
+    e: real,
+    v: real,
+    acc: Acc,
+    psi: u32,
+    // samples done at the current speed
+    sample: u32,
+    speed_k: u32,
+    lane: u32,
+}
+
+@group(0) @binding(0) var<uniform> run: Run;
+@group(0) @binding(1) var<storage, read> params: array<Params>;
+@group(0) @binding(2) var<storage, read> speeds: array<Speed>;
+@group(0) @binding(3) var<storage, read_write> states: array<State>;
+@group(0) @binding(4) var<storage, read_write> metrics: array<Metrics>;
+
+fn instance_index(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
+    return gid.x + gid.y * nwg.x * 64u;
+}
+
+@compute @workgroup_size(64)
+fn integrate(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = instance_index(gid, nwg);
+    if i >= run.n_instances {
+        return;
+    }
+    var st = states[i];
+    if st.lane != LANE_RUNNING {
+        return;
+    }
+    let p = params[i];
+    var sp = speeds[p.speed_first + st.speed_k];
+    let total = run.n_discard + run.n_average;
+    var e = st.e;
+    var v = st.v;
+    var psi = st.psi;
+    var acc = st.acc;
+    for (var n = 0u; n < run.chunk; n++) {
+        rk4_sample(p, sp, run.substeps, &psi, &e, &v);
+        st.sample = st.sample + 1u;
+        if !is_sane(p, e, v) {
+            var m = Metrics(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, STATUS_DIVERGED, st.sample);
+            metrics[p.out_first + st.speed_k] = m;
+            st.lane = LANE_DIVERGED;
+            break;
+        }
+        if st.sample <= run.n_discard {
+            acc.e_prev = e;
+        } else {
+            let f = forces(p, psi, sp.omega_p, e, v);
+            acc_add(&acc, p, st.sample - run.n_discard, e, f);
+        }
+        if st.sample == total {
+            metrics[p.out_first + st.speed_k] = acc_finish(acc, p, run.n_average);
+            st.speed_k = st.speed_k + 1u;
+            st.sample = 0u;
+            if st.speed_k == p.speed_count {
+                st.lane = LANE_DONE;
+                break;
+            }
+            sp = speeds[p.speed_first + st.speed_k];
+            acc_reset(&acc, e);
+        }
+    }
+    st.e = e;
+    st.v = v;
+    st.psi = psi;
+    st.acc = acc;
+    states[i] = st;
+}
+
+// ---- term-by-term probe: forces at given states -----------------------------
+
+struct Probe {
+    e: real,
+    v: real,
+    omega_p: real,
+    psi: u32,
+    instance: u32,
+}
+
+@group(0) @binding(5) var<storage, read> probes: array<Probe>;
+@group(0) @binding(6) var<storage, read_write> probe_out: array<Forces>;
+
+@compute @workgroup_size(64)
+fn probe(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = instance_index(gid, nwg);
+    if i >= arrayLength(&probes) {
+        return;
+    }
+    let q = probes[i];
+    probe_out[i] = forces(params[q.instance], q.psi, q.omega_p, q.e, q.v);
+}

@@ -1,0 +1,333 @@
+// The gear-pair model of MODEL.md: the GPU twin of src/model/math.rs and
+// src/model/physics.rs. Same functions, same names, same order; read them
+// side by side. `real` (f32 or f64) and REAL_MAX come from the header the host
+// prepends (src/gpu/shader.rs).
+
+// ---- math.rs ---------------------------------------------------------------
+// Polynomials instead of built-ins: f64 built-ins return NaN on lavapipe and
+// f32 ones round differently per driver; sqrt and arithmetic are trusted.
+
+
+fn atan_pos(x: real) -> real {
+    let big = x > 1.0;
+    var t = select(x, 1.0 / x, big);
+    t = t / (1.0 + sqrt(1.0 + t * t));
+    t = t / (1.0 + sqrt(1.0 + t * t));
+    let z = t * t;
+    var p = real(-1.0 / 23.0);
+    p = p * z + (1.0 / 21.0);
+    p = p * z + (-1.0 / 19.0);
+    p = p * z + (1.0 / 17.0);
+    p = p * z + (-1.0 / 15.0);
+    p = p * z + (1.0 / 13.0);
+    p = p * z + (-1.0 / 11.0);
+    p = p * z + (1.0 / 9.0);
+    p = p * z + (-1.0 / 7.0);
+    p = p * z + (1.0 / 5.0);
+    p = p * z + (-1.0 / 3.0);
+    p = p * z + 1.0;
+    let a = 4.0 * t * p;
+    return select(a, real(1.57079632679489661923) - a, big);
+}
+
+// (sin, cos) of 2 pi psi, psi in [0, 1]
+fn sincos_2pi(psi: real) -> vec2<real> {
+    let qi = u32(4.0 * psi + 0.5);
+    let q = real(qi);
+    let th = real(6.28318530717958647692) * (psi - q * 0.25);
+    let z = th * th;
+    var s = real(1.0 / 355687428096000.0);
+    s = s * z - (1.0 / 1307674368000.0);
+    s = s * z + (1.0 / 6227020800.0);
+    s = s * z - (1.0 / 39916800.0);
+    s = s * z + (1.0 / 362880.0);
+    s = s * z - (1.0 / 5040.0);
+    s = s * z + (1.0 / 120.0);
+    s = s * z - (1.0 / 6.0);
+    s = s * z + 1.0;
+    s = s * th;
+    var c = real(1.0 / 6402373705728000.0);
+    c = c * z - (1.0 / 20922789888000.0);
+    c = c * z + (1.0 / 87178291200.0);
+    c = c * z - (1.0 / 479001600.0);
+    c = c * z + (1.0 / 3628800.0);
+    c = c * z - (1.0 / 40320.0);
+    c = c * z + (1.0 / 720.0);
+    c = c * z - (1.0 / 24.0);
+    c = c * z + 0.5;
+    c = 1.0 - c * z;
+    switch qi % 4u {
+        case 0u: { return vec2<real>(s, c); }
+        case 1u: { return vec2<real>(c, -s); }
+        case 2u: { return vec2<real>(-s, -c); }
+        default: { return vec2<real>(-c, s); }
+    }
+}
+
+// ---- physics.rs ------------------------------------------------------------
+
+const FLAG_FILM: u32 = 1u;
+const FLAG_FRICTION: u32 = 2u;
+const FLAG_FOURIER: u32 = 4u;
+const FLAG_FILMS_BOTH: u32 = 8u;
+const FLAG_FILM_IN_CONTACT: u32 = 16u;
+
+const CONTACT_DRIVE: u32 = 0u;
+const CONTACT_APART: u32 = 1u;
+const CONTACT_BACK: u32 = 2u;
+
+struct Params {
+    inv_me: real,
+    rp_over_ip: real,
+    rg_over_ig: real,
+    f_static: real,
+    r_p: real,
+    b: real,
+    delta_s: real,
+    k_pair: real,
+    c_damp: real,
+    p_b: real,
+    s_p: real,
+    rho_p0: real,
+    rho_g0: real,
+    gear_ratio: real,
+    eta: real,
+    w: real,
+    a: real,
+    h_min: real,
+    mu: real,
+    diverge_bound: real,
+    flags: u32,
+    zone_u: u32,
+    speed_first: u32,
+    speed_count: u32,
+    out_first: u32,
+    _pad: u32,
+}
+
+struct Pair {
+    rho_p: real,
+    rho_g: real,
+    r_eq: real,
+    u: real,
+    u_s: real,
+}
+
+struct Regime {
+    contact: u32,
+    double: bool,
+    locked: bool,
+    sign_new: real,
+    sign_old: real,
+}
+
+struct Forces {
+    f_en: real,
+    f_hn_squeeze: real,
+    f_hn_entrain: real,
+    f_hn: real,
+    f_friction: real,
+    t_fp: real,
+    t_fg: real,
+    f_n: real,
+    t_mp: real,
+    accel: real,
+    contact: u32,
+    pairs: u32,
+}
+
+fn phase_real(psi_u: u32) -> real {
+    return real(psi_u) * real(2.3283064365386962890625e-10);
+}
+
+// rotation recurrence: error ~ i eps, no 1/sin(theta) amplification.
+// Counted by the host as 30 loop iterations per call (lavapipe loop cap).
+fn fourier30(psi: real) -> real {
+    let sc1 = sincos_2pi(psi);
+    var s = sc1.x;
+    var c = sc1.y;
+    var sum = sc1.x;
+    for (var i = 2u; i <= 30u; i++) {
+        let sn = s * sc1.y + c * sc1.x;
+        c = c * sc1.y - s * sc1.x;
+        s = sn;
+        sum = sum + s / real(i);
+    }
+    return sum;
+}
+
+fn contact_point(p: Params, psi: real) -> real {
+    if (p.flags & FLAG_FOURIER) != 0u {
+        return p.p_b * 0.5 - p.p_b * real(0.318309886183790671538) * fourier30(psi);
+    }
+    return p.p_b * psi;
+}
+
+fn pair_at(p: Params, s: real, omega_p: real) -> Pair {
+    let rho_p = p.rho_p0 + s;
+    let rho_g = p.rho_g0 - s;
+    let r_eq = 2.0 * rho_p * rho_g / (rho_p + rho_g);
+    let u_p = omega_p * rho_p;
+    let u_g = omega_p * p.gear_ratio * rho_g;
+    return Pair(rho_p, rho_g, r_eq, 0.5 * (u_p + u_g), u_p - u_g);
+}
+
+fn mesh_stiffness(p: Params, double: bool) -> real {
+    return select(p.k_pair, 2.0 * p.k_pair, double);
+}
+
+fn contact_state(p: Params, e: real) -> u32 {
+    let d = e + p.delta_s;
+    if d >= 0.0 {
+        return CONTACT_DRIVE;
+    } else if d + 2.0 * p.b <= 0.0 {
+        return CONTACT_BACK;
+    }
+    return CONTACT_APART;
+}
+
+fn regime_at(p: Params, double: bool, e: real) -> Regime {
+    return Regime(contact_state(p, e), double, false, 0.0, 0.0);
+}
+
+fn elastic_force(p: Params, contact: u32, k: real, e: real, v: real) -> real {
+    if contact == CONTACT_DRIVE {
+        return k * (e + p.delta_s) + p.c_damp * v;
+    } else if contact == CONTACT_BACK {
+        return k * (e + p.delta_s + 2.0 * p.b) + p.c_damp * v;
+    }
+    return 0.0;
+}
+
+fn film_phi(lam: real) -> real {
+    let l2 = lam * lam;
+    if lam < 0.3 {
+        var q = real(-4.0 * 16.0 * 17.0 / 33.0);
+        q = q * l2 + (4.0 * 15.0 * 16.0 / 31.0);
+        q = q * l2 + (-4.0 * 14.0 * 15.0 / 29.0);
+        q = q * l2 + (4.0 * 13.0 * 14.0 / 27.0);
+        q = q * l2 + (-4.0 * 12.0 * 13.0 / 25.0);
+        q = q * l2 + (4.0 * 11.0 * 12.0 / 23.0);
+        q = q * l2 + (-4.0 * 10.0 * 11.0 / 21.0);
+        q = q * l2 + (4.0 * 9.0 * 10.0 / 19.0);
+        q = q * l2 + (-4.0 * 8.0 * 9.0 / 17.0);
+        q = q * l2 + (4.0 * 7.0 * 8.0 / 15.0);
+        q = q * l2 + (-4.0 * 6.0 * 7.0 / 13.0);
+        q = q * l2 + (4.0 * 5.0 * 6.0 / 11.0);
+        q = q * l2 + (-4.0 * 4.0 * 5.0 / 9.0);
+        q = q * l2 + (4.0 * 3.0 * 4.0 / 7.0);
+        q = q * l2 + (-4.0 * 2.0 * 3.0 / 5.0);
+        q = q * l2 + (4.0 * 1.0 * 2.0 / 3.0);
+        return q * l2 * lam;
+    }
+    let w = l2 + 1.0;
+    return (lam * (l2 - 1.0) + w * w * atan_pos(lam)) / (w * w);
+}
+
+// (squeeze part, entraining part) of one pair
+fn film_force(p: Params, pair: Pair, x: real, xdot: real) -> vec2<real> {
+    let h = max(x, p.h_min);
+    let lam = p.a / sqrt(pair.r_eq * h);
+    let scale = 3.0 * p.eta * p.w * sqrt(pair.r_eq) * film_phi(lam) / (h * sqrt(h));
+    let xdot_sq = min(xdot, 0.0);
+    return vec2<real>(-scale * pair.r_eq * xdot_sq, scale * p.a * pair.u);
+}
+
+fn hydro_friction(p: Params, pair: Pair, x: real) -> real {
+    let h = max(x, p.h_min);
+    return real(1.57079632679489661923) * p.w * p.eta * pair.u_s * sqrt(pair.r_eq / h);
+}
+
+fn coulomb_friction(p: Params, f_en_pair: real, sgn: real) -> real {
+    return p.mu * abs(f_en_pair) * sgn;
+}
+
+fn sign_of(x: real) -> real {
+    if x > 0.0 {
+        return 1.0;
+    } else if x < 0.0 {
+        return -1.0;
+    }
+    return 0.0;
+}
+
+fn forces_in(p: Params, reg: Regime, psi: real, omega_p: real, e: real, v: real) -> Forces {
+    let k = mesh_stiffness(p, reg.double);
+    let s_new = contact_point(p, psi);
+    let pair_new = pair_at(p, s_new, omega_p);
+    let pair_old = pair_at(p, s_new + p.p_b, omega_p);
+    let npairs = select(1u, 2u, reg.double);
+    let f_en = elastic_force(p, reg.contact, k, e, v);
+    let f_en_pair = f_en / real(npairs);
+
+    var f_sq = real(0.0);
+    var f_ent = real(0.0);
+    let has_film = (p.flags & FLAG_FILM) != 0u;
+    let in_contact_film = (p.flags & FLAG_FILM_IN_CONTACT) != 0u;
+    let apart = reg.contact == CONTACT_APART;
+    let x_drive = select(p.h_min, -(e + p.delta_s), apart);
+    if has_film && (apart || (in_contact_film && reg.contact == CONTACT_DRIVE)) {
+        let f1 = film_force(p, pair_new, x_drive, -v);
+        f_sq = f_sq + f1.x;
+        f_ent = f_ent + f1.y;
+        if reg.double {
+            let f2 = film_force(p, pair_old, x_drive, -v);
+            f_sq = f_sq + f2.x;
+            f_ent = f_ent + f2.y;
+        }
+    }
+    let both = (p.flags & FLAG_FILMS_BOTH) != 0u;
+    let x_back = select(p.h_min, e + p.delta_s + 2.0 * p.b, apart);
+    if has_film && both && (apart || (in_contact_film && reg.contact == CONTACT_BACK)) {
+        let f1 = film_force(p, pair_new, x_back, v);
+        f_sq = f_sq - f1.x;
+        f_ent = f_ent - f1.y;
+        if reg.double {
+            let f2 = film_force(p, pair_old, x_back, v);
+            f_sq = f_sq - f2.x;
+            f_ent = f_ent - f2.y;
+        }
+    }
+    let f_hn = f_sq + f_ent;
+
+    var ff_new = real(0.0);
+    var ff_old = real(0.0);
+    if (p.flags & FLAG_FRICTION) != 0u {
+        if !apart {
+            var sg_new = sign_of(pair_new.u_s);
+            var sg_old = sign_of(pair_old.u_s);
+            if reg.locked {
+                sg_new = reg.sign_new;
+                sg_old = reg.sign_old;
+            }
+            ff_new = coulomb_friction(p, f_en_pair, sg_new);
+            ff_old = coulomb_friction(p, f_en_pair, sg_old);
+        } else if has_film {
+            ff_new = hydro_friction(p, pair_new, x_drive);
+            ff_old = hydro_friction(p, pair_old, x_drive);
+            if both {
+                ff_new = ff_new + hydro_friction(p, pair_new, x_back);
+                ff_old = ff_old + hydro_friction(p, pair_old, x_back);
+            }
+        }
+        if !reg.double {
+            ff_old = 0.0;
+        }
+    }
+    let t_fp = -(ff_new * pair_new.rho_p + ff_old * pair_old.rho_p);
+    let t_fg = ff_new * pair_new.rho_g + ff_old * pair_old.rho_g;
+    let f_n = f_en + f_hn;
+    let accel = (p.f_static - f_n) * p.inv_me + p.rp_over_ip * t_fp - p.rg_over_ig * t_fg;
+    return Forces(f_en, f_sq, f_ent, f_hn, ff_new + ff_old, t_fp, t_fg, f_n,
+                  p.r_p * f_n - t_fp, accel, reg.contact, npairs);
+}
+
+fn forces(p: Params, psi_u: u32, omega_p: real, e: real, v: real) -> Forces {
+    let double = psi_u < p.zone_u;
+    let reg = regime_at(p, double, e);
+    return forces_in(p, reg, phase_real(psi_u), omega_p, e, v);
+}
+
+fn rhs(p: Params, psi_u: u32, omega_p: real, e: real, v: real) -> vec2<real> {
+    return vec2<real>(v, forces(p, psi_u, omega_p, e, v).accel);
+}

@@ -1,0 +1,601 @@
+//! TOML config -> typed, validated run description.
+//!
+//! Parsed by hand from a `toml::Table` rather than by serde derive so that
+//! every error can name the file, the table and key, the offending value and
+//! what is allowed, in one line (serde's messages name neither the table nor
+//! the allowed range).
+
+use crate::model::{ContactProfile, Films, Model, Options, Physical};
+use std::fmt;
+use std::path::{Path, PathBuf};
+use toml::{Table, Value};
+
+/// An invalid config: the CLI prints it as one line and exits with status 2.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConfigError {
+    pub file: String,
+    /// `[table] key`, or empty for file-level problems
+    pub key: String,
+    pub message: String,
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.key.is_empty() {
+            write!(f, "{}: {}", self.file, self.message)
+        } else {
+            write!(f, "{}: {}: {}", self.file, self.key, self.message)
+        }
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+/// What a physical scalar may be.
+#[derive(Clone, Copy, Debug)]
+pub enum Check {
+    Positive,
+    NonNegative,
+    PositiveInteger,
+    /// closed interval
+    Range(f64, f64),
+    /// open interval
+    Open(f64, f64),
+}
+
+impl Check {
+    fn ok(self, x: f64) -> bool {
+        x.is_finite()
+            && match self {
+                Check::Positive => x > 0.0,
+                Check::NonNegative => x >= 0.0,
+                Check::PositiveInteger => x >= 1.0 && x.fract() == 0.0 && x <= 1e6,
+                Check::Range(a, b) => x >= a && x <= b,
+                Check::Open(a, b) => x > a && x < b,
+            }
+    }
+    fn describe(self) -> String {
+        match self {
+            Check::Positive => "a positive finite number".into(),
+            Check::NonNegative => "a finite number >= 0".into(),
+            Check::PositiveInteger => "a positive whole number".into(),
+            Check::Range(a, b) => format!("a number in [{a}, {b}]"),
+            Check::Open(a, b) => format!("a number strictly between {a} and {b}"),
+        }
+    }
+}
+
+/// One physical scalar of `[gear]` or `[lubricant]`; also usable as an axis.
+pub struct ParamSpec {
+    pub table: &'static str,
+    pub key: &'static str,
+    pub unit: &'static str,
+    pub check: Check,
+    pub help: &'static str,
+    pub field: fn(&mut Physical) -> &mut f64,
+}
+
+macro_rules! param {
+    ($table:literal, $key:ident, $unit:literal, $check:expr, $help:literal) => {
+        ParamSpec {
+            table: $table,
+            key: stringify!($key),
+            unit: $unit,
+            check: $check,
+            help: $help,
+            field: |p: &mut Physical| &mut p.$key,
+        }
+    };
+}
+
+/// Every scalar parameter, in CSV-column order of preference.
+pub static PARAMS: &[ParamSpec] = &[
+    param!("lubricant", viscosity, "Pa s", Check::Positive, "lubricant viscosity η"),
+    param!("lubricant", film_width, "m", Check::Positive, "film width 2a"),
+    param!("lubricant", roughness, "m", Check::Positive, "composite roughness h_min (film saturation)"),
+    param!("gear", teeth_pinion, "", Check::PositiveInteger, "pinion teeth z_p"),
+    param!("gear", teeth_gear, "", Check::PositiveInteger, "gear teeth z_g"),
+    param!("gear", module, "m", Check::Positive, "module m"),
+    param!("gear", pressure_angle_deg, "deg", Check::Open(0.0, 90.0), "pressure angle φ"),
+    param!("gear", face_width, "m", Check::Positive, "face width w"),
+    param!("gear", base_radius_pinion, "m", Check::Positive, "base radius r_p"),
+    param!("gear", base_radius_gear, "m", Check::Positive, "base radius r_g"),
+    param!("gear", inertia_pinion, "kg m^2", Check::Positive, "moment of inertia I_p"),
+    param!("gear", inertia_gear, "kg m^2", Check::Positive, "moment of inertia I_g"),
+    param!("gear", backlash, "m", Check::Positive, "total backlash 2b"),
+    param!("gear", mesh_stiffness, "N/m", Check::Positive, "mean mesh stiffness k_m"),
+    param!("gear", contact_ratio, "", Check::Range(1.0, 2.0), "contact ratio ε"),
+    param!("gear", damping_ratio, "", Check::NonNegative, "mesh damping ratio ζ"),
+    param!("gear", torque, "N m", Check::NonNegative, "input torque T_d"),
+    param!("gear", friction, "", Check::NonNegative, "Coulomb friction coefficient μ"),
+];
+
+pub fn param_spec(key: &str) -> Option<&'static ParamSpec> {
+    PARAMS.iter().find(|s| s.key == key)
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    F32,
+    F64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub enum Substeps {
+    Auto,
+    Fixed(u32),
+}
+
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Simulation {
+    pub dt: f64,
+    pub discard: u32,
+    pub average: u32,
+    pub substeps: Substeps,
+    pub precision: Precision,
+    /// GPU samples per dispatch; None: the largest the loop cap allows
+    pub chunk_samples: Option<u32>,
+}
+
+impl Default for Simulation {
+    fn default() -> Self {
+        Simulation {
+            dt: 1e-5,
+            discard: 100_000,
+            average: 20_000,
+            substeps: Substeps::Auto,
+            precision: Precision::F32,
+            chunk_samples: None,
+        }
+    }
+}
+
+/// What an axis sweeps.
+#[derive(Clone, Debug, PartialEq)]
+pub enum AxisKey {
+    Speed,
+    Model,
+    Param(&'static str),
+}
+
+impl AxisKey {
+    pub fn name(&self) -> &str {
+        match self {
+            AxisKey::Speed => "speed_rpm",
+            AxisKey::Model => "model",
+            AxisKey::Param(k) => k,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub enum AxisValues {
+    Numbers(Vec<f64>),
+    Models(Vec<Model>),
+}
+
+impl AxisValues {
+    pub fn len(&self) -> usize {
+        match self {
+            AxisValues::Numbers(v) => v.len(),
+            AxisValues::Models(v) => v.len(),
+        }
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+#[derive(Clone, Debug, PartialEq)]
+pub struct Axis {
+    pub key: AxisKey,
+    pub values: AxisValues,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Direction {
+    Up,
+    Down,
+}
+
+#[derive(Clone, Debug)]
+pub struct SweepSpec {
+    /// ascending speeds, geometric
+    pub speeds: Vec<f64>,
+    pub directions: Vec<Direction>,
+    pub overlap_tolerance: f64,
+    /// the non-speed axes
+    pub axes: Vec<Axis>,
+}
+
+#[derive(Clone, Debug)]
+pub struct Config {
+    pub file: PathBuf,
+    pub phys: Physical,
+    pub opt: Options,
+    pub sim: Simulation,
+    /// `[grid]` axes in file order, speed first
+    pub grid: Option<Vec<Axis>>,
+    pub sweep: Option<SweepSpec>,
+    /// the file as parsed, for the manifest
+    pub raw: Table,
+}
+
+struct Ctx<'a> {
+    file: &'a str,
+}
+
+impl Ctx<'_> {
+    fn err(&self, table: &str, key: &str, message: impl Into<String>) -> ConfigError {
+        ConfigError {
+            file: self.file.to_string(),
+            key: if table.is_empty() {
+                key.to_string()
+            } else {
+                format!("[{table}] {key}")
+            },
+            message: message.into(),
+        }
+    }
+}
+
+fn show(v: &Value) -> String {
+    let s = v.to_string();
+    if s.len() > 60 { format!("{}…", &s[..60]) } else { s }
+}
+
+fn type_name(v: &Value) -> &'static str {
+    match v {
+        Value::String(_) => "a string",
+        Value::Integer(_) => "an integer",
+        Value::Float(_) => "a number",
+        Value::Boolean(_) => "a boolean",
+        Value::Datetime(_) => "a date",
+        Value::Array(_) => "a list",
+        Value::Table(_) => "a table",
+    }
+}
+
+fn number(c: &Ctx, table: &str, key: &str, v: &Value) -> Result<f64, ConfigError> {
+    match v {
+        Value::Float(x) => Ok(*x),
+        Value::Integer(i) => Ok(*i as f64),
+        _ => Err(c.err(table, key, format!("expected a number, found {} ({})", type_name(v), show(v)))),
+    }
+}
+
+fn checked(c: &Ctx, table: &str, spec: &ParamSpec, v: &Value) -> Result<f64, ConfigError> {
+    let x = number(c, table, spec.key, v)?;
+    if !spec.check.ok(x) {
+        let unit = if spec.unit.is_empty() { String::new() } else { format!(" ({})", spec.unit) };
+        return Err(c.err(table, spec.key, format!("{x} is not allowed: {} must be {}{unit}", spec.help, spec.check.describe())));
+    }
+    Ok(x)
+}
+
+fn integer(c: &Ctx, table: &str, key: &str, v: &Value, min: i64) -> Result<u32, ConfigError> {
+    match v {
+        Value::Integer(i) if *i >= min && *i <= u32::MAX as i64 => Ok(*i as u32),
+        Value::Integer(i) => Err(c.err(table, key, format!("{i} is not allowed: must be a whole number in [{min}, {}]", u32::MAX))),
+        _ => Err(c.err(table, key, format!("expected a whole number >= {min}, found {} ({})", type_name(v), show(v)))),
+    }
+}
+
+fn string<'v>(c: &Ctx, table: &str, key: &str, v: &'v Value, allowed: &[&str]) -> Result<&'v str, ConfigError> {
+    match v {
+        Value::String(s) if allowed.contains(&s.as_str()) => Ok(s),
+        _ => Err(c.err(table, key, format!("{} is not allowed: expected one of {}", show(v), allowed.iter().map(|a| format!("\"{a}\"")).collect::<Vec<_>>().join(", ")))),
+    }
+}
+
+fn sub_table<'t>(c: &Ctx, root: &'t Table, name: &str) -> Result<Option<&'t Table>, ConfigError> {
+    match root.get(name) {
+        None => Ok(None),
+        Some(Value::Table(t)) => Ok(Some(t)),
+        Some(v) => Err(c.err("", name, format!("expected a table [{name}], found {}", type_name(v)))),
+    }
+}
+
+fn unknown(c: &Ctx, table: &str, key: &str, allowed: &[&str]) -> ConfigError {
+    c.err(table, key, format!("unknown key; allowed here: {}", allowed.join(", ")))
+}
+
+const MODEL_NAMES: [&str; 4] = ["DNF", "DWF", "MNF", "MWF"];
+
+fn parse_model(c: &Ctx, table: &str, key: &str, v: &Value) -> Result<Model, ConfigError> {
+    Ok(Model::parse(string(c, table, key, v, &MODEL_NAMES)?).expect("checked above"))
+}
+
+/// An axis: a list, `{ from, to, count }` (linear) or `{ from, to, ratio }`
+/// (geometric, from·q^j while <= to).
+fn numeric_axis(c: &Ctx, table: &str, key: &str, v: &Value) -> Result<Vec<f64>, ConfigError> {
+    let vals = match v {
+        Value::Array(a) => {
+            if a.is_empty() {
+                return Err(c.err(table, key, "the axis is empty: give at least one value"));
+            }
+            a.iter().map(|x| number(c, table, key, x)).collect::<Result<Vec<_>, _>>()?
+        }
+        Value::Float(_) | Value::Integer(_) => vec![number(c, table, key, v)?],
+        Value::Table(t) => {
+            let allowed = ["from", "to", "count", "ratio"];
+            for k in t.keys() {
+                if !allowed.contains(&k.as_str()) {
+                    return Err(c.err(table, &format!("{key}.{k}"), "unknown key; an axis table has from, to and count (linear) or ratio (geometric)"));
+                }
+            }
+            let get = |k: &str| -> Result<f64, ConfigError> {
+                let x = t.get(k).ok_or_else(|| c.err(table, key, format!("missing `{k}`: an axis table needs from, to and count or ratio")))?;
+                let x = number(c, table, &format!("{key}.{k}"), x)?;
+                if !x.is_finite() {
+                    return Err(c.err(table, &format!("{key}.{k}"), "must be finite"));
+                }
+                Ok(x)
+            };
+            let from = get("from")?;
+            let to = get("to")?;
+            if to < from {
+                return Err(c.err(table, key, format!("reversed axis: from = {from} > to = {to}; give from <= to (direction is set elsewhere)")));
+            }
+            match (t.get("count"), t.get("ratio")) {
+                (Some(n), None) => {
+                    let n = integer(c, table, &format!("{key}.count"), n, 1)?;
+                    if n > 10_000_000 {
+                        return Err(c.err(table, &format!("{key}.count"), "at most 10,000,000 values per axis"));
+                    }
+                    if n == 1 {
+                        vec![from]
+                    } else {
+                        (0..n).map(|j| from + (to - from) * j as f64 / (n - 1) as f64).collect()
+                    }
+                }
+                (None, Some(_)) => {
+                    let q = get("ratio")?;
+                    if q <= 1.0 {
+                        return Err(c.err(table, &format!("{key}.ratio"), format!("{q} is not allowed: a geometric axis needs ratio > 1")));
+                    }
+                    if from <= 0.0 {
+                        return Err(c.err(table, &format!("{key}.from"), "a geometric axis needs from > 0"));
+                    }
+                    let mut out = vec![];
+                    let mut j = 0;
+                    loop {
+                        let x = from * q.powi(j);
+                        if x > to * (1.0 + 1e-12) || out.len() > 10_000_000 {
+                            break;
+                        }
+                        out.push(x);
+                        j += 1;
+                    }
+                    out
+                }
+                _ => return Err(c.err(table, key, "give exactly one of `count` (linear) or `ratio` (geometric)")),
+            }
+        }
+        _ => return Err(c.err(table, key, format!("expected a list, a number or {{ from, to, count|ratio }}, found {}", type_name(v)))),
+    };
+    for x in &vals {
+        if !x.is_finite() {
+            return Err(c.err(table, key, format!("{x} is not allowed: axis values must be finite")));
+        }
+    }
+    Ok(vals)
+}
+
+fn parse_axes(c: &Ctx, table: &str, t: &Table, skip: &[&str]) -> Result<Vec<Axis>, ConfigError> {
+    let mut axes = vec![];
+    for (k, v) in t {
+        if skip.contains(&k.as_str()) {
+            continue;
+        }
+        if k == "speed_rpm" {
+            let vals = numeric_axis(c, table, k, v)?;
+            for &x in &vals {
+                if !(x > 0.0) {
+                    return Err(c.err(table, k, format!("{x} is not allowed: speeds must be positive (rpm)")));
+                }
+            }
+            axes.push(Axis { key: AxisKey::Speed, values: AxisValues::Numbers(vals) });
+        } else if k == "model" {
+            let list = match v {
+                Value::Array(a) if !a.is_empty() => a.iter().map(|m| parse_model(c, table, k, m)).collect::<Result<Vec<_>, _>>()?,
+                Value::Array(_) => return Err(c.err(table, k, "the axis is empty: give at least one model")),
+                other => vec![parse_model(c, table, k, other)?],
+            };
+            axes.push(Axis { key: AxisKey::Model, values: AxisValues::Models(list) });
+        } else if let Some(spec) = param_spec(k) {
+            let vals = numeric_axis(c, table, k, v)?;
+            for x in &vals {
+                checked(c, table, spec, &Value::Float(*x))?;
+            }
+            axes.push(Axis { key: AxisKey::Param(spec.key), values: AxisValues::Numbers(vals) });
+        } else {
+            let mut allowed: Vec<&str> = vec!["speed_rpm", "model"];
+            allowed.extend(skip.iter().copied());
+            allowed.extend(PARAMS.iter().map(|s| s.key));
+            return Err(unknown(c, table, k, &allowed));
+        }
+    }
+    // speed first, then file order (toml tables iterate sorted; order for the
+    // CSV is fixed by the writer anyway)
+    axes.sort_by_key(|a| !matches!(a.key, AxisKey::Speed));
+    Ok(axes)
+}
+
+pub fn parse_str(text: &str, file: &str) -> Result<Config, ConfigError> {
+    let c = Ctx { file };
+    let root: Table = text.parse::<Table>().map_err(|e| {
+        let (line, col) = e
+            .span()
+            .map(|s| {
+                let before = &text[..s.start.min(text.len())];
+                (before.matches('\n').count() + 1, before.len() - before.rfind('\n').map(|i| i + 1).unwrap_or(0) + 1)
+            })
+            .unwrap_or((0, 0));
+        ConfigError {
+            file: file.to_string(),
+            key: String::new(),
+            message: format!("TOML syntax error at line {line}, column {col}: {}", e.message().trim()),
+        }
+    })?;
+
+    let top = ["model", "gear", "lubricant", "simulation", "grid", "sweep"];
+    for k in root.keys() {
+        if !top.contains(&k.as_str()) {
+            return Err(unknown(&c, "", k, &top));
+        }
+    }
+    let mut phys = Physical::default();
+    let mut opt = Options::default();
+    if let Some(v) = root.get("model") {
+        opt.model = parse_model(&c, "", "model", v)?;
+    }
+    for table in ["gear", "lubricant"] {
+        let Some(t) = sub_table(&c, &root, table)? else { continue };
+        for (k, v) in t {
+            if let Some(spec) = param_spec(k).filter(|s| s.table == table) {
+                *(spec.field)(&mut phys) = checked(&c, table, spec, v)?;
+            } else if table == "gear" && k == "pitch_point" {
+                let x = number(&c, table, k, v)?;
+                if !(x.is_finite() && x > 0.0) {
+                    return Err(c.err(table, k, format!("{x} is not allowed: the pitch point s_p must be a positive distance from A along the line of action (m)")));
+                }
+                phys.pitch_point = Some(x);
+            } else if table == "lubricant" && k == "films" {
+                opt.films = if string(&c, table, k, v, &["drive", "both"])? == "drive" { Films::Drive } else { Films::Both };
+            } else if table == "lubricant" && k == "film_in_contact" {
+                opt.film_in_contact = v.as_bool().ok_or_else(|| c.err(table, k, format!("expected true or false, found {}", type_name(v))))?;
+            } else {
+                let mut allowed: Vec<&str> = PARAMS.iter().filter(|s| s.table == table).map(|s| s.key).collect();
+                allowed.extend(if table == "gear" { vec!["pitch_point"] } else { vec!["films", "film_in_contact"] });
+                return Err(unknown(&c, table, k, &allowed));
+            }
+        }
+    }
+    let mut sim = Simulation::default();
+    if let Some(t) = sub_table(&c, &root, "simulation")? {
+        let tb = "simulation";
+        for (k, v) in t {
+            match k.as_str() {
+                "dt" => {
+                    let x = number(&c, tb, k, v)?;
+                    if !(x.is_finite() && x > 0.0 && x <= 1e-2) {
+                        return Err(c.err(tb, k, format!("{x} is not allowed: the sample interval must be positive and at most 0.01 (s)")));
+                    }
+                    sim.dt = x;
+                }
+                "discard" => sim.discard = integer(&c, tb, k, v, 0)?,
+                "average" => sim.average = integer(&c, tb, k, v, 1)?,
+                "substeps" => {
+                    sim.substeps = match v {
+                        Value::String(s) if s == "auto" => Substeps::Auto,
+                        Value::Integer(_) => {
+                            let n = integer(&c, tb, k, v, 1)?;
+                            if n > 1000 {
+                                return Err(c.err(tb, k, format!("{n} is not allowed: substeps must be \"auto\" or a whole number in [1, 1000]")));
+                            }
+                            Substeps::Fixed(n)
+                        }
+                        _ => return Err(c.err(tb, k, format!("{} is not allowed: expected \"auto\" or a whole number in [1, 1000]", show(v)))),
+                    }
+                }
+                "contact_profile" => {
+                    opt.profile = if string(&c, tb, k, v, &["exact", "fourier30"])? == "exact" { ContactProfile::Exact } else { ContactProfile::Fourier30 };
+                }
+                "precision" => {
+                    sim.precision = if string(&c, tb, k, v, &["f32", "f64"])? == "f32" { Precision::F32 } else { Precision::F64 };
+                }
+                "chunk_samples" => sim.chunk_samples = Some(integer(&c, tb, k, v, 1)?),
+                _ => return Err(unknown(&c, tb, k, &["dt", "discard", "average", "substeps", "contact_profile", "precision", "chunk_samples"])),
+            }
+        }
+    }
+    if sim.discard as u64 + sim.average as u64 > u32::MAX as u64 {
+        return Err(c.err("simulation", "discard", "discard + average must fit in 32 bits"));
+    }
+
+    let grid = match sub_table(&c, &root, "grid")? {
+        None => None,
+        Some(t) => {
+            let axes = parse_axes(&c, "grid", t, &[])?;
+            if !axes.iter().any(|a| a.key == AxisKey::Speed) {
+                return Err(c.err("grid", "speed_rpm", "missing: a grid needs a speed axis, e.g. speed_rpm = [1217.0, 3011.0]"));
+            }
+            Some(axes)
+        }
+    };
+    let sweep = match sub_table(&c, &root, "sweep")? {
+        None => None,
+        Some(t) => {
+            let tb = "sweep";
+            let sv = t.get("speed_rpm").ok_or_else(|| c.err(tb, "speed_rpm", "missing: a sweep needs speed_rpm = { from, to, ratio }"))?;
+            if !matches!(sv, Value::Table(st) if st.contains_key("ratio")) {
+                return Err(c.err(tb, "speed_rpm", "a sweep's speeds must be geometric: speed_rpm = { from, to, ratio } with ratio > 1"));
+            }
+            let speeds = numeric_axis(&c, tb, "speed_rpm", sv)?;
+            let mut directions = vec![Direction::Up, Direction::Down];
+            if let Some(v) = t.get("directions") {
+                let a = v.as_array().filter(|a| !a.is_empty()).ok_or_else(|| c.err(tb, "directions", "expected a non-empty list of \"up\" and/or \"down\""))?;
+                directions = a
+                    .iter()
+                    .map(|d| Ok(if string(&c, tb, "directions", d, &["up", "down"])? == "up" { Direction::Up } else { Direction::Down }))
+                    .collect::<Result<Vec<_>, ConfigError>>()?;
+                directions.dedup();
+            }
+            let mut overlap_tolerance = 0.1;
+            if let Some(v) = t.get("overlap_tolerance") {
+                let x = number(&c, tb, "overlap_tolerance", v)?;
+                if !(x.is_finite() && x > 0.0) {
+                    return Err(c.err(tb, "overlap_tolerance", format!("{x} is not allowed: a positive relative difference, e.g. 0.1")));
+                }
+                overlap_tolerance = x;
+            }
+            let axes = parse_axes(&c, tb, t, &["speed_rpm", "directions", "overlap_tolerance"])?;
+            Some(SweepSpec { speeds, directions, overlap_tolerance, axes })
+        }
+    };
+    let cfg = Config { file: PathBuf::from(file), phys, opt, sim, grid, sweep, raw: root };
+    validate_instance(&cfg, &cfg.phys, None)?;
+    Ok(cfg)
+}
+
+pub fn load(path: &Path) -> Result<Config, ConfigError> {
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
+        file: file.clone(),
+        key: String::new(),
+        message: format!("cannot read the config: {e}"),
+    })?;
+    parse_str(&text, &file)
+}
+
+/// Checks that involve several keys, for one combination of axis values.
+/// `rpm` when the speed is known.
+pub fn validate_instance(cfg: &Config, p: &Physical, rpm: Option<f64>) -> Result<(), ConfigError> {
+    let c = Ctx { file: &cfg.file.to_string_lossy() };
+    if p.roughness >= 0.5 * p.backlash {
+        return Err(c.err("lubricant", "roughness", format!("{} is not allowed: the film saturates below h_min, which must be less than backlash / 2 = {}", p.roughness, 0.5 * p.backlash)));
+    }
+    let d = p.derived();
+    if let Some(sp) = p.pitch_point
+        && !(sp < p.contact_ratio * d.base_pitch)
+    {
+        return Err(c.err("gear", "pitch_point", format!("{sp} is not allowed: the pitch point must lie on the path of contact, below contact_ratio * base pitch = {}", p.contact_ratio * d.base_pitch)));
+    }
+    // radii of curvature stay positive over the whole path (with margin for the
+    // overshoot of the fourier30 series)
+    let (r0p, r0g) = p.rho0();
+    let (lo, hi) = (-0.1 * d.base_pitch, (p.contact_ratio + 0.1) * d.base_pitch);
+    if r0p + lo <= 0.0 || r0g - hi <= 0.0 {
+        return Err(c.err("gear", "base_radius_pinion", format!("the geometry puts the path of contact outside the base circles (radius of curvature <= 0 within the path): check base radii ({}, {}), pressure angle {} deg, module {} and pitch_point", p.base_radius_pinion, p.base_radius_gear, p.pressure_angle_deg, p.module)));
+    }
+    if let Some(rpm) = rpm {
+        let fm_dt = p.teeth_pinion * rpm / 60.0 * cfg.sim.dt;
+        if fm_dt > 0.5 {
+            return Err(c.err("grid", "speed_rpm", format!("{rpm} rpm is not allowed with dt = {}: fewer than two samples per mesh cycle (f_m·dt = {fm_dt:.3} > 0.5)", cfg.sim.dt)));
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,9 @@
+//! The GPU path: adapter choice, the WGSL kernel, chunked dispatch.
+
+pub mod context;
+pub mod layout;
+pub mod runner;
+pub mod shader;
+
+pub use context::{AdapterDesc, Gpu};
+pub use runner::{Batch, Kernel, probe, run_batch};

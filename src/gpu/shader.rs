@@ -1,0 +1,35 @@
+//! Shader source assembly and the loop-iteration budget.
+
+use crate::model::Real;
+
+pub const PHYSICS_WGSL: &str = include_str!("../../shaders/physics.wgsl");
+pub const INTEGRATE_WGSL: &str = include_str!("../../shaders/integrate.wgsl");
+
+/// The full kernel source for one precision: a two-line header fixing `real`,
+/// then the physics, then the integrator.
+pub fn source<R: Real>() -> String {
+    let max = if R::WGSL == "f32" { "3.40282346638528859812e38" } else { "1.7976931348623157e308" };
+    format!("alias real = {};\nconst REAL_MAX: real = {max};\n{PHYSICS_WGSL}\n{INTEGRATE_WGSL}", R::WGSL)
+}
+
+/// Mesa's llvmpipe/lavapipe stop an invocation silently after 65,535 loop
+/// iterations in total, all loops counted, nested ones included
+/// (GPU-NOTES.md). A dispatch stays below this, leaving room for the loop
+/// entries and exits that may be counted too.
+pub const LOOP_CAP: u64 = 65_535;
+pub const LOOP_BUDGET: u64 = 60_000;
+
+/// Loop iterations one sample costs in `integrate`: the sample loop itself,
+/// the substep loop, and for the fourier30 profile the 29-step series in each
+/// of the 4 RK4 stages per substep plus the forces at the sample (counted
+/// as 30 each).
+pub fn loop_iterations_per_sample(substeps: u32, fourier: bool) -> u64 {
+    let s = substeps as u64;
+    1 + s + if fourier { 30 * (4 * s + 1) } else { 0 }
+}
+
+/// The largest samples-per-dispatch that stays within the budget (0: not
+/// even one sample fits, the substeps must come down).
+pub fn max_chunk(substeps: u32, fourier: bool) -> u32 {
+    (LOOP_BUDGET / loop_iterations_per_sample(substeps, fourier)).min(u32::MAX as u64) as u32
+}

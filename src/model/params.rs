@@ -1,0 +1,318 @@
+//! From the physical description of a gear pair to the per-instance constants
+//! the physics reads (`Params`, one GPU buffer element per instance).
+
+use super::physics::{
+    FLAG_FILM, FLAG_FILM_IN_CONTACT, FLAG_FILMS_BOTH, FLAG_FOURIER, FLAG_FRICTION,
+};
+use super::real::Real;
+use serde::{Deserialize, Serialize};
+
+/// The four models of the paper (Section 3).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Model {
+    DNF,
+    DWF,
+    MNF,
+    MWF,
+}
+
+impl Model {
+    pub const ALL: [Model; 4] = [Model::DNF, Model::DWF, Model::MNF, Model::MWF];
+    pub fn name(self) -> &'static str {
+        match self {
+            Model::DNF => "DNF",
+            Model::DWF => "DWF",
+            Model::MNF => "MNF",
+            Model::MWF => "MWF",
+        }
+    }
+    pub fn parse(s: &str) -> Option<Model> {
+        Model::ALL.into_iter().find(|m| m.name() == s)
+    }
+    pub fn has_film(self) -> bool {
+        matches!(self, Model::MNF | Model::MWF)
+    }
+    pub fn has_friction(self) -> bool {
+        matches!(self, Model::DWF | Model::MWF)
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ContactProfile {
+    /// s = p_b ψ, the default (MODEL.md §3)
+    Exact,
+    /// the paper's truncated Fourier series, L = 30
+    Fourier30,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Films {
+    Drive,
+    Both,
+}
+
+/// Every physical scalar of `[gear]` and `[lubricant]`, SI units, with the
+/// paper's reference values as defaults (MODEL.md §1).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Physical {
+    pub teeth_pinion: f64,
+    pub teeth_gear: f64,
+    pub module: f64,
+    pub pressure_angle_deg: f64,
+    pub face_width: f64,
+    pub base_radius_pinion: f64,
+    pub base_radius_gear: f64,
+    pub inertia_pinion: f64,
+    pub inertia_gear: f64,
+    /// total backlash 2b
+    pub backlash: f64,
+    pub mesh_stiffness: f64,
+    pub contact_ratio: f64,
+    pub damping_ratio: f64,
+    pub torque: f64,
+    pub friction: f64,
+    /// s_p; None: contact_ratio * base pitch / 2
+    pub pitch_point: Option<f64>,
+    pub viscosity: f64,
+    /// film width 2a
+    pub film_width: f64,
+    /// h_min
+    pub roughness: f64,
+}
+
+impl Default for Physical {
+    fn default() -> Self {
+        Physical {
+            teeth_pinion: 50.0,
+            teeth_gear: 50.0,
+            module: 0.003,
+            pressure_angle_deg: 20.0,
+            face_width: 0.02,
+            base_radius_pinion: 0.07047,
+            base_radius_gear: 0.07047,
+            inertia_pinion: 7.875e-3,
+            inertia_gear: 7.875e-3,
+            backlash: 400e-6,
+            mesh_stiffness: 462.1e6,
+            contact_ratio: 1.75,
+            damping_ratio: 0.09,
+            torque: 150.0,
+            friction: 0.05,
+            pitch_point: None,
+            viscosity: 0.25,
+            film_width: 200e-6,
+            roughness: 2e-6,
+        }
+    }
+}
+
+/// Model switches that are not physical scalars.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Options {
+    pub model: Model,
+    pub profile: ContactProfile,
+    pub films: Films,
+    pub film_in_contact: bool,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            model: Model::MWF,
+            profile: ContactProfile::Exact,
+            films: Films::Drive,
+            film_in_contact: false,
+        }
+    }
+}
+
+/// Quantities derived once per instance (MODEL.md §1), in f64.
+#[derive(Clone, Copy, Debug)]
+pub struct Derived {
+    pub base_pitch: f64,
+    pub m_e: f64,
+    pub damping: f64,
+    pub k_pair: f64,
+    pub static_deflection: f64,
+    pub b: f64,
+    pub pitch_point: f64,
+    /// DTE at static equilibrium, b + T_d/(r_p k_m)
+    pub dte_static: f64,
+}
+
+impl Physical {
+    pub fn derived(&self) -> Derived {
+        let phi = self.pressure_angle_deg.to_radians();
+        let base_pitch = std::f64::consts::PI * self.module * phi.cos();
+        let (ip, ig, rp, rg) = (
+            self.inertia_pinion,
+            self.inertia_gear,
+            self.base_radius_pinion,
+            self.base_radius_gear,
+        );
+        let m_e = ip * ig / (ip * rg * rg + ig * rp * rp);
+        let static_deflection = self.torque / (rp * self.mesh_stiffness);
+        let b = 0.5 * self.backlash;
+        Derived {
+            base_pitch,
+            m_e,
+            damping: 2.0 * self.damping_ratio * (self.mesh_stiffness * m_e).sqrt(),
+            k_pair: self.mesh_stiffness / self.contact_ratio,
+            static_deflection,
+            b,
+            pitch_point: self
+                .pitch_point
+                .unwrap_or(0.5 * self.contact_ratio * base_pitch),
+            dte_static: b + static_deflection,
+        }
+    }
+
+    /// rho_p(s) = rho_p0 + s, rho_g(s) = rho_g0 - s
+    pub fn rho0(&self) -> (f64, f64) {
+        let t = self.pressure_angle_deg.to_radians().tan();
+        let sp = self.derived().pitch_point;
+        (
+            self.base_radius_pinion * t - sp,
+            self.base_radius_gear * t + sp,
+        )
+    }
+}
+
+/// Per-instance constants as the physics reads them; one element of the GPU
+/// parameter buffer. Reals first, then an even number of u32, so the layout
+/// has no padding for f32 or f64 and matches the WGSL struct `Params`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Params<R> {
+    pub inv_me: R,
+    pub rp_over_ip: R,
+    pub rg_over_ig: R,
+    /// T_d / r_p
+    pub f_static: R,
+    pub r_p: R,
+    pub b: R,
+    pub delta_s: R,
+    pub k_pair: R,
+    pub c_damp: R,
+    pub p_b: R,
+    pub s_p: R,
+    pub rho_p0: R,
+    pub rho_g0: R,
+    /// z_p / z_g = ω_g / ω_p
+    pub gear_ratio: R,
+    pub eta: R,
+    pub w: R,
+    /// half film width
+    pub a: R,
+    pub h_min: R,
+    pub mu: R,
+    /// |e| beyond this is divergence
+    pub diverge_bound: R,
+    pub flags: u32,
+    /// double zone iff ψ (as u32 fraction of a cycle) < zone_u
+    pub zone_u: u32,
+    /// first entry of this instance's speeds in the speed table
+    pub speed_first: u32,
+    pub speed_count: u32,
+    /// first row of this instance's metrics in the output buffer
+    pub out_first: u32,
+    pub _pad: u32,
+}
+
+// SAFETY: repr(C), R is f32 or f64 (sealed trait), 20 reals followed by 6 u32:
+// no padding for either width (checked by the layout tests), every field Pod.
+unsafe impl<R: Real> bytemuck::Zeroable for Params<R> {}
+unsafe impl<R: Real> bytemuck::Pod for Params<R> {}
+
+/// How far past the backlash DTE may go before an instance counts as
+/// diverged: 50 static deflections beyond the flank is a tooth force ~50x the
+/// load, far outside the model's validity, but never reached by a stable run.
+pub const DIVERGE_DEFLECTIONS: f64 = 50.0;
+
+impl<R: Real> Params<R> {
+    pub fn new(phys: &Physical, opt: &Options) -> Self {
+        let d = phys.derived();
+        let (rho_p0, rho_g0) = phys.rho0();
+        let mut flags = 0;
+        if opt.model.has_film() {
+            flags |= FLAG_FILM;
+        }
+        if opt.model.has_friction() {
+            flags |= FLAG_FRICTION;
+        }
+        if opt.profile == ContactProfile::Fourier30 {
+            flags |= FLAG_FOURIER;
+        }
+        if opt.films == Films::Both {
+            flags |= FLAG_FILMS_BOTH;
+        }
+        if opt.film_in_contact {
+            flags |= FLAG_FILM_IN_CONTACT;
+        }
+        let zone = (phys.contact_ratio - 1.0).clamp(0.0, 1.0);
+        let zone_u = (zone * 4294967296.0).round().min(4294967295.0) as u32;
+        Params {
+            inv_me: R::c(1.0 / d.m_e),
+            rp_over_ip: R::c(phys.base_radius_pinion / phys.inertia_pinion),
+            rg_over_ig: R::c(phys.base_radius_gear / phys.inertia_gear),
+            f_static: R::c(phys.torque / phys.base_radius_pinion),
+            r_p: R::c(phys.base_radius_pinion),
+            b: R::c(d.b),
+            delta_s: R::c(d.static_deflection),
+            k_pair: R::c(d.k_pair),
+            c_damp: R::c(d.damping),
+            p_b: R::c(d.base_pitch),
+            s_p: R::c(d.pitch_point),
+            rho_p0: R::c(rho_p0),
+            rho_g0: R::c(rho_g0),
+            gear_ratio: R::c(phys.teeth_pinion / phys.teeth_gear),
+            eta: R::c(phys.viscosity),
+            w: R::c(phys.face_width),
+            a: R::c(0.5 * phys.film_width),
+            h_min: R::c(phys.roughness),
+            mu: R::c(phys.friction),
+            diverge_bound: R::c(2.0 * d.b + DIVERGE_DEFLECTIONS * d.static_deflection.abs()),
+            flags,
+            zone_u,
+            speed_first: 0,
+            speed_count: 1,
+            out_first: 0,
+            _pad: 0,
+        }
+    }
+}
+
+/// One entry of the speed table: what changes with the operating speed.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Speed<R> {
+    /// pinion speed, rad/s
+    pub omega_p: R,
+    /// RK4 substep length dt / substeps (s)
+    pub h: R,
+    /// mesh-phase advance per RK4 substep, u32 fraction of a cycle
+    pub inc_sub: u32,
+    /// the same over half a substep (RK4's midpoint stages)
+    pub inc_half: u32,
+}
+
+// SAFETY: as for Params: two reals then two u32, no padding for f32 or f64.
+unsafe impl<R: Real> bytemuck::Zeroable for Speed<R> {}
+unsafe impl<R: Real> bytemuck::Pod for Speed<R> {}
+
+impl<R: Real> Speed<R> {
+    pub fn new(rpm: f64, teeth_pinion: f64, dt: f64, substeps: u32) -> Self {
+        let f_m = teeth_pinion * rpm / 60.0;
+        let h = dt / substeps as f64;
+        let inc = (f_m * h * 4294967296.0).round();
+        let half = (0.5 * f_m * h * 4294967296.0).round();
+        Speed {
+            omega_p: R::c(std::f64::consts::PI * rpm / 30.0),
+            h: R::c(h),
+            inc_sub: inc as u32,
+            inc_half: half as u32,
+        }
+    }
+}

@@ -1,0 +1,145 @@
+//! Streamed reductions per operating point (MODEL.md §8), CPU twin of the
+//! accumulator functions in `shaders/integrate.wgsl`. Nothing of a trajectory
+//! is stored: each sample updates a few running sums and extremes.
+
+use crate::model::physics::{CONTACT_APART, CONTACT_BACK, FLAG_FILMS_BOTH, Forces};
+use crate::model::{Params, Real};
+
+/// Sums are added in blocks of this many samples and the blocks into the
+/// total, so f32 rounding grows with ~(BLOCK + n/BLOCK) rather than n, and the
+/// grouping depends only on the sample index (chunking cannot change it).
+pub const BLOCK: u32 = 256;
+
+pub const STATUS_NOT_RUN: u32 = 0;
+pub const STATUS_OK: u32 = 1;
+pub const STATUS_DIVERGED: u32 = 2;
+
+/// Running reductions of one operating point, in deviations e = DTE - DTE_static.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Acc<R> {
+    pub tot_e: R,
+    pub tot_e2: R,
+    pub tot_d2: R,
+    pub blk_e: R,
+    pub blk_e2: R,
+    pub blk_d2: R,
+    /// e at the previous sample (for ODTE's differences)
+    pub e_prev: R,
+    pub min_e: R,
+    pub max_e: R,
+    pub min_film: R,
+    pub max_fen: R,
+    pub max_fhn: R,
+    pub max_torque: R,
+    pub n_sep: u32,
+    pub n_back: u32,
+}
+
+// SAFETY: repr(C), R is f32 or f64 (sealed), 13 reals then 2 u32: no padding
+// (the size is a multiple of 8 for f64).
+unsafe impl<R: Real> bytemuck::Zeroable for Acc<R> {}
+unsafe impl<R: Real> bytemuck::Pod for Acc<R> {}
+
+/// What is reported per operating point (SI units, metres for DTE).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Metrics<R> {
+    pub rdte: R,
+    pub odte: R,
+    pub dte_mean: R,
+    pub dte_std: R,
+    pub dte_min: R,
+    pub dte_max: R,
+    pub separated_fraction: R,
+    pub back_contact_fraction: R,
+    pub min_film: R,
+    pub max_fen: R,
+    pub max_fhn: R,
+    pub max_torque: R,
+    pub status: u32,
+    /// 1-based sample of this operating point where it diverged, else 0
+    pub diverged_sample: u32,
+}
+
+// SAFETY: repr(C), R is f32 or f64 (sealed), 12 reals then 2 u32: no padding.
+unsafe impl<R: Real> bytemuck::Zeroable for Metrics<R> {}
+unsafe impl<R: Real> bytemuck::Pod for Metrics<R> {}
+
+pub fn acc_reset<R: Real>(acc: &mut Acc<R>, e: R) {
+    let big = R::max_value();
+    *acc = Acc {
+        e_prev: e,
+        min_e: big,
+        max_e: -big,
+        min_film: big,
+        max_fen: R::zero(),
+        max_fhn: R::zero(),
+        max_torque: R::zero(),
+        ..Acc::default()
+    };
+}
+
+/// Add sample `i` (1-based within the averaging window) at state e.
+pub fn acc_add<R: Real>(acc: &mut Acc<R>, p: &Params<R>, i: u32, e: R, f: &Forces<R>) {
+    let d = e - acc.e_prev;
+    acc.e_prev = e;
+    acc.blk_e = acc.blk_e + e;
+    acc.blk_e2 = acc.blk_e2 + e * e;
+    acc.blk_d2 = acc.blk_d2 + d * d;
+    if i % BLOCK == 0 {
+        acc.tot_e = acc.tot_e + acc.blk_e;
+        acc.tot_e2 = acc.tot_e2 + acc.blk_e2;
+        acc.tot_d2 = acc.tot_d2 + acc.blk_d2;
+        acc.blk_e = R::zero();
+        acc.blk_e2 = R::zero();
+        acc.blk_d2 = R::zero();
+    }
+    acc.min_e = acc.min_e.min(e);
+    acc.max_e = acc.max_e.max(e);
+    if f.contact == CONTACT_APART {
+        acc.n_sep += 1;
+    }
+    if f.contact == CONTACT_BACK {
+        acc.n_back += 1;
+    }
+    let mut film = (-(e + p.delta_s)).max(R::zero());
+    if p.flags & FLAG_FILMS_BOTH != 0 {
+        film = film.min((e + p.delta_s + R::c(2.0) * p.b).max(R::zero()));
+    }
+    acc.min_film = acc.min_film.min(film);
+    acc.max_fen = acc.max_fen.max(f.f_en.abs());
+    acc.max_fhn = acc.max_fhn.max(f.f_hn.abs());
+    acc.max_torque = acc.max_torque.max(f.t_mp.abs());
+}
+
+/// Metrics of an averaging window of n samples.
+pub fn acc_finish<R: Real>(acc: &Acc<R>, p: &Params<R>, n: u32) -> Metrics<R> {
+    let inv_n = R::one() / R::c(n as f64);
+    let m = (acc.tot_e + acc.blk_e) * inv_n;
+    let m2 = (acc.tot_e2 + acc.blk_e2) * inv_n;
+    let var = (m2 - m * m).max(R::zero());
+    let dte_static = p.b + p.delta_s;
+    let mean = dte_static + m;
+    Metrics {
+        rdte: (mean * mean + var).sqrt(),
+        odte: ((acc.tot_d2 + acc.blk_d2) * inv_n).sqrt(),
+        dte_mean: mean,
+        dte_std: var.sqrt(),
+        dte_min: dte_static + acc.min_e,
+        dte_max: dte_static + acc.max_e,
+        separated_fraction: R::c(acc.n_sep as f64) * inv_n,
+        back_contact_fraction: R::c(acc.n_back as f64) * inv_n,
+        min_film: acc.min_film,
+        max_fen: acc.max_fen,
+        max_fhn: acc.max_fhn,
+        max_torque: acc.max_torque,
+        status: STATUS_OK,
+        diverged_sample: 0,
+    }
+}
+
+/// |e| within the physical bound and finite (NaN fails every comparison).
+pub fn is_sane<R: Real>(p: &Params<R>, e: R, v: R) -> bool {
+    e.abs() <= p.diverge_bound && v.abs() < R::max_value()
+}

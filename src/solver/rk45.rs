@@ -1,0 +1,328 @@
+//! Adaptive Dormand–Prince 5(4) in f64: the accurate reference the fixed-step
+//! paths are checked against.
+//!
+//! Written here rather than taken from a crate (ode_solvers, for one) because
+//! the right-hand side jumps, and an accurate solution must never step across
+//! a jump: the stiffness-zone changes and friction reversals sit at phases
+//! known ahead of time, and contact/separation are state events. Off-the-shelf
+//! steppers offer neither regime-locked stages nor exact landing on both kinds
+//! of breakpoint, so the solver here
+//! - splits every sample interval at the known phases (zone edges, wrap, the
+//!   pitch-point crossings of each pair, found once per instance by root
+//!   finding, so the `fourier30` profile's extra crossings are included),
+//! - holds the regime (zone, friction signs, contact state) fixed across each
+//!   step, so every stage sees one smooth vector field,
+//! - on a contact change inside a step, finds the crossing by regula falsi on
+//!   the step length and lands on it, then switches regime,
+//! - lands exactly on the 1e-5 s sample grid (no interpolation needed).
+//!
+//! Tolerance: relative `rtol` (default 1e-9) with absolute floors of rtol
+//! times the static deflection for DTE and times deflection x natural
+//! frequency for its rate.
+
+use super::lane::Stepper;
+use crate::model::physics::{
+    CONTACT_APART, CONTACT_BACK, PHASE_SCALE, Regime, contact_point, contact_state,
+    forces_in, pair_at,
+};
+use crate::model::{Params, Speed};
+
+pub const DEFAULT_RTOL: f64 = 1e-9;
+
+const C: [f64; 7] = [0.0, 0.2, 0.3, 0.8, 8.0 / 9.0, 1.0, 1.0];
+const A: [[f64; 6]; 7] = [
+    [0.0; 6],
+    [0.2, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [3.0 / 40.0, 9.0 / 40.0, 0.0, 0.0, 0.0, 0.0],
+    [44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0, 0.0, 0.0, 0.0],
+    [
+        19372.0 / 6561.0,
+        -25360.0 / 2187.0,
+        64448.0 / 6561.0,
+        -212.0 / 729.0,
+        0.0,
+        0.0,
+    ],
+    [
+        9017.0 / 3168.0,
+        -355.0 / 33.0,
+        46732.0 / 5247.0,
+        49.0 / 176.0,
+        -5103.0 / 18656.0,
+        0.0,
+    ],
+    [
+        35.0 / 384.0,
+        0.0,
+        500.0 / 1113.0,
+        125.0 / 192.0,
+        -2187.0 / 6784.0,
+        11.0 / 84.0,
+    ],
+];
+/// 5th-order weights minus the embedded 4th-order ones.
+const E: [f64; 7] = [
+    71.0 / 57600.0,
+    0.0,
+    -71.0 / 16695.0,
+    71.0 / 1920.0,
+    -17253.0 / 339200.0,
+    22.0 / 525.0,
+    -1.0 / 40.0,
+];
+
+type Y = nalgebra::Vector2<f64>;
+
+pub struct Rk45 {
+    pub dt: f64,
+    pub rtol: f64,
+    /// phases in [0, 1) where the right-hand side jumps (sorted)
+    breaks: Vec<f64>,
+    atol: Y,
+    h: f64,
+    mode: Option<u32>,
+    pub steps: u64,
+    pub rejected: u64,
+    pub events: u64,
+}
+
+/// Where u_s of a pair at contact point s(ψ) (+ offset) changes sign, for ψ in
+/// [lo, hi): a fine scan plus bisection (sign is what friction sees).
+fn sliding_reversals(p: &Params<f64>, offset: f64, lo: f64, hi: f64, out: &mut Vec<f64>) {
+    let us = |psi: f64| pair_at(p, contact_point(p, psi) + offset, 1.0).u_s;
+    let n = 20000;
+    let mut a = lo;
+    let mut fa = us(a);
+    for i in 1..=n {
+        let b = lo + (hi - lo) * i as f64 / n as f64;
+        let fb = us(b);
+        if (fa < 0.0) != (fb < 0.0) && fa != 0.0 {
+            let (mut x0, mut x1) = (a, b);
+            for _ in 0..60 {
+                let m = 0.5 * (x0 + x1);
+                if (us(m) < 0.0) == (fa < 0.0) {
+                    x0 = m
+                } else {
+                    x1 = m
+                }
+            }
+            if x1 < hi {
+                out.push(x1);
+            }
+        }
+        a = b;
+        fa = fb;
+    }
+}
+
+impl Rk45 {
+    pub fn new(p: &Params<f64>, dt: f64, rtol: f64) -> Self {
+        let zone = p.zone_u as f64 * PHASE_SCALE;
+        let mut breaks = vec![0.0];
+        if zone > 0.0 {
+            breaks.push(zone);
+        }
+        sliding_reversals(p, 0.0, 0.0, 1.0, &mut breaks);
+        if zone > 0.0 {
+            sliding_reversals(p, p.p_b, 0.0, zone, &mut breaks);
+        }
+        breaks.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        breaks.dedup();
+        let omega_n = (2.0 * p.k_pair * p.inv_me).sqrt();
+        let floor = rtol * p.delta_s.abs().max(1e-9);
+        Rk45 {
+            dt,
+            rtol,
+            breaks,
+            atol: Y::new(floor, floor * omega_n),
+            h: dt,
+            mode: None,
+            steps: 0,
+            rejected: 0,
+            events: 0,
+        }
+    }
+
+    fn regime(&self, p: &Params<f64>, psi_mid: f64, omega: f64, contact: u32) -> Regime<f64> {
+        let psi = psi_mid - psi_mid.floor();
+        let zone = p.zone_u as f64 * PHASE_SCALE;
+        let s = contact_point(p, psi);
+        let sg = |x: f64| {
+            if x > 0.0 {
+                1.0
+            } else if x < 0.0 {
+                -1.0
+            } else {
+                0.0
+            }
+        };
+        Regime {
+            contact,
+            double: psi < zone,
+            locked: true,
+            sign_new: sg(pair_at(p, s, omega).u_s),
+            sign_old: sg(pair_at(p, s + p.p_b, omega).u_s),
+        }
+    }
+
+    /// One Dormand–Prince step of length h from (tau, y) in a fixed regime;
+    /// returns the 5th-order solution and the error estimate.
+    #[allow(clippy::too_many_arguments)]
+    fn try_step(
+        p: &Params<f64>,
+        reg: &Regime<f64>,
+        psi_at: &dyn Fn(f64) -> f64,
+        omega: f64,
+        tau: f64,
+        y: Y,
+        h: f64,
+    ) -> (Y, Y) {
+        let f = |t: f64, y: Y| {
+            let psi = psi_at(t);
+            Y::new(y[1], forces_in(p, reg, psi - psi.floor(), omega, y[0], y[1]).accel)
+        };
+        let mut k = [Y::zeros(); 7];
+        k[0] = f(tau, y);
+        for s in 1..7 {
+            let mut yi = y;
+            for (j, kj) in k.iter().enumerate().take(s) {
+                yi += kj * (h * A[s][j]);
+            }
+            k[s] = f(tau + C[s] * h, yi);
+        }
+        let mut y5 = y;
+        let mut err = Y::zeros();
+        for s in 0..7 {
+            if s < 6 {
+                y5 += k[s] * (h * A[6][s]);
+            }
+            err += k[s] * (h * E[s]);
+        }
+        (y5, err)
+    }
+
+    fn norm(&self, err: &Y, y0: &Y, y1: &Y) -> f64 {
+        let mut s = 0.0;
+        for i in 0..2 {
+            let sc = self.atol[i] + self.rtol * y0[i].abs().max(y1[i].abs());
+            s += (err[i] / sc).powi(2);
+        }
+        (s / 2.0).sqrt()
+    }
+}
+
+/// The guard of a contact state: its sign says which side of the flank the
+/// state is on (positive: drive contact side of DTE = b).
+fn gap_to(p: &Params<f64>, e: f64, mode: u32, target: u32) -> f64 {
+    if target == CONTACT_BACK || (mode == CONTACT_BACK && target == CONTACT_APART) {
+        e + p.delta_s + 2.0 * p.b
+    } else {
+        e + p.delta_s
+    }
+}
+
+impl Stepper<f64> for Rk45 {
+    fn reset(&mut self) {}
+
+    fn sample(&mut self, p: &Params<f64>, sp: &Speed<f64>, psi: &mut u32, e: &mut f64, v: &mut f64) {
+        let psi0 = *psi as f64 * PHASE_SCALE;
+        let dpsi = sp.inc_sub as f64 * PHASE_SCALE;
+        let dt = self.dt;
+        let psi_at = move |t: f64| psi0 + dpsi * t / dt;
+        // segment ends: known phase breakpoints inside (0, dt), then dt
+        let mut ends = Vec::with_capacity(8);
+        for m in 0..=(dpsi.ceil() as i64 + 1) {
+            for &b in &self.breaks {
+                let t = (b + m as f64 - psi0) / dpsi * dt;
+                if t > 0.0 && t < dt * (1.0 - 1e-12) {
+                    ends.push(t);
+                }
+            }
+        }
+        ends.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        ends.push(dt);
+        let mut y = Y::new(*e, *v);
+        let mut mode = self.mode.unwrap_or_else(|| contact_state(p, *e));
+        let mut tau = 0.0;
+        let mut events_here = 0;
+        for &end in &ends {
+            while tau < end {
+                let mid = 0.5 * (tau + end);
+                let reg = self.regime(p, psi_at(mid), sp.omega_p, mode);
+                let h_ctrl = self.h;
+                let h = h_ctrl.min(end - tau);
+                let last = h >= end - tau;
+                let (y1, err) = Self::try_step(p, &reg, &psi_at, sp.omega_p, tau, y, h);
+                let en = self.norm(&err, &y, &y1);
+                self.steps += 1;
+                if !(en <= 1.0) {
+                    self.rejected += 1;
+                    let fac = if en.is_finite() { (0.9 * en.powf(-0.2)).max(0.2) } else { 0.2 };
+                    self.h = h * fac;
+                    if self.h < 1e-14 * dt {
+                        // cannot meet the tolerance: let the lane's sanity check see it
+                        *e = f64::NAN;
+                        return;
+                    }
+                    continue;
+                }
+                // did the contact state change inside the step?
+                let new_mode = contact_state(p, y1[0]);
+                let (y_acc, h_acc, event) = if new_mode != mode && events_here < 64 {
+                    events_here += 1;
+                    self.events += 1;
+                    // land on the flank the state crossed first
+                    let target = if mode == CONTACT_APART { new_mode } else { CONTACT_APART };
+                    let g = |yy: &Y| gap_to(p, yy[0], mode, target);
+                    let g0 = g(&y);
+                    let (mut lo, mut hi) = (0.0, h);
+                    let (mut glo, mut ghi) = (g0, g(&y1));
+                    let mut yhi = y1;
+                    let mut side = 0;
+                    for _ in 0..60 {
+                        let mut t = (lo * ghi - hi * glo) / (ghi - glo);
+                        if !(t > lo && t < hi) {
+                            t = 0.5 * (lo + hi);
+                        }
+                        let (yt, _) = Self::try_step(p, &reg, &psi_at, sp.omega_p, tau, y, t);
+                        let gt = g(&yt);
+                        if (gt < 0.0) == (g0 < 0.0) && gt != 0.0 {
+                            lo = t;
+                            glo = gt;
+                            if side == -1 {
+                                ghi *= 0.5;
+                            }
+                            side = -1;
+                        } else {
+                            hi = t;
+                            ghi = gt;
+                            yhi = yt;
+                            if side == 1 {
+                                glo *= 0.5;
+                            }
+                            side = 1;
+                        }
+                        if hi - lo <= 1e-13 * dt || gt.abs() <= 1e-6 * self.atol[0] {
+                            break;
+                        }
+                    }
+                    mode = target;
+                    (yhi, hi, true)
+                } else {
+                    mode = new_mode;
+                    (y1, h, false)
+                };
+                y = y_acc;
+                if !event && h >= h_ctrl {
+                    let grow = if en > 0.0 { (0.9 * en.powf(-0.2)).min(5.0) } else { 5.0 };
+                    self.h = (h * grow).min(dt);
+                }
+                tau = if last && !event { end } else { tau + h_acc };
+            }
+        }
+        self.mode = Some(mode);
+        *e = y[0];
+        *v = y[1];
+        *psi = psi.wrapping_add(sp.inc_sub);
+    }
+}
