@@ -56,12 +56,10 @@ fn sincos_2pi(psi: real) -> vec2<real> {
     c = c * z - (1.0 / 24.0);
     c = c * z + 0.5;
     c = 1.0 - c * z;
-    switch qi % 4u {
-        case 0u: { return vec2<real>(s, c); }
-        case 1u: { return vec2<real>(c, -s); }
-        case 2u: { return vec2<real>(-s, -c); }
-        default: { return vec2<real>(-c, s); }
-    }
+    // quadrant q: odd swaps (s, c) -> (c, -s), q >= 2 negates; no switch,
+    // which naga may lower to a loop that lavapipe's loop cap would count
+    let r = select(vec2<real>(s, c), vec2<real>(c, -s), (qi & 1u) == 1u);
+    return select(r, -r, (qi & 2u) == 2u);
 }
 
 // ---- physics.rs ------------------------------------------------------------

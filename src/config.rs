@@ -90,24 +90,114 @@ macro_rules! param {
 
 /// Every scalar parameter, in CSV-column order of preference.
 pub static PARAMS: &[ParamSpec] = &[
-    param!("lubricant", viscosity, "Pa s", Check::Positive, "lubricant viscosity η"),
-    param!("lubricant", film_width, "m", Check::Positive, "film width 2a"),
-    param!("lubricant", roughness, "m", Check::Positive, "composite roughness h_min (film saturation)"),
-    param!("gear", teeth_pinion, "", Check::PositiveInteger, "pinion teeth z_p"),
-    param!("gear", teeth_gear, "", Check::PositiveInteger, "gear teeth z_g"),
+    param!(
+        "lubricant",
+        viscosity,
+        "Pa s",
+        Check::Positive,
+        "lubricant viscosity η"
+    ),
+    param!(
+        "lubricant",
+        film_width,
+        "m",
+        Check::Positive,
+        "film width 2a"
+    ),
+    param!(
+        "lubricant",
+        roughness,
+        "m",
+        Check::Positive,
+        "composite roughness h_min (film saturation)"
+    ),
+    param!(
+        "gear",
+        teeth_pinion,
+        "",
+        Check::PositiveInteger,
+        "pinion teeth z_p"
+    ),
+    param!(
+        "gear",
+        teeth_gear,
+        "",
+        Check::PositiveInteger,
+        "gear teeth z_g"
+    ),
     param!("gear", module, "m", Check::Positive, "module m"),
-    param!("gear", pressure_angle_deg, "deg", Check::Open(0.0, 90.0), "pressure angle φ"),
+    param!(
+        "gear",
+        pressure_angle_deg,
+        "deg",
+        Check::Open(0.0, 90.0),
+        "pressure angle φ"
+    ),
     param!("gear", face_width, "m", Check::Positive, "face width w"),
-    param!("gear", base_radius_pinion, "m", Check::Positive, "base radius r_p"),
-    param!("gear", base_radius_gear, "m", Check::Positive, "base radius r_g"),
-    param!("gear", inertia_pinion, "kg m^2", Check::Positive, "moment of inertia I_p"),
-    param!("gear", inertia_gear, "kg m^2", Check::Positive, "moment of inertia I_g"),
+    param!(
+        "gear",
+        base_radius_pinion,
+        "m",
+        Check::Positive,
+        "base radius r_p"
+    ),
+    param!(
+        "gear",
+        base_radius_gear,
+        "m",
+        Check::Positive,
+        "base radius r_g"
+    ),
+    param!(
+        "gear",
+        inertia_pinion,
+        "kg m^2",
+        Check::Positive,
+        "moment of inertia I_p"
+    ),
+    param!(
+        "gear",
+        inertia_gear,
+        "kg m^2",
+        Check::Positive,
+        "moment of inertia I_g"
+    ),
     param!("gear", backlash, "m", Check::Positive, "total backlash 2b"),
-    param!("gear", mesh_stiffness, "N/m", Check::Positive, "mean mesh stiffness k_m"),
-    param!("gear", contact_ratio, "", Check::Range(1.0, 2.0), "contact ratio ε"),
-    param!("gear", damping_ratio, "", Check::NonNegative, "mesh damping ratio ζ"),
-    param!("gear", torque, "N m", Check::NonNegative, "input torque T_d"),
-    param!("gear", friction, "", Check::NonNegative, "Coulomb friction coefficient μ"),
+    param!(
+        "gear",
+        mesh_stiffness,
+        "N/m",
+        Check::Positive,
+        "mean mesh stiffness k_m"
+    ),
+    param!(
+        "gear",
+        contact_ratio,
+        "",
+        Check::Range(1.0, 2.0),
+        "contact ratio ε"
+    ),
+    param!(
+        "gear",
+        damping_ratio,
+        "",
+        Check::NonNegative,
+        "mesh damping ratio ζ"
+    ),
+    param!(
+        "gear",
+        torque,
+        "N m",
+        Check::NonNegative,
+        "input torque T_d"
+    ),
+    param!(
+        "gear",
+        friction,
+        "",
+        Check::NonNegative,
+        "Coulomb friction coefficient μ"
+    ),
 ];
 
 pub fn param_spec(key: &str) -> Option<&'static ParamSpec> {
@@ -243,7 +333,11 @@ impl Ctx<'_> {
 
 fn show(v: &Value) -> String {
     let s = v.to_string();
-    if s.len() > 60 { format!("{}…", &s[..60]) } else { s }
+    if s.len() > 60 {
+        format!("{}…", &s[..60])
+    } else {
+        s
+    }
 }
 
 fn type_name(v: &Value) -> &'static str {
@@ -262,15 +356,31 @@ fn number(c: &Ctx, table: &str, key: &str, v: &Value) -> Result<f64, ConfigError
     match v {
         Value::Float(x) => Ok(*x),
         Value::Integer(i) => Ok(*i as f64),
-        _ => Err(c.err(table, key, format!("expected a number, found {} ({})", type_name(v), show(v)))),
+        _ => Err(c.err(
+            table,
+            key,
+            format!("expected a number, found {} ({})", type_name(v), show(v)),
+        )),
     }
 }
 
 fn checked(c: &Ctx, table: &str, spec: &ParamSpec, v: &Value) -> Result<f64, ConfigError> {
     let x = number(c, table, spec.key, v)?;
     if !spec.check.ok(x) {
-        let unit = if spec.unit.is_empty() { String::new() } else { format!(" ({})", spec.unit) };
-        return Err(c.err(table, spec.key, format!("{x} is not allowed: {} must be {}{unit}", spec.help, spec.check.describe())));
+        let unit = if spec.unit.is_empty() {
+            String::new()
+        } else {
+            format!(" ({})", spec.unit)
+        };
+        return Err(c.err(
+            table,
+            spec.key,
+            format!(
+                "{x} is not allowed: {} must be {}{unit}",
+                spec.help,
+                spec.check.describe()
+            ),
+        ));
     }
     Ok(x)
 }
@@ -278,15 +388,48 @@ fn checked(c: &Ctx, table: &str, spec: &ParamSpec, v: &Value) -> Result<f64, Con
 fn integer(c: &Ctx, table: &str, key: &str, v: &Value, min: i64) -> Result<u32, ConfigError> {
     match v {
         Value::Integer(i) if *i >= min && *i <= u32::MAX as i64 => Ok(*i as u32),
-        Value::Integer(i) => Err(c.err(table, key, format!("{i} is not allowed: must be a whole number in [{min}, {}]", u32::MAX))),
-        _ => Err(c.err(table, key, format!("expected a whole number >= {min}, found {} ({})", type_name(v), show(v)))),
+        Value::Integer(i) => Err(c.err(
+            table,
+            key,
+            format!(
+                "{i} is not allowed: must be a whole number in [{min}, {}]",
+                u32::MAX
+            ),
+        )),
+        _ => Err(c.err(
+            table,
+            key,
+            format!(
+                "expected a whole number >= {min}, found {} ({})",
+                type_name(v),
+                show(v)
+            ),
+        )),
     }
 }
 
-fn string<'v>(c: &Ctx, table: &str, key: &str, v: &'v Value, allowed: &[&str]) -> Result<&'v str, ConfigError> {
+fn string<'v>(
+    c: &Ctx,
+    table: &str,
+    key: &str,
+    v: &'v Value,
+    allowed: &[&str],
+) -> Result<&'v str, ConfigError> {
     match v {
         Value::String(s) if allowed.contains(&s.as_str()) => Ok(s),
-        _ => Err(c.err(table, key, format!("{} is not allowed: expected one of {}", show(v), allowed.iter().map(|a| format!("\"{a}\"")).collect::<Vec<_>>().join(", ")))),
+        _ => Err(c.err(
+            table,
+            key,
+            format!(
+                "{} is not allowed: expected one of {}",
+                show(v),
+                allowed
+                    .iter()
+                    .map(|a| format!("\"{a}\""))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        )),
     }
 }
 
@@ -294,12 +437,20 @@ fn sub_table<'t>(c: &Ctx, root: &'t Table, name: &str) -> Result<Option<&'t Tabl
     match root.get(name) {
         None => Ok(None),
         Some(Value::Table(t)) => Ok(Some(t)),
-        Some(v) => Err(c.err("", name, format!("expected a table [{name}], found {}", type_name(v)))),
+        Some(v) => Err(c.err(
+            "",
+            name,
+            format!("expected a table [{name}], found {}", type_name(v)),
+        )),
     }
 }
 
 fn unknown(c: &Ctx, table: &str, key: &str, allowed: &[&str]) -> ConfigError {
-    c.err(table, key, format!("unknown key; allowed here: {}", allowed.join(", ")))
+    c.err(
+        table,
+        key,
+        format!("unknown key; allowed here: {}", allowed.join(", ")),
+    )
 }
 
 const MODEL_NAMES: [&str; 4] = ["DNF", "DWF", "MNF", "MWF"];
@@ -316,7 +467,9 @@ fn numeric_axis(c: &Ctx, table: &str, key: &str, v: &Value) -> Result<Vec<f64>, 
             if a.is_empty() {
                 return Err(c.err(table, key, "the axis is empty: give at least one value"));
             }
-            a.iter().map(|x| number(c, table, key, x)).collect::<Result<Vec<_>, _>>()?
+            a.iter()
+                .map(|x| number(c, table, key, x))
+                .collect::<Result<Vec<_>, _>>()?
         }
         Value::Float(_) | Value::Integer(_) => vec![number(c, table, key, v)?],
         Value::Table(t) => {
@@ -327,7 +480,13 @@ fn numeric_axis(c: &Ctx, table: &str, key: &str, v: &Value) -> Result<Vec<f64>, 
                 }
             }
             let get = |k: &str| -> Result<f64, ConfigError> {
-                let x = t.get(k).ok_or_else(|| c.err(table, key, format!("missing `{k}`: an axis table needs from, to and count or ratio")))?;
+                let x = t.get(k).ok_or_else(|| {
+                    c.err(
+                        table,
+                        key,
+                        format!("missing `{k}`: an axis table needs from, to and count or ratio"),
+                    )
+                })?;
                 let x = number(c, table, &format!("{key}.{k}"), x)?;
                 if !x.is_finite() {
                     return Err(c.err(table, &format!("{key}.{k}"), "must be finite"));
@@ -343,21 +502,35 @@ fn numeric_axis(c: &Ctx, table: &str, key: &str, v: &Value) -> Result<Vec<f64>, 
                 (Some(n), None) => {
                     let n = integer(c, table, &format!("{key}.count"), n, 1)?;
                     if n > 10_000_000 {
-                        return Err(c.err(table, &format!("{key}.count"), "at most 10,000,000 values per axis"));
+                        return Err(c.err(
+                            table,
+                            &format!("{key}.count"),
+                            "at most 10,000,000 values per axis",
+                        ));
                     }
                     if n == 1 {
                         vec![from]
                     } else {
-                        (0..n).map(|j| from + (to - from) * j as f64 / (n - 1) as f64).collect()
+                        (0..n)
+                            .map(|j| from + (to - from) * j as f64 / (n - 1) as f64)
+                            .collect()
                     }
                 }
                 (None, Some(_)) => {
                     let q = get("ratio")?;
                     if q <= 1.0 {
-                        return Err(c.err(table, &format!("{key}.ratio"), format!("{q} is not allowed: a geometric axis needs ratio > 1")));
+                        return Err(c.err(
+                            table,
+                            &format!("{key}.ratio"),
+                            format!("{q} is not allowed: a geometric axis needs ratio > 1"),
+                        ));
                     }
                     if from <= 0.0 {
-                        return Err(c.err(table, &format!("{key}.from"), "a geometric axis needs from > 0"));
+                        return Err(c.err(
+                            table,
+                            &format!("{key}.from"),
+                            "a geometric axis needs from > 0",
+                        ));
                     }
                     let mut out = vec![];
                     let mut j = 0;
@@ -371,14 +544,33 @@ fn numeric_axis(c: &Ctx, table: &str, key: &str, v: &Value) -> Result<Vec<f64>, 
                     }
                     out
                 }
-                _ => return Err(c.err(table, key, "give exactly one of `count` (linear) or `ratio` (geometric)")),
+                _ => {
+                    return Err(c.err(
+                        table,
+                        key,
+                        "give exactly one of `count` (linear) or `ratio` (geometric)",
+                    ));
+                }
             }
         }
-        _ => return Err(c.err(table, key, format!("expected a list, a number or {{ from, to, count|ratio }}, found {}", type_name(v)))),
+        _ => {
+            return Err(c.err(
+                table,
+                key,
+                format!(
+                    "expected a list, a number or {{ from, to, count|ratio }}, found {}",
+                    type_name(v)
+                ),
+            ));
+        }
     };
     for x in &vals {
         if !x.is_finite() {
-            return Err(c.err(table, key, format!("{x} is not allowed: axis values must be finite")));
+            return Err(c.err(
+                table,
+                key,
+                format!("{x} is not allowed: axis values must be finite"),
+            ));
         }
     }
     Ok(vals)
@@ -394,23 +586,41 @@ fn parse_axes(c: &Ctx, table: &str, t: &Table, skip: &[&str]) -> Result<Vec<Axis
             let vals = numeric_axis(c, table, k, v)?;
             for &x in &vals {
                 if !(x > 0.0) {
-                    return Err(c.err(table, k, format!("{x} is not allowed: speeds must be positive (rpm)")));
+                    return Err(c.err(
+                        table,
+                        k,
+                        format!("{x} is not allowed: speeds must be positive (rpm)"),
+                    ));
                 }
             }
-            axes.push(Axis { key: AxisKey::Speed, values: AxisValues::Numbers(vals) });
+            axes.push(Axis {
+                key: AxisKey::Speed,
+                values: AxisValues::Numbers(vals),
+            });
         } else if k == "model" {
             let list = match v {
-                Value::Array(a) if !a.is_empty() => a.iter().map(|m| parse_model(c, table, k, m)).collect::<Result<Vec<_>, _>>()?,
-                Value::Array(_) => return Err(c.err(table, k, "the axis is empty: give at least one model")),
+                Value::Array(a) if !a.is_empty() => a
+                    .iter()
+                    .map(|m| parse_model(c, table, k, m))
+                    .collect::<Result<Vec<_>, _>>()?,
+                Value::Array(_) => {
+                    return Err(c.err(table, k, "the axis is empty: give at least one model"));
+                }
                 other => vec![parse_model(c, table, k, other)?],
             };
-            axes.push(Axis { key: AxisKey::Model, values: AxisValues::Models(list) });
+            axes.push(Axis {
+                key: AxisKey::Model,
+                values: AxisValues::Models(list),
+            });
         } else if let Some(spec) = param_spec(k) {
             let vals = numeric_axis(c, table, k, v)?;
             for x in &vals {
                 checked(c, table, spec, &Value::Float(*x))?;
             }
-            axes.push(Axis { key: AxisKey::Param(spec.key), values: AxisValues::Numbers(vals) });
+            axes.push(Axis {
+                key: AxisKey::Param(spec.key),
+                values: AxisValues::Numbers(vals),
+            });
         } else {
             let mut allowed: Vec<&str> = vec!["speed_rpm", "model"];
             allowed.extend(skip.iter().copied());
@@ -431,13 +641,19 @@ pub fn parse_str(text: &str, file: &str) -> Result<Config, ConfigError> {
             .span()
             .map(|s| {
                 let before = &text[..s.start.min(text.len())];
-                (before.matches('\n').count() + 1, before.len() - before.rfind('\n').map(|i| i + 1).unwrap_or(0) + 1)
+                (
+                    before.matches('\n').count() + 1,
+                    before.len() - before.rfind('\n').map(|i| i + 1).unwrap_or(0) + 1,
+                )
             })
             .unwrap_or((0, 0));
         ConfigError {
             file: file.to_string(),
             key: String::new(),
-            message: format!("TOML syntax error at line {line}, column {col}: {}", e.message().trim()),
+            message: format!(
+                "TOML syntax error at line {line}, column {col}: {}",
+                e.message().trim()
+            ),
         }
     })?;
 
@@ -453,7 +669,9 @@ pub fn parse_str(text: &str, file: &str) -> Result<Config, ConfigError> {
         opt.model = parse_model(&c, "", "model", v)?;
     }
     for table in ["gear", "lubricant"] {
-        let Some(t) = sub_table(&c, &root, table)? else { continue };
+        let Some(t) = sub_table(&c, &root, table)? else {
+            continue;
+        };
         for (k, v) in t {
             if let Some(spec) = param_spec(k).filter(|s| s.table == table) {
                 *(spec.field)(&mut phys) = checked(&c, table, spec, v)?;
@@ -464,12 +682,30 @@ pub fn parse_str(text: &str, file: &str) -> Result<Config, ConfigError> {
                 }
                 phys.pitch_point = Some(x);
             } else if table == "lubricant" && k == "films" {
-                opt.films = if string(&c, table, k, v, &["drive", "both"])? == "drive" { Films::Drive } else { Films::Both };
+                opt.films = if string(&c, table, k, v, &["drive", "both"])? == "drive" {
+                    Films::Drive
+                } else {
+                    Films::Both
+                };
             } else if table == "lubricant" && k == "film_in_contact" {
-                opt.film_in_contact = v.as_bool().ok_or_else(|| c.err(table, k, format!("expected true or false, found {}", type_name(v))))?;
+                opt.film_in_contact = v.as_bool().ok_or_else(|| {
+                    c.err(
+                        table,
+                        k,
+                        format!("expected true or false, found {}", type_name(v)),
+                    )
+                })?;
             } else {
-                let mut allowed: Vec<&str> = PARAMS.iter().filter(|s| s.table == table).map(|s| s.key).collect();
-                allowed.extend(if table == "gear" { vec!["pitch_point"] } else { vec!["films", "film_in_contact"] });
+                let mut allowed: Vec<&str> = PARAMS
+                    .iter()
+                    .filter(|s| s.table == table)
+                    .map(|s| s.key)
+                    .collect();
+                allowed.extend(if table == "gear" {
+                    vec!["pitch_point"]
+                } else {
+                    vec!["films", "film_in_contact"]
+                });
                 return Err(unknown(&c, table, k, &allowed));
             }
         }
@@ -488,32 +724,64 @@ pub fn parse_str(text: &str, file: &str) -> Result<Config, ConfigError> {
                 }
                 "discard" => sim.discard = integer(&c, tb, k, v, 0)?,
                 "average" => sim.average = integer(&c, tb, k, v, 1)?,
-                "substeps" => {
-                    sim.substeps = match v {
-                        Value::String(s) if s == "auto" => Substeps::Auto,
-                        Value::Integer(_) => {
-                            let n = integer(&c, tb, k, v, 1)?;
-                            if n > 1000 {
-                                return Err(c.err(tb, k, format!("{n} is not allowed: substeps must be \"auto\" or a whole number in [1, 1000]")));
-                            }
-                            Substeps::Fixed(n)
+                "substeps" => sim.substeps = match v {
+                    Value::String(s) if s == "auto" => Substeps::Auto,
+                    Value::Integer(_) => {
+                        let n = integer(&c, tb, k, v, 1)?;
+                        if n > 1000 {
+                            return Err(c.err(tb, k, format!("{n} is not allowed: substeps must be \"auto\" or a whole number in [1, 1000]")));
                         }
-                        _ => return Err(c.err(tb, k, format!("{} is not allowed: expected \"auto\" or a whole number in [1, 1000]", show(v)))),
+                        Substeps::Fixed(n)
                     }
-                }
+                    _ => return Err(c.err(
+                        tb,
+                        k,
+                        format!(
+                            "{} is not allowed: expected \"auto\" or a whole number in [1, 1000]",
+                            show(v)
+                        ),
+                    )),
+                },
                 "contact_profile" => {
-                    opt.profile = if string(&c, tb, k, v, &["exact", "fourier30"])? == "exact" { ContactProfile::Exact } else { ContactProfile::Fourier30 };
+                    opt.profile = if string(&c, tb, k, v, &["exact", "fourier30"])? == "exact" {
+                        ContactProfile::Exact
+                    } else {
+                        ContactProfile::Fourier30
+                    };
                 }
                 "precision" => {
-                    sim.precision = if string(&c, tb, k, v, &["f32", "f64"])? == "f32" { Precision::F32 } else { Precision::F64 };
+                    sim.precision = if string(&c, tb, k, v, &["f32", "f64"])? == "f32" {
+                        Precision::F32
+                    } else {
+                        Precision::F64
+                    };
                 }
                 "chunk_samples" => sim.chunk_samples = Some(integer(&c, tb, k, v, 1)?),
-                _ => return Err(unknown(&c, tb, k, &["dt", "discard", "average", "substeps", "contact_profile", "precision", "chunk_samples"])),
+                _ => {
+                    return Err(unknown(
+                        &c,
+                        tb,
+                        k,
+                        &[
+                            "dt",
+                            "discard",
+                            "average",
+                            "substeps",
+                            "contact_profile",
+                            "precision",
+                            "chunk_samples",
+                        ],
+                    ));
+                }
             }
         }
     }
     if sim.discard as u64 + sim.average as u64 > u32::MAX as u64 {
-        return Err(c.err("simulation", "discard", "discard + average must fit in 32 bits"));
+        return Err(c.err(
+            "simulation",
+            "discard",
+            "discard + average must fit in 32 bits",
+        ));
     }
 
     let grid = match sub_table(&c, &root, "grid")? {
@@ -521,7 +789,11 @@ pub fn parse_str(text: &str, file: &str) -> Result<Config, ConfigError> {
         Some(t) => {
             let axes = parse_axes(&c, "grid", t, &[])?;
             if !axes.iter().any(|a| a.key == AxisKey::Speed) {
-                return Err(c.err("grid", "speed_rpm", "missing: a grid needs a speed axis, e.g. speed_rpm = [1217.0, 3011.0]"));
+                return Err(c.err(
+                    "grid",
+                    "speed_rpm",
+                    "missing: a grid needs a speed axis, e.g. speed_rpm = [1217.0, 3011.0]",
+                ));
             }
             Some(axes)
         }
@@ -530,17 +802,37 @@ pub fn parse_str(text: &str, file: &str) -> Result<Config, ConfigError> {
         None => None,
         Some(t) => {
             let tb = "sweep";
-            let sv = t.get("speed_rpm").ok_or_else(|| c.err(tb, "speed_rpm", "missing: a sweep needs speed_rpm = { from, to, ratio }"))?;
+            let sv = t.get("speed_rpm").ok_or_else(|| {
+                c.err(
+                    tb,
+                    "speed_rpm",
+                    "missing: a sweep needs speed_rpm = { from, to, ratio }",
+                )
+            })?;
             if !matches!(sv, Value::Table(st) if st.contains_key("ratio")) {
                 return Err(c.err(tb, "speed_rpm", "a sweep's speeds must be geometric: speed_rpm = { from, to, ratio } with ratio > 1"));
             }
             let speeds = numeric_axis(&c, tb, "speed_rpm", sv)?;
             let mut directions = vec![Direction::Up, Direction::Down];
             if let Some(v) = t.get("directions") {
-                let a = v.as_array().filter(|a| !a.is_empty()).ok_or_else(|| c.err(tb, "directions", "expected a non-empty list of \"up\" and/or \"down\""))?;
+                let a = v.as_array().filter(|a| !a.is_empty()).ok_or_else(|| {
+                    c.err(
+                        tb,
+                        "directions",
+                        "expected a non-empty list of \"up\" and/or \"down\"",
+                    )
+                })?;
                 directions = a
                     .iter()
-                    .map(|d| Ok(if string(&c, tb, "directions", d, &["up", "down"])? == "up" { Direction::Up } else { Direction::Down }))
+                    .map(|d| {
+                        Ok(
+                            if string(&c, tb, "directions", d, &["up", "down"])? == "up" {
+                                Direction::Up
+                            } else {
+                                Direction::Down
+                            },
+                        )
+                    })
                     .collect::<Result<Vec<_>, ConfigError>>()?;
                 directions.dedup();
             }
@@ -548,15 +840,32 @@ pub fn parse_str(text: &str, file: &str) -> Result<Config, ConfigError> {
             if let Some(v) = t.get("overlap_tolerance") {
                 let x = number(&c, tb, "overlap_tolerance", v)?;
                 if !(x.is_finite() && x > 0.0) {
-                    return Err(c.err(tb, "overlap_tolerance", format!("{x} is not allowed: a positive relative difference, e.g. 0.1")));
+                    return Err(c.err(
+                        tb,
+                        "overlap_tolerance",
+                        format!("{x} is not allowed: a positive relative difference, e.g. 0.1"),
+                    ));
                 }
                 overlap_tolerance = x;
             }
             let axes = parse_axes(&c, tb, t, &["speed_rpm", "directions", "overlap_tolerance"])?;
-            Some(SweepSpec { speeds, directions, overlap_tolerance, axes })
+            Some(SweepSpec {
+                speeds,
+                directions,
+                overlap_tolerance,
+                axes,
+            })
         }
     };
-    let cfg = Config { file: PathBuf::from(file), phys, opt, sim, grid, sweep, raw: root };
+    let cfg = Config {
+        file: PathBuf::from(file),
+        phys,
+        opt,
+        sim,
+        grid,
+        sweep,
+        raw: root,
+    };
     validate_instance(&cfg, &cfg.phys, None)?;
     Ok(cfg)
 }
@@ -574,7 +883,9 @@ pub fn load(path: &Path) -> Result<Config, ConfigError> {
 /// Checks that involve several keys, for one combination of axis values.
 /// `rpm` when the speed is known.
 pub fn validate_instance(cfg: &Config, p: &Physical, rpm: Option<f64>) -> Result<(), ConfigError> {
-    let c = Ctx { file: &cfg.file.to_string_lossy() };
+    let c = Ctx {
+        file: &cfg.file.to_string_lossy(),
+    };
     if p.roughness >= 0.5 * p.backlash {
         return Err(c.err("lubricant", "roughness", format!("{} is not allowed: the film saturates below h_min, which must be less than backlash / 2 = {}", p.roughness, 0.5 * p.backlash)));
     }

@@ -5,7 +5,16 @@
 //! (`solver` on the CPU, `gpu` for the WGSL kernel), the schedule of operating
 //! points (`schedule`) and what is reported (`report`).
 
-pub mod model;
+// `!(x > 0.0)` is how this crate says "not positive, or NaN": validation and
+// step control must reject NaN, which `x <= 0.0` would let through.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
+pub mod check;
+pub mod cli;
 pub mod config;
+pub mod engine;
 pub mod gpu;
+pub mod model;
+pub mod report;
+pub mod schedule;
 pub mod solver;

@@ -1,3 +1,6 @@
+use clap::Parser;
+
 fn main() {
-    println!("Hello, world!");
+    let cli = gearlube_gpu::cli::Cli::parse();
+    std::process::exit(gearlube_gpu::cli::run(cli));
 }

@@ -56,7 +56,11 @@ fn adapters() -> Vec<wgpu::Adapter> {
     let inst = instance();
     pollster::block_on(inst.enumerate_adapters(wgpu::Backends::all().with_env()))
         .into_iter()
-        .filter(|a| a.get_downlevel_capabilities().flags.contains(wgpu::DownlevelFlags::COMPUTE_SHADERS))
+        .filter(|a| {
+            a.get_downlevel_capabilities()
+                .flags
+                .contains(wgpu::DownlevelFlags::COMPUTE_SHADERS)
+        })
         .collect()
 }
 
@@ -89,38 +93,70 @@ impl Gpu {
     /// (case-insensitive). `need_f64` asks for SHADER_F64.
     pub fn open(name: Option<&str>, need_f64: bool) -> Result<Gpu> {
         quiet_loader();
-        let mut all: Vec<(AdapterDesc, wgpu::Adapter)> = adapters().into_iter().map(|a| (describe(&a), a)).collect();
+        let mut all: Vec<(AdapterDesc, wgpu::Adapter)> =
+            adapters().into_iter().map(|a| (describe(&a), a)).collect();
         if all.is_empty() {
-            bail!("no GPU adapter found (no Vulkan, GL, Metal or DX12 driver offers compute); install a driver, e.g. `apt-get install mesa-vulkan-drivers libvulkan1` for the software adapter, or use --backend cpu");
+            bail!(
+                "no GPU adapter found (no Vulkan, GL, Metal or DX12 driver offers compute); install a driver, e.g. `apt-get install mesa-vulkan-drivers libvulkan1` for the software adapter, or use --backend cpu"
+            );
         }
         all.sort_by_key(|(d, _)| rank(d));
         let (desc, adapter) = match name {
             Some(n) => {
                 let n_l = n.to_lowercase();
-                let names: Vec<String> = all.iter().map(|(d, _)| format!("{} ({})", d.name, d.backend)).collect();
+                let names: Vec<String> = all
+                    .iter()
+                    .map(|(d, _)| format!("{} ({})", d.name, d.backend))
+                    .collect();
                 all.into_iter()
-                    .find(|(d, _)| d.name.to_lowercase().contains(&n_l) || d.backend.to_lowercase() == n_l)
-                    .ok_or_else(|| anyhow!("no adapter matches --adapter {n:?}; available: {}", names.join(", ")))?
+                    .find(|(d, _)| {
+                        d.name.to_lowercase().contains(&n_l) || d.backend.to_lowercase() == n_l
+                    })
+                    .ok_or_else(|| {
+                        anyhow!(
+                            "no adapter matches --adapter {n:?}; available: {}",
+                            names.join(", ")
+                        )
+                    })?
             }
             None => all.into_iter().next().expect("non-empty"),
         };
         if need_f64 && !desc.shader_f64 {
-            bail!("precision = \"f64\" needs an adapter with SHADER_F64, and {} ({}) has none; use precision = \"f32\" or another adapter (`gearlube-gpu devices`)", desc.name, desc.backend);
+            bail!(
+                "precision = \"f64\" needs an adapter with SHADER_F64, and {} ({}) has none; use precision = \"f32\" or another adapter (`gearlube-gpu devices`)",
+                desc.name,
+                desc.backend
+            );
         }
         let alimits = adapter.limits();
         let mut limits = wgpu::Limits::downlevel_defaults();
         limits.max_storage_buffer_binding_size = alimits.max_storage_buffer_binding_size;
         limits.max_buffer_size = alimits.max_buffer_size;
-        limits.max_storage_buffers_per_shader_stage = alimits.max_storage_buffers_per_shader_stage.max(6);
+        limits.max_storage_buffers_per_shader_stage =
+            alimits.max_storage_buffers_per_shader_stage.max(6);
         limits.max_compute_workgroups_per_dimension = alimits.max_compute_workgroups_per_dimension;
-        let features = if need_f64 { wgpu::Features::SHADER_F64 } else { wgpu::Features::empty() };
+        let features = if need_f64 {
+            wgpu::Features::SHADER_F64
+        } else {
+            wgpu::Features::empty()
+        };
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("gearlube"),
             required_features: features,
             required_limits: limits.clone(),
             ..Default::default()
         }))
-        .with_context(|| format!("could not open a device on {} ({})", desc.name, desc.backend))?;
-        Ok(Gpu { device, queue, desc, limits })
+        .with_context(|| {
+            format!(
+                "could not open a device on {} ({})",
+                desc.name, desc.backend
+            )
+        })?;
+        Ok(Gpu {
+            device,
+            queue,
+            desc,
+            limits,
+        })
     }
 }

@@ -19,29 +19,40 @@ pub struct Kernel<R> {
 }
 
 fn pipeline(gpu: &Gpu, module: &wgpu::ShaderModule, entry: &str) -> wgpu::ComputePipeline {
-    gpu.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-        label: Some(entry),
-        layout: None,
-        module,
-        entry_point: Some(entry),
-        compilation_options: Default::default(),
-        cache: None,
-    })
+    gpu.device
+        .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some(entry),
+            layout: None,
+            module,
+            entry_point: Some(entry),
+            compilation_options: Default::default(),
+            cache: None,
+        })
 }
 
 impl<R: Real> Kernel<R> {
     pub fn new(gpu: &Gpu) -> Result<Self> {
         let scope = gpu.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let module = gpu.device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("gearlube kernel"),
-            source: wgpu::ShaderSource::Wgsl(source::<R>().into()),
-        });
+        let module = gpu
+            .device
+            .create_shader_module(wgpu::ShaderModuleDescriptor {
+                label: Some("gearlube kernel"),
+                source: wgpu::ShaderSource::Wgsl(source::<R>().into()),
+            });
         let integrate = pipeline(gpu, &module, "integrate");
         let probe = pipeline(gpu, &module, "probe");
         if let Some(e) = pollster::block_on(scope.pop()) {
-            bail!("the {} kernel failed to compile on {}: {e}", R::WGSL, gpu.desc.name);
+            bail!(
+                "the {} kernel failed to compile on {}: {e}",
+                R::WGSL,
+                gpu.desc.name
+            );
         }
-        Ok(Kernel { integrate, probe, _r: PhantomData })
+        Ok(Kernel {
+            integrate,
+            probe,
+            _r: PhantomData,
+        })
     }
 }
 
@@ -66,11 +77,12 @@ fn storage<T: bytemuck::Pod>(gpu: &Gpu, label: &str, data: &[T], write: bool) ->
     if write {
         usage |= wgpu::BufferUsages::COPY_SRC;
     }
-    gpu.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-        label: Some(label),
-        contents: bytemuck::cast_slice(data),
-        usage,
-    })
+    gpu.device
+        .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some(label),
+            contents: bytemuck::cast_slice(data),
+            usage,
+        })
 }
 
 fn read_back<T: bytemuck::Pod>(gpu: &Gpu, src: &wgpu::Buffer, n: usize) -> Result<Vec<T>> {
@@ -88,9 +100,14 @@ fn read_back<T: bytemuck::Pod>(gpu: &Gpu, src: &wgpu::Buffer, n: usize) -> Resul
     staging.map_async(wgpu::MapMode::Read, .., move |r| {
         let _ = tx.send(r);
     });
-    gpu.device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| anyhow!("GPU failed while reading results back: {e}"))?;
-    rx.recv()?.map_err(|e| anyhow!("could not map the result buffer: {e}"))?;
-    let view = staging.get_mapped_range(..).map_err(|e| anyhow!("could not read the result buffer: {e}"))?;
+    gpu.device
+        .poll(wgpu::PollType::wait_indefinitely())
+        .map_err(|e| anyhow!("GPU failed while reading results back: {e}"))?;
+    rx.recv()?
+        .map_err(|e| anyhow!("could not map the result buffer: {e}"))?;
+    let view = staging
+        .get_mapped_range(..)
+        .map_err(|e| anyhow!("could not read the result buffer: {e}"))?;
     let out = bytemuck::cast_slice::<u8, T>(&view).to_vec();
     drop(view);
     staging.unmap();
@@ -101,7 +118,11 @@ fn read_back<T: bytemuck::Pod>(gpu: &Gpu, src: &wgpu::Buffer, n: usize) -> Resul
 fn workgroups(gpu: &Gpu, n: usize) -> (u32, u32) {
     let wg = n.div_ceil(64) as u64;
     let max = gpu.limits.max_compute_workgroups_per_dimension as u64;
-    if wg <= max { (wg as u32, 1) } else { (max as u32, wg.div_ceil(max) as u32) }
+    if wg <= max {
+        (wg as u32, 1)
+    } else {
+        (max as u32, wg.div_ceil(max) as u32)
+    }
 }
 
 /// Integrates every lane of the batch on the GPU and returns the metrics rows.
@@ -115,10 +136,17 @@ pub fn run_batch<R: Real>(
     stop: &dyn Fn() -> bool,
 ) -> Result<Vec<Metrics<R>>> {
     let n = b.params.len();
-    let fourier = b.params.iter().any(|p| p.flags & crate::model::physics::FLAG_FOURIER != 0);
+    let fourier = b
+        .params
+        .iter()
+        .any(|p| p.flags & crate::model::physics::FLAG_FOURIER != 0);
     let cap = max_chunk(b.substeps, fourier);
     if b.chunk == 0 || b.chunk > cap {
-        bail!("chunk of {} samples per dispatch is outside 1..={cap} for {} substeps (loop cap)", b.chunk, b.substeps);
+        bail!(
+            "chunk of {} samples per dispatch is outside 1..={cap} for {} substeps (loop cap)",
+            b.chunk,
+            b.substeps
+        );
     }
     let states: Vec<GpuState<R>> = b
         .start
@@ -126,7 +154,15 @@ pub fn run_batch<R: Real>(
         .map(|&(e, v, psi)| {
             let mut acc = Acc::default();
             acc_reset(&mut acc, e);
-            GpuState { e, v, acc, psi, sample: 0, speed_k: 0, lane: LANE_RUNNING }
+            GpuState {
+                e,
+                v,
+                acc,
+                psi,
+                sample: 0,
+                speed_k: 0,
+                lane: LANE_RUNNING,
+            }
         })
         .collect();
     let run = RunUniform {
@@ -138,15 +174,22 @@ pub fn run_batch<R: Real>(
         _p: [0; 3],
     };
     let oom = gpu.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
-    let uniform = gpu.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-        label: Some("run"),
-        contents: bytemuck::bytes_of(&run),
-        usage: wgpu::BufferUsages::UNIFORM,
-    });
+    let uniform = gpu
+        .device
+        .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("run"),
+            contents: bytemuck::bytes_of(&run),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
     let params = storage(gpu, "params", b.params, false);
     let speeds = storage(gpu, "speeds", b.speeds, false);
     let state_buf = storage(gpu, "states", &states, true);
-    let metrics = storage(gpu, "metrics", &vec![Metrics::<R>::default(); b.rows.max(1)], true);
+    let metrics = storage(
+        gpu,
+        "metrics",
+        &vec![Metrics::<R>::default(); b.rows.max(1)],
+        true,
+    );
     if let Some(e) = pollster::block_on(oom.pop()) {
         bail!("out of GPU memory for {n} instances: {e}");
     }
@@ -155,11 +198,26 @@ pub fn run_batch<R: Real>(
         label: Some("integrate"),
         layout: &layout,
         entries: &[
-            wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 1, resource: params.as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 2, resource: speeds.as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 3, resource: state_buf.as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 4, resource: metrics.as_entire_binding() },
+            wgpu::BindGroupEntry {
+                binding: 0,
+                resource: uniform.as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: 1,
+                resource: params.as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: 2,
+                resource: speeds.as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: 3,
+                resource: state_buf.as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: 4,
+                resource: metrics.as_entire_binding(),
+            },
         ],
     });
     let max_speeds = b.params.iter().map(|p| p.speed_count).max().unwrap_or(0) as u64;
@@ -201,18 +259,37 @@ pub fn run_batch<R: Real>(
 }
 
 /// Forces at given states (the term-by-term check of the kernel's physics).
-pub fn probe<R: Real>(gpu: &Gpu, kernel: &Kernel<R>, params: &[Params<R>], probes: &[Probe<R>]) -> Result<Vec<Forces<R>>> {
+pub fn probe<R: Real>(
+    gpu: &Gpu,
+    kernel: &Kernel<R>,
+    params: &[Params<R>],
+    probes: &[Probe<R>],
+) -> Result<Vec<Forces<R>>> {
     let pbuf = storage(gpu, "params", params, false);
     let qbuf = storage(gpu, "probes", probes, false);
-    let out = storage(gpu, "probe_out", &vec![Forces::<R>::default(); probes.len()], true);
+    let out = storage(
+        gpu,
+        "probe_out",
+        &vec![Forces::<R>::default(); probes.len()],
+        true,
+    );
     let layout = kernel.probe.get_bind_group_layout(0);
     let bind = gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
         label: Some("probe"),
         layout: &layout,
         entries: &[
-            wgpu::BindGroupEntry { binding: 1, resource: pbuf.as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 5, resource: qbuf.as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 6, resource: out.as_entire_binding() },
+            wgpu::BindGroupEntry {
+                binding: 1,
+                resource: pbuf.as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: 5,
+                resource: qbuf.as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: 6,
+                resource: out.as_entire_binding(),
+            },
         ],
     });
     let (wx, wy) = workgroups(gpu, probes.len());

@@ -71,12 +71,9 @@ pub fn sincos_2pi<R: Real>(psi: R) -> (R, R) {
     c = c * z - R::c(1.0 / 24.0);
     c = c * z + R::c(0.5);
     c = R::one() - c * z;
-    match q.to_u32().unwrap_or(0) % 4 {
-        0 => (s, c),
-        1 => (c, -s),
-        2 => (-s, -c),
-        _ => (-c, s),
-    }
+    let qi = q.to_u32().unwrap_or(0);
+    let (s, c) = if qi & 1 == 1 { (c, -s) } else { (s, c) };
+    if qi & 2 == 2 { (-s, -c) } else { (s, c) }
 }
 
 #[cfg(test)]

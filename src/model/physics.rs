@@ -228,7 +228,14 @@ fn sign<R: Real>(x: R) -> R {
 /// All forces in a given regime. Within a regime this is smooth in (ψ, e, v)
 /// apart from the kinks of |F|, min(ẋ, 0) and saturation, which is what the
 /// adaptive solver needs.
-pub fn forces_in<R: Real>(p: &Params<R>, reg: &Regime<R>, psi: R, omega_p: R, e: R, v: R) -> Forces<R> {
+pub fn forces_in<R: Real>(
+    p: &Params<R>,
+    reg: &Regime<R>,
+    psi: R,
+    omega_p: R,
+    e: R,
+    v: R,
+) -> Forces<R> {
     let zero = R::zero();
     let k = mesh_stiffness(p, reg.double);
     let s_new = contact_point(p, psi);
@@ -257,7 +264,11 @@ pub fn forces_in<R: Real>(p: &Params<R>, reg: &Regime<R>, psi: R, omega_p: R, e:
     }
     // back flank (option films = "both"): gap b + DTE, pushes DTE up
     let both = p.flags & FLAG_FILMS_BOTH != 0;
-    let x_back = if apart { e + p.delta_s + R::c(2.0) * p.b } else { p.h_min };
+    let x_back = if apart {
+        e + p.delta_s + R::c(2.0) * p.b
+    } else {
+        p.h_min
+    };
     if has_film && both && (apart || (in_contact_film && reg.contact == CONTACT_BACK)) {
         let (sq, ent) = film_force(p, &pair_new, x_back, v);
         f_sq = f_sq - sq;

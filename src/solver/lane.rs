@@ -51,7 +51,11 @@ pub fn run_lane<R: Real, S: Stepper<R>>(
     start: Start<R>,
     mut observe: impl FnMut(&Sample<R>),
 ) -> (Vec<Metrics<R>>, Start<R>) {
-    let Start { mut e, mut v, mut psi } = start;
+    let Start {
+        mut e,
+        mut v,
+        mut psi,
+    } = start;
     let mut out = vec![Metrics::default(); speeds.len()];
     let mut acc = Acc::default();
     for (k, sp) in speeds.iter().enumerate() {

@@ -87,7 +87,7 @@ pub fn acc_add<R: Real>(acc: &mut Acc<R>, p: &Params<R>, i: u32, e: R, f: &Force
     acc.blk_e = acc.blk_e + e;
     acc.blk_e2 = acc.blk_e2 + e * e;
     acc.blk_d2 = acc.blk_d2 + d * d;
-    if i % BLOCK == 0 {
+    if i.is_multiple_of(BLOCK) {
         acc.tot_e = acc.tot_e + acc.blk_e;
         acc.tot_e2 = acc.tot_e2 + acc.blk_e2;
         acc.tot_d2 = acc.tot_d2 + acc.blk_d2;

@@ -22,8 +22,8 @@
 
 use super::lane::Stepper;
 use crate::model::physics::{
-    CONTACT_APART, CONTACT_BACK, PHASE_SCALE, Regime, contact_point, contact_state,
-    forces_in, pair_at,
+    CONTACT_APART, CONTACT_BACK, PHASE_SCALE, Regime, contact_point, contact_state, forces_in,
+    pair_at,
 };
 use crate::model::{Params, Speed};
 
@@ -179,7 +179,10 @@ impl Rk45 {
     ) -> (Y, Y) {
         let f = |t: f64, y: Y| {
             let psi = psi_at(t);
-            Y::new(y[1], forces_in(p, reg, psi - psi.floor(), omega, y[0], y[1]).accel)
+            Y::new(
+                y[1],
+                forces_in(p, reg, psi - psi.floor(), omega, y[0], y[1]).accel,
+            )
         };
         let mut k = [Y::zeros(); 7];
         k[0] = f(tau, y);
@@ -224,7 +227,14 @@ fn gap_to(p: &Params<f64>, e: f64, mode: u32, target: u32) -> f64 {
 impl Stepper<f64> for Rk45 {
     fn reset(&mut self) {}
 
-    fn sample(&mut self, p: &Params<f64>, sp: &Speed<f64>, psi: &mut u32, e: &mut f64, v: &mut f64) {
+    fn sample(
+        &mut self,
+        p: &Params<f64>,
+        sp: &Speed<f64>,
+        psi: &mut u32,
+        e: &mut f64,
+        v: &mut f64,
+    ) {
         let psi0 = *psi as f64 * PHASE_SCALE;
         let dpsi = sp.inc_sub as f64 * PHASE_SCALE;
         let dt = self.dt;
@@ -257,7 +267,11 @@ impl Stepper<f64> for Rk45 {
                 self.steps += 1;
                 if !(en <= 1.0) {
                     self.rejected += 1;
-                    let fac = if en.is_finite() { (0.9 * en.powf(-0.2)).max(0.2) } else { 0.2 };
+                    let fac = if en.is_finite() {
+                        (0.9 * en.powf(-0.2)).max(0.2)
+                    } else {
+                        0.2
+                    };
                     self.h = h * fac;
                     if self.h < 1e-14 * dt {
                         // cannot meet the tolerance: let the lane's sanity check see it
@@ -272,7 +286,11 @@ impl Stepper<f64> for Rk45 {
                     events_here += 1;
                     self.events += 1;
                     // land on the flank the state crossed first
-                    let target = if mode == CONTACT_APART { new_mode } else { CONTACT_APART };
+                    let target = if mode == CONTACT_APART {
+                        new_mode
+                    } else {
+                        CONTACT_APART
+                    };
                     let g = |yy: &Y| gap_to(p, yy[0], mode, target);
                     let g0 = g(&y);
                     let (mut lo, mut hi) = (0.0, h);
@@ -314,7 +332,11 @@ impl Stepper<f64> for Rk45 {
                 };
                 y = y_acc;
                 if !event && h >= h_ctrl {
-                    let grow = if en > 0.0 { (0.9 * en.powf(-0.2)).min(5.0) } else { 5.0 };
+                    let grow = if en > 0.0 {
+                        (0.9 * en.powf(-0.2)).min(5.0)
+                    } else {
+                        5.0
+                    };
                     self.h = (h * grow).min(dt);
                 }
                 tau = if last && !event { end } else { tau + h_acc };

@@ -1,0 +1,445 @@
+//! Runs lanes on a backend: groups them by substeps, batches them to the
+//! device's limits, and turns the kernel's (or the CPU twin's) Metrics into
+//! f64 rows with a status.
+
+use crate::config::{Precision, Simulation};
+use crate::gpu::{self, AdapterDesc, Gpu, Kernel};
+use crate::model::{Params, Real, Speed};
+use crate::schedule::Lane;
+use crate::schedule::substeps::{Bound, bound, choose};
+use crate::solver::reduce::{Metrics, STATUS_DIVERGED, STATUS_NOT_RUN};
+use crate::solver::rk4::Rk4;
+use crate::solver::{Start, Window, run_lane};
+use anyhow::{Result, bail};
+use rayon::prelude::*;
+use std::collections::{BTreeMap, HashMap};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Instant;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Backend {
+    /// the GPU when an adapter exists, else the CPU with a warning
+    Auto,
+    Gpu,
+    Cpu,
+}
+
+/// Row status as written to the CSV.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Status {
+    Ok,
+    /// diverged at this operating point
+    Diverged,
+    /// not run: the lane diverged at an earlier speed
+    Skipped,
+}
+
+impl Status {
+    pub fn name(self) -> &'static str {
+        match self {
+            Status::Ok => "ok",
+            Status::Diverged => "diverged",
+            Status::Skipped => "skipped",
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug)]
+pub struct Row {
+    pub m: Metrics<f64>,
+    pub status: Status,
+}
+
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct SubstepGroup {
+    pub substeps: u32,
+    pub lanes: usize,
+    /// dt·|λ| at one substep: worst lane of the group
+    pub bound: (f64, f64),
+    pub reason: String,
+}
+
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct RunInfo {
+    pub backend: String,
+    pub adapter: Option<AdapterDesc>,
+    pub precision: String,
+    pub substeps: Vec<SubstepGroup>,
+    pub warnings: Vec<String>,
+    pub wall_s: f64,
+    /// RK4 steps over all instances (samples x substeps)
+    pub instance_steps: u64,
+    pub instance_steps_per_s: f64,
+    pub samples_per_s: f64,
+    pub chunk_samples: Vec<u32>,
+}
+
+pub struct Outcome {
+    /// one row per speed of each lane, lanes in order
+    pub rows: Vec<Vec<Row>>,
+    pub info: RunInfo,
+}
+
+/// Progress in samples (summed over lanes).
+pub type Progress<'a> = &'a (dyn Fn(u64, u64) + Sync);
+
+/// Chooses substeps per lane and groups lanes by them.
+pub fn plan_substeps(
+    lanes: &[Lane],
+    sim: &Simulation,
+) -> (Vec<u32>, Vec<SubstepGroup>, Vec<String>) {
+    let mut per_lane = Vec::with_capacity(lanes.len());
+    let mut groups: BTreeMap<u32, (usize, Bound)> = BTreeMap::new();
+    let mut warnings: Vec<String> = vec![];
+    for lane in lanes {
+        let b = bound(&lane.phys, &lane.opt, sim.dt);
+        let (n, warn) = choose(&b, sim.substeps);
+        if let Some(w) = warn
+            && !warnings.contains(&w)
+            && warnings.len() < 20
+        {
+            warnings.push(w);
+        }
+        per_lane.push(n);
+        let g = groups.entry(n).or_insert((0, b));
+        g.0 += 1;
+        if b.worst() > g.1.worst() {
+            g.1 = b;
+        }
+    }
+    let groups = groups
+        .into_iter()
+        .map(|(n, (count, b))| SubstepGroup {
+            substeps: n,
+            lanes: count,
+            bound: (b.stiffness, b.damping),
+            reason: format!(
+                "{}: dt·sqrt(2k_pair/m_e) = {:.3}, dt·max(c, c_film)/m_e = {:.3} at one substep, {:.3} with {n}; RK4 limit {}",
+                match sim.substeps {
+                    crate::config::Substeps::Auto => format!("auto keeps dt_sub·|λ| <= {}", crate::schedule::substeps::AUTO_TARGET),
+                    crate::config::Substeps::Fixed(_) => "fixed by the config".to_string(),
+                },
+                b.stiffness,
+                b.damping,
+                b.worst() / n as f64,
+                crate::schedule::substeps::RK4_LIMIT
+            ),
+        })
+        .collect();
+    (per_lane, groups, warnings)
+}
+
+fn total_steps(lanes: &[Lane], substeps: &[u32], sim: &Simulation) -> (u64, u64) {
+    let per = sim.discard as u64 + sim.average as u64;
+    let samples: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
+    let steps: u64 = lanes
+        .iter()
+        .zip(substeps)
+        .map(|(l, &n)| l.speeds.len() as u64 * per * n as u64)
+        .sum();
+    (samples, steps)
+}
+
+/// Metrics of one lane to rows: rows after a divergence are skipped; a row
+/// left unrun without one means the kernel was cut short.
+fn to_rows(ms: &[Metrics<f64>]) -> Result<Vec<Row>> {
+    let mut dead = false;
+    ms.iter()
+        .map(|m| {
+            let status = if dead {
+                Status::Skipped
+            } else if m.status == STATUS_DIVERGED {
+                dead = true;
+                Status::Diverged
+            } else if m.status == STATUS_NOT_RUN {
+                bail!("an instance did not finish its samples: the driver cut the kernel short (loop cap?); this is a bug, please report it")
+            } else {
+                Status::Ok
+            };
+            Ok(Row { m: *m, status })
+        })
+        .collect()
+}
+
+fn widen<R: Real>(m: &Metrics<R>) -> Metrics<f64> {
+    Metrics {
+        rdte: m.rdte.f64(),
+        odte: m.odte.f64(),
+        dte_mean: m.dte_mean.f64(),
+        dte_std: m.dte_std.f64(),
+        dte_min: m.dte_min.f64(),
+        dte_max: m.dte_max.f64(),
+        separated_fraction: m.separated_fraction.f64(),
+        back_contact_fraction: m.back_contact_fraction.f64(),
+        min_film: m.min_film.f64(),
+        max_fen: m.max_fen.f64(),
+        max_fhn: m.max_fhn.f64(),
+        max_torque: m.max_torque.f64(),
+        status: m.status,
+        diverged_sample: m.diverged_sample,
+    }
+}
+
+/// CPU path: f64 RK4 with the chosen substeps, lanes in parallel.
+pub fn run_cpu(
+    lanes: &[Lane],
+    substeps: &[u32],
+    sim: &Simulation,
+    progress: Progress,
+) -> Result<Vec<Vec<Metrics<f64>>>> {
+    let done = AtomicU64::new(0);
+    let per = sim.discard as u64 + sim.average as u64;
+    let total: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
+    Ok(lanes
+        .par_iter()
+        .zip(substeps.par_iter())
+        .map(|(lane, &n)| {
+            let p: Params<f64> = Params::new(&lane.phys, &lane.opt);
+            let speeds: Vec<Speed<f64>> = lane
+                .speeds
+                .iter()
+                .map(|&r| Speed::new(r, lane.phys.teeth_pinion, sim.dt, n))
+                .collect();
+            let win = Window {
+                discard: sim.discard,
+                average: sim.average,
+            };
+            let (m, _) = run_lane(
+                &p,
+                &speeds,
+                win,
+                &mut Rk4 {
+                    dt: sim.dt,
+                    substeps: n,
+                },
+                Start::default(),
+                |_| {},
+            );
+            let d = done.fetch_add(lane.speeds.len() as u64 * per, Ordering::Relaxed);
+            progress(d + lane.speeds.len() as u64 * per, total);
+            m
+        })
+        .collect())
+}
+
+/// Lays lanes out for the kernel: per-lane Params with their speed-table
+/// and output offsets; identical speed sequences share table entries.
+pub fn layout<R: Real>(
+    lanes: &[&Lane],
+    substeps: u32,
+    dt: f64,
+) -> (Vec<Params<R>>, Vec<Speed<R>>, usize) {
+    let mut params = Vec::with_capacity(lanes.len());
+    let mut table: Vec<Speed<R>> = vec![];
+    let mut seen: HashMap<(Vec<u64>, u64), u32> = HashMap::new();
+    let mut rows = 0usize;
+    for lane in lanes {
+        let key = (
+            lane.speeds.iter().map(|s| s.to_bits()).collect::<Vec<_>>(),
+            lane.phys.teeth_pinion.to_bits(),
+        );
+        let first = *seen.entry(key).or_insert_with(|| {
+            let f = table.len() as u32;
+            table.extend(
+                lane.speeds
+                    .iter()
+                    .map(|&r| Speed::new(r, lane.phys.teeth_pinion, dt, substeps)),
+            );
+            f
+        });
+        let mut p: Params<R> = Params::new(&lane.phys, &lane.opt);
+        p.speed_first = first;
+        p.speed_count = lane.speeds.len() as u32;
+        p.out_first = rows as u32;
+        rows += lane.speeds.len();
+        params.push(p);
+    }
+    (params, table, rows)
+}
+
+fn run_gpu_typed<R: Real>(
+    gpu: &Gpu,
+    lanes: &[Lane],
+    substeps: &[u32],
+    sim: &Simulation,
+    progress: Progress,
+    stop: &(dyn Fn() -> bool + Sync),
+    chunks: &mut Vec<u32>,
+) -> Result<Vec<Vec<Metrics<f64>>>> {
+    let kernel = Kernel::<R>::new(gpu)?;
+    let mut out: Vec<Vec<Metrics<f64>>> = vec![vec![]; lanes.len()];
+    let per = sim.discard as u64 + sim.average as u64;
+    let total: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
+    let mut base = 0u64;
+    let mut groups: BTreeMap<u32, Vec<usize>> = BTreeMap::new();
+    for (i, &n) in substeps.iter().enumerate() {
+        groups.entry(n).or_default().push(i);
+    }
+    let max_bind = gpu.limits.max_storage_buffer_binding_size as usize;
+    let state_size = std::mem::size_of::<gpu::layout::GpuState<R>>();
+    let row_size = std::mem::size_of::<Metrics<R>>();
+    for (n, idx) in groups {
+        let fourier = idx
+            .iter()
+            .any(|&i| lanes[i].opt.profile == crate::model::ContactProfile::Fourier30);
+        let cap = gpu::shader::max_chunk(n, fourier);
+        if cap == 0 {
+            bail!(
+                "{n} substeps do not fit one dispatch under the software driver's loop cap with the fourier30 profile; use at most {} substeps or the exact profile",
+                (1..=n)
+                    .rev()
+                    .find(|&k| gpu::shader::max_chunk(k, fourier) > 0)
+                    .unwrap_or(1)
+            );
+        }
+        let chunk = sim.chunk_samples.unwrap_or(cap);
+        if chunk > cap {
+            bail!(
+                "chunk_samples = {chunk} exceeds {cap}, the most that stays under the software driver's loop cap with {n} substeps{}",
+                if fourier {
+                    " and the fourier30 profile"
+                } else {
+                    ""
+                }
+            );
+        }
+        chunks.push(chunk);
+        // batches that fit one storage binding each
+        let mut start = 0;
+        while start < idx.len() {
+            let mut end = start;
+            let mut rows = 0usize;
+            while end < idx.len() {
+                let r = lanes[idx[end]].speeds.len();
+                if end > start
+                    && ((end - start + 1) * state_size > max_bind
+                        || (rows + r) * row_size > max_bind
+                        || end - start >= 1 << 22)
+                {
+                    break;
+                }
+                rows += r;
+                end += 1;
+            }
+            let batch: Vec<&Lane> = idx[start..end].iter().map(|&i| &lanes[i]).collect();
+            let (params, speeds, rows) = layout::<R>(&batch, n, sim.dt);
+            let starts = vec![(R::zero(), R::zero(), 0u32); batch.len()];
+            let b = gpu::Batch {
+                params: &params,
+                speeds: &speeds,
+                rows,
+                discard: sim.discard,
+                average: sim.average,
+                substeps: n,
+                chunk,
+                start: &starts,
+            };
+            let lanes_in = batch.len() as u64;
+            let max_speeds = batch.iter().map(|l| l.speeds.len()).max().unwrap_or(0) as u64;
+            let batch_total = lanes_in * max_speeds * per;
+            let ms = gpu::run_batch(
+                gpu,
+                &kernel,
+                &b,
+                &mut |s| progress(base + (lanes_in * s).min(batch_total), total),
+                stop,
+            )?;
+            base += batch_total;
+            for (j, &i) in idx[start..end].iter().enumerate() {
+                let p = &params[j];
+                out[i] = ms[p.out_first as usize..(p.out_first + p.speed_count) as usize]
+                    .iter()
+                    .map(widen)
+                    .collect();
+            }
+            start = end;
+        }
+    }
+    Ok(out)
+}
+
+/// GPU path in the configured precision.
+pub fn run_gpu(
+    gpu: &Gpu,
+    lanes: &[Lane],
+    substeps: &[u32],
+    sim: &Simulation,
+    progress: Progress,
+    stop: &(dyn Fn() -> bool + Sync),
+    chunks: &mut Vec<u32>,
+) -> Result<Vec<Vec<Metrics<f64>>>> {
+    match sim.precision {
+        Precision::F32 => run_gpu_typed::<f32>(gpu, lanes, substeps, sim, progress, stop, chunks),
+        Precision::F64 => run_gpu_typed::<f64>(gpu, lanes, substeps, sim, progress, stop, chunks),
+    }
+}
+
+/// Opens the GPU for a backend choice: Some(gpu), or None for the CPU path.
+pub fn open_backend(
+    backend: Backend,
+    adapter: Option<&str>,
+    precision: Precision,
+) -> Result<Option<Gpu>> {
+    let f64 = precision == Precision::F64;
+    match backend {
+        Backend::Cpu => Ok(None),
+        Backend::Gpu => Ok(Some(Gpu::open(adapter, f64)?)),
+        Backend::Auto => {
+            if gpu::context::list().is_empty() {
+                eprintln!(
+                    "warning: no GPU adapter found; running on the CPU (f64 RK4). Use --backend gpu to require one."
+                );
+                Ok(None)
+            } else {
+                Ok(Some(Gpu::open(adapter, f64)?))
+            }
+        }
+    }
+}
+
+/// Runs lanes end to end and reports how.
+pub fn execute(
+    lanes: &[Lane],
+    sim: &Simulation,
+    gpu: Option<&Gpu>,
+    progress: Progress,
+    stop: &(dyn Fn() -> bool + Sync),
+) -> Result<Outcome> {
+    let (substeps, groups, warnings) = plan_substeps(lanes, sim);
+    for w in &warnings {
+        eprintln!("warning: {w}");
+    }
+    let t0 = Instant::now();
+    let mut chunks = vec![];
+    let raw = match gpu {
+        Some(g) => run_gpu(g, lanes, &substeps, sim, progress, stop, &mut chunks)?,
+        None => run_cpu(lanes, &substeps, sim, progress)?,
+    };
+    let wall_s = t0.elapsed().as_secs_f64();
+    let rows = raw.iter().map(|m| to_rows(m)).collect::<Result<Vec<_>>>()?;
+    let (samples, steps) = total_steps(lanes, &substeps, sim);
+    Ok(Outcome {
+        rows,
+        info: RunInfo {
+            backend: if gpu.is_some() {
+                "gpu".into()
+            } else {
+                "cpu".into()
+            },
+            adapter: gpu.map(|g| g.desc.clone()),
+            precision: match (gpu, sim.precision) {
+                (None, _) => "f64 (CPU RK4)".into(),
+                (Some(_), Precision::F32) => "f32".into(),
+                (Some(_), Precision::F64) => "f64".into(),
+            },
+            substeps: groups,
+            warnings,
+            wall_s,
+            instance_steps: steps,
+            instance_steps_per_s: steps as f64 / wall_s.max(1e-9),
+            samples_per_s: samples as f64 / wall_s.max(1e-9),
+            chunk_samples: chunks,
+        },
+    })
+}

@@ -1,0 +1,45 @@
+//! What is written: CSV rows, the JSON manifest beside them, plots.
+
+pub mod csv_out;
+pub mod manifest;
+
+use anyhow::{Context, Result, bail};
+use std::path::{Path, PathBuf};
+
+/// `results.csv` -> `results.manifest.json` (and the like for other files).
+pub fn sibling(path: &Path, suffix: &str) -> PathBuf {
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_else(|| "results".into());
+    path.with_file_name(format!("{stem}{suffix}"))
+}
+
+/// Refuses to overwrite finished work unless asked to.
+pub fn check_writable(path: &Path, force: bool) -> Result<()> {
+    if path.exists() && !force {
+        bail!("{} exists; pass --force to overwrite it", path.display());
+    }
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
+    Ok(())
+}
+
+/// Writes through a temporary file renamed into place, so a crash never
+/// leaves a half-written result under the final name.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let tmp = sibling(
+        path,
+        &format!(
+            ".{}.tmp",
+            path.extension()
+                .map(|e| e.to_string_lossy().to_string())
+                .unwrap_or_default()
+        ),
+    );
+    std::fs::write(&tmp, bytes).with_context(|| format!("cannot write {}", tmp.display()))?;
+    std::fs::rename(&tmp, path)
+        .with_context(|| format!("cannot move {} to {}", tmp.display(), path.display()))?;
+    Ok(())
+}
