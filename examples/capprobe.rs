@@ -56,7 +56,7 @@ fn main() {
         }
         println!(
             "ns={ns} fourier={fourier}: max working chunk {lo}, formula {}  -> iterations/sample at cap {:.3}",
-            shader::max_chunk(ns, fourier),
+            shader::max_chunk(ns, fourier, 2 * lo),
             65535.0 / lo as f64
         );
     }

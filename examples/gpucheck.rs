@@ -44,7 +44,7 @@ fn main() {
                 ));
             }
             let fourier = true;
-            let chunk = shader::max_chunk(ns, fourier);
+            let chunk = shader::max_chunk(ns, fourier, 120000);
             let res: Vec<Metrics<f64>> = if f64mode {
                 let k = Kernel::<f64>::new(&gpu).unwrap();
                 let start = vec![(0.0, 0.0, 0u32); sel.len()];

@@ -176,6 +176,11 @@ fn instance_index(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
     return gid.x + gid.y * nwg.x * 64u;
 }
 
+// The samples of a dispatch run in segments that end where the phase changes
+// (end of discard, end of an operating point), so the hot loops have no exits
+// and no stores: lavapipe runs a loop with a conditional break and store about
+// 3x slower. Divergence is tracked branch-free (first bad sample) and acted on
+// at the segment's end; the results equal the per-sample CPU twin's.
 @compute @workgroup_size(64)
 fn integrate(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = instance_index(gid, nwg);
@@ -193,20 +198,34 @@ fn integrate(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
     var v = st.v;
     var psi = st.psi;
     var acc = st.acc;
-    for (var n = 0u; n < run.chunk; n++) {
-        rk4_sample(p, sp, run.substeps, &psi, &e, &v);
-        st.sample = st.sample + 1u;
-        if !is_sane(p, e, v) {
-            var m = Metrics(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, STATUS_DIVERGED, st.sample);
-            metrics[p.out_first + st.speed_k] = m;
-            st.lane = LANE_DIVERGED;
+    var left = run.chunk;
+    var bad = 0u;
+    loop {
+        if left == 0u {
             break;
         }
-        if st.sample <= run.n_discard {
+        let in_discard = st.sample < run.n_discard;
+        let seg = min(left, select(total, run.n_discard, in_discard) - st.sample);
+        if in_discard {
+            for (var k = 1u; k <= seg; k++) {
+                rk4_sample(p, sp, run.substeps, &psi, &e, &v);
+                bad = select(bad, st.sample + k, bad == 0u && !is_sane(p, e, v));
+            }
             acc.e_prev = e;
         } else {
-            let f = forces(p, psi, sp.omega_p, e, v);
-            acc_add(&acc, p, st.sample - run.n_discard, e, f);
+            for (var k = 1u; k <= seg; k++) {
+                rk4_sample(p, sp, run.substeps, &psi, &e, &v);
+                let j = st.sample + k;
+                bad = select(bad, j, bad == 0u && !is_sane(p, e, v));
+                acc_add(&acc, p, j - run.n_discard, e, forces(p, psi, sp.omega_p, e, v));
+            }
+        }
+        st.sample = st.sample + seg;
+        left = left - seg;
+        if bad != 0u {
+            metrics[p.out_first + st.speed_k] = Metrics(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, STATUS_DIVERGED, bad);
+            st.lane = LANE_DIVERGED;
+            break;
         }
         if st.sample == total {
             metrics[p.out_first + st.speed_k] = acc_finish(acc, p, run.n_average);

@@ -283,17 +283,20 @@ fn run_gpu_typed<R: Real>(
         let fourier = idx
             .iter()
             .any(|&i| lanes[i].opt.profile == crate::model::ContactProfile::Fourier30);
-        let cap = gpu::shader::max_chunk(n, fourier);
+        let cap = gpu::shader::max_chunk(n, fourier, sim.discard + sim.average);
         if cap == 0 {
             bail!(
                 "{n} substeps do not fit one dispatch under the software driver's loop cap with the fourier30 profile; use at most {} substeps or the exact profile",
                 (1..=n)
                     .rev()
-                    .find(|&k| gpu::shader::max_chunk(k, fourier) > 0)
+                    .find(|&k| gpu::shader::max_chunk(k, fourier, sim.discard + sim.average) > 0)
                     .unwrap_or(1)
             );
         }
-        let chunk = sim.chunk_samples.unwrap_or(cap);
+        let chunk = sim
+            .chunk_samples
+            .unwrap_or(cap)
+            .min((sim.discard + sim.average).max(1));
         if chunk > cap {
             bail!(
                 "chunk_samples = {chunk} exceeds {cap}, the most that stays under the software driver's loop cap with {n} substeps{}",

@@ -140,7 +140,7 @@ pub fn run_batch<R: Real>(
         .params
         .iter()
         .any(|p| p.flags & crate::model::physics::FLAG_FOURIER != 0);
-    let cap = max_chunk(b.substeps, fourier);
+    let cap = max_chunk(b.substeps, fourier, b.discard + b.average);
     if b.chunk == 0 || b.chunk > cap {
         bail!(
             "chunk of {} samples per dispatch is outside 1..={cap} for {} substeps (loop cap)",

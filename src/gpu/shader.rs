@@ -39,8 +39,21 @@ pub fn loop_iterations_per_sample(substeps: u32, fourier: bool) -> u64 {
     2 + s + if fourier { 34 * (4 * s + 1) } else { 0 }
 }
 
+/// Loop iterations of one dispatch of `chunk` samples: the samples, plus the
+/// segment loop (an iteration and the two inner loops' exit tests per
+/// segment, at most two segments per operating point and one more at each
+/// end). `samples_per_point` = discard + average.
+pub fn loop_iterations(chunk: u32, substeps: u32, fourier: bool, samples_per_point: u32) -> u64 {
+    let segments = 2 * (chunk as u64).div_ceil(samples_per_point.max(1) as u64) + 2;
+    chunk as u64 * loop_iterations_per_sample(substeps, fourier) + 3 * segments
+}
+
 /// The largest samples-per-dispatch that stays within the budget (0: not
 /// even one sample fits, the substeps must come down).
-pub fn max_chunk(substeps: u32, fourier: bool) -> u32 {
-    (LOOP_BUDGET / loop_iterations_per_sample(substeps, fourier)).min(u32::MAX as u64) as u32
+pub fn max_chunk(substeps: u32, fourier: bool, samples_per_point: u32) -> u32 {
+    let mut c = (LOOP_BUDGET / loop_iterations_per_sample(substeps, fourier)) as u32;
+    while c > 0 && loop_iterations(c, substeps, fourier, samples_per_point) > LOOP_BUDGET {
+        c -= (c / 64).max(1);
+    }
+    c
 }
