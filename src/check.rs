@@ -13,14 +13,16 @@ use std::path::Path;
 /// (name, tolerance, getter). RDTE and ODTE: MODEL.md §8 measured RK4 at
 /// dt = 1e-5 within 1e-5 (RDTE) and 0.05–0.3% (ODTE) of an accurate solver on
 /// periodic points; f32 adds ~1e-7. The others follow the same waveform:
-/// mean like RDTE; std, min and max like ODTE's first-order error.
+/// the mean like RDTE; std like ODTE's first-order error. Min and max are
+/// single sampled values of a waveform with jumps in its curvature, measured
+/// up to 1.5e-3 relative (3e-7 m) at 5981 rpm: also ODTE's tolerance.
 pub const TOLERANCES: [(&str, f64); 6] = [
     ("rdte", 2e-5),
     ("odte", 5e-3),
     ("dte_mean", 2e-5),
     ("dte_std", 5e-3),
-    ("dte_min", 1e-4),
-    ("dte_max", 1e-4),
+    ("dte_min", 5e-3),
+    ("dte_max", 5e-3),
 ];
 
 fn get(m: &Metrics<f64>, name: &str) -> f64 {
