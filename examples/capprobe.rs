@@ -5,8 +5,10 @@
 use gearlube_gpu::gpu::*;
 use gearlube_gpu::model::*;
 fn works(gpu: &Gpu, k: &Kernel<f32>, ns: u32, fourier: bool, chunk: u32) -> bool {
-    let mut phys = Physical::default();
-    phys.viscosity = 0.25;
+    let phys = Physical {
+        viscosity: 0.25,
+        ..Default::default()
+    };
     let opt = Options {
         model: Model::MWF,
         profile: if fourier {

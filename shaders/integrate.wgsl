@@ -206,21 +206,24 @@ fn integrate(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
         }
         let in_discard = st.sample < run.n_discard;
         let seg = min(left, select(total, run.n_discard, in_discard) - st.sample);
+        // k counts the samples actually done: should a driver cut a loop
+        // short, the point stays unfinished and the host reports it
+        var k = 1u;
         if in_discard {
-            for (var k = 1u; k <= seg; k++) {
+            for (; k <= seg; k++) {
                 rk4_sample(p, sp, run.substeps, &psi, &e, &v);
                 bad = select(bad, st.sample + k, bad == 0u && !is_sane(p, e, v));
             }
             acc.e_prev = e;
         } else {
-            for (var k = 1u; k <= seg; k++) {
+            for (; k <= seg; k++) {
                 rk4_sample(p, sp, run.substeps, &psi, &e, &v);
                 let j = st.sample + k;
                 bad = select(bad, j, bad == 0u && !is_sane(p, e, v));
                 acc_add(&acc, p, j - run.n_discard, e, forces(p, psi, sp.omega_p, e, v));
             }
         }
-        st.sample = st.sample + seg;
+        st.sample = st.sample + (k - 1u);
         left = left - seg;
         if bad != 0u {
             metrics[p.out_first + st.speed_k] = Metrics(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, STATUS_DIVERGED, bad);

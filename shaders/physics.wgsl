@@ -139,18 +139,45 @@ fn phase_real(psi_u: u32) -> real {
 }
 
 // rotation recurrence: error ~ i eps, no 1/sin(theta) amplification.
-// Counted by the host as 30 loop iterations per call (lavapipe loop cap).
+// Unrolled: lavapipe runs the kernel 3-4x slower with a loop here, even
+// when the fourier30 branch is not taken; the CPU twin keeps the loop.
+fn rot(z: vec2<real>, r: vec2<real>) -> vec2<real> {
+    return vec2<real>(z.x * r.y + z.y * r.x, z.y * r.y - z.x * r.x);
+}
+
 fn fourier30(psi: real) -> real {
-    let sc1 = sincos_2pi(psi);
-    var s = sc1.x;
-    var c = sc1.y;
-    var sum = sc1.x;
-    for (var i = 2u; i <= 30u; i++) {
-        let sn = s * sc1.y + c * sc1.x;
-        c = c * sc1.y - s * sc1.x;
-        s = sn;
-        sum = sum + s / real(i);
-    }
+    let r = sincos_2pi(psi);
+    var z = r;
+    var sum = r.x;
+    z = rot(z, r); sum = sum + z.x / 2.0;
+    z = rot(z, r); sum = sum + z.x / 3.0;
+    z = rot(z, r); sum = sum + z.x / 4.0;
+    z = rot(z, r); sum = sum + z.x / 5.0;
+    z = rot(z, r); sum = sum + z.x / 6.0;
+    z = rot(z, r); sum = sum + z.x / 7.0;
+    z = rot(z, r); sum = sum + z.x / 8.0;
+    z = rot(z, r); sum = sum + z.x / 9.0;
+    z = rot(z, r); sum = sum + z.x / 10.0;
+    z = rot(z, r); sum = sum + z.x / 11.0;
+    z = rot(z, r); sum = sum + z.x / 12.0;
+    z = rot(z, r); sum = sum + z.x / 13.0;
+    z = rot(z, r); sum = sum + z.x / 14.0;
+    z = rot(z, r); sum = sum + z.x / 15.0;
+    z = rot(z, r); sum = sum + z.x / 16.0;
+    z = rot(z, r); sum = sum + z.x / 17.0;
+    z = rot(z, r); sum = sum + z.x / 18.0;
+    z = rot(z, r); sum = sum + z.x / 19.0;
+    z = rot(z, r); sum = sum + z.x / 20.0;
+    z = rot(z, r); sum = sum + z.x / 21.0;
+    z = rot(z, r); sum = sum + z.x / 22.0;
+    z = rot(z, r); sum = sum + z.x / 23.0;
+    z = rot(z, r); sum = sum + z.x / 24.0;
+    z = rot(z, r); sum = sum + z.x / 25.0;
+    z = rot(z, r); sum = sum + z.x / 26.0;
+    z = rot(z, r); sum = sum + z.x / 27.0;
+    z = rot(z, r); sum = sum + z.x / 28.0;
+    z = rot(z, r); sum = sum + z.x / 29.0;
+    z = rot(z, r); sum = sum + z.x / 30.0;
     return sum;
 }
 

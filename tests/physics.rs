@@ -74,21 +74,41 @@ impl Quad {
     }
     fn panel(&self, f: &dyn Fn(f64) -> f64, lo: f64, hi: f64) -> f64 {
         let (m, h) = (0.5 * (lo + hi), 0.5 * (hi - lo));
-        self.rule.iter().map(|&(x, w)| w * f(m + h * x)).sum::<f64>() * h
+        self.rule
+            .iter()
+            .map(|&(x, w)| w * f(m + h * x))
+            .sum::<f64>()
+            * h
     }
     /// Adaptive bisection: accept a panel when its 20-point value agrees with
-    /// the sum over its halves to `abs_tol` (scaled by the panel's share).
-    fn adapt(&self, f: &dyn Fn(f64) -> f64, lo: f64, hi: f64, whole: f64, abs_tol: f64, depth: u32) -> f64 {
+    /// the sum over its halves to `abs_tol` scaled by the panel's share of
+    /// the interval. Below depth 24 a panel is accepted as it is: there the
+    /// integrand's own rounding noise (the pressure formula cancels) is all
+    /// that is left, over a width of 2^-24 of the interval. Returns the value
+    /// and the sum of |one - two| over accepted panels, an error estimate.
+    fn adapt(
+        &self,
+        f: &dyn Fn(f64) -> f64,
+        lo: f64,
+        hi: f64,
+        whole: f64,
+        abs_tol: f64,
+        depth: u32,
+    ) -> (f64, f64) {
         let one = self.panel(f, lo, hi);
         let mid = 0.5 * (lo + hi);
         let two = self.panel(f, lo, mid) + self.panel(f, mid, hi);
-        if (one - two).abs() <= abs_tol * (hi - lo) / whole || depth > 40 {
-            two
+        if (one - two).abs() <= abs_tol * (hi - lo) / whole || depth >= 24 {
+            (two, (one - two).abs())
         } else {
-            self.adapt(f, lo, mid, whole, abs_tol, depth + 1) + self.adapt(f, mid, hi, whole, abs_tol, depth + 1)
+            let (v1, e1) = self.adapt(f, lo, mid, whole, abs_tol, depth + 1);
+            let (v2, e2) = self.adapt(f, mid, hi, whole, abs_tol, depth + 1);
+            (v1 + v2, e1 + e2)
         }
     }
-    /// ∫_lo^hi f to roughly `rel` of ∫|f| (estimated on a coarse pass).
+    /// ∫_lo^hi f to about `rel` of ∫|f| (estimated on a coarse pass); panics
+    /// unless the error estimate is within 10 `rel` of the result, so a
+    /// reference value that is not good enough cannot pass silently.
     fn integrate(&self, f: &dyn Fn(f64) -> f64, lo: f64, hi: f64, rel: f64) -> f64 {
         let n = 64;
         let scale: f64 = (0..n)
@@ -98,7 +118,12 @@ impl Quad {
                 self.panel(&|x| f(x).abs(), a, b)
             })
             .sum();
-        self.adapt(f, lo, hi, hi - lo, rel * scale.max(f64::MIN_POSITIVE), 0)
+        let (v, err) = self.adapt(f, lo, hi, hi - lo, rel * scale.max(f64::MIN_POSITIVE), 0);
+        assert!(
+            err <= 10.0 * rel * v.abs(),
+            "quadrature error estimate {err:e} for {v:e}"
+        );
+        v
     }
 }
 
@@ -110,7 +135,8 @@ fn rel(a: f64, b: f64) -> f64 {
 /// `xdot` is used as given; the rule ẋ_sq = min(ẋ, 0) is applied by the caller.
 fn pressure_eq11(eta: f64, r: f64, x: f64, xdot: f64, u: f64, a: f64, xi: f64) -> (f64, f64) {
     let c = r * x;
-    let sq = 3.0 * eta * r.powi(3) * xdot * (1.0 / (a * a + c).powi(2) - 1.0 / (xi * xi + c).powi(2));
+    let sq =
+        3.0 * eta * r.powi(3) * xdot * (1.0 / (a * a + c).powi(2) - 1.0 / (xi * xi + c).powi(2));
     let sc = c.sqrt();
     let ent = 12.0
         * eta
@@ -176,7 +202,11 @@ fn quadrature_is_accurate() {
     let v = q.integrate(&|x| 1.0 / (x * x + c).powi(2), -1.0, 1.0, 1e-14);
     // tolerance: requested 1e-14 of ∫|f|; 1e-12 leaves room for rounding of
     // the ~1e3 panel sums and of the closed form itself
-    assert!(rel(v, exact) < 1e-12, "peaked: {v} vs {exact}, rel {}", rel(v, exact));
+    assert!(
+        rel(v, exact) < 1e-12,
+        "peaked: {v} vs {exact}, rel {}",
+        rel(v, exact)
+    );
 }
 
 // ---------------------------------------------------------------------------
@@ -202,16 +232,30 @@ fn eq11_solves_reynolds() {
         // tolerance: central differences, step error ~5e-9 and rounding
         // ~eps·p/d ~ 1e-7 relative to p'; 1e-5 is a wide margin that still
         // catches any wrong coefficient or sign
-        assert!(rel(dsq, want_sq) < 1e-5, "squeeze p' at {xi}: {dsq} vs {want_sq}");
-        assert!(rel(dent, want_ent) < 1e-5, "entraining p' at {xi}: {dent} vs {want_ent}");
+        assert!(
+            rel(dsq, want_sq) < 1e-5,
+            "squeeze p' at {xi}: {dsq} vs {want_sq}"
+        );
+        assert!(
+            rel(dent, want_ent) < 1e-5,
+            "entraining p' at {xi}: {dent} vs {want_ent}"
+        );
     }
     let (s, e) = pressure_eq11(eta, r, x, xdot, u, a, -a);
     let (s0, e0) = pressure_eq11(eta, r, x, xdot, u, a, 0.0);
     // tolerance: p(-a) is a difference of equal terms, zero up to rounding of p(0)
-    assert!(s.abs() <= 1e-14 * s0.abs() && e.abs() <= 1e-14 * e0.abs(), "p(-a) = {s}, {e}");
+    assert!(
+        s.abs() <= 1e-14 * s0.abs() && e.abs() <= 1e-14 * e0.abs(),
+        "p(-a) = {s}, {e}"
+    );
     // sign convention (derived above): a thinning film (ẋ < 0) gives positive pressure
     assert!(s0 > 0.0 && e0 > 0.0);
 }
+
+/// Quadrature target, relative to ∫|p|: Eq. 11 cancels (its terms exceed p by
+/// up to ~1/(3λ²) ≈ 1e4 at λ = 5.6e-3), so its values carry ~1e-12 relative
+/// noise; asking for less would only chase that noise.
+const QUAD_REL: f64 = 1e-12;
 
 #[test]
 fn film_force_matches_quadrature_of_eq11() {
@@ -239,19 +283,33 @@ fn film_force_matches_quadrature_of_eq11() {
         let (sq, ent) = physics::film_force(&p, &pair, x, xdot);
 
         let xdot_sq = xdot.min(0.0);
-        let f_sq = w * q.integrate(&|xi| pressure_eq11(eta, r, x, xdot_sq, u, a, xi).0, -a, a, 1e-14);
-        let f_ent = w * q.integrate(&|xi| pressure_eq11(eta, r, x, xdot_sq, u, a, xi).1, -a, a, 1e-14);
+        let f_sq = w * q.integrate(
+            &|xi| pressure_eq11(eta, r, x, xdot_sq, u, a, xi).0,
+            -a,
+            a,
+            QUAD_REL,
+        );
+        let f_ent = w * q.integrate(
+            &|xi| pressure_eq11(eta, r, x, xdot_sq, u, a, xi).1,
+            -a,
+            a,
+            QUAD_REL,
+        );
         let (es, ee) = (rel(sq, f_sq), rel(ent, f_ent));
         worst = (worst.0.max(es), worst.1.max(ee));
         // tolerance (brief): 1e-9 relative. The closed form is exact; the
-        // quadrature is good to ~1e-13, and the pressure formula loses at most
-        // ~eps/λ² ≈ 4e-12 to cancellation at the smallest λ here (5.6e-3).
+        // quadrature is checked to 10·QUAD_REL = 1e-11, and the pressure
+        // formula loses at most ~eps/(3λ²) ≈ 1e-12 to cancellation at the
+        // smallest λ here (5.6e-3).
         assert!(
             es < 1e-9 && ee < 1e-9,
             "x={x:e} xdot={xdot:e} u={u} R={r} a={a:e} λ={lam:.3e}: squeeze {sq} vs {f_sq} ({es:e}), entraining {ent} vs {f_ent} ({ee:e})"
         );
     }
-    eprintln!("film force vs quadrature: worst relative error squeeze {:.2e}, entraining {:.2e}; λ<0.3: {below}, λ≥0.3: {above}", worst.0, worst.1);
+    eprintln!(
+        "film force vs quadrature: worst relative error squeeze {:.2e}, entraining {:.2e}; λ<0.3: {below}, λ≥0.3: {above}",
+        worst.0, worst.1
+    );
     // both branches of film_phi must have been exercised
     assert!(below >= 5 && above >= 5, "λ coverage {below} / {above}");
 }
@@ -265,7 +323,10 @@ fn film_force_rules() {
     let (sq0, ent0) = physics::film_force(&p, &pair, 1e-5, -0.05);
     assert_eq!(sq, 0.0, "a receding film carries no squeeze force");
     assert_eq!(ent, ent0, "the entraining part does not depend on ẋ");
-    assert!(sq0 > 0.0 && ent0 > 0.0, "thinning film pushes the flanks apart");
+    assert!(
+        sq0 > 0.0 && ent0 > 0.0,
+        "thinning film pushes the flanks apart"
+    );
     let sat = physics::film_force(&p, &pair, 0.5e-6, -0.05);
     let at = physics::film_force(&p, &pair, 2e-6, -0.05);
     assert_eq!(sat, at, "below h_min the force is evaluated at h_min");
@@ -298,7 +359,10 @@ fn film_force_limits() {
     // rounding); next term is O(λ^-2) relative to it, so 1% is ample
     let d2 = big(100.0) * 1e6;
     let want = -16.0 / (3.0 * std::f64::consts::PI);
-    assert!(rel(d2, want) < 1e-2, "λ=100: (F/F∞-1)·λ³ = {d2}, expected {want}");
+    assert!(
+        rel(d2, want) < 1e-2,
+        "λ=100: (F/F∞-1)·λ³ = {d2}, expected {want}"
+    );
 
     // λ → 0: 8 η w a³ (a u - R ẋ) / (R x³). Φ = (8/3) λ³ (1 - (9/5) λ² + …),
     // so the relative correction is -(9/5) λ².
@@ -309,7 +373,11 @@ fn film_force_limits() {
         let (sq, ent) = physics::film_force(&p, &pair_with(&p, r, u), x, xdot);
         let lim_sq = 8.0 * eta * w * a.powi(3) * (-r * xdot) / (r * x.powi(3));
         let lim_ent = 8.0 * eta * w * a.powi(3) * (a * u) / (r * x.powi(3));
-        ((sq / lim_sq - 1.0), (ent / lim_ent - 1.0), (sq + ent) / (lim_sq + lim_ent) - 1.0)
+        (
+            (sq / lim_sq - 1.0),
+            (ent / lim_ent - 1.0),
+            (sq + ent) / (lim_sq + lim_ent) - 1.0,
+        )
     };
     let (s, e, t) = small(1e-3);
     // tolerance: the correction is 1.8e-6 at λ = 1e-3; 2.5e-6 bounds it with rounding room
@@ -318,8 +386,14 @@ fn film_force_limits() {
     }
     // coefficient of the leading correction at λ = 1e-2: -9/5, next term O(λ²)
     let (s, _, _) = small(1e-2);
-    assert!(rel(s * 1e4, -1.8) < 1e-2, "λ=1e-2: (F/F0-1)/λ² = {}", s * 1e4);
-    eprintln!("limits: λ=1e4 rel {d4:.2e}; λ=100 coeff {d2:.4} (want {want:.4}); λ=1e-3 rel {t:.2e}");
+    assert!(
+        rel(s * 1e4, -1.8) < 1e-2,
+        "λ=1e-2: (F/F0-1)/λ² = {}",
+        s * 1e4
+    );
+    eprintln!(
+        "limits: λ=1e4 rel {d4:.2e}; λ=100 coeff {d2:.4} (want {want:.4}); λ=1e-3 rel {t:.2e}"
+    );
 }
 
 // ---------------------------------------------------------------------------
@@ -333,7 +407,11 @@ fn film_phi_series_joins_closed_form() {
     for &l in &[0.1, 0.2, 0.29999, 0.30001, 0.5, 1.0, 3.0] {
         let got: f64 = physics::film_phi(l);
         let want = phi_closed(l);
-        assert!(rel(got, want) < 1e-12, "Φ({l}) = {got} vs {want}: {:e}", rel(got, want));
+        assert!(
+            rel(got, want) < 1e-12,
+            "Φ({l}) = {got} vs {want}: {:e}",
+            rel(got, want)
+        );
     }
     // continuity across the switch: the jump between the two branches is the
     // slope times the gap (Φ' = 8λ²/(1+λ²)³ ≈ 0.55 at 0.3) plus rounding
@@ -357,7 +435,10 @@ fn film_phi_series_joins_closed_form() {
         let got: f64 = physics::film_phi(l);
         // tolerance: both sums are of alternating terms decaying by ≥ 1/λ² ≥ 11
         assert!(rel(got, direct(l)) < 1e-13, "series at {l}");
-        assert!(rel(direct(l), phi_closed(l)) < 1e-12, "MODEL.md series vs closed form at {l}");
+        assert!(
+            rel(direct(l), phi_closed(l)) < 1e-12,
+            "MODEL.md series vs closed form at {l}"
+        );
     }
 }
 
@@ -382,14 +463,31 @@ fn quasi_static_mean_at_100rpm() {
     let f = phys.torque / phys.base_radius_pinion;
     let expected = d.b + f * mean_inv_k;
     // tolerance: the brief's 205.04 µm is quoted to 0.01 µm
-    assert!((expected - 205.04e-6).abs() < 0.01e-6, "quasi-static mean {expected:e}");
+    assert!(
+        (expected - 205.04e-6).abs() < 0.01e-6,
+        "quasi-static mean {expected:e}"
+    );
 
     let sp = [Speed::new(100.0, phys.teeth_pinion, DT, 1)];
     let mut window_qs = 0.0;
-    let (m, _) = run_lane(&p, &sp, REF_WINDOW, &mut Rk4 { dt: DT, substeps: 1 }, Start::default(), |s| {
-        let k = if s.psi < p.zone_u { 2.0 * p.k_pair } else { p.k_pair };
-        window_qs += p.b + p.f_static / k;
-    });
+    let (m, _) = run_lane(
+        &p,
+        &sp,
+        REF_WINDOW,
+        &mut Rk4 {
+            dt: DT,
+            substeps: 1,
+        },
+        Start::default(),
+        |s| {
+            let k = if s.psi < p.zone_u {
+                2.0 * p.k_pair
+            } else {
+                p.k_pair
+            };
+            window_qs += p.b + p.f_static / k;
+        },
+    );
     let m = m[0];
     window_qs /= REF_WINDOW.average as f64;
     let r_ideal = rel(m.dte_mean, expected);
@@ -403,9 +501,12 @@ fn quasi_static_mean_at_100rpm() {
     assert!(r_ideal < 1e-3);
     // Sharper: against the quasi-static DTE at the very phases sampled, the
     // only difference is dynamics. The ringing after each stiffness switch
-    // (2.6 µm step, ζ = 0.09, 3.8 kHz) averages to ~1e-9 m per mesh cycle
-    // at most, i.e. ~2e-4 of the 5 µm deflection; 2e-3 leaves a margin.
-    assert!(r_window < 2e-3);
+    // (a step A = 2.6 µm, decay σ = c/2m_e) integrates to -ΔA·2σ/ω_n² per
+    // switch, with ω_n of the zone it rings in: -3.4e-11 m s up into the
+    // single zone, +1.7e-11 down into the double zone, so the mean shifts by
+    // about -1.4e-9 m (3e-4 of the 5 µm deflection; measured 4.5e-4).
+    // 1e-3 is twice the measurement and fails for a wrong stiffness wave.
+    assert!(r_window < 1e-3);
 }
 
 // ---------------------------------------------------------------------------
@@ -429,7 +530,17 @@ fn constant_stiffness_stays_static() {
                     },
                 );
                 let sp = [Speed::new(rpm, phys.teeth_pinion, DT, 1)];
-                let (m, _) = run_lane(&p, &sp, REF_WINDOW, &mut Rk4 { dt: DT, substeps: 1 }, Start::default(), |_| {});
+                let (m, _) = run_lane(
+                    &p,
+                    &sp,
+                    REF_WINDOW,
+                    &mut Rk4 {
+                        dt: DT,
+                        substeps: 1,
+                    },
+                    Start::default(),
+                    |_| {},
+                );
                 (m[0], phys.derived().dte_static)
             };
             let (m, st) = run(2.0);
@@ -447,7 +558,12 @@ fn constant_stiffness_stays_static() {
             assert_eq!(m.separated_fraction, 0.0);
             // control: the same point with the reference ε = 1.75 vibrates
             let (m, _) = run(1.75);
-            assert!(m.odte > 1e-8, "control at ε=1.75 {} {rpm}: ODTE {:e}", model.name(), m.odte);
+            assert!(
+                m.odte > 1e-8,
+                "control at ε=1.75 {} {rpm}: ODTE {:e}",
+                model.name(),
+                m.odte
+            );
         }
     }
 }
@@ -483,19 +599,29 @@ fn friction_power_never_positive() {
         let mut min_p = 0.0f64;
         let mut min_p_apart = 0.0f64;
         let mut n_apart = 0;
-        run_lane(&p, &sp, REF_WINDOW, &mut Rk4 { dt: DT, substeps: 1 }, Start::default(), |s| {
-            let f = s.forces;
-            let pw = f.t_fp * w_p + f.t_fg * w_g;
-            let scale = f.t_fp.abs() * w_p + f.t_fg.abs() * w_g;
-            if scale > 0.0 {
-                worst = worst.max(pw / scale);
-            }
-            min_p = min_p.min(pw);
-            if f.contact == CONTACT_APART {
-                n_apart += 1;
-                min_p_apart = min_p_apart.min(pw);
-            }
-        });
+        run_lane(
+            &p,
+            &sp,
+            REF_WINDOW,
+            &mut Rk4 {
+                dt: DT,
+                substeps: 1,
+            },
+            Start::default(),
+            |s| {
+                let f = s.forces;
+                let pw = f.t_fp * w_p + f.t_fg * w_g;
+                let scale = f.t_fp.abs() * w_p + f.t_fg.abs() * w_g;
+                if scale > 0.0 {
+                    worst = worst.max(pw / scale);
+                }
+                min_p = min_p.min(pw);
+                if f.contact == CONTACT_APART {
+                    n_apart += 1;
+                    min_p_apart = min_p_apart.min(pw);
+                }
+            },
+        );
         eprintln!(
             "{profile:?} {} {rpm}: max P/(|T|ω) {worst:.2e}, min P {min_p:.3e} W, samples apart {n_apart}, min P apart {min_p_apart:.3e} W",
             model.name()
@@ -503,12 +629,23 @@ fn friction_power_never_positive() {
         // tolerance (brief): rounding only. P = -Σ F_f u_s ≤ 0 exactly; computed
         // as T_fp ω_p + T_fg ω_g it cancels near the pitch point, to a few eps
         // of the terms.
-        assert!(worst <= 1e-12, "{profile:?} {} {rpm}: positive friction power {worst:e}", model.name());
+        assert!(
+            worst <= 1e-12,
+            "{profile:?} {} {rpm}: positive friction power {worst:e}",
+            model.name()
+        );
         // not vacuous: μ F u_s is O(10–100 W) at these speeds
-        assert!(min_p < -1.0, "{profile:?} {} {rpm}: friction power never negative", model.name());
+        assert!(
+            min_p < -1.0,
+            "{profile:?} {} {rpm}: friction power never negative",
+            model.name()
+        );
         if model == Model::MWF && rpm > 1500.0 {
             // the hydrodynamic-friction branch (apart) was exercised too
-            assert!(n_apart > 0 && min_p_apart < 0.0, "{profile:?} MWF {rpm}: no dissipation apart");
+            assert!(
+                n_apart > 0 && min_p_apart < 0.0,
+                "{profile:?} MWF {rpm}: no dissipation apart"
+            );
         }
     }
 }

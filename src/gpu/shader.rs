@@ -30,13 +30,12 @@ pub const LOOP_BUDGET: u64 = 60_000;
 /// Measured by bisecting the largest chunk that still completes
 /// (examples/capprobe.rs, Mesa 22.3.6): every loop costs its iterations plus
 /// one for the exit test, so the sample loop and the substep loop cost
-/// 2 + substeps (exactly 3.000 and 4.000 at 1 and 2 substeps); each fourier30
-/// series costs ~32.7 (its 29 steps, the exit, the rest not documented), and
-/// there are 4 per substep plus one for the forces at the sample. Counted
-/// here as 34, and the budget leaves another 8%.
-pub fn loop_iterations_per_sample(substeps: u32, fourier: bool) -> u64 {
-    let s = substeps as u64;
-    2 + s + if fourier { 34 * (4 * s + 1) } else { 0 }
+/// 2 + substeps (exactly 3.000 and 4.000 at 1 and 2 substeps). The fourier30
+/// series is unrolled in the kernel (with a loop it cost ~33 per call and
+/// slowed every profile 3-4x), so `_fourier` no longer adds anything; it
+/// stays in the signature so callers need not know.
+pub fn loop_iterations_per_sample(substeps: u32, _fourier: bool) -> u64 {
+    2 + substeps as u64
 }
 
 /// Loop iterations of one dispatch of `chunk` samples: the samples, plus the

@@ -225,7 +225,11 @@ fn gap_to(p: &Params<f64>, e: f64, mode: u32, target: u32) -> f64 {
 }
 
 impl Stepper<f64> for Rk45 {
-    fn reset(&mut self) {}
+    /// A new lane or speed: the contact state is read afresh from the state
+    /// (a reused stepper must not carry the previous lane's).
+    fn reset(&mut self) {
+        self.mode = None;
+    }
 
     fn sample(
         &mut self,

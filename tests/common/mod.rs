@@ -1,0 +1,149 @@
+//! Helpers shared by the GPU integration tests.
+#![allow(dead_code)]
+
+use gearlube_gpu::gpu::{Gpu, context::quiet_loader};
+use gearlube_gpu::model::*;
+
+/// xorshift64*: tiny, seeded, deterministic (no extra crates).
+pub struct Rng(pub u64);
+
+impl Rng {
+    pub fn next_u64(&mut self) -> u64 {
+        let mut x = self.0;
+        x ^= x >> 12;
+        x ^= x << 25;
+        x ^= x >> 27;
+        self.0 = x;
+        x.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+    pub fn next_u32(&mut self) -> u32 {
+        (self.next_u64() >> 32) as u32
+    }
+    /// uniform in [0, 1)
+    pub fn unit(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.unit()
+    }
+    pub fn log_uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        (lo.ln() + (hi.ln() - lo.ln()) * self.unit()).exp()
+    }
+    /// uniform in 0..n
+    pub fn below(&mut self, n: usize) -> usize {
+        (self.unit() * n as f64) as usize
+    }
+}
+
+/// The GPU, or a panic that says why: these tests never skip. The test
+/// command installs Mesa's lavapipe, which offers SHADER_F64.
+pub fn open_gpu(need_f64: bool) -> Gpu {
+    quiet_loader();
+    match Gpu::open(None, need_f64) {
+        Ok(g) => {
+            eprintln!("adapter: {:?}", g.desc);
+            g
+        }
+        Err(e) => panic!(
+            "GPU tests need an adapter{} and none could be opened: {e:#}\n\
+             (install Mesa's software Vulkan driver: apt-get install -y mesa-vulkan-drivers libvulkan1)",
+            if need_f64 { " with SHADER_F64" } else { "" }
+        ),
+    }
+}
+
+/// One entry of tests/data/reference_points.json (only what defines the run).
+#[derive(Clone, Debug)]
+pub struct RefPoint {
+    pub model: Model,
+    pub profile: ContactProfile,
+    pub viscosity: f64,
+    pub rpm: f64,
+    pub substeps: u32,
+}
+
+impl RefPoint {
+    pub fn label(&self) -> String {
+        format!(
+            "{} {:?} eta={} {} rpm ns={}",
+            self.model.name(),
+            self.profile,
+            self.viscosity,
+            self.rpm,
+            self.substeps
+        )
+    }
+}
+
+pub fn reference_points() -> Vec<RefPoint> {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/reference_points.json"
+    );
+    let d: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(path).expect("read reference points"))
+            .expect("reference points are JSON");
+    d["points"]
+        .as_array()
+        .expect("points array")
+        .iter()
+        .map(|p| RefPoint {
+            model: Model::parse(p["model"].as_str().unwrap()).expect("known model"),
+            profile: match p["contact_profile"].as_str().unwrap() {
+                "exact" => ContactProfile::Exact,
+                "fourier30" => ContactProfile::Fourier30,
+                other => panic!("unknown contact profile {other}"),
+            },
+            viscosity: p["viscosity"].as_f64().unwrap(),
+            rpm: p["speed_rpm"].as_f64().unwrap(),
+            substeps: p["substeps"].as_u64().unwrap() as u32,
+        })
+        .collect()
+}
+
+/// Physical description with the paper's reference values and a viscosity.
+pub fn physical(viscosity: f64) -> Physical {
+    Physical {
+        viscosity,
+        ..Physical::default()
+    }
+}
+
+pub fn options(model: Model, profile: ContactProfile) -> Options {
+    Options {
+        model,
+        profile,
+        ..Options::default()
+    }
+}
+
+/// One lane per (physical, options, speeds in rpm): Params with speed_first,
+/// speed_count and out_first filled in, and the matching speed table.
+pub fn lanes<R: Real>(
+    specs: &[(Physical, Options, Vec<f64>)],
+    substeps: u32,
+) -> (Vec<Params<R>>, Vec<Speed<R>>) {
+    let mut params = Vec::new();
+    let mut speeds = Vec::new();
+    for (phys, opt, rpms) in specs {
+        let mut p: Params<R> = Params::new(phys, opt);
+        p.speed_first = speeds.len() as u32;
+        p.speed_count = rpms.len() as u32;
+        p.out_first = speeds.len() as u32;
+        for &n in rpms {
+            speeds.push(Speed::new(n, phys.teeth_pinion, 1e-5, substeps));
+        }
+        params.push(p);
+    }
+    (params, speeds)
+}
+
+/// |a - b| / max(|b|, scale): relative error where b is large, absolute
+/// error in units of `scale` where b passes near zero.
+pub fn rel(a: f64, b: f64, scale: f64) -> f64 {
+    if a == b {
+        0.0
+    } else {
+        (a - b).abs() / b.abs().max(scale)
+    }
+}

@@ -1,0 +1,399 @@
+//! The host's `#[repr(C)]` buffer elements and the kernel's WGSL structs must
+//! agree byte for byte, in both precisions: a field out of place makes the GPU
+//! read garbage without any error. naga parses the very source the runner
+//! compiles (`shader::source::<R>()`) and lays its structs out by the WGSL
+//! rules; each struct is compared with the Rust side by field name, offset,
+//! size and alignment, and so is the stride of every runtime-sized array the
+//! kernel binds. The module is validated too, so a shader that no longer
+//! compiles fails here with naga's message rather than at pipeline creation.
+
+use gearlube_gpu::gpu::layout::{GpuState, Probe, RunUniform};
+use gearlube_gpu::gpu::shader;
+use gearlube_gpu::model::physics::Forces;
+use gearlube_gpu::model::{Params, Real, Speed};
+use gearlube_gpu::solver::reduce::{Acc, Metrics};
+use naga::{Module, Type, TypeInner};
+use std::mem::{align_of, offset_of, size_of};
+
+/// What the Rust side says about one struct: size, alignment, and each
+/// field's (WGSL name, offset, size in bytes).
+struct RustLayout {
+    rust_name: String,
+    wgsl_name: &'static str,
+    size: usize,
+    align: usize,
+    fields: Vec<(String, usize, usize)>,
+}
+
+/// `rust_layout!(Type<R>, "WgslName", field, field, ...)`: offsets by
+/// `offset_of!`, field sizes by `size_of_val` on a default value.
+macro_rules! rust_layout {
+    ($t:ty, $wgsl:literal, $($f:ident),+ $(,)?) => {{
+        let v = <$t>::default();
+        RustLayout {
+            rust_name: std::any::type_name::<$t>().to_string(),
+            wgsl_name: $wgsl,
+            size: size_of::<$t>(),
+            align: align_of::<$t>(),
+            fields: vec![$((stringify!($f).to_string(), offset_of!($t, $f), std::mem::size_of_val(&v.$f))),+],
+        }
+    }};
+}
+
+fn rust_layouts<R: Real>() -> Vec<RustLayout> {
+    let mut v = vec![
+        rust_layout!(
+            Params<R>,
+            "Params",
+            inv_me,
+            rp_over_ip,
+            rg_over_ig,
+            f_static,
+            r_p,
+            b,
+            delta_s,
+            k_pair,
+            c_damp,
+            p_b,
+            s_p,
+            rho_p0,
+            rho_g0,
+            gear_ratio,
+            eta,
+            w,
+            a,
+            h_min,
+            mu,
+            diverge_bound,
+            flags,
+            zone_u,
+            speed_first,
+            speed_count,
+            out_first,
+            _pad,
+        ),
+        rust_layout!(Speed<R>, "Speed", omega_p, h, inc_sub, inc_half),
+        rust_layout!(
+            Acc<R>,
+            "Acc",
+            tot_e,
+            tot_e2,
+            tot_d2,
+            blk_e,
+            blk_e2,
+            blk_d2,
+            e_prev,
+            min_e,
+            max_e,
+            min_film,
+            max_fen,
+            max_fhn,
+            max_torque,
+            n_sep,
+            n_back,
+        ),
+        rust_layout!(
+            Metrics<R>,
+            "Metrics",
+            rdte,
+            odte,
+            dte_mean,
+            dte_std,
+            dte_min,
+            dte_max,
+            separated_fraction,
+            back_contact_fraction,
+            min_film,
+            max_fen,
+            max_fhn,
+            max_torque,
+            status,
+            diverged_sample,
+        ),
+        rust_layout!(
+            Forces<R>,
+            "Forces",
+            f_en,
+            f_hn_squeeze,
+            f_hn_entrain,
+            f_hn,
+            f_friction,
+            t_fp,
+            t_fg,
+            f_n,
+            t_mp,
+            accel,
+            contact,
+            pairs,
+        ),
+        rust_layout!(GpuState<R>, "State", e, v, acc, psi, sample, speed_k, lane),
+        rust_layout!(Probe<R>, "Probe", e, v, omega_p, psi, instance),
+    ];
+    // RunUniform's padding is one `[u32; 3]` in Rust and three u32 in WGSL
+    // (`_p0.._p2`): expand the array into its elements before comparing.
+    let mut run = rust_layout!(
+        RunUniform,
+        "Run",
+        n_discard,
+        n_average,
+        substeps,
+        chunk,
+        n_instances,
+        _p
+    );
+    let (name, off, size) = run.fields.pop().unwrap();
+    assert_eq!(
+        (name.as_str(), size),
+        ("_p", 12),
+        "RunUniform's padding is expected to be [u32; 3]"
+    );
+    for k in 0..3 {
+        run.fields.push((format!("_p{k}"), off + 4 * k, 4));
+    }
+    v.push(run);
+    v
+}
+
+fn parse_src<R: Real>(src: &str) -> Module {
+    match naga::front::wgsl::parse_str(src) {
+        Ok(m) => m,
+        Err(e) => panic!(
+            "the {} kernel does not parse:\n{}",
+            R::WGSL,
+            e.emit_to_string(src)
+        ),
+    }
+}
+
+fn parse<R: Real>() -> Module {
+    parse_src::<R>(&shader::source::<R>())
+}
+
+fn find_struct<'a>(module: &'a Module, name: &str) -> (naga::Handle<Type>, &'a Type) {
+    let mut hits = module.types.iter().filter(|(_, t)| {
+        t.name.as_deref() == Some(name) && matches!(t.inner, TypeInner::Struct { .. })
+    });
+    let hit = hits
+        .next()
+        .unwrap_or_else(|| panic!("no struct {name} in the WGSL module"));
+    assert!(
+        hits.next().is_none(),
+        "two structs named {name} in the WGSL module"
+    );
+    hit
+}
+
+/// Every disagreement between the Rust structs and the WGSL ones in `module`.
+fn layout_errors<R: Real>(module: &Module) -> Vec<String> {
+    let mut layouter = naga::proc::Layouter::default();
+    layouter
+        .update(module.to_ctx())
+        .expect("naga lays out every type");
+    let mut errors = Vec::new();
+    for r in rust_layouts::<R>() {
+        let (handle, ty) = find_struct(module, r.wgsl_name);
+        let TypeInner::Struct { members, span } = &ty.inner else {
+            unreachable!()
+        };
+        let wgsl: Vec<(String, usize, usize)> = members
+            .iter()
+            .map(|m| {
+                (
+                    m.name.clone().unwrap_or_default(),
+                    m.offset as usize,
+                    layouter[m.ty].size as usize,
+                )
+            })
+            .collect();
+        if wgsl != r.fields {
+            errors.push(format!(
+                "{} vs WGSL {} ({}): fields differ\n  Rust (name, offset, size): {:?}\n  WGSL (name, offset, size): {:?}",
+                r.rust_name, r.wgsl_name, R::WGSL, r.fields, wgsl
+            ));
+        }
+        if *span as usize != r.size || layouter[handle].size as usize != r.size {
+            errors.push(format!(
+                "{} is {} bytes, WGSL {} spans {} ({})",
+                r.rust_name,
+                r.size,
+                r.wgsl_name,
+                span,
+                R::WGSL
+            ));
+        }
+        // round_up(1) of a power-of-two alignment is the alignment itself
+        let wgsl_align = layouter[handle].alignment.round_up(1) as usize;
+        if wgsl_align != r.align {
+            errors.push(format!(
+                "{} is aligned to {}, WGSL {} to {} ({})",
+                r.rust_name,
+                r.align,
+                r.wgsl_name,
+                wgsl_align,
+                R::WGSL
+            ));
+        }
+        println!(
+            "{:>6} {:<8} {:>4} bytes, {} fields agree",
+            R::WGSL,
+            r.wgsl_name,
+            r.size,
+            r.fields.len()
+        );
+    }
+
+    // The host uploads slices of these structs: the stride of each runtime
+    // array the kernel binds must be the Rust element size.
+    let expect: [(&str, usize); 6] = [
+        ("Params", size_of::<Params<R>>()),
+        ("Speed", size_of::<Speed<R>>()),
+        ("State", size_of::<GpuState<R>>()),
+        ("Metrics", size_of::<Metrics<R>>()),
+        ("Probe", size_of::<Probe<R>>()),
+        ("Forces", size_of::<Forces<R>>()),
+    ];
+    for (name, size) in expect {
+        let (h, _) = find_struct(module, name);
+        let strides: Vec<u32> = module
+            .types
+            .iter()
+            .filter_map(|(_, t)| match t.inner {
+                TypeInner::Array {
+                    base,
+                    size: naga::ArraySize::Dynamic,
+                    stride,
+                } if base == h => Some(stride),
+                _ => None,
+            })
+            .collect();
+        if strides.is_empty() {
+            errors.push(format!(
+                "no runtime-sized array of {name} in the WGSL module ({})",
+                R::WGSL
+            ));
+        }
+        for s in strides {
+            if s as usize != size {
+                errors.push(format!(
+                    "array<{name}> has stride {s}, Rust element size is {size} ({})",
+                    R::WGSL
+                ));
+            }
+        }
+    }
+    errors
+}
+
+fn check_layouts<R: Real>() {
+    let errors = layout_errors::<R>(&parse::<R>());
+    assert!(
+        errors.is_empty(),
+        "layout mismatches:\n{}",
+        errors.join("\n")
+    );
+}
+
+fn validate<R: Real>() {
+    let module = parse::<R>();
+    let caps = if R::WGSL == "f64" {
+        naga::valid::Capabilities::FLOAT64
+    } else {
+        naga::valid::Capabilities::empty()
+    };
+    if let Err(e) =
+        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), caps).validate(&module)
+    {
+        panic!(
+            "the {} kernel fails naga validation:\n{}",
+            R::WGSL,
+            e.emit_to_string(&shader::source::<R>())
+        );
+    }
+}
+
+#[test]
+fn buffer_structs_match_wgsl_f32() {
+    check_layouts::<f32>();
+}
+
+#[test]
+fn buffer_structs_match_wgsl_f64() {
+    check_layouts::<f64>();
+}
+
+#[test]
+fn kernel_validates_f32() {
+    validate::<f32>();
+}
+
+#[test]
+fn kernel_validates_f64() {
+    validate::<f64>();
+}
+
+/// The f32 kernel must not need SHADER_F64: validating it without the
+/// capability is done above; here the f64 kernel must *need* it, or the
+/// `real` alias is not reaching the code (and the f64 path would silently be
+/// an f32 one).
+#[test]
+fn f64_kernel_needs_float64() {
+    let module = parse::<f64>();
+    let r = naga::valid::Validator::new(
+        naga::valid::ValidationFlags::all(),
+        naga::valid::Capabilities::empty(),
+    )
+    .validate(&module);
+    assert!(
+        r.is_err(),
+        "the f64 kernel validated without Capabilities::FLOAT64"
+    );
+}
+
+/// The comparison has teeth: the kernel source with two Params fields
+/// swapped, or with Params' trailing padding dropped, or with a Probe real
+/// moved behind a u32 (which inserts padding in f64), must be reported.
+#[test]
+fn layout_check_catches_mismatches() {
+    fn mutated<R: Real>(from: &str, to: &str) -> Vec<String> {
+        let src = shader::source::<R>();
+        assert!(
+            src.contains(from),
+            "mutation target {from:?} is no longer in the kernel source; update this test"
+        );
+        layout_errors::<R>(&parse_src::<R>(&src.replacen(from, to, 1)))
+    }
+    let swapped = "    rg_over_ig: real,\n    rp_over_ip: real,\n";
+    let orig = "    rp_over_ip: real,\n    rg_over_ig: real,\n";
+    let e = mutated::<f32>(orig, swapped);
+    assert!(
+        e.iter()
+            .any(|m| m.contains("Params") && m.contains("fields differ")),
+        "swap not caught: {e:?}"
+    );
+    let e = mutated::<f64>(
+        "    out_first: u32,\n    _pad: u32,\n",
+        "    out_first: u32,\n",
+    );
+    assert!(
+        e.iter()
+            .any(|m| m.contains("Params") && m.contains("fields differ")),
+        "missing _pad not caught: {e:?}"
+    );
+    let e = mutated::<f32>(
+        "    out_first: u32,\n    _pad: u32,\n",
+        "    out_first: u32,\n",
+    );
+    assert!(
+        e.iter()
+            .any(|m| m.contains("Params") && m.contains("bytes")),
+        "f32 size change not caught: {e:?}"
+    );
+    let e = mutated::<f64>(
+        "    omega_p: real,\n    psi: u32,\n    instance: u32,\n",
+        "    psi: u32,\n    omega_p: real,\n    instance: u32,\n",
+    );
+    assert!(
+        e.iter().any(|m| m.contains("Probe")),
+        "Probe reorder not caught: {e:?}"
+    );
+}

@@ -1,0 +1,210 @@
+//! The CPU RK4 path against the 72 operating points of
+//! `tests/data/reference_points.json`, computed by an independent f64
+//! implementation of MODEL.md (RK4, dt = 1e-5 s, the point's substeps, start
+//! from static equilibrium with ψ = 0, discard 1e5, average 2e4).
+
+use gearlube_gpu::model::*;
+use gearlube_gpu::solver::reduce::STATUS_OK;
+use gearlube_gpu::solver::rk4::Rk4;
+use gearlube_gpu::solver::*;
+use rayon::prelude::*;
+use serde_json::Value;
+
+const DT: f64 = 1e-5;
+
+struct Point {
+    index: usize,
+    model: Model,
+    profile: ContactProfile,
+    viscosity: f64,
+    rpm: f64,
+    substeps: u32,
+    want: Value,
+}
+
+fn load() -> Vec<Point> {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/reference_points.json"
+    );
+    let d: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    d["points"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .enumerate()
+        .map(|(index, pt)| Point {
+            index,
+            model: Model::parse(pt["model"].as_str().unwrap()).unwrap(),
+            profile: match pt["contact_profile"].as_str().unwrap() {
+                "exact" => ContactProfile::Exact,
+                "fourier30" => ContactProfile::Fourier30,
+                other => panic!("unknown contact_profile {other}"),
+            },
+            viscosity: pt["viscosity"].as_f64().unwrap(),
+            rpm: pt["speed_rpm"].as_f64().unwrap(),
+            substeps: pt["substeps"].as_u64().unwrap() as u32,
+            want: pt.clone(),
+        })
+        .collect()
+}
+
+fn run(pt: &Point) -> Metrics<f64> {
+    let phys = Physical {
+        viscosity: pt.viscosity,
+        ..Default::default()
+    };
+    let p: Params<f64> = Params::new(
+        &phys,
+        &Options {
+            model: pt.model,
+            profile: pt.profile,
+            ..Default::default()
+        },
+    );
+    let sp = [Speed::new(pt.rpm, phys.teeth_pinion, DT, pt.substeps)];
+    let win = Window {
+        discard: 100_000,
+        average: 20_000,
+    };
+    let (m, _) = run_lane(
+        &p,
+        &sp,
+        win,
+        &mut Rk4 {
+            dt: DT,
+            substeps: pt.substeps,
+        },
+        Start::default(),
+        |_| {},
+    );
+    m[0]
+}
+
+/// (name, how it is compared, tolerance). Why each tolerance is what it is:
+/// - rdte, dte_mean (brief: 1e-5 relative): means of DTE ≈ 205 µm. Measured
+///   ≤ 3.1e-6. What differs is the mesh phase: the engine advances a u32
+///   phase by an increment rounded once per substep, so its mesh frequency is
+///   off by up to 0.5/increment (~1e-7 with 10 substeps) and the phase drifts
+///   by up to ~1e-4 cycles over the 1.2e5 samples, which moves where the
+///   stiffness jumps fall. (An RK4 driven by the exact phase k·f_m·h through
+///   the same `physics::rhs` reproduces points 0–3 and 17 to ~1e-14.) At 1217
+///   rpm with one substep that drift (9.5e-6 cycles) just exceeds the
+///   1/120000-cycle grid on which integer rpm puts the samples, a grid that
+///   contains the zone edge ψ = 0.75, hence its ~9e-7.
+/// - odte (brief: 2e-3 relative): RMS of sample differences (~0.5 µm), which
+///   carries RK4's first-order error at the jumps, so it is the most sensitive
+///   to any detail of where a jump falls. Measured ≤ 2.7e-4.
+/// - dte_std: RMS of the ~3 µm motion about the mean, a second moment like
+///   ODTE; same tolerance, 2e-3. Measured ≤ 2.1e-4.
+/// - dte_min, dte_max: single samples at the extremes of the motion, compared
+///   absolutely: 1e-7 m is 5e-4 of DTE and ~1.5% of the ~6 µm peak deviation.
+///   Measured ≤ 2.4e-8 m (fourier30 MWF 4217 rpm, 10 substeps).
+/// - separated_fraction: a sample next to a contact change can fall on either
+///   side; 10 of the 20000 samples (5e-4 absolute). Measured ≤ 4 samples.
+/// - max_fen, max_fhn: peaks, "for orientation only" per the data file;
+///   2% relative. Measured ≤ 1.7e-3. A zero reference (no film, or no
+///   separation) must be reproduced as exactly zero.
+#[derive(Clone, Copy)]
+enum Cmp {
+    Rel(f64),
+    Abs(f64),
+    Peak(f64),
+}
+
+const CHECKS: [(&str, Cmp); 9] = [
+    ("rdte", Cmp::Rel(1e-5)),
+    ("odte", Cmp::Rel(2e-3)),
+    ("dte_mean", Cmp::Rel(1e-5)),
+    ("dte_std", Cmp::Rel(2e-3)),
+    ("dte_min", Cmp::Abs(1e-7)),
+    ("dte_max", Cmp::Abs(1e-7)),
+    ("separated_fraction", Cmp::Abs(5e-4)),
+    ("max_fen", Cmp::Peak(2e-2)),
+    ("max_fhn", Cmp::Peak(2e-2)),
+];
+
+fn get(m: &Metrics<f64>, name: &str) -> f64 {
+    match name {
+        "rdte" => m.rdte,
+        "odte" => m.odte,
+        "dte_mean" => m.dte_mean,
+        "dte_std" => m.dte_std,
+        "dte_min" => m.dte_min,
+        "dte_max" => m.dte_max,
+        "separated_fraction" => m.separated_fraction,
+        "max_fen" => m.max_fen,
+        "max_fhn" => m.max_fhn,
+        _ => unreachable!(),
+    }
+}
+
+#[test]
+fn reference_points() {
+    let points = load();
+    assert_eq!(points.len(), 72, "the data file should hold 72 points");
+    let t0 = std::time::Instant::now();
+    let results: Vec<(&Point, Metrics<f64>)> = points.par_iter().map(|pt| (pt, run(pt))).collect();
+    eprintln!("72 points in {:.1} s", t0.elapsed().as_secs_f64());
+
+    let mut worst = [0.0f64; CHECKS.len()];
+    let mut fails = vec![];
+    for (pt, m) in &results {
+        let tag = format!(
+            "#{:2} {:?} {} η={} {} rpm ns={}",
+            pt.index,
+            pt.profile,
+            pt.model.name(),
+            pt.viscosity,
+            pt.rpm,
+            pt.substeps
+        );
+        if m.status != STATUS_OK {
+            fails.push(format!("{tag}: status {}", m.status));
+            continue;
+        }
+        let mut line = tag.clone();
+        for (k, &(name, cmp)) in CHECKS.iter().enumerate() {
+            let got = get(m, name);
+            let want = pt.want[name].as_f64().unwrap();
+            let (err, tol) = match cmp {
+                Cmp::Rel(t) => ((got - want).abs() / want.abs(), t),
+                Cmp::Abs(t) => ((got - want).abs(), t),
+                Cmp::Peak(t) => {
+                    if want == 0.0 {
+                        // must be exactly zero too: anything else is a force
+                        // where the model has none
+                        (if got == 0.0 { 0.0 } else { f64::INFINITY }, t)
+                    } else {
+                        ((got - want).abs() / want.abs(), t)
+                    }
+                }
+            };
+            worst[k] = worst[k].max(err);
+            line += &format!(" {name} {err:.1e}");
+            if err.is_nan() || err > tol {
+                fails.push(format!(
+                    "{tag}: {name} = {got:e}, reference {want:e}, error {err:e} > {tol:e}"
+                ));
+            }
+        }
+        eprintln!("{line}");
+    }
+    let summary: Vec<String> = CHECKS
+        .iter()
+        .zip(worst)
+        .map(|((name, cmp), w)| {
+            let tol = match cmp {
+                Cmp::Rel(t) | Cmp::Abs(t) | Cmp::Peak(t) => *t,
+            };
+            format!("{name} {w:.2e} (tol {tol:.0e})")
+        })
+        .collect();
+    eprintln!("worst: {}", summary.join(", "));
+    assert!(
+        fails.is_empty(),
+        "{} failures:\n{}",
+        fails.len(),
+        fails.join("\n")
+    );
+}
