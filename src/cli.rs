@@ -54,6 +54,45 @@ pub enum Command {
         #[arg(long)]
         adapter: Option<String>,
     },
+    /// Speed sweeps with continuation over the [sweep] table: each lane walks its speeds up (or down) carrying its state; writes rows, a jumps summary and, with --plot, figures
+    Sweep {
+        config: PathBuf,
+        /// Output CSV; `<name>_jumps.csv` and `<name>.manifest.json` are written beside it
+        #[arg(short, long, default_value = "sweep.csv")]
+        output: PathBuf,
+        #[command(flatten)]
+        backend: BackendArgs,
+        /// Overwrite existing outputs
+        #[arg(long)]
+        force: bool,
+        /// Write PNG plots beside the CSV
+        #[arg(long)]
+        plot: bool,
+        /// Also write SVG versions of the plots
+        #[arg(long)]
+        svg: bool,
+    },
+    /// Time series of one operating point (per model of the config): every sample of N mesh cycles
+    Trace {
+        config: PathBuf,
+        /// Pinion speed (rpm)
+        #[arg(long)]
+        speed: f64,
+        /// Reach the point by a sweep's up or down branch instead of from static equilibrium
+        #[arg(long, value_enum)]
+        branch: Option<crate::trace::Branch>,
+        /// Mesh cycles to record after the discard
+        #[arg(long, default_value_t = 20)]
+        cycles: u32,
+        #[arg(short, long, default_value = "trace.csv")]
+        output: PathBuf,
+        /// Write PNG plots beside the CSV
+        #[arg(long)]
+        plot: bool,
+        /// Overwrite existing outputs
+        #[arg(long)]
+        force: bool,
+    },
     /// List the GPU adapters wgpu can see
     Devices,
 }
@@ -88,7 +127,7 @@ pub fn progress_bar(total: u64, what: &str) -> ProgressBar {
     pb
 }
 
-fn stop_flag() -> Arc<AtomicBool> {
+pub fn stop_flag() -> Arc<AtomicBool> {
     let flag = Arc::new(AtomicBool::new(false));
     let f = flag.clone();
     let _ = ctrlc::set_handler(move || {
@@ -156,6 +195,75 @@ fn grid(config: &Path, output: &Path, b: &BackendArgs, force: bool) -> Result<()
     Ok(())
 }
 
+fn sweep(
+    config: &Path,
+    output: &Path,
+    b: &BackendArgs,
+    force: bool,
+    plot: bool,
+    svg: bool,
+) -> Result<(), Failure> {
+    let cfg = config::load(config)?;
+    let lanes = crate::schedule::sweep_lanes(&cfg)?;
+    let sw = cfg.sweep.as_ref().expect("sweep_lanes checked it");
+    let jumps_path = report::sibling(output, "_jumps.csv");
+    report::check_writable(output, force)?;
+    report::check_writable(&jumps_path, force)?;
+    let gpu = engine::open_backend(b.backend, b.adapter.as_deref(), cfg.sim.precision)?;
+    let per = cfg.sim.discard as u64 + cfg.sim.average as u64;
+    let total: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
+    let pb = progress_bar(total, "sweep");
+    let stop = stop_flag();
+    let progress = |d: u64, _t: u64| pb.set_position(d);
+    let out = engine::execute(&lanes, &cfg.sim, gpu.as_ref(), &progress, &|| {
+        stop.load(Ordering::SeqCst)
+    })?;
+    pb.finish_and_clear();
+    let extra = crate::schedule::extra_columns(&sw.axes);
+    report::write_atomic(
+        output,
+        &report::csv_out::render(&lanes, &out.rows, &extra, true)?,
+    )?;
+    let jumps = report::jumps::summarize(&lanes, &out.rows, sw.overlap_tolerance);
+    report::write_atomic(&jumps_path, &report::jumps::render(&jumps, &extra)?)?;
+    let rows: usize = out.rows.iter().map(|r| r.len()).sum();
+    let man = report::manifest::build(
+        &cfg,
+        "sweep",
+        &output.display().to_string(),
+        lanes.len(),
+        rows,
+        &out.info,
+    );
+    report::write_atomic(
+        &report::sibling(output, ".manifest.json"),
+        serde_json::to_string_pretty(&man)
+            .map_err(anyhow::Error::from)?
+            .as_bytes(),
+    )?;
+    if plot {
+        for f in report::plots::sweep_plots(output, &lanes, &out.rows, &jumps, &extra, svg)? {
+            eprintln!("plot: {}", f.display());
+        }
+    }
+    eprintln!(
+        "{} lanes x {} speeds on {} ({}) in {:.2} s, {:.3e} instance-steps/s -> {}, {}",
+        lanes.len(),
+        sw.speeds.len(),
+        out.info
+            .adapter
+            .as_ref()
+            .map(|a| a.name.clone())
+            .unwrap_or_else(|| "CPU".into()),
+        out.info.precision,
+        out.info.wall_s,
+        out.info.instance_steps_per_s,
+        output.display(),
+        jumps_path.display()
+    );
+    Ok(())
+}
+
 fn devices() -> Result<(), Failure> {
     crate::gpu::context::quiet_loader();
     let list = crate::gpu::context::list();
@@ -190,6 +298,23 @@ pub fn run(cli: Cli) -> i32 {
             samples,
             adapter,
         } => crate::check::run(config, *samples, adapter.as_deref()),
+        Command::Sweep {
+            config,
+            output,
+            backend,
+            force,
+            plot,
+            svg,
+        } => sweep(config, output, backend, *force, *plot, *svg),
+        Command::Trace {
+            config,
+            speed,
+            branch,
+            cycles,
+            output,
+            plot,
+            force,
+        } => crate::trace::run(config, *speed, *branch, *cycles, output, *plot, *force),
         Command::Devices => devices(),
     };
     match r {

@@ -18,3 +18,4 @@ pub mod model;
 pub mod report;
 pub mod schedule;
 pub mod solver;
+pub mod trace;

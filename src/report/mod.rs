@@ -1,7 +1,9 @@
 //! What is written: CSV rows, the JSON manifest beside them, plots.
 
 pub mod csv_out;
+pub mod jumps;
 pub mod manifest;
+pub mod plots;
 
 use anyhow::{Context, Result, bail};
 use std::path::{Path, PathBuf};
