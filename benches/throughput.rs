@@ -51,7 +51,7 @@ fn main() {
         "{:>8} {:>9} {:>16} {:>16} {:>16} {:>8}",
         "N", "samples", "GPU f32 steps/s", "GPU f64 steps/s", "CPU f64 steps/s", "GPU/CPU"
     );
-    for (n, samples) in [(1024usize, 4000u32), (16384, 1000), (131072, 200)] {
+    for (n, samples) in [(1024usize, 20000u32), (16384, 2000), (131072, 400)] {
         let l = lanes(n);
         let g32 = execute(
             &l,

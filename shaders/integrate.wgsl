@@ -181,6 +181,12 @@ fn instance_index(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
 // and no stores: lavapipe runs a loop with a conditional break and store about
 // 3x slower. Divergence is tracked branch-free (first bad sample) and acted on
 // at the segment's end; the results equal the per-sample CPU twin's.
+// The model switches of this pipeline (Params.flags of every instance it
+// runs). As a pipeline constant they let the driver's compiler drop the
+// branches of other models: software drivers execute both sides of a branch
+// under a lane mask, so without this DNF paid for the film and fourier30 terms.
+override FLAGS: u32 = 0u;
+
 @compute @workgroup_size(64)
 fn integrate(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = instance_index(gid, nwg);
@@ -191,7 +197,8 @@ fn integrate(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
     if st.lane != LANE_RUNNING {
         return;
     }
-    let p = params[i];
+    var p = params[i];
+    p.flags = FLAGS;
     var sp = speeds[p.speed_first + st.speed_k];
     let total = run.n_discard + run.n_average;
     var e = st.e;

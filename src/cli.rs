@@ -29,6 +29,31 @@ pub struct BackendArgs {
     pub adapter: Option<String>,
 }
 
+#[derive(Args, Clone)]
+pub struct JobArgs {
+    /// Continue an interrupted run from `<output>.checkpoint`
+    #[arg(long)]
+    pub resume: bool,
+    /// Run only slice I of N (1-based) of the lanes, e.g. 3/8; join with `merge`
+    #[arg(long, value_parser = parse_shard)]
+    pub shard: Option<(usize, usize)>,
+    /// Lanes per checkpointed block (finished blocks survive an interruption)
+    #[arg(long, default_value_t = 8192)]
+    pub block: usize,
+}
+
+fn parse_shard(s: &str) -> Result<(usize, usize), String> {
+    let (i, n) = s.split_once('/').ok_or("expected I/N, e.g. 2/8")?;
+    let (i, n): (usize, usize) = (
+        i.trim().parse().map_err(|_| "I must be a whole number")?,
+        n.trim().parse().map_err(|_| "N must be a whole number")?,
+    );
+    if n == 0 || i == 0 || i > n {
+        return Err(format!("shard {i}/{n}: need 1 <= I <= N"));
+    }
+    Ok((i, n))
+}
+
 #[derive(Subcommand)]
 pub enum Command {
     /// Run every combination of the [grid] axes, each from static equilibrium; one CSV row per instance
@@ -41,6 +66,17 @@ pub enum Command {
         #[command(flatten)]
         backend: BackendArgs,
         /// Overwrite an existing output
+        #[arg(long)]
+        force: bool,
+        #[command(flatten)]
+        job: JobArgs,
+    },
+    /// Join shard outputs (`--shard I/N`) into the file a single run would have written
+    Merge {
+        /// Shard CSVs, any order; their manifests must sit beside them
+        shards: Vec<PathBuf>,
+        #[arg(short, long)]
+        output: PathBuf,
         #[arg(long)]
         force: bool,
     },
@@ -139,39 +175,141 @@ pub fn stop_flag() -> Arc<AtomicBool> {
     flag
 }
 
-fn grid(config: &Path, output: &Path, b: &BackendArgs, force: bool) -> Result<(), Failure> {
-    let cfg = config::load(config)?;
-    let lanes = crate::schedule::grid_lanes(&cfg)?;
-    report::check_writable(output, force)?;
+/// The config's identity for checkpoints and shards.
+pub fn config_hash(cfg: &config::Config, command: &str) -> u64 {
+    let text = toml::to_string(&cfg.raw).unwrap_or_default();
+    report::checkpoint::fnv1a(format!("{command}\n{text}").as_bytes())
+}
+
+/// Runs lanes with checkpointing and sharding and returns the lanes run
+/// (the shard's slice) with their outcome.
+pub fn run_job(
+    cfg: &config::Config,
+    lanes: Vec<crate::schedule::Lane>,
+    command: &str,
+    output: &Path,
+    b: &BackendArgs,
+    force: bool,
+    job: &JobArgs,
+) -> Result<
+    (
+        Vec<crate::schedule::Lane>,
+        engine::Outcome,
+        serde_json::Value,
+    ),
+    Failure,
+> {
+    let total_lanes = lanes.len();
+    let (first, lanes) = match job.shard {
+        None => (0, lanes),
+        Some((i, n)) => {
+            let (a, z) = ((i - 1) * total_lanes / n, i * total_lanes / n);
+            (a, lanes[a..z].to_vec())
+        }
+    };
+    let hash = config_hash(cfg, command);
+    let ck_path = report::checkpoint::path_for(output);
+    let (mut ck, done) = if job.resume {
+        report::checkpoint::Checkpoint::resume(output, hash, lanes.len())?
+    } else {
+        if ck_path.exists() && !force {
+            return Err(Failure::Run(anyhow::anyhow!(
+                "{} holds an interrupted run; pass --resume to continue it or --force to start over",
+                ck_path.display()
+            )));
+        }
+        report::check_writable(output, force)?;
+        (
+            report::checkpoint::Checkpoint::create(output, hash, lanes.len())?,
+            Default::default(),
+        )
+    };
     let gpu = engine::open_backend(b.backend, b.adapter.as_deref(), cfg.sim.precision)?;
     let per = cfg.sim.discard as u64 + cfg.sim.average as u64;
-    let pb = progress_bar(lanes.len() as u64 * per, "grid");
+    let total: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
+    let pb = progress_bar(total, command);
     let stop = stop_flag();
     let progress = |d: u64, _t: u64| pb.set_position(d);
-    let out = engine::execute(&lanes, &cfg.sim, gpu.as_ref(), &progress, &|| {
-        stop.load(Ordering::SeqCst)
-    })?;
+    let mut sink = |i: usize, rows: &[engine::Row]| ck.append(i, rows);
+    let res = engine::Resumable {
+        done,
+        block: job.block,
+        sink: &mut sink,
+    };
+    let out = engine::execute_resumable(
+        &lanes,
+        &cfg.sim,
+        gpu.as_ref(),
+        &progress,
+        &|| stop.load(Ordering::SeqCst),
+        res,
+    );
     pb.finish_and_clear();
+    let out = match out {
+        Ok(o) => o,
+        Err(e) => {
+            ck.sync().ok();
+            let interrupted = e.to_string() == "interrupted";
+            return Err(Failure::Run(if interrupted {
+                anyhow::anyhow!(
+                    "interrupted; finished lanes are kept in {}: rerun the same command with --resume to continue",
+                    ck_path.display()
+                )
+            } else {
+                e.context(format!(
+                    "finished lanes are kept in {}; --resume continues after the cause is fixed",
+                    ck_path.display()
+                ))
+            }));
+        }
+    };
+    let rows: usize = out.rows.iter().map(|r| r.len()).sum();
+    let mut man = report::manifest::build(
+        cfg,
+        command,
+        &output.display().to_string(),
+        lanes.len(),
+        rows,
+        &out.info,
+    );
+    man["config_hash"] = serde_json::json!(format!("{hash:016x}"));
+    man["resumed"] = serde_json::json!(job.resume);
+    man["shard"] = match job.shard {
+        None => serde_json::Value::Null,
+        Some((i, n)) => {
+            serde_json::json!({"index": i, "count": n, "first_lane": first, "lanes": lanes.len(), "total_lanes": total_lanes})
+        }
+    };
+    Ok((lanes, out, man))
+}
+
+fn write_manifest(output: &Path, man: &serde_json::Value) -> Result<(), Failure> {
+    report::write_atomic(
+        &report::sibling(output, ".manifest.json"),
+        serde_json::to_string_pretty(man)
+            .map_err(anyhow::Error::from)?
+            .as_bytes(),
+    )?;
+    Ok(())
+}
+
+fn grid(
+    config: &Path,
+    output: &Path,
+    b: &BackendArgs,
+    force: bool,
+    job: &JobArgs,
+) -> Result<(), Failure> {
+    let cfg = config::load(config)?;
+    let lanes = crate::schedule::grid_lanes(&cfg)?;
+    let (lanes, out, man) = run_job(&cfg, lanes, "grid", output, b, force || job.resume, job)?;
     let extra = crate::schedule::extra_columns(cfg.grid.as_deref().unwrap_or(&[]));
     report::write_atomic(
         output,
         &report::csv_out::render(&lanes, &out.rows, &extra, false)?,
     )?;
-    let man = report::manifest::build(
-        &cfg,
-        "grid",
-        &output.display().to_string(),
-        lanes.len(),
-        lanes.len(),
-        &out.info,
-    );
-    let mpath = report::sibling(output, ".manifest.json");
-    report::write_atomic(
-        &mpath,
-        serde_json::to_string_pretty(&man)
-            .map_err(anyhow::Error::from)?
-            .as_bytes(),
-    )?;
+    write_manifest(output, &man)?;
+    std::fs::remove_file(report::checkpoint::path_for(output)).ok();
     let bad = out
         .rows
         .iter()
@@ -225,7 +363,7 @@ fn sweep(
         &report::csv_out::render(&lanes, &out.rows, &extra, true)?,
     )?;
     let jumps = report::jumps::summarize(&lanes, &out.rows, sw.overlap_tolerance);
-    report::write_atomic(&jumps_path, &report::jumps::render(&jumps, &extra)?)?;
+    report::write_atomic(&jumps_path, &report::jumps::render(&jumps, &lanes, &extra)?)?;
     let rows: usize = out.rows.iter().map(|r| r.len()).sum();
     let man = report::manifest::build(
         &cfg,
@@ -292,7 +430,13 @@ pub fn run(cli: Cli) -> i32 {
             output,
             backend,
             force,
-        } => grid(config, output, backend, *force),
+            job,
+        } => grid(config, output, backend, *force, job),
+        Command::Merge {
+            shards,
+            output,
+            force,
+        } => crate::report::merge::run(shards, output, *force),
         Command::Check {
             config,
             samples,
@@ -325,7 +469,11 @@ pub fn run(cli: Cli) -> i32 {
         }
         Err(Failure::Run(e)) => {
             eprintln!("error: {e:#}");
-            1
+            if e.to_string().starts_with("interrupted") {
+                130
+            } else {
+                1
+            }
         }
         Err(Failure::Check(s)) => {
             eprintln!("check failed: {s}");

@@ -501,11 +501,11 @@ fn numeric_axis(c: &Ctx, table: &str, key: &str, v: &Value) -> Result<Vec<f64>, 
             match (t.get("count"), t.get("ratio")) {
                 (Some(n), None) => {
                     let n = integer(c, table, &format!("{key}.count"), n, 1)?;
-                    if n > 10_000_000 {
+                    if n > 1_000_000 {
                         return Err(c.err(
                             table,
                             &format!("{key}.count"),
-                            "at most 10,000,000 values per axis",
+                            "at most 1,000,000 values per axis",
                         ));
                     }
                     if n == 1 {
@@ -536,8 +536,11 @@ fn numeric_axis(c: &Ctx, table: &str, key: &str, v: &Value) -> Result<Vec<f64>, 
                     let mut j = 0;
                     loop {
                         let x = from * q.powi(j);
-                        if x > to * (1.0 + 1e-12) || out.len() > 10_000_000 {
+                        if x > to * (1.0 + 1e-12) {
                             break;
+                        }
+                        if out.len() >= 1_000_000 {
+                            return Err(c.err(table, &format!("{key}.ratio"), "this ratio gives more than 1,000,000 values; use a larger ratio or a narrower range"));
                         }
                         out.push(x);
                         j += 1;

@@ -260,6 +260,7 @@ pub fn layout<R: Real>(
 
 fn run_gpu_typed<R: Real>(
     gpu: &Gpu,
+    kernel: &Kernel<R>,
     lanes: &[Lane],
     substeps: &[u32],
     sim: &Simulation,
@@ -267,19 +268,20 @@ fn run_gpu_typed<R: Real>(
     stop: &(dyn Fn() -> bool + Sync),
     chunks: &mut Vec<u32>,
 ) -> Result<Vec<Vec<Metrics<f64>>>> {
-    let kernel = Kernel::<R>::new(gpu)?;
     let mut out: Vec<Vec<Metrics<f64>>> = vec![vec![]; lanes.len()];
     let per = sim.discard as u64 + sim.average as u64;
     let total: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
     let mut base = 0u64;
-    let mut groups: BTreeMap<u32, Vec<usize>> = BTreeMap::new();
+    // batches share substeps and model flags (a pipeline constant)
+    let mut groups: BTreeMap<(u32, u32), Vec<usize>> = BTreeMap::new();
     for (i, &n) in substeps.iter().enumerate() {
-        groups.entry(n).or_default().push(i);
+        let flags = Params::<f64>::new(&lanes[i].phys, &lanes[i].opt).flags;
+        groups.entry((n, flags)).or_default().push(i);
     }
     let max_bind = gpu.limits.max_storage_buffer_binding_size as usize;
     let state_size = std::mem::size_of::<gpu::layout::GpuState<R>>();
     let row_size = std::mem::size_of::<Metrics<R>>();
-    for (n, idx) in groups {
+    for ((n, _flags), idx) in groups {
         let fourier = idx
             .iter()
             .any(|&i| lanes[i].opt.profile == crate::model::ContactProfile::Fourier30);
@@ -343,7 +345,7 @@ fn run_gpu_typed<R: Real>(
             let batch_total = lanes_in * max_speeds * per;
             let ms = gpu::run_batch(
                 gpu,
-                &kernel,
+                kernel,
                 &b,
                 &mut |s| progress(base + (lanes_in * s).min(batch_total), total),
                 stop,
@@ -362,9 +364,26 @@ fn run_gpu_typed<R: Real>(
     Ok(out)
 }
 
+/// The compiled kernel of the configured precision, built once per run.
+pub enum Kernels {
+    F32(Kernel<f32>),
+    F64(Kernel<f64>),
+}
+
+impl Kernels {
+    pub fn new(gpu: &Gpu, precision: Precision) -> Result<Self> {
+        Ok(match precision {
+            Precision::F32 => Kernels::F32(Kernel::new(gpu)?),
+            Precision::F64 => Kernels::F64(Kernel::new(gpu)?),
+        })
+    }
+}
+
 /// GPU path in the configured precision.
+#[allow(clippy::too_many_arguments)]
 pub fn run_gpu(
     gpu: &Gpu,
+    kernels: &Kernels,
     lanes: &[Lane],
     substeps: &[u32],
     sim: &Simulation,
@@ -372,9 +391,13 @@ pub fn run_gpu(
     stop: &(dyn Fn() -> bool + Sync),
     chunks: &mut Vec<u32>,
 ) -> Result<Vec<Vec<Metrics<f64>>>> {
-    match sim.precision {
-        Precision::F32 => run_gpu_typed::<f32>(gpu, lanes, substeps, sim, progress, stop, chunks),
-        Precision::F64 => run_gpu_typed::<f64>(gpu, lanes, substeps, sim, progress, stop, chunks),
+    match kernels {
+        Kernels::F32(k) => {
+            run_gpu_typed::<f32>(gpu, k, lanes, substeps, sim, progress, stop, chunks)
+        }
+        Kernels::F64(k) => {
+            run_gpu_typed::<f64>(gpu, k, lanes, substeps, sim, progress, stop, chunks)
+        }
     }
 }
 
@@ -401,6 +424,15 @@ pub fn open_backend(
     }
 }
 
+/// Resumable execution: lanes already done (from a checkpoint) are skipped,
+/// the rest run in blocks of `block` lanes, and `sink` sees each finished
+/// lane's rows as soon as its block completes (the checkpoint writer).
+pub struct Resumable<'a> {
+    pub done: HashMap<usize, Vec<Row>>,
+    pub block: usize,
+    pub sink: &'a mut dyn FnMut(usize, &[Row]) -> Result<()>,
+}
+
 /// Runs lanes end to end and reports how.
 pub fn execute(
     lanes: &[Lane],
@@ -409,21 +441,74 @@ pub fn execute(
     progress: Progress,
     stop: &(dyn Fn() -> bool + Sync),
 ) -> Result<Outcome> {
+    let mut sink = |_: usize, _: &[Row]| Ok(());
+    let r = Resumable {
+        done: HashMap::new(),
+        block: usize::MAX,
+        sink: &mut sink,
+    };
+    execute_resumable(lanes, sim, gpu, progress, stop, r)
+}
+
+pub fn execute_resumable(
+    lanes: &[Lane],
+    sim: &Simulation,
+    gpu: Option<&Gpu>,
+    progress: Progress,
+    stop: &(dyn Fn() -> bool + Sync),
+    mut res: Resumable,
+) -> Result<Outcome> {
     let (substeps, groups, warnings) = plan_substeps(lanes, sim);
     for w in &warnings {
         eprintln!("warning: {w}");
     }
     let t0 = Instant::now();
     let mut chunks = vec![];
-    let raw = match gpu {
-        Some(g) => run_gpu(g, lanes, &substeps, sim, progress, stop, &mut chunks)?,
-        None => run_cpu(lanes, &substeps, sim, progress)?,
+    let kernels = match gpu {
+        Some(g) => Some(Kernels::new(g, sim.precision)?),
+        None => None,
     };
+    let per = sim.discard as u64 + sim.average as u64;
+    let total: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
+    let mut rows: Vec<Option<Vec<Row>>> = (0..lanes.len()).map(|i| res.done.remove(&i)).collect();
+    let mut base: u64 = lanes
+        .iter()
+        .zip(&rows)
+        .filter(|(_, r)| r.is_some())
+        .map(|(l, _)| l.speeds.len() as u64 * per)
+        .sum();
+    let todo: Vec<usize> = (0..lanes.len()).filter(|&i| rows[i].is_none()).collect();
+    let (mut run_samples, mut run_steps) = (0u64, 0u64);
+    for block in todo.chunks(res.block.max(1)) {
+        if stop() {
+            bail!("interrupted");
+        }
+        let sub: Vec<Lane> = block.iter().map(|&i| lanes[i].clone()).collect();
+        let subs: Vec<u32> = block.iter().map(|&i| substeps[i]).collect();
+        let block_samples: u64 = sub.iter().map(|l| l.speeds.len() as u64 * per).sum();
+        let prog = |d: u64, _t: u64| progress(base + d.min(block_samples), total);
+        let raw = match (gpu, &kernels) {
+            (Some(g), Some(k)) => run_gpu(g, k, &sub, &subs, sim, &prog, stop, &mut chunks)?,
+            _ => run_cpu(&sub, &subs, sim, &prog)?,
+        };
+        for (j, &i) in block.iter().enumerate() {
+            let r = to_rows(&raw[j])?;
+            (res.sink)(i, &r)?;
+            rows[i] = Some(r);
+        }
+        let (s, st) = total_steps(&sub, &subs, sim);
+        run_samples += s;
+        run_steps += st;
+        base += block_samples;
+        progress(base, total);
+    }
     let wall_s = t0.elapsed().as_secs_f64();
-    let rows = raw.iter().map(|m| to_rows(m)).collect::<Result<Vec<_>>>()?;
-    let (samples, steps) = total_steps(lanes, &substeps, sim);
+    chunks.dedup();
     Ok(Outcome {
-        rows,
+        rows: rows
+            .into_iter()
+            .map(|r| r.expect("every lane ran"))
+            .collect(),
         info: RunInfo {
             backend: if gpu.is_some() {
                 "gpu".into()
@@ -439,9 +524,9 @@ pub fn execute(
             substeps: groups,
             warnings,
             wall_s,
-            instance_steps: steps,
-            instance_steps_per_s: steps as f64 / wall_s.max(1e-9),
-            samples_per_s: samples as f64 / wall_s.max(1e-9),
+            instance_steps: run_steps,
+            instance_steps_per_s: run_steps as f64 / wall_s.max(1e-9),
+            samples_per_s: run_samples as f64 / wall_s.max(1e-9),
             chunk_samples: chunks,
         },
     })

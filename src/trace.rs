@@ -1,24 +1,570 @@
-//! `gearlube-gpu trace`: every sample of one operating point. (Stub: see issue 5.)
+//! `gearlube-gpu trace`: every sample of one operating point, per model.
+//!
+//! How a trace is made (CPU, f64 RK4 with the substeps `grid --backend cpu`
+//! would choose for the same instance, so a trace is the grid's or the
+//! sweep's own trajectory, not a look-alike):
+//!
+//! - **Models**: the `model` axis of `[grid]` (or, failing that, of
+//!   `[sweep]`; with `--branch` the sweep's axis is preferred), else the
+//!   config's top-level `model`. One trace per model, all in one CSV with a
+//!   `model` column. Other axes (viscosity, …) are not expanded: the base
+//!   values of `[gear]`/`[lubricant]` apply.
+//! - **Without `--branch`**: from static equilibrium (ψ = 0) at `--speed`,
+//!   `discard` samples are thrown away, then `N = ceil(cycles · 60 /
+//!   (z_p · rpm · dt))` samples (exactly `cycles` mesh cycles, rounded up to
+//!   a whole sample) are recorded. This is a grid instance: when
+//!   `N >= average`, the first `average` recorded samples are the grid's
+//!   averaging window, so their RMS is its RDTE.
+//! - **With `--branch up`**: the `[sweep]` speeds below `--speed` in
+//!   ascending order, each with `discard + average` samples and the state
+//!   carried on (as a sweep lane does), then `--speed` itself with `discard`
+//!   and the recorded samples. `--branch down` walks the sweep speeds above
+//!   `--speed`, descending. A sweep speed equal to `--speed` (to 1e-9
+//!   relative) is not walked twice: `--speed` is recorded in its place.
+//!
+//! Columns (SI): `model, t, psi, dte, dte_rate, film, contact, pairs, f_en,
+//! f_hn_squeeze, f_hn_entrain, f_friction, t_mp`. `t` is the time since the
+//! end of the discard at `--speed` (the first recorded sample is at `t = dt`);
+//! `psi` the mesh phase in [0, 1) after the sample; `film` is the signed
+//! drive-flank gap `x = b − DTE` of MODEL.md §5: positive while the flanks are
+//! apart, negative while the drive flank touches (then `−film` is the tooth
+//! deflection δ), no saturation at h_min applied; `contact` is `drive`,
+//! `separated` or `back`; the force columns are `physics::forces` at the
+//! recorded state.
 
 use crate::cli::Failure;
-use std::path::Path;
+use crate::config::{self, AxisKey, AxisValues, Config, ConfigError, validate_instance};
+use crate::model::physics::{CONTACT_APART, CONTACT_BACK, CONTACT_DRIVE, Forces};
+use crate::model::{Model, Params, Speed};
+use crate::report;
+use crate::schedule::substeps::{bound, choose};
+use crate::solver::reduce::{Metrics, STATUS_DIVERGED};
+use crate::solver::rk4::Rk4;
+use crate::solver::{Start, Window, run_lane};
+use anyhow::anyhow;
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Instant;
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Branch {
     Up,
     Down,
 }
 
+impl Branch {
+    pub fn name(self) -> &'static str {
+        match self {
+            Branch::Up => "up",
+            Branch::Down => "down",
+        }
+    }
+}
+
+pub const COLUMNS: [&str; 13] = [
+    "model",
+    "t",
+    "psi",
+    "dte",
+    "dte_rate",
+    "film",
+    "contact",
+    "pairs",
+    "f_en",
+    "f_hn_squeeze",
+    "f_hn_entrain",
+    "f_friction",
+    "t_mp",
+];
+
+pub fn contact_name(c: u32) -> &'static str {
+    match c {
+        CONTACT_DRIVE => "drive",
+        CONTACT_APART => "separated",
+        CONTACT_BACK => "back",
+        _ => "?",
+    }
+}
+
+/// One recorded sample.
+#[derive(Clone, Copy, Debug)]
+pub struct TraceRow {
+    /// time since the end of the discard at the traced speed (s)
+    pub t: f64,
+    /// mesh phase as the u32 fraction of a cycle the stepper carries
+    pub psi_u: u32,
+    /// deviation from static equilibrium, e = DTE − DTE_static (the state)
+    pub e: f64,
+    pub dte: f64,
+    pub dte_rate: f64,
+    /// signed drive-flank gap b − DTE
+    pub film: f64,
+    pub forces: Forces<f64>,
+}
+
+impl TraceRow {
+    pub fn psi(&self) -> f64 {
+        crate::model::physics::phase_real(self.psi_u)
+    }
+}
+
+/// The trace of one model.
+#[derive(Clone, Debug)]
+pub struct Trace {
+    pub model: Model,
+    pub substeps: u32,
+    /// speeds walked before the traced one (empty without --branch)
+    pub path: Vec<f64>,
+    /// metrics of the recorded window (all recorded samples)
+    pub window: Metrics<f64>,
+    pub rows: Vec<TraceRow>,
+}
+
+/// What to trace, resolved from the config and the command line.
+#[derive(Clone, Debug)]
+pub struct Plan {
+    pub models: Vec<Model>,
+    pub speed: f64,
+    pub branch: Option<Branch>,
+    /// speeds walked before `speed`, each with discard + average
+    pub path: Vec<f64>,
+    /// recorded samples at `speed` (after its discard)
+    pub samples: u32,
+}
+
+fn cfg_err(cfg: &Config, key: &str, message: String) -> ConfigError {
+    ConfigError {
+        file: cfg.file.display().to_string(),
+        key: key.into(),
+        message,
+    }
+}
+
+fn model_axis(axes: Option<&[config::Axis]>) -> Option<Vec<Model>> {
+    axes?.iter().find_map(|a| match (&a.key, &a.values) {
+        (AxisKey::Model, AxisValues::Models(m)) => Some(m.clone()),
+        _ => None,
+    })
+}
+
+/// The models to trace: `[grid]`'s model axis, else `[sweep]`'s (the other
+/// way round with a branch), else the config's `model`.
+pub fn models(cfg: &Config, branch: Option<Branch>) -> Vec<Model> {
+    let grid = model_axis(cfg.grid.as_deref());
+    let sweep = model_axis(cfg.sweep.as_ref().map(|s| s.axes.as_slice()));
+    let found = if branch.is_some() {
+        sweep.or(grid)
+    } else {
+        grid.or(sweep)
+    };
+    let mut ms = found.unwrap_or_else(|| vec![cfg.opt.model]);
+    let mut seen = vec![];
+    ms.retain(|m| {
+        let new = !seen.contains(m);
+        seen.push(*m);
+        new
+    });
+    ms
+}
+
+/// Samples in `cycles` mesh cycles at `rpm`, rounded up to a whole sample
+/// (the 1e-9 keeps an exact whole number, 40 at 3000 rpm, from rounding up
+/// on its last bit).
+pub fn samples_for(cycles: u32, rpm: f64, teeth_pinion: f64, dt: f64) -> u64 {
+    let per_cycle = 60.0 / (teeth_pinion * rpm * dt);
+    (cycles as f64 * per_cycle - 1e-9).ceil().max(1.0) as u64
+}
+
+/// Speeds walked before `speed` on a branch: the sweep's speeds below it
+/// ascending (up) or above it descending (down).
+pub fn approach(cfg: &Config, speed: f64, branch: Branch) -> Result<Vec<f64>, ConfigError> {
+    let sw = cfg.sweep.as_ref().ok_or_else(|| {
+        cfg_err(
+            cfg,
+            "[sweep]",
+            format!(
+                "missing: --branch {} walks the [sweep] speeds to --speed; add a [sweep] table with speed_rpm = {{ from, to, ratio }}",
+                branch.name()
+            ),
+        )
+    })?;
+    let same = |s: f64| (s - speed).abs() <= 1e-9 * speed;
+    let mut path: Vec<f64> = match branch {
+        Branch::Up => sw
+            .speeds
+            .iter()
+            .copied()
+            .filter(|&s| s < speed && !same(s))
+            .collect(),
+        Branch::Down => sw
+            .speeds
+            .iter()
+            .copied()
+            .filter(|&s| s > speed && !same(s))
+            .collect(),
+    };
+    path.sort_by(f64::total_cmp);
+    if branch == Branch::Down {
+        path.reverse();
+    }
+    Ok(path)
+}
+
+/// Resolves and validates what to trace (config errors: exit status 2).
+pub fn plan(
+    cfg: &Config,
+    speed: f64,
+    branch: Option<Branch>,
+    cycles: u32,
+) -> Result<Plan, ConfigError> {
+    if !(speed.is_finite() && speed > 0.0) {
+        return Err(cfg_err(
+            cfg,
+            "--speed",
+            format!("{speed} is not allowed: a pinion speed in rpm, finite and > 0"),
+        ));
+    }
+    if cycles == 0 {
+        return Err(cfg_err(
+            cfg,
+            "--cycles",
+            "0 is not allowed: record at least one mesh cycle".into(),
+        ));
+    }
+    validate_instance(cfg, &cfg.phys, Some(speed))?;
+    let path = match branch {
+        None => vec![],
+        Some(b) => approach(cfg, speed, b)?,
+    };
+    for &s in &path {
+        validate_instance(cfg, &cfg.phys, Some(s))?;
+    }
+    let samples = samples_for(cycles, speed, cfg.phys.teeth_pinion, cfg.sim.dt);
+    if samples > 50_000_000 {
+        return Err(cfg_err(
+            cfg,
+            "--cycles",
+            format!(
+                "{cycles} is not allowed: {samples} samples per model, more than the 50 million a trace holds in memory"
+            ),
+        ));
+    }
+    Ok(Plan {
+        models: models(cfg, branch),
+        speed,
+        branch,
+        path,
+        samples: samples as u32,
+    })
+}
+
+fn diverged(m: Model, rpm: f64, at: &Metrics<f64>, what: &str) -> anyhow::Error {
+    anyhow!(
+        "{} diverged at {rpm} rpm ({what}), sample {} of that operating point: |DTE| left its physical bound or went non-finite",
+        m.name(),
+        at.diverged_sample
+    )
+}
+
+/// Integrates the plan, models in parallel. `progress(done, total)` in samples.
+pub fn compute(
+    cfg: &Config,
+    plan: &Plan,
+    progress: &(dyn Fn(u64, u64) + Sync),
+) -> anyhow::Result<Vec<Trace>> {
+    let sim = &cfg.sim;
+    let per = sim.discard as u64 + sim.average as u64;
+    let total = plan.models.len() as u64
+        * (plan.path.len() as u64 * per + sim.discard as u64 + plan.samples as u64);
+    let done = AtomicU64::new(0);
+    plan.models
+        .par_iter()
+        .map(|&model| {
+            let mut opt = cfg.opt;
+            opt.model = model;
+            let p: Params<f64> = Params::new(&cfg.phys, &opt);
+            let (n, _) = choose(&bound(&cfg.phys, &opt, sim.dt), sim.substeps);
+            let mut stepper = Rk4 {
+                dt: sim.dt,
+                substeps: n,
+            };
+            let speed = |r: f64| Speed::new(r, cfg.phys.teeth_pinion, sim.dt, n);
+            let mut start = Start::<f64>::default();
+            // one call per speed: the lane driver carries nothing but the
+            // state between speeds, so this is the sweep lane's trajectory
+            for &r in &plan.path {
+                let win = Window {
+                    discard: sim.discard,
+                    average: sim.average,
+                };
+                let (ms, s) = run_lane(&p, &[speed(r)], win, &mut stepper, start, |_| {});
+                if ms[0].status == STATUS_DIVERGED {
+                    return Err(diverged(model, r, &ms[0], "on the way to the traced speed"));
+                }
+                start = s;
+                let d = done.fetch_add(per, Ordering::Relaxed) + per;
+                progress(d, total);
+            }
+            let dte_static = p.b + p.delta_s;
+            let mut rows = Vec::with_capacity(plan.samples as usize);
+            let win = Window {
+                discard: sim.discard,
+                average: plan.samples,
+            };
+            let (ms, _) = run_lane(&p, &[speed(plan.speed)], win, &mut stepper, start, |s| {
+                let dte = dte_static + s.e;
+                rows.push(TraceRow {
+                    t: s.index as f64 * sim.dt,
+                    psi_u: s.psi,
+                    e: s.e,
+                    dte,
+                    dte_rate: s.v,
+                    film: p.b - dte,
+                    forces: *s.forces,
+                });
+            });
+            if ms[0].status == STATUS_DIVERGED {
+                return Err(diverged(model, plan.speed, &ms[0], "the traced speed"));
+            }
+            let d = done.fetch_add(sim.discard as u64 + plan.samples as u64, Ordering::Relaxed)
+                + sim.discard as u64
+                + plan.samples as u64;
+            progress(d, total);
+            Ok(Trace {
+                model,
+                substeps: n,
+                path: plan.path.clone(),
+                window: ms[0],
+                rows,
+            })
+        })
+        .collect()
+}
+
+fn num(x: f64) -> String {
+    if x.is_finite() {
+        format!("{x:e}")
+    } else {
+        "NaN".into()
+    }
+}
+
+/// The CSV as bytes: every number in the shortest form that reads back to
+/// the same f64.
+pub fn render_csv(traces: &[Trace]) -> anyhow::Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(vec![]);
+    w.write_record(COLUMNS)?;
+    for tr in traces {
+        for r in &tr.rows {
+            let f = &r.forces;
+            w.write_record([
+                tr.model.name().to_string(),
+                num(r.t),
+                num(r.psi()),
+                num(r.dte),
+                num(r.dte_rate),
+                num(r.film),
+                contact_name(f.contact).to_string(),
+                f.pairs.to_string(),
+                num(f.f_en),
+                num(f.f_hn_squeeze),
+                num(f.f_hn_entrain),
+                num(f.f_friction),
+                num(f.t_mp),
+            ])?;
+        }
+    }
+    Ok(w.into_inner()?)
+}
+
+/// Output files besides the CSV: manifest, then the plots if asked for.
+pub fn outputs(output: &Path, plot: bool) -> Vec<PathBuf> {
+    let mut v = vec![report::sibling(output, ".manifest.json")];
+    if plot {
+        v.extend(report::trace_plots::paths(output));
+    }
+    v
+}
+
+fn manifest(
+    cfg: &Config,
+    plan: &Plan,
+    cycles: u32,
+    output: &Path,
+    traces: &[Trace],
+    wall_s: f64,
+) -> serde_json::Value {
+    let sim = &cfg.sim;
+    let steps: u64 = traces
+        .iter()
+        .map(|t| {
+            (t.path.len() as u64 * (sim.discard as u64 + sim.average as u64)
+                + sim.discard as u64
+                + plan.samples as u64)
+                * t.substeps as u64
+        })
+        .sum();
+    let samples: u64 = traces
+        .iter()
+        .map(|t| {
+            t.path.len() as u64 * (sim.discard as u64 + sim.average as u64)
+                + sim.discard as u64
+                + plan.samples as u64
+        })
+        .sum();
+    let mut groups: Vec<crate::engine::SubstepGroup> = vec![];
+    for t in traces {
+        let mut opt = cfg.opt;
+        opt.model = t.model;
+        let b = bound(&cfg.phys, &opt, sim.dt);
+        groups.push(crate::engine::SubstepGroup {
+            substeps: t.substeps,
+            lanes: 1,
+            bound: (b.stiffness, b.damping),
+            reason: format!(
+                "{}: dt·|λ| = {:.3} at one substep",
+                t.model.name(),
+                b.worst()
+            ),
+        });
+    }
+    let warnings: Vec<String> = traces
+        .iter()
+        .filter_map(|t| {
+            let mut opt = cfg.opt;
+            opt.model = t.model;
+            choose(&bound(&cfg.phys, &opt, sim.dt), sim.substeps).1
+        })
+        .collect();
+    let info = crate::engine::RunInfo {
+        backend: "cpu".into(),
+        adapter: None,
+        precision: "f64 (CPU RK4)".into(),
+        substeps: groups,
+        warnings,
+        wall_s,
+        instance_steps: steps,
+        instance_steps_per_s: steps as f64 / wall_s.max(1e-9),
+        samples_per_s: samples as f64 / wall_s.max(1e-9),
+        chunk_samples: vec![],
+    };
+    let rows: usize = traces.iter().map(|t| t.rows.len()).sum();
+    let mut man = report::manifest::build(
+        cfg,
+        "trace",
+        &output.display().to_string(),
+        traces.len(),
+        rows,
+        &info,
+    );
+    let per_model: Vec<serde_json::Value> = traces
+        .iter()
+        .map(|t| {
+            serde_json::json!({
+                "model": t.model.name(),
+                "substeps": t.substeps,
+                "recorded_window": {
+                    "rdte": t.window.rdte,
+                    "odte": t.window.odte,
+                    "dte_min": t.window.dte_min,
+                    "dte_max": t.window.dte_max,
+                    "separated_fraction": t.window.separated_fraction,
+                    "back_contact_fraction": t.window.back_contact_fraction,
+                },
+            })
+        })
+        .collect();
+    if let Some(o) = man.as_object_mut() {
+        o.insert(
+            "trace".into(),
+            serde_json::json!({
+                "speed_rpm": plan.speed,
+                "branch": plan.branch.map(|b| b.name()),
+                "path_speeds_rpm": plan.path,
+                "cycles": cycles,
+                "samples_recorded": plan.samples,
+                "discard": sim.discard,
+                "average_per_path_speed": sim.average,
+                "start": "static equilibrium, psi = 0",
+                "t": "time since the end of the discard at speed_rpm; first sample at t = dt",
+                "film": "signed drive-flank gap b - DTE (negative while the drive flank touches)",
+                "models": per_model,
+            }),
+        );
+    }
+    man
+}
+
 pub fn run(
-    _config: &Path,
-    _speed: f64,
-    _branch: Option<Branch>,
-    _cycles: u32,
-    _output: &Path,
-    _plot: bool,
-    _force: bool,
+    config: &Path,
+    speed: f64,
+    branch: Option<Branch>,
+    cycles: u32,
+    output: &Path,
+    plot: bool,
+    force: bool,
 ) -> Result<(), Failure> {
-    Err(Failure::Run(anyhow::anyhow!(
-        "trace is not implemented yet"
-    )))
+    let cfg = config::load(config)?;
+    let plan = plan(&cfg, speed, branch, cycles)?;
+    report::check_writable(output, force)?;
+    for f in outputs(output, plot) {
+        report::check_writable(&f, force)?;
+    }
+    let sim = &cfg.sim;
+    let total = plan.models.len() as u64
+        * (plan.path.len() as u64 * (sim.discard as u64 + sim.average as u64)
+            + sim.discard as u64
+            + plan.samples as u64);
+    let pb = crate::cli::progress_bar(total, "trace");
+    let progress = |d: u64, _t: u64| pb.set_position(d);
+    let t0 = Instant::now();
+    let traces = compute(&cfg, &plan, &progress)?;
+    let wall_s = t0.elapsed().as_secs_f64();
+    pb.finish_and_clear();
+    report::write_atomic(output, &render_csv(&traces)?)?;
+    let man = manifest(&cfg, &plan, cycles, output, &traces, wall_s);
+    report::write_atomic(
+        &report::sibling(output, ".manifest.json"),
+        serde_json::to_string_pretty(&man)
+            .map_err(anyhow::Error::from)?
+            .as_bytes(),
+    )?;
+    if plot {
+        let b = cfg.phys.derived().b;
+        for f in report::trace_plots::trace_plots(output, &traces, b, cfg.phys.torque, &plan)? {
+            eprintln!("plot: {}", f.display());
+        }
+    }
+    for t in &traces {
+        eprintln!(
+            "{}: {} substeps, RMS DTE {:.4} um over {} recorded samples, DTE {:.2}..{:.2} um, separated {:.1}%, back contact {:.1}%",
+            t.model.name(),
+            t.substeps,
+            t.window.rdte * 1e6,
+            t.rows.len(),
+            t.window.dte_min * 1e6,
+            t.window.dte_max * 1e6,
+            100.0 * t.window.separated_fraction,
+            100.0 * t.window.back_contact_fraction,
+        );
+    }
+    eprintln!(
+        "{} model(s) at {} rpm{}{} in {:.2} s -> {}",
+        traces.len(),
+        plan.speed,
+        match plan.branch {
+            Some(b) => format!(", {} branch", b.name()),
+            None => String::new(),
+        },
+        if plan.path.is_empty() {
+            String::new()
+        } else {
+            format!(" (via {} sweep speeds)", plan.path.len())
+        },
+        wall_s,
+        output.display()
+    );
+    Ok(())
 }

@@ -7,25 +7,37 @@ use super::shader::{max_chunk, source};
 use crate::model::{Forces, Params, Real, Speed};
 use crate::solver::reduce::{Acc, Metrics, acc_reset};
 use anyhow::{Result, anyhow, bail};
+use std::collections::HashMap;
 use std::marker::PhantomData;
+use std::sync::Mutex;
 use std::time::Instant;
 use wgpu::util::DeviceExt;
 
-/// Compiled pipelines for one precision.
+/// Compiled pipelines for one precision: `integrate` once per model-flags
+/// value (a pipeline constant, `FLAGS` in the shader), `probe` general.
 pub struct Kernel<R> {
-    integrate: wgpu::ComputePipeline,
+    module: wgpu::ShaderModule,
+    integrate: Mutex<HashMap<u32, wgpu::ComputePipeline>>,
     probe: wgpu::ComputePipeline,
     _r: PhantomData<R>,
 }
 
-fn pipeline(gpu: &Gpu, module: &wgpu::ShaderModule, entry: &str) -> wgpu::ComputePipeline {
+fn pipeline(
+    gpu: &Gpu,
+    module: &wgpu::ShaderModule,
+    entry: &str,
+    constants: &[(&str, f64)],
+) -> wgpu::ComputePipeline {
     gpu.device
         .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
             label: Some(entry),
             layout: None,
             module,
             entry_point: Some(entry),
-            compilation_options: Default::default(),
+            compilation_options: wgpu::PipelineCompilationOptions {
+                constants,
+                ..Default::default()
+            },
             cache: None,
         })
 }
@@ -39,8 +51,7 @@ impl<R: Real> Kernel<R> {
                 label: Some("gearlube kernel"),
                 source: wgpu::ShaderSource::Wgsl(source::<R>().into()),
             });
-        let integrate = pipeline(gpu, &module, "integrate");
-        let probe = pipeline(gpu, &module, "probe");
+        let probe = pipeline(gpu, &module, "probe", &[]);
         if let Some(e) = pollster::block_on(scope.pop()) {
             bail!(
                 "the {} kernel failed to compile on {}: {e}",
@@ -49,10 +60,29 @@ impl<R: Real> Kernel<R> {
             );
         }
         Ok(Kernel {
-            integrate,
+            module,
+            integrate: Mutex::default(),
             probe,
             _r: PhantomData,
         })
+    }
+
+    fn integrate(&self, gpu: &Gpu, flags: u32) -> Result<wgpu::ComputePipeline> {
+        let mut cache = self.integrate.lock().expect("pipeline cache");
+        if let Some(p) = cache.get(&flags) {
+            return Ok(p.clone());
+        }
+        let scope = gpu.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let p = pipeline(gpu, &self.module, "integrate", &[("FLAGS", flags as f64)]);
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            bail!(
+                "the {} kernel failed to compile on {} (flags {flags}): {e}",
+                R::WGSL,
+                gpu.desc.name
+            );
+        }
+        cache.insert(flags, p.clone());
+        Ok(p)
     }
 }
 
@@ -136,12 +166,15 @@ pub fn run_batch<R: Real>(
     stop: &dyn Fn() -> bool,
 ) -> Result<Vec<Metrics<R>>> {
     let n = b.params.len();
-    let fourier = b
-        .params
-        .iter()
-        .any(|p| p.flags & crate::model::physics::FLAG_FOURIER != 0);
+    let flags = b.params.first().map(|p| p.flags).unwrap_or(0);
+    if b.params.iter().any(|p| p.flags != flags) {
+        bail!("internal: a batch must share its model flags (they are a pipeline constant)");
+    }
+    let integrate = kernel.integrate(gpu, flags)?;
+    let fourier = flags & crate::model::physics::FLAG_FOURIER != 0;
     let cap = max_chunk(b.substeps, fourier, b.discard + b.average);
-    if b.chunk == 0 || b.chunk > cap {
+    // GEARLUBE_UNSAFE_CHUNK lets examples/capprobe.rs go past the budget on purpose
+    if b.chunk == 0 || (b.chunk > cap && std::env::var_os("GEARLUBE_UNSAFE_CHUNK").is_none()) {
         bail!(
             "chunk of {} samples per dispatch is outside 1..={cap} for {} substeps (loop cap)",
             b.chunk,
@@ -193,7 +226,7 @@ pub fn run_batch<R: Real>(
     if let Some(e) = pollster::block_on(oom.pop()) {
         bail!("out of GPU memory for {n} instances: {e}");
     }
-    let layout = kernel.integrate.get_bind_group_layout(0);
+    let layout = integrate.get_bind_group_layout(0);
     let bind = gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
         label: Some("integrate"),
         layout: &layout,
@@ -237,7 +270,7 @@ pub fn run_batch<R: Real>(
         let mut enc = gpu.device.create_command_encoder(&Default::default());
         {
             let mut pass = enc.begin_compute_pass(&Default::default());
-            pass.set_pipeline(&kernel.integrate);
+            pass.set_pipeline(&integrate);
             pass.set_bind_group(0, &bind, &[]);
             for _ in 0..k {
                 pass.dispatch_workgroups(wx, wy, 1);

@@ -1,9 +1,12 @@
 //! What is written: CSV rows, the JSON manifest beside them, plots.
 
+pub mod checkpoint;
 pub mod csv_out;
 pub mod jumps;
 pub mod manifest;
+pub mod merge;
 pub mod plots;
+pub mod trace_plots;
 
 use anyhow::{Context, Result, bail};
 use std::path::{Path, PathBuf};

@@ -1,18 +1,715 @@
-//! Plots with plotters. (Stub: filled in by the sweep and trace work.)
+//! Sweep plots with plotters, written beside the CSV (PNG; SVG on request).
+//!
+//! - `<stem>_odte.png`, `<stem>_rdte.png`: ODTE and RDTE against speed, one
+//!   colour per lane pair, the up branch solid with filled circles, the down
+//!   branch dashed with open triangles (the paper's Figs. 6–10, 16–18). With
+//!   more than 12 pairs an evenly spread subset of 8 is drawn (the title
+//!   says so); the heatmaps show them all.
+//! - When the pairs differ in viscosity (or film width) with at least three
+//!   values: `<stem>_heatmap_<group>_<dir>.png`, ODTE over (speed, that
+//!   axis) for each direction, and `<stem>_overlap_<group>.png`, the overlap
+//!   range(s) and jump speeds against the axis. A group is one combination
+//!   of everything else (model, the other scalars, film options).
 
 use super::jumps::JumpSummary;
-use crate::engine::Row;
+use crate::config::{Direction, param_spec};
+use crate::engine::{Row, Status};
 use crate::schedule::Lane;
-use anyhow::Result;
+use anyhow::{Result, anyhow};
+use plotters::coord::Shift;
+use plotters::prelude::*;
 use std::path::{Path, PathBuf};
 
+const W: u32 = 1200;
+const H: u32 = 760;
+const MAX_LINE_PAIRS: usize = 12;
+const SUBSET_PAIRS: usize = 8;
+
+fn e<E: std::fmt::Debug>(x: E) -> anyhow::Error {
+    anyhow!("plot: {x:?}")
+}
+
+/// Colours that stay apart on white (Tableau 10).
+const PALETTE: [RGBColor; 10] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+];
+
+/// Which metric of a row a plot shows, in µm.
+#[derive(Clone, Copy)]
+enum Metric {
+    Odte,
+    Rdte,
+}
+
+impl Metric {
+    fn get(self, r: &Row) -> Option<f64> {
+        if r.status != Status::Ok {
+            return None;
+        }
+        let v = match self {
+            Metric::Odte => r.m.odte,
+            Metric::Rdte => r.m.rdte,
+        } * 1e6;
+        v.is_finite().then_some(v)
+    }
+    fn name(self) -> &'static str {
+        match self {
+            Metric::Odte => "ODTE",
+            Metric::Rdte => "RDTE",
+        }
+    }
+    fn long(self) -> &'static str {
+        match self {
+            Metric::Odte => "ODTE, RMS of sample-to-sample DTE change (µm)",
+            Metric::Rdte => "RDTE, RMS of DTE (µm)",
+        }
+    }
+}
+
+/// The scalar or option values that tell pairs apart.
+fn describe(lane: &Lane, fields: &[&str]) -> String {
+    let mut phys = lane.phys.clone();
+    let mut parts = vec![];
+    for f in fields {
+        parts.push(match *f {
+            "model" => lane.opt.model.name().to_string(),
+            "viscosity" => format!("η={} Pa s", sig(lane.phys.viscosity)),
+            "film_width" => format!("2a={} µm", sig(lane.phys.film_width * 1e6)),
+            "film_in_contact" => {
+                if lane.opt.film_in_contact {
+                    "film in contact".into()
+                } else {
+                    "base".into()
+                }
+            }
+            "films" => format!("films={:?}", lane.opt.films).to_lowercase(),
+            k => {
+                let spec = param_spec(k).expect("known key");
+                let v = *(spec.field)(&mut phys);
+                match k {
+                    "backlash" => format!("2b={} µm", sig(v * 1e6)),
+                    "torque" => format!("T={} N m", sig(v)),
+                    "friction" => format!("μ={}", sig(v)),
+                    _ => format!("{k}={} {}", sig(v), spec.unit),
+                }
+            }
+        });
+    }
+    parts.join(", ")
+}
+
+fn sig(x: f64) -> String {
+    let s = format!("{:.3}", x);
+    let s = s.trim_end_matches('0').trim_end_matches('.').to_string();
+    if x != 0.0 && (x.abs() < 0.01 || x.abs() >= 1e5) {
+        format!("{x:.3e}")
+    } else {
+        s
+    }
+}
+
+/// Fields whose value differs between the pairs.
+fn varying(lanes: &[Lane], jumps: &[JumpSummary], extra: &[&str]) -> Vec<&'static str> {
+    let first = |j: &JumpSummary| &lanes[j.up.or(j.down).expect("a lane")];
+    let mut out: Vec<&'static str> = vec![];
+    let all: Vec<&'static str> = ["model", "viscosity", "film_width"]
+        .into_iter()
+        .chain(extra.iter().filter_map(|k| param_spec(k).map(|s| s.key)))
+        .chain(["film_in_contact", "films"])
+        .collect();
+    for f in all {
+        let d: Vec<String> = jumps.iter().map(|j| describe(first(j), &[f])).collect();
+        if d.iter().any(|x| *x != d[0]) {
+            out.push(f);
+        }
+    }
+    out
+}
+
+fn stem(csv: &Path) -> String {
+    csv.file_stem()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_else(|| "sweep".into())
+}
+
+fn slug(s: &str) -> String {
+    let mut o = String::new();
+    for c in s.chars() {
+        if c.is_ascii_alphanumeric() || c == '.' {
+            o.push(c);
+        } else if !o.ends_with('_') {
+            o.push('_');
+        }
+    }
+    o.trim_matches('_').to_string()
+}
+
+/// A line plot's data: per pair, label and the two branches (ascending).
+struct Lines {
+    title: String,
+    metric: Metric,
+    series: Vec<(String, Vec<(f64, f64)>, Vec<(f64, f64)>)>,
+}
+
+fn branch(lane: &Lane, rows: &[Row], m: Metric) -> Vec<(f64, f64)> {
+    let mut v: Vec<(f64, f64)> = lane
+        .speeds
+        .iter()
+        .zip(rows)
+        .filter_map(|(&s, r)| m.get(r).map(|y| (s, y)))
+        .collect();
+    v.sort_by(|a, b| a.0.total_cmp(&b.0));
+    v
+}
+
+fn draw_lines<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Lines) -> Result<()> {
+    root.fill(&WHITE).map_err(e)?;
+    let pts = d.series.iter().flat_map(|s| s.1.iter().chain(s.2.iter()));
+    let (mut x0, mut x1, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, 0.0f64);
+    for &(x, y) in pts {
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        y1 = y1.max(y);
+    }
+    if !x0.is_finite() {
+        x0 = 0.0;
+        x1 = 1.0;
+    }
+    if x1 <= x0 {
+        x1 = x0 + 1.0;
+    }
+    let y1 = if y1 > 0.0 { y1 * 1.08 } else { 1.0 };
+    let mut chart = ChartBuilder::on(root)
+        .caption(&d.title, ("sans-serif", 26))
+        .margin(16)
+        .x_label_area_size(56)
+        .y_label_area_size(80)
+        .build_cartesian_2d(x0..x1, 0.0..y1)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc("pinion speed (rpm)")
+        .y_desc(d.metric.long())
+        .label_style(("sans-serif", 18))
+        .axis_desc_style(("sans-serif", 20))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(e)?;
+    for (i, (label, up, down)) in d.series.iter().enumerate() {
+        let c = PALETTE[i % PALETTE.len()];
+        if !up.is_empty() {
+            chart
+                .draw_series(LineSeries::new(up.iter().copied(), c.stroke_width(2)))
+                .map_err(e)?
+                .label(format!("{label} — up"))
+                .legend(move |(x, y)| {
+                    EmptyElement::at((x, y))
+                        + PathElement::new(vec![(-2, 0), (22, 0)], c.stroke_width(2))
+                        + Circle::new((10, 0), 4, c.filled())
+                });
+            chart
+                .draw_series(up.iter().map(|&p| Circle::new(p, 3, c.filled())))
+                .map_err(e)?;
+        }
+        if !down.is_empty() {
+            chart
+                .draw_series(DashedLineSeries::new(
+                    down.iter().copied(),
+                    8,
+                    5,
+                    c.stroke_width(2),
+                ))
+                .map_err(e)?
+                .label(format!("{label} — down"))
+                .legend(move |(x, y)| {
+                    EmptyElement::at((x, y))
+                        + PathElement::new(vec![(-2, 0), (6, 0)], c.stroke_width(2))
+                        + PathElement::new(vec![(14, 0), (22, 0)], c.stroke_width(2))
+                        + TriangleMarker::new((10, 0), 5, c.stroke_width(1))
+                });
+            chart
+                .draw_series(
+                    down.iter()
+                        .map(|&p| TriangleMarker::new(p, 5, c.stroke_width(1))),
+                )
+                .map_err(e)?;
+        }
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 16))
+        .draw()
+        .map_err(e)?;
+    root.present().map_err(e)?;
+    Ok(())
+}
+
+/// A heatmap: ODTE over (speed, axis value) for one direction of one group.
+struct Heat {
+    title: String,
+    axis_label: String,
+    /// ascending speeds, ascending axis values, z[axis][speed] in µm
+    speeds: Vec<f64>,
+    values: Vec<f64>,
+    z: Vec<Vec<f64>>,
+    log_y: bool,
+}
+
+fn edges(v: &[f64], log: bool) -> Vec<f64> {
+    let n = v.len();
+    let f = |x: f64| if log { x.ln() } else { x };
+    let g = |x: f64| if log { x.exp() } else { x };
+    if n == 1 {
+        return vec![v[0] * 0.95, v[0] * 1.05];
+    }
+    let mut out = vec![g(f(v[0]) - (f(v[1]) - f(v[0])) / 2.0)];
+    for k in 0..n - 1 {
+        out.push(g((f(v[k]) + f(v[k + 1])) / 2.0));
+    }
+    out.push(g(f(v[n - 1]) + (f(v[n - 1]) - f(v[n - 2])) / 2.0));
+    out
+}
+
+fn draw_heat<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Heat) -> Result<()> {
+    root.fill(&WHITE).map_err(e)?;
+    let (main, bar) = root.split_horizontally(W - 150);
+    let xe = edges(&d.speeds, false);
+    let ye = edges(&d.values, d.log_y);
+    let zs: Vec<f64> =
+        d.z.iter()
+            .flatten()
+            .copied()
+            .filter(|z| z.is_finite() && *z > 0.0)
+            .collect();
+    let zmin = zs.iter().copied().fold(f64::INFINITY, f64::min);
+    let zmax = zs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let (zmin, zmax) = if zmin.is_finite() && zmax > zmin {
+        (zmin, zmax)
+    } else {
+        (0.1, 10.0)
+    };
+    // log colour scale: ODTE spans an order of magnitude between branches
+    let colour = |z: f64| -> RGBColor {
+        if !(z.is_finite() && z > 0.0) {
+            return RGBColor(255, 255, 255);
+        }
+        let h = ((z.ln() - zmin.ln()) / (zmax.ln() - zmin.ln())).clamp(0.0, 1.0);
+        ViridisRGB.get_color(h as f32)
+    };
+    let (x0, x1) = (xe[0], *xe.last().expect("edges"));
+    let (y0, y1) = (ye[0], *ye.last().expect("edges"));
+    let cells: Vec<(f64, f64, f64, f64, RGBColor)> = (0..d.values.len())
+        .flat_map(|j| {
+            let ye = &ye;
+            let xe = &xe;
+            (0..d.speeds.len())
+                .map(move |k| (xe[k], ye[j], xe[k + 1], ye[j + 1], colour(d.z[j][k])))
+        })
+        .collect();
+    macro_rules! body {
+        ($chart:expr) => {{
+            let mut chart = $chart;
+            chart
+                .configure_mesh()
+                .disable_mesh()
+                .x_desc("pinion speed (rpm)")
+                .y_desc(d.axis_label.as_str())
+                .label_style(("sans-serif", 18))
+                .axis_desc_style(("sans-serif", 20))
+                .draw()
+                .map_err(e)?;
+            chart
+                .draw_series(
+                    cells
+                        .iter()
+                        .map(|&(a, b, c, dd, col)| Rectangle::new([(a, b), (c, dd)], col.filled())),
+                )
+                .map_err(e)?;
+        }};
+    }
+    let mut b = ChartBuilder::on(&main);
+    b.caption(&d.title, ("sans-serif", 24))
+        .margin(16)
+        .x_label_area_size(56)
+        .y_label_area_size(90);
+    if d.log_y {
+        body!(
+            b.build_cartesian_2d(x0..x1, (y0..y1).log_scale())
+                .map_err(e)?
+        );
+    } else {
+        body!(b.build_cartesian_2d(x0..x1, y0..y1).map_err(e)?);
+    }
+    // colour bar
+    let mut cb = ChartBuilder::on(&bar)
+        .margin_top(60)
+        .margin_bottom(72)
+        .margin_right(10)
+        .y_label_area_size(70)
+        .caption("ODTE (µm)", ("sans-serif", 18))
+        .build_cartesian_2d(0.0..1.0, (zmin..zmax).log_scale())
+        .map_err(e)?;
+    cb.configure_mesh()
+        .disable_x_mesh()
+        .disable_x_axis()
+        .disable_y_mesh()
+        .label_style(("sans-serif", 16))
+        .draw()
+        .map_err(e)?;
+    let n = 100;
+    cb.draw_series((0..n).map(|i| {
+        let a = (zmin.ln() + (zmax.ln() - zmin.ln()) * i as f64 / n as f64).exp();
+        let b = (zmin.ln() + (zmax.ln() - zmin.ln()) * (i + 1) as f64 / n as f64).exp();
+        Rectangle::new([(0.0, a), (1.0, b)], colour((a * b).sqrt()).filled())
+    }))
+    .map_err(e)?;
+    root.present().map_err(e)?;
+    Ok(())
+}
+
+/// Overlap ranges and jump speeds against the swept axis for one group.
+struct Over {
+    title: String,
+    axis_label: String,
+    log_x: bool,
+    /// (axis value, summary)
+    pts: Vec<(f64, JumpSummary)>,
+    /// the sweep's speed range, for the y axis
+    speeds: (f64, f64),
+}
+
+fn draw_over<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Over) -> Result<()> {
+    root.fill(&WHITE).map_err(e)?;
+    let xs: Vec<f64> = d.pts.iter().map(|p| p.0).collect();
+    let (mut x0, mut x1) = (
+        xs.iter().copied().fold(f64::INFINITY, f64::min),
+        xs.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+    );
+    if d.log_x {
+        x0 /= 1.15;
+        x1 *= 1.15;
+    } else {
+        let p = (x1 - x0).max(x0.abs() * 0.1).max(1e-12) * 0.05;
+        x0 -= p;
+        x1 += p;
+    }
+    let (y0, y1) = (d.speeds.0 * 0.97, d.speeds.1 * 1.03);
+    let blue = PALETTE[0];
+    let orange = PALETTE[3];
+    let red = PALETTE[1];
+    let green = PALETTE[2];
+    macro_rules! body {
+        ($chart:expr) => {{
+            let mut chart = $chart;
+            chart
+                .configure_mesh()
+                .x_desc(d.axis_label.as_str())
+                .y_desc("pinion speed (rpm)")
+                .label_style(("sans-serif", 18))
+                .axis_desc_style(("sans-serif", 20))
+                .light_line_style(RGBColor(235, 235, 235))
+                .draw()
+                .map_err(e)?;
+            let seg = |get: fn(&JumpSummary) -> &super::jumps::Region| {
+                d.pts
+                    .iter()
+                    .filter_map(move |(x, j)| {
+                        let r = get(j);
+                        r.overlap.map(|_| {
+                            PathElement::new(
+                                vec![(*x, r.overlap_from_rpm), (*x, r.overlap_to_rpm)],
+                                ShapeStyle::from(&blue).stroke_width(6),
+                            )
+                        })
+                    })
+                    .collect::<Vec<_>>()
+            };
+            chart
+                .draw_series(seg(|j| &j.primary))
+                .map_err(e)?
+                .label("overlap range, primary region")
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x - 2, y), (x + 22, y)], blue.stroke_width(6))
+                });
+            let sec: Vec<_> = d
+                .pts
+                .iter()
+                .filter_map(|(x, j)| {
+                    j.second.overlap.map(|_| {
+                        PathElement::new(
+                            vec![
+                                (*x, j.second.overlap_from_rpm),
+                                (*x, j.second.overlap_to_rpm),
+                            ],
+                            orange.stroke_width(6),
+                        )
+                    })
+                })
+                .collect();
+            chart
+                .draw_series(sec)
+                .map_err(e)?
+                .label("overlap range, second region")
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x - 2, y), (x + 22, y)], orange.stroke_width(6))
+                });
+            let up: Vec<_> = d
+                .pts
+                .iter()
+                .flat_map(|(x, j)| {
+                    [j.primary.jump_up, j.second.jump_up]
+                        .into_iter()
+                        .flatten()
+                        .map(move |(s, _)| TriangleMarker::new((*x, s), 7, red.filled()))
+                })
+                .collect();
+            chart
+                .draw_series(up)
+                .map_err(e)?
+                .label("jump-up speed (up branch)")
+                .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 7, red.filled()));
+            let down: Vec<_> = d
+                .pts
+                .iter()
+                .flat_map(|(x, j)| {
+                    [j.primary.jump_down, j.second.jump_down]
+                        .into_iter()
+                        .flatten()
+                        .map(move |(s, _)| Cross::new((*x, s), 6, green.stroke_width(3)))
+                })
+                .collect();
+            chart
+                .draw_series(down)
+                .map_err(e)?
+                .label("jump-down speed (down branch)")
+                .legend(move |(x, y)| Cross::new((x + 10, y), 6, green.stroke_width(3)));
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::UpperRight)
+                .background_style(WHITE.mix(0.85))
+                .border_style(BLACK)
+                .label_font(("sans-serif", 16))
+                .draw()
+                .map_err(e)?;
+        }};
+    }
+    let mut b = ChartBuilder::on(root);
+    b.caption(&d.title, ("sans-serif", 24))
+        .margin(16)
+        .x_label_area_size(56)
+        .y_label_area_size(80);
+    if d.log_x {
+        body!(
+            b.build_cartesian_2d((x0..x1).log_scale(), y0..y1)
+                .map_err(e)?
+        );
+    } else {
+        body!(b.build_cartesian_2d(x0..x1, y0..y1).map_err(e)?);
+    }
+    root.present().map_err(e)?;
+    Ok(())
+}
+
+macro_rules! emit {
+    ($out:expr, $path:expr, $svg:expr, $f:ident, $d:expr) => {{
+        let png = $path.with_extension("png");
+        {
+            let root = BitMapBackend::new(&png, (W, H)).into_drawing_area();
+            $f(&root, $d)?;
+        }
+        $out.push(png);
+        if $svg {
+            let svg = $path.with_extension("svg");
+            {
+                let root = SVGBackend::new(&svg, (W, H)).into_drawing_area();
+                $f(&root, $d)?;
+            }
+            $out.push(svg);
+        }
+    }};
+}
+
 pub fn sweep_plots(
-    _csv: &Path,
-    _lanes: &[Lane],
-    _rows: &[Vec<Row>],
-    _jumps: &[JumpSummary],
-    _extra: &[&str],
-    _svg: bool,
+    csv: &Path,
+    lanes: &[Lane],
+    rows: &[Vec<Row>],
+    jumps: &[JumpSummary],
+    extra: &[&str],
+    svg: bool,
 ) -> Result<Vec<PathBuf>> {
-    Ok(vec![])
+    let mut out = vec![];
+    if jumps.is_empty() {
+        return Ok(out);
+    }
+    let dir = csv.parent().map(Path::to_path_buf).unwrap_or_default();
+    let st = stem(csv);
+    let lane_of = |j: &JumpSummary| &lanes[j.up.or(j.down).expect("a lane")];
+    let vary = varying(lanes, jumps, extra);
+    let common: Vec<&str> = ["model", "viscosity", "film_width"]
+        .into_iter()
+        .filter(|f| !vary.contains(f))
+        .collect();
+    let common_text = describe(lane_of(&jumps[0]), &common);
+    let fic = if lane_of(&jumps[0]).opt.film_in_contact && !vary.contains(&"film_in_contact") {
+        ", film in contact"
+    } else {
+        ""
+    };
+
+    // line plots
+    let chosen: Vec<usize> = if jumps.len() > MAX_LINE_PAIRS {
+        (0..SUBSET_PAIRS)
+            .map(|i| i * (jumps.len() - 1) / (SUBSET_PAIRS - 1))
+            .collect()
+    } else {
+        (0..jumps.len()).collect()
+    };
+    for m in [Metric::Odte, Metric::Rdte] {
+        let series = chosen
+            .iter()
+            .map(|&i| {
+                let j = &jumps[i];
+                let label = if vary.is_empty() {
+                    lane_of(j).opt.model.name().to_string()
+                } else {
+                    describe(lane_of(j), &vary)
+                };
+                let up =
+                    j.up.map(|u| branch(&lanes[u], &rows[u], m))
+                        .unwrap_or_default();
+                let down = j
+                    .down
+                    .map(|u| branch(&lanes[u], &rows[u], m))
+                    .unwrap_or_default();
+                (label, up, down)
+            })
+            .collect();
+        let subset = if chosen.len() < jumps.len() {
+            format!(" ({} of {} lane pairs)", chosen.len(), jumps.len())
+        } else {
+            String::new()
+        };
+        let d = Lines {
+            title: format!(
+                "{} vs speed, up/down sweeps — {common_text}{fic}{subset}",
+                m.name()
+            ),
+            metric: m,
+            series,
+        };
+        let p = dir.join(format!("{st}_{}", m.name().to_lowercase()));
+        emit!(out, p, svg, draw_lines, &d);
+    }
+
+    // heatmaps and overlap plots over viscosity / film width
+    for axis in ["viscosity", "film_width"] {
+        if !vary.contains(&axis) {
+            continue;
+        }
+        let rest: Vec<&str> = vary.iter().copied().filter(|f| *f != axis).collect();
+        let mut groups: Vec<(String, Vec<usize>)> = vec![];
+        for (i, j) in jumps.iter().enumerate() {
+            let g = describe(lane_of(j), &rest);
+            match groups.iter_mut().find(|x| x.0 == g) {
+                Some(x) => x.1.push(i),
+                None => groups.push((g, vec![i])),
+            }
+        }
+        let value = |j: &JumpSummary| match axis {
+            "viscosity" => lane_of(j).phys.viscosity,
+            _ => lane_of(j).phys.film_width * 1e6,
+        };
+        let axis_label = match axis {
+            "viscosity" => "viscosity η (Pa s)",
+            _ => "film width 2a (µm)",
+        };
+        for (g, idx) in groups {
+            let mut idx = idx;
+            idx.sort_by(|a, b| value(&jumps[*a]).total_cmp(&value(&jumps[*b])));
+            let values: Vec<f64> = idx.iter().map(|&i| value(&jumps[i])).collect();
+            if values.len() < 2 {
+                continue;
+            }
+            let log = values[0] > 0.0 && values[values.len() - 1] / values[0] > 8.0;
+            let gname = if g.is_empty() {
+                common_text.clone()
+            } else {
+                format!("{g}, {common_text}")
+            };
+            let gslug = if g.is_empty() {
+                String::new()
+            } else {
+                format!("_{}", slug(&g))
+            };
+            let speeds = jumps[idx[0]].speeds.clone();
+            if values.len() >= 3 && idx.iter().all(|&i| jumps[i].speeds == speeds) {
+                for (dir_name, d) in [("up", Direction::Up), ("down", Direction::Down)] {
+                    let z: Vec<Vec<f64>> = idx
+                        .iter()
+                        .map(|&i| {
+                            let j = &jumps[i];
+                            let v = if d == Direction::Up {
+                                &j.odte_up
+                            } else {
+                                &j.odte_down
+                            };
+                            v.iter().map(|x| x * 1e6).collect()
+                        })
+                        .collect();
+                    if z.iter().flatten().all(|x| !x.is_finite()) {
+                        continue;
+                    }
+                    let h = Heat {
+                        title: format!(
+                            "ODTE, {dir_name} sweep ({}) — {gname}{fic}",
+                            if d == Direction::Up {
+                                "speed rising"
+                            } else {
+                                "speed falling"
+                            }
+                        ),
+                        axis_label: axis_label.into(),
+                        speeds: speeds.clone(),
+                        values: values.clone(),
+                        z,
+                        log_y: log,
+                    };
+                    let p = dir.join(format!("{st}_heatmap_{axis}{gslug}_{dir_name}"));
+                    emit!(out, p, svg, draw_heat, &h);
+                }
+            }
+            let o = Over {
+                title: format!(
+                    "Overlap range and jump speeds vs {} — {gname}{fic}",
+                    if axis == "viscosity" {
+                        "viscosity"
+                    } else {
+                        "film width"
+                    }
+                ),
+                axis_label: axis_label.into(),
+                log_x: log,
+                pts: idx
+                    .iter()
+                    .map(|&i| (value(&jumps[i]), jumps[i].clone()))
+                    .collect(),
+                speeds: (speeds[0], speeds[speeds.len() - 1]),
+            };
+            let p = dir.join(format!("{st}_overlap_{axis}{gslug}"));
+            emit!(out, p, svg, draw_over, &o);
+        }
+    }
+    Ok(out)
 }

@@ -1,0 +1,330 @@
+//! Nothing lost, every error clear: kill and resume, shards and merge, a
+//! planted unstable instance, and random values for every numeric key.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn bin() -> Command {
+    gearlube_gpu::gpu::context::quiet_loader();
+    let mut c = Command::new(env!("CARGO_BIN_EXE_gearlube-gpu"));
+    c.env(
+        "XDG_RUNTIME_DIR",
+        std::env::var_os("XDG_RUNTIME_DIR").unwrap(),
+    );
+    c
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn ok(c: &mut Command) -> String {
+    let o = c.output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8_lossy(&o.stderr).to_string()
+}
+
+const GRID: &str = "[simulation]\ndiscard = 20000\naverage = 5000\n[grid]\nspeed_rpm = { from = 1000.0, to = 7000.0, count = 16 }\nmodel = [\"DNF\", \"MWF\"]\nviscosity = [0.052, 0.25]\n";
+
+#[test]
+fn killed_run_resumes_to_the_same_csv() {
+    let d = tempfile::tempdir().unwrap();
+    let cfg = write(d.path(), "g.toml", GRID);
+    let full = d.path().join("full.csv");
+    ok(bin().args(["grid"]).arg(&cfg).arg("-o").arg(&full).args([
+        "--backend",
+        "gpu",
+        "--block",
+        "4",
+    ]));
+    let out = d.path().join("part.csv");
+    let ck = d.path().join("part.checkpoint");
+    let mut child = bin()
+        .args(["grid"])
+        .arg(&cfg)
+        .arg("-o")
+        .arg(&out)
+        .args(["--backend", "gpu", "--block", "4"])
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // wait until some but not all of the 64 lanes are checkpointed, then SIGKILL
+    let t0 = Instant::now();
+    loop {
+        let lines = std::fs::read_to_string(&ck)
+            .map(|t| t.lines().count())
+            .unwrap_or(0);
+        if lines > 1 + 8 {
+            break;
+        }
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the run finished before it could be killed; make it longer"
+        );
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "no progress in the checkpoint"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    child.kill().unwrap(); // SIGKILL on unix
+    child.wait().unwrap();
+    let kept = std::fs::read_to_string(&ck).unwrap().lines().count() - 1;
+    assert!(kept < 64, "all lanes were done before the kill ({kept})");
+    assert!(
+        !out.exists(),
+        "a killed run must not leave a result under the final name"
+    );
+    // without --resume the checkpoint is protected
+    let o = bin()
+        .args(["grid"])
+        .arg(&cfg)
+        .arg("-o")
+        .arg(&out)
+        .args(["--backend", "gpu"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--resume"));
+    ok(bin().args(["grid"]).arg(&cfg).arg("-o").arg(&out).args([
+        "--backend",
+        "gpu",
+        "--block",
+        "4",
+        "--resume",
+    ]));
+    assert_eq!(
+        std::fs::read(&full).unwrap(),
+        std::fs::read(&out).unwrap(),
+        "resumed CSV differs from the uninterrupted one"
+    );
+    assert!(
+        !ck.exists(),
+        "the checkpoint is removed once the result is complete"
+    );
+    let man: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(d.path().join("part.manifest.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(man["resumed"], true);
+    // a checkpoint from another config is refused
+    ok(bin()
+        .args(["grid"])
+        .arg(&cfg)
+        .arg("-o")
+        .arg(d.path().join("x.csv"))
+        .args(["--backend", "cpu", "--block", "64"]));
+    std::fs::copy(
+        d.path().join("part.manifest.json"),
+        d.path().join("unused.json"),
+    )
+    .unwrap();
+    let other = write(
+        d.path(),
+        "h.toml",
+        &GRID.replace("count = 16", "count = 15"),
+    );
+    std::fs::write(
+        d.path().join("y.checkpoint"),
+        std::fs::read_to_string(&cfg)
+            .map(|_| "{\"gearlube_checkpoint\":1,\"config_hash\":\"0\",\"lanes\":60}\n")
+            .unwrap(),
+    )
+    .unwrap();
+    let o = bin()
+        .args(["grid"])
+        .arg(&other)
+        .arg("-o")
+        .arg(d.path().join("y.csv"))
+        .args(["--backend", "cpu", "--resume"])
+        .output()
+        .unwrap();
+    assert!(
+        !o.status.success() && String::from_utf8_lossy(&o.stderr).contains("different config"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+#[test]
+fn three_shards_merge_into_the_single_run() {
+    let d = tempfile::tempdir().unwrap();
+    let cfg = write(d.path(), "g.toml", GRID);
+    let full = d.path().join("full.csv");
+    ok(bin()
+        .args(["grid"])
+        .arg(&cfg)
+        .arg("-o")
+        .arg(&full)
+        .args(["--backend", "gpu"]));
+    let shard = |i: usize| d.path().join(format!("s{i}.csv"));
+    for i in 1..=3 {
+        ok(bin()
+            .args(["grid"])
+            .arg(&cfg)
+            .arg("-o")
+            .arg(shard(i))
+            .args(["--backend", "gpu", "--shard", &format!("{i}/3")]));
+    }
+    let merged = d.path().join("merged.csv");
+    ok(bin()
+        .arg("merge")
+        .arg(shard(2))
+        .arg(shard(3))
+        .arg(shard(1))
+        .arg("-o")
+        .arg(&merged));
+    assert_eq!(
+        std::fs::read(&full).unwrap(),
+        std::fs::read(&merged).unwrap()
+    );
+
+    let fails = |args: &[PathBuf], needle: &str| {
+        let out = d.path().join("bad.csv");
+        let o = bin()
+            .arg("merge")
+            .args(args)
+            .arg("-o")
+            .arg(&out)
+            .arg("--force")
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr).to_string();
+        assert!(!o.status.success(), "merge of {args:?} should fail");
+        assert!(err.contains(needle), "expected {needle:?} in: {err}");
+    };
+    fails(&[shard(1), shard(2)], "missing 3");
+    fails(&[shard(1), shard(2), shard(2)], "twice");
+    // a shard of another config
+    let other = write(
+        d.path(),
+        "o.toml",
+        &GRID.replace("average = 5000", "average = 4000"),
+    );
+    ok(bin()
+        .args(["grid"])
+        .arg(&other)
+        .arg("-o")
+        .arg(d.path().join("o3.csv"))
+        .args(["--backend", "cpu", "--shard", "3/3"]));
+    fails(
+        &[shard(1), shard(2), d.path().join("o3.csv")],
+        "different config",
+    );
+    // a truncated shard
+    let text = std::fs::read_to_string(shard(2)).unwrap();
+    let cut: String = text.lines().take(3).map(|l| format!("{l}\n")).collect();
+    std::fs::write(shard(2), cut).unwrap();
+    fails(&[shard(1), shard(2), shard(3)], "incomplete");
+}
+
+#[test]
+fn an_unstable_instance_is_flagged_and_harms_no_other() {
+    let d = tempfile::tempdir().unwrap();
+    let base = "model = \"MNF\"\n[simulation]\ndiscard = 4000\naverage = 2000\nsubsteps = 1\n[grid]\nspeed_rpm = [1613.0, 4217.0]\n";
+    let with = write(
+        d.path(),
+        "with.toml",
+        &format!("{base}viscosity = [0.052, 1e4, 0.25]\n"),
+    );
+    let without = write(
+        d.path(),
+        "without.toml",
+        &format!("{base}viscosity = [0.052, 0.25]\n"),
+    );
+    for backend in ["gpu", "cpu"] {
+        let a = d.path().join(format!("with_{backend}.csv"));
+        let b = d.path().join(format!("without_{backend}.csv"));
+        let err = ok(bin()
+            .args(["grid"])
+            .arg(&with)
+            .arg("-o")
+            .arg(&a)
+            .args(["--backend", backend]));
+        assert!(
+            err.contains("unstable"),
+            "an explicit substeps that breaks the bound is a warning: {err}"
+        );
+        ok(bin()
+            .args(["grid"])
+            .arg(&without)
+            .arg("-o")
+            .arg(&b)
+            .args(["--backend", backend]));
+        let rows = |p: &Path| -> Vec<csv::StringRecord> {
+            csv::Reader::from_path(p)
+                .unwrap()
+                .records()
+                .map(|r| r.unwrap())
+                .collect()
+        };
+        let (ra, rb) = (rows(&a), rows(&b));
+        let diverged: Vec<_> = ra.iter().filter(|r| &r[2] == "10000").collect();
+        assert_eq!(diverged.len(), 2);
+        for r in &diverged {
+            assert_eq!(&r[16], "diverged", "{r:?}");
+            assert!(
+                r[17].parse::<u32>().unwrap() > 0,
+                "the sample where it diverged: {r:?}"
+            );
+        }
+        let stable: Vec<_> = ra.iter().filter(|r| &r[2] != "10000").collect();
+        assert_eq!(stable.len(), rb.len());
+        for (x, y) in stable.iter().zip(&rb) {
+            assert_eq!(
+                *x, y,
+                "a stable instance changed because an unstable one ran beside it"
+            );
+        }
+    }
+}
+
+mod random_values {
+    use gearlube_gpu::config::{PARAMS, parse_str};
+    use proptest::prelude::*;
+
+    fn value() -> impl Strategy<Value = String> {
+        prop_oneof![
+            any::<f64>().prop_map(|x| if x.is_finite() {
+                format!("{x:e}")
+            } else if x.is_nan() {
+                "nan".into()
+            } else if x > 0.0 {
+                "inf".into()
+            } else {
+                "-inf".into()
+            }),
+            any::<i64>().prop_map(|i| i.to_string()),
+            (-1e3f64..1e3).prop_map(|x| format!("{x}")),
+            Just("\"text\"".to_string()),
+            Just("[]".to_string()),
+            Just("true".to_string()),
+            (0.0f64..1e-3).prop_map(|x| format!("[{x}, {}]", x * 2.0)),
+            Just("{ from = 5.0, to = 1.0, count = 2 }".to_string()),
+            Just("{ from = 1.0, to = 1e9, ratio = 1.0000001 }".to_string()),
+        ]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 256, .. ProptestConfig::default() })]
+        #[test]
+        fn any_value_of_any_numeric_key_gives_ok_or_a_config_error(i in 0usize..(PARAMS.len() + 5), v in value(), as_axis in any::<bool>()) {
+            let sim = ["dt", "discard", "average", "substeps", "chunk_samples"];
+            let text = if i < PARAMS.len() {
+                let s = &PARAMS[i];
+                if as_axis { format!("[grid]\nspeed_rpm = [1000.0]\n{} = {v}\n", s.key) } else { format!("[{}]\n{} = {v}\n[grid]\nspeed_rpm = [1000.0]\n", s.table, s.key) }
+            } else if as_axis {
+                format!("[grid]\nspeed_rpm = {v}\n")
+            } else {
+                format!("[simulation]\n{} = {v}\n[grid]\nspeed_rpm = [1000.0]\n", sim[i - PARAMS.len()])
+            };
+            let r = std::panic::catch_unwind(|| parse_str(&text, "random.toml").map(|c| gearlube_gpu::schedule::grid_lanes(&c).map(|l| l.len())));
+            prop_assert!(r.is_ok(), "panicked on {text:?}");
+            if let Ok(Err(e)) = &r {
+                prop_assert!(e.to_string().starts_with("random.toml"), "{e}");
+            }
+        }
+    }
+}
