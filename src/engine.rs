@@ -258,6 +258,7 @@ pub fn layout<R: Real>(
     (params, table, rows)
 }
 
+#[allow(clippy::too_many_arguments)]
 fn run_gpu_typed<R: Real>(
     gpu: &Gpu,
     kernel: &Kernel<R>,
