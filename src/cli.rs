@@ -107,6 +107,8 @@ pub enum Command {
         /// Also write SVG versions of the plots
         #[arg(long)]
         svg: bool,
+        #[command(flatten)]
+        job: JobArgs,
     },
     /// Time series of one operating point (per model of the config): every sample of N mesh cycles
     Trace {
@@ -333,6 +335,7 @@ fn grid(
     Ok(())
 }
 
+#[allow(clippy::too_many_arguments)]
 fn sweep(
     config: &Path,
     output: &Path,
@@ -340,23 +343,14 @@ fn sweep(
     force: bool,
     plot: bool,
     svg: bool,
+    job: &JobArgs,
 ) -> Result<(), Failure> {
     let cfg = config::load(config)?;
     let lanes = crate::schedule::sweep_lanes(&cfg)?;
     let sw = cfg.sweep.as_ref().expect("sweep_lanes checked it");
     let jumps_path = report::sibling(output, "_jumps.csv");
-    report::check_writable(output, force)?;
-    report::check_writable(&jumps_path, force)?;
-    let gpu = engine::open_backend(b.backend, b.adapter.as_deref(), cfg.sim.precision)?;
-    let per = cfg.sim.discard as u64 + cfg.sim.average as u64;
-    let total: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
-    let pb = progress_bar(total, "sweep");
-    let stop = stop_flag();
-    let progress = |d: u64, _t: u64| pb.set_position(d);
-    let out = engine::execute(&lanes, &cfg.sim, gpu.as_ref(), &progress, &|| {
-        stop.load(Ordering::SeqCst)
-    })?;
-    pb.finish_and_clear();
+    report::check_writable(&jumps_path, force || job.resume)?;
+    let (lanes, out, man) = run_job(&cfg, lanes, "sweep", output, b, force || job.resume, job)?;
     let extra = crate::schedule::extra_columns(&sw.axes);
     report::write_atomic(
         output,
@@ -364,21 +358,8 @@ fn sweep(
     )?;
     let jumps = report::jumps::summarize(&lanes, &out.rows, sw.overlap_tolerance);
     report::write_atomic(&jumps_path, &report::jumps::render(&jumps, &lanes, &extra)?)?;
-    let rows: usize = out.rows.iter().map(|r| r.len()).sum();
-    let man = report::manifest::build(
-        &cfg,
-        "sweep",
-        &output.display().to_string(),
-        lanes.len(),
-        rows,
-        &out.info,
-    );
-    report::write_atomic(
-        &report::sibling(output, ".manifest.json"),
-        serde_json::to_string_pretty(&man)
-            .map_err(anyhow::Error::from)?
-            .as_bytes(),
-    )?;
+    write_manifest(output, &man)?;
+    std::fs::remove_file(report::checkpoint::path_for(output)).ok();
     if plot {
         for f in report::plots::sweep_plots(output, &lanes, &out.rows, &jumps, &extra, svg)? {
             eprintln!("plot: {}", f.display());
@@ -449,7 +430,8 @@ pub fn run(cli: Cli) -> i32 {
             force,
             plot,
             svg,
-        } => sweep(config, output, backend, *force, *plot, *svg),
+            job,
+        } => sweep(config, output, backend, *force, *plot, *svg, job),
         Command::Trace {
             config,
             speed,

@@ -153,11 +153,14 @@ fn slug(s: &str) -> String {
     o.trim_matches('_').to_string()
 }
 
+/// One pair's label, up branch and down branch as (speed, value) points.
+type Series = (String, Vec<(f64, f64)>, Vec<(f64, f64)>);
+
 /// A line plot's data: per pair, label and the two branches (ascending).
 struct Lines {
     title: String,
     metric: Metric,
-    series: Vec<(String, Vec<(f64, f64)>, Vec<(f64, f64)>)>,
+    series: Vec<Series>,
 }
 
 fn branch(lane: &Lane, rows: &[Row], m: Metric) -> Vec<(f64, f64)> {
