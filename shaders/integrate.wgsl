@@ -185,7 +185,8 @@ fn instance_index(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
 // runs). As a pipeline constant they let the driver's compiler drop the
 // branches of other models: software drivers execute both sides of a branch
 // under a lane mask, so without this DNF paid for the film and fourier30 terms.
-override FLAGS: u32 = 0u;
+// 0xFFFFFFFF: not specialised, each instance's own flags (mixed batches).
+override FLAGS: u32 = 0xFFFFFFFFu;
 
 @compute @workgroup_size(64)
 fn integrate(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
@@ -198,7 +199,9 @@ fn integrate(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
         return;
     }
     var p = params[i];
-    p.flags = FLAGS;
+    if FLAGS != 0xFFFFFFFFu {
+        p.flags = FLAGS;
+    }
     var sp = speeds[p.speed_first + st.speed_k];
     let total = run.n_discard + run.n_average;
     var e = st.e;

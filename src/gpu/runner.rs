@@ -166,12 +166,19 @@ pub fn run_batch<R: Real>(
     stop: &dyn Fn() -> bool,
 ) -> Result<Vec<Metrics<R>>> {
     let n = b.params.len();
-    let flags = b.params.first().map(|p| p.flags).unwrap_or(0);
-    if b.params.iter().any(|p| p.flags != flags) {
-        bail!("internal: a batch must share its model flags (they are a pipeline constant)");
-    }
+    // one model combination: a pipeline specialised to it; mixed: the
+    // general one (FLAGS = u32::MAX reads each instance's flags)
+    let first = b.params.first().map(|p| p.flags).unwrap_or(0);
+    let flags = if b.params.iter().all(|p| p.flags == first) {
+        first
+    } else {
+        u32::MAX
+    };
     let integrate = kernel.integrate(gpu, flags)?;
-    let fourier = flags & crate::model::physics::FLAG_FOURIER != 0;
+    let fourier = b
+        .params
+        .iter()
+        .any(|p| p.flags & crate::model::physics::FLAG_FOURIER != 0);
     let cap = max_chunk(b.substeps, fourier, b.discard + b.average);
     // GEARLUBE_UNSAFE_CHUNK lets examples/capprobe.rs go past the budget on purpose
     if b.chunk == 0 || (b.chunk > cap && std::env::var_os("GEARLUBE_UNSAFE_CHUNK").is_none()) {
