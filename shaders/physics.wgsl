@@ -69,6 +69,7 @@ const FLAG_FRICTION: u32 = 2u;
 const FLAG_FOURIER: u32 = 4u;
 const FLAG_FILMS_BOTH: u32 = 8u;
 const FLAG_FILM_IN_CONTACT: u32 = 16u;
+const FLAG_PHI_SERIES: u32 = 32u;
 
 const CONTACT_DRIVE: u32 = 0u;
 const CONTACT_APART: u32 = 1u;
@@ -224,36 +225,62 @@ fn elastic_force(p: Params, contact: u32, k: real, e: real, v: real) -> real {
     return 0.0;
 }
 
+// series below 0.5 (28 terms), closed form above: see film_phi in physics.rs
 fn film_phi(lam: real) -> real {
-    let l2 = lam * lam;
-    if lam < 0.3 {
-        var q = real(-4.0 * 16.0 * 17.0 / 33.0);
-        q = q * l2 + (4.0 * 15.0 * 16.0 / 31.0);
-        q = q * l2 + (-4.0 * 14.0 * 15.0 / 29.0);
-        q = q * l2 + (4.0 * 13.0 * 14.0 / 27.0);
-        q = q * l2 + (-4.0 * 12.0 * 13.0 / 25.0);
-        q = q * l2 + (4.0 * 11.0 * 12.0 / 23.0);
-        q = q * l2 + (-4.0 * 10.0 * 11.0 / 21.0);
-        q = q * l2 + (4.0 * 9.0 * 10.0 / 19.0);
-        q = q * l2 + (-4.0 * 8.0 * 9.0 / 17.0);
-        q = q * l2 + (4.0 * 7.0 * 8.0 / 15.0);
-        q = q * l2 + (-4.0 * 6.0 * 7.0 / 13.0);
-        q = q * l2 + (4.0 * 5.0 * 6.0 / 11.0);
-        q = q * l2 + (-4.0 * 4.0 * 5.0 / 9.0);
-        q = q * l2 + (4.0 * 3.0 * 4.0 / 7.0);
-        q = q * l2 + (-4.0 * 2.0 * 3.0 / 5.0);
-        q = q * l2 + (4.0 * 1.0 * 2.0 / 3.0);
-        return q * l2 * lam;
+    if lam < 0.5 {
+        return film_phi_series(lam);
     }
+    let l2 = lam * lam;
     let w = l2 + 1.0;
     return (lam * (l2 - 1.0) + w * w * atan_pos(lam)) / (w * w);
+}
+
+fn film_phi_series(lam: real) -> real {
+    let l2 = lam * lam;
+    var q = real(-4.0 * 28.0 * 29.0 / 57.0);
+    q = q * l2 + (4.0 * 27.0 * 28.0 / 55.0);
+    q = q * l2 + (-4.0 * 26.0 * 27.0 / 53.0);
+    q = q * l2 + (4.0 * 25.0 * 26.0 / 51.0);
+    q = q * l2 + (-4.0 * 24.0 * 25.0 / 49.0);
+    q = q * l2 + (4.0 * 23.0 * 24.0 / 47.0);
+    q = q * l2 + (-4.0 * 22.0 * 23.0 / 45.0);
+    q = q * l2 + (4.0 * 21.0 * 22.0 / 43.0);
+    q = q * l2 + (-4.0 * 20.0 * 21.0 / 41.0);
+    q = q * l2 + (4.0 * 19.0 * 20.0 / 39.0);
+    q = q * l2 + (-4.0 * 18.0 * 19.0 / 37.0);
+    q = q * l2 + (4.0 * 17.0 * 18.0 / 35.0);
+    q = q * l2 + (-4.0 * 16.0 * 17.0 / 33.0);
+    q = q * l2 + (4.0 * 15.0 * 16.0 / 31.0);
+    q = q * l2 + (-4.0 * 14.0 * 15.0 / 29.0);
+    q = q * l2 + (4.0 * 13.0 * 14.0 / 27.0);
+    q = q * l2 + (-4.0 * 12.0 * 13.0 / 25.0);
+    q = q * l2 + (4.0 * 11.0 * 12.0 / 23.0);
+    q = q * l2 + (-4.0 * 10.0 * 11.0 / 21.0);
+    q = q * l2 + (4.0 * 9.0 * 10.0 / 19.0);
+    q = q * l2 + (-4.0 * 8.0 * 9.0 / 17.0);
+    q = q * l2 + (4.0 * 7.0 * 8.0 / 15.0);
+    q = q * l2 + (-4.0 * 6.0 * 7.0 / 13.0);
+    q = q * l2 + (4.0 * 5.0 * 6.0 / 11.0);
+    q = q * l2 + (-4.0 * 4.0 * 5.0 / 9.0);
+    q = q * l2 + (4.0 * 3.0 * 4.0 / 7.0);
+    q = q * l2 + (-4.0 * 2.0 * 3.0 / 5.0);
+    q = q * l2 + (4.0 * 1.0 * 2.0 / 3.0);
+    return q * l2 * lam;
 }
 
 // (squeeze part, entraining part) of one pair
 fn film_force(p: Params, pair: Pair, x: real, xdot: real) -> vec2<real> {
     let h = max(x, p.h_min);
-    let lam = p.a / sqrt(pair.r_eq * h);
-    let scale = 3.0 * p.eta * p.w * sqrt(pair.r_eq) * film_phi(lam) / (h * sqrt(h));
+    let sr = sqrt(pair.r_eq);
+    let sh = sqrt(h);
+    let lam = p.a / (sr * sh);
+    var phi: real;
+    if (p.flags & FLAG_PHI_SERIES) != 0u {
+        phi = film_phi_series(lam);
+    } else {
+        phi = film_phi(lam);
+    }
+    let scale = 3.0 * p.eta * p.w * sr * phi / (h * sh);
     let xdot_sq = min(xdot, 0.0);
     return vec2<real>(-scale * pair.r_eq * xdot_sq, scale * p.a * pair.u);
 }

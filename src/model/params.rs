@@ -2,7 +2,8 @@
 //! the physics reads (`Params`, one GPU buffer element per instance).
 
 use super::physics::{
-    FLAG_FILM, FLAG_FILM_IN_CONTACT, FLAG_FILMS_BOTH, FLAG_FOURIER, FLAG_FRICTION,
+    FLAG_FILM, FLAG_FILM_IN_CONTACT, FLAG_FILMS_BOTH, FLAG_FOURIER, FLAG_FRICTION, FLAG_PHI_SERIES,
+    PHI_SERIES_BELOW,
 };
 use super::real::Real;
 use serde::{Deserialize, Serialize};
@@ -169,6 +170,24 @@ impl Physical {
         }
     }
 
+    /// The largest λ = a / sqrt(R h) the film can see: h >= h_min, R at its
+    /// smallest over the path of contact (with the fourier30 overshoot).
+    pub fn max_film_lambda(&self) -> f64 {
+        let d = self.derived();
+        let (r0p, r0g) = self.rho0();
+        let mut r_min = f64::INFINITY;
+        let n = 400;
+        for i in 0..=n {
+            let s = -0.1 * d.base_pitch
+                + (self.contact_ratio + 0.2) * d.base_pitch * i as f64 / n as f64;
+            let (rp, rg) = (r0p + s, r0g - s);
+            if rp > 0.0 && rg > 0.0 {
+                r_min = r_min.min(2.0 * rp * rg / (rp + rg));
+            }
+        }
+        0.5 * self.film_width / (r_min * self.roughness).sqrt()
+    }
+
     /// rho_p(s) = rho_p0 + s, rho_g(s) = rho_g0 - s
     pub fn rho0(&self) -> (f64, f64) {
         let t = self.pressure_angle_deg.to_radians().tan();
@@ -250,6 +269,9 @@ impl<R: Real> Params<R> {
         }
         if opt.film_in_contact {
             flags |= FLAG_FILM_IN_CONTACT;
+        }
+        if opt.model.has_film() && phys.max_film_lambda() < PHI_SERIES_BELOW * (1.0 - 1e-9) {
+            flags |= FLAG_PHI_SERIES;
         }
         let zone = (phys.contact_ratio - 1.0).clamp(0.0, 1.0);
         let zone_u = (zone * 4294967296.0).round().min(4294967295.0) as u32;

@@ -14,6 +14,9 @@ pub const FLAG_FRICTION: u32 = 2;
 pub const FLAG_FOURIER: u32 = 4;
 pub const FLAG_FILMS_BOTH: u32 = 8;
 pub const FLAG_FILM_IN_CONTACT: u32 = 16;
+/// every λ this instance can reach is below PHI_SERIES_BELOW (set by the
+/// host from the geometry): Φ needs only its series
+pub const FLAG_PHI_SERIES: u32 = 32;
 
 pub const CONTACT_DRIVE: u32 = 0;
 pub const CONTACT_APART: u32 = 1;
@@ -163,14 +166,41 @@ pub fn elastic_force<R: Real>(p: &Params<R>, contact: u32, k: R, e: R, v: R) -> 
     }
 }
 
-/// Φ(λ) of MODEL.md §5. Below λ = 0.3 the closed form loses eps/λ² to
-/// cancellation (6e-6 in f32 at the spec's 0.1), so the series takes over
-/// there, with 16 terms: its first omitted term is below 1e-15 relative.
+/// Φ(λ) of MODEL.md §5. Below λ = 0.5 the series, above it the closed form,
+/// which loses eps/λ² to cancellation for small λ (6e-6 in f32 at the spec's
+/// 0.1). 28 terms keep the series' first omitted term below 1e-16 relative at
+/// 0.5, and the switch that high means the reference geometry (λ <= 0.46)
+/// never leaves the series: on a GPU, lanes on both sides of a branch pay for
+/// both, and this function was most of the mixed models' cost on lavapipe.
+pub const PHI_SERIES_BELOW: f64 = 0.5;
+
 pub fn film_phi<R: Real>(lam: R) -> R {
+    if lam < R::c(PHI_SERIES_BELOW) {
+        film_phi_series(lam)
+    } else {
+        let l2 = lam * lam;
+        let w = l2 + R::one();
+        (lam * (l2 - R::one()) + w * w * atan_pos(lam)) / (w * w)
+    }
+}
+
+/// sum_{n=1..28} (-1)^(n+1) 4 n (n+1) / (2n+1) λ^(2n+1), Horner in λ²
+pub fn film_phi_series<R: Real>(lam: R) -> R {
     let l2 = lam * lam;
-    if lam < R::c(0.3) {
-        // sum_{n=1..16} (-1)^(n+1) 4 n (n+1) / (2n+1) λ^(2n+1), Horner in λ²
-        let mut q = R::c(-4.0 * 16.0 * 17.0 / 33.0);
+    {
+        let mut q = R::c(-4.0 * 28.0 * 29.0 / 57.0);
+        q = q * l2 + R::c(4.0 * 27.0 * 28.0 / 55.0);
+        q = q * l2 + R::c(-4.0 * 26.0 * 27.0 / 53.0);
+        q = q * l2 + R::c(4.0 * 25.0 * 26.0 / 51.0);
+        q = q * l2 + R::c(-4.0 * 24.0 * 25.0 / 49.0);
+        q = q * l2 + R::c(4.0 * 23.0 * 24.0 / 47.0);
+        q = q * l2 + R::c(-4.0 * 22.0 * 23.0 / 45.0);
+        q = q * l2 + R::c(4.0 * 21.0 * 22.0 / 43.0);
+        q = q * l2 + R::c(-4.0 * 20.0 * 21.0 / 41.0);
+        q = q * l2 + R::c(4.0 * 19.0 * 20.0 / 39.0);
+        q = q * l2 + R::c(-4.0 * 18.0 * 19.0 / 37.0);
+        q = q * l2 + R::c(4.0 * 17.0 * 18.0 / 35.0);
+        q = q * l2 + R::c(-4.0 * 16.0 * 17.0 / 33.0);
         q = q * l2 + R::c(4.0 * 15.0 * 16.0 / 31.0);
         q = q * l2 + R::c(-4.0 * 14.0 * 15.0 / 29.0);
         q = q * l2 + R::c(4.0 * 13.0 * 14.0 / 27.0);
@@ -187,9 +217,6 @@ pub fn film_phi<R: Real>(lam: R) -> R {
         q = q * l2 + R::c(-4.0 * 2.0 * 3.0 / 5.0);
         q = q * l2 + R::c(4.0 * 1.0 * 2.0 / 3.0);
         q * l2 * lam
-    } else {
-        let w = l2 + R::one();
-        (lam * (l2 - R::one()) + w * w * atan_pos(lam)) / (w * w)
     }
 }
 
@@ -198,8 +225,16 @@ pub fn film_phi<R: Real>(lam: R) -> R {
 /// squeeze only while the film thins.
 pub fn film_force<R: Real>(p: &Params<R>, pair: &Pair<R>, x: R, xdot: R) -> (R, R) {
     let h = x.max(p.h_min);
-    let lam = p.a / (pair.r_eq * h).sqrt();
-    let scale = R::c(3.0) * p.eta * p.w * pair.r_eq.sqrt() * film_phi(lam) / (h * h.sqrt());
+    let (sr, sh) = (pair.r_eq.sqrt(), h.sqrt());
+    let lam = p.a / (sr * sh);
+    // where the host has shown λ stays in the series' range, the closed form
+    // is not even compiled into the kernel (a GPU pays for both branches)
+    let phi = if p.flags & FLAG_PHI_SERIES != 0 {
+        film_phi_series(lam)
+    } else {
+        film_phi(lam)
+    };
+    let scale = R::c(3.0) * p.eta * p.w * sr * phi / (h * sh);
     let xdot_sq = xdot.min(R::zero());
     (-scale * pair.r_eq * xdot_sq, scale * p.a * pair.u)
 }
