@@ -30,6 +30,9 @@ fn main() {
         let o = execute(&l, &s, Some(&gpu), &|_, _| {}, &|| false).unwrap();
         let c = execute(&l[..4096], &s, None, &|_, _| {}, &|| false).unwrap();
         let (g, c) = (o.info.instance_steps_per_s, c.info.instance_steps_per_s);
-        println!("{m:?}: GPU f32 {g:.3e} steps/s, CPU f64 {c:.3e} steps/s, ratio {:.1}", g / c);
+        println!(
+            "{m:?}: GPU f32 {g:.3e} steps/s, CPU f64 {c:.3e} steps/s, ratio {:.1}",
+            g / c
+        );
     }
 }

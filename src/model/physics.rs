@@ -250,7 +250,8 @@ pub fn coulomb_friction<R: Real>(p: &Params<R>, f_en_pair: R, sign: R) -> R {
     p.mu * f_en_pair.abs() * sign
 }
 
-fn sign<R: Real>(x: R) -> R {
+/// sign(x) with sign(0) = 0 (`sign_of` because WGSL has a built-in `sign`)
+fn sign_of<R: Real>(x: R) -> R {
     if x > R::zero() {
         R::one()
     } else if x < R::zero() {
@@ -323,7 +324,7 @@ pub fn forces_in<R: Real>(
             let (sg_new, sg_old) = if reg.locked {
                 (reg.sign_new, reg.sign_old)
             } else {
-                (sign(pair_new.u_s), sign(pair_old.u_s))
+                (sign_of(pair_new.u_s), sign_of(pair_old.u_s))
             };
             ff_new = coulomb_friction(p, f_en_pair, sg_new);
             ff_old = coulomb_friction(p, f_en_pair, sg_old);
