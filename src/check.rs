@@ -41,7 +41,11 @@ pub fn run(path: &Path, samples: usize, adapter: Option<&str>) -> Result<(), Fai
     let all = crate::schedule::grid_lanes(&cfg)?;
     let n = samples.clamp(1, all.len());
     let lanes: Vec<_> = (0..n).map(|i| all[i * all.len() / n].clone()).collect();
-    let gpu = engine::open_backend(Backend::Gpu, adapter, cfg.sim.precision)?.expect("gpu backend");
+    let args = crate::cli::BackendArgs {
+        backend: Backend::Gpu,
+        adapter: adapter.map(String::from),
+    };
+    let gpu = crate::cli::open_backend_for(&cfg, &args)?.expect("gpu backend");
     let out = engine::execute(&lanes, &cfg.sim, Some(&gpu), &|_, _| {}, &|| false)?;
     let reference: Vec<Metrics<f64>> = lanes
         .par_iter()

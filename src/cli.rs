@@ -177,6 +177,24 @@ pub fn stop_flag() -> Arc<AtomicBool> {
     flag
 }
 
+/// Opens the backend; an adapter without f64 for `precision = "f64"` is a
+/// config error naming the key.
+pub fn open_backend_for(
+    cfg: &config::Config,
+    b: &BackendArgs,
+) -> Result<Option<crate::gpu::Gpu>, Failure> {
+    engine::open_backend(b.backend, b.adapter.as_deref(), cfg.sim.precision).map_err(|e| {
+        match e.downcast_ref::<crate::gpu::context::NoShaderF64>() {
+            Some(n) => Failure::Config(ConfigError {
+                file: cfg.file.display().to_string(),
+                key: "[simulation] precision".into(),
+                message: n.0.clone(),
+            }),
+            None => Failure::Run(e),
+        }
+    })
+}
+
 /// The config's identity for checkpoints and shards.
 pub fn config_hash(cfg: &config::Config, command: &str) -> u64 {
     let text = toml::to_string(&cfg.raw).unwrap_or_default();
@@ -226,7 +244,7 @@ pub fn run_job(
             Default::default(),
         )
     };
-    let gpu = engine::open_backend(b.backend, b.adapter.as_deref(), cfg.sim.precision)?;
+    let gpu = open_backend_for(cfg, b)?;
     let per = cfg.sim.discard as u64 + cfg.sim.average as u64;
     let total: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
     let pb = progress_bar(total, command);

@@ -351,3 +351,39 @@ fn gpu_backend_with_unknown_adapter_fails_clearly() {
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("no adapter matches"));
 }
+
+#[test]
+fn f64_on_an_adapter_without_shader_f64_is_a_config_error() {
+    // wgpu's GL backend on llvmpipe has no SHADER_F64 (GPU-NOTES.md)
+    let d = tmp();
+    let cfg = write(
+        d.path(),
+        "f64.toml",
+        "[simulation]\nprecision = \"f64\"\ndiscard = 100\naverage = 100\n[grid]\nspeed_rpm = [1217.0]\n",
+    );
+    let o = bin()
+        .env("WGPU_BACKEND", "gl")
+        .args(["grid"])
+        .arg(&cfg)
+        .arg("-o")
+        .arg(d.path().join("x.csv"))
+        .args(["--backend", "gpu"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("[simulation] precision") && err.contains("SHADER_F64"),
+        "{err}"
+    );
+    // and the same config runs in f64 on lavapipe, which has it
+    let o = bin()
+        .args(["grid"])
+        .arg(&cfg)
+        .arg("-o")
+        .arg(d.path().join("y.csv"))
+        .args(["--backend", "gpu"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}

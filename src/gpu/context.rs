@@ -12,6 +12,19 @@ pub struct AdapterDesc {
     pub shader_f64: bool,
 }
 
+/// The adapter cannot run f64: a config error (`[simulation] precision`),
+/// which the CLI reports with exit status 2.
+#[derive(Debug)]
+pub struct NoShaderF64(pub String);
+
+impl std::fmt::Display for NoShaderF64 {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for NoShaderF64 {}
+
 pub struct Gpu {
     pub device: wgpu::Device,
     pub queue: wgpu::Queue,
@@ -122,11 +135,10 @@ impl Gpu {
             None => all.into_iter().next().expect("non-empty"),
         };
         if need_f64 && !desc.shader_f64 {
-            bail!(
-                "precision = \"f64\" needs an adapter with SHADER_F64, and {} ({}) has none; use precision = \"f32\" or another adapter (`gearlube-gpu devices`)",
-                desc.name,
-                desc.backend
-            );
+            return Err(anyhow::Error::new(NoShaderF64(format!(
+                "\"f64\" needs an adapter with SHADER_F64, and {} ({}) has none; allowed here: \"f32\", or choose another adapter (`gearlube-gpu devices`, --adapter)",
+                desc.name, desc.backend
+            ))));
         }
         let alimits = adapter.limits();
         let mut limits = wgpu::Limits::downlevel_defaults();
