@@ -1,6 +1,6 @@
 //! The WGSL kernel against its CPU twin, on whatever adapter `Gpu::open`
 //! picks (Mesa's lavapipe where the test command installs it). These tests
-//! never skip: without an adapter they fail and say why.
+//! fail, saying why, when no adapter is there (never a silent pass).
 //!
 //! 1. `probe` (forces at given states) term by term against `physics::forces`;
 //! 2. whole runs of the reference points, f32 and f64, against CPU f64 RK4;

@@ -35,7 +35,7 @@ impl Rng {
     }
 }
 
-/// The GPU, or a panic that says why: these tests never skip. The test
+/// The GPU, or a panic that says why: these tests fail without one. The test
 /// command installs Mesa's lavapipe, which offers SHADER_F64.
 pub fn open_gpu(need_f64: bool) -> Gpu {
     quiet_loader();
