@@ -163,22 +163,7 @@ fn to_rows(ms: &[Metrics<f64>]) -> Result<Vec<Row>> {
 }
 
 fn widen<R: Real>(m: &Metrics<R>) -> Metrics<f64> {
-    Metrics {
-        rdte: m.rdte.f64(),
-        odte: m.odte.f64(),
-        dte_mean: m.dte_mean.f64(),
-        dte_std: m.dte_std.f64(),
-        dte_min: m.dte_min.f64(),
-        dte_max: m.dte_max.f64(),
-        separated_fraction: m.separated_fraction.f64(),
-        back_contact_fraction: m.back_contact_fraction.f64(),
-        min_film: m.min_film.f64(),
-        max_fen: m.max_fen.f64(),
-        max_fhn: m.max_fhn.f64(),
-        max_torque: m.max_torque.f64(),
-        status: m.status,
-        diverged_sample: m.diverged_sample,
-    }
+    Metrics::from_reals(m.reals().map(|x| x.f64()), m.status, m.diverged_sample)
 }
 
 /// CPU path: f64 RK4 with the chosen substeps, lanes in parallel.

@@ -34,20 +34,7 @@ fn status_code(s: Status) -> u64 {
 
 fn row_json(r: &Row) -> Value {
     let m = &r.m;
-    let reals = [
-        m.rdte,
-        m.odte,
-        m.dte_mean,
-        m.dte_std,
-        m.dte_min,
-        m.dte_max,
-        m.separated_fraction,
-        m.back_contact_fraction,
-        m.min_film,
-        m.max_fen,
-        m.max_fhn,
-        m.max_torque,
-    ];
+    let reals = m.reals();
     let bits: Vec<String> = reals
         .iter()
         .map(|x| format!("{:016x}", x.to_bits()))
@@ -67,22 +54,7 @@ fn row_from(v: &Value) -> Option<Row> {
         _ => Status::Skipped,
     };
     Some(Row {
-        m: Metrics {
-            rdte: x[0],
-            odte: x[1],
-            dte_mean: x[2],
-            dte_std: x[3],
-            dte_min: x[4],
-            dte_max: x[5],
-            separated_fraction: x[6],
-            back_contact_fraction: x[7],
-            min_film: x[8],
-            max_fen: x[9],
-            max_fhn: x[10],
-            max_torque: x[11],
-            status: v["k"].as_u64()? as u32,
-            diverged_sample: v["d"].as_u64()? as u32,
-        },
+        m: Metrics::from_reals(x, v["k"].as_u64()? as u32, v["d"].as_u64()? as u32),
         status,
     })
 }

@@ -66,20 +66,7 @@ pub fn record(lane: &Lane, k: usize, row: &Row, extra: &[&str], sweep: bool) -> 
     }
     let m = &row.m;
     let ok = row.status == Status::Ok;
-    for x in [
-        m.rdte,
-        m.odte,
-        m.dte_mean,
-        m.dte_std,
-        m.dte_min,
-        m.dte_max,
-        m.separated_fraction,
-        m.back_contact_fraction,
-        m.min_film,
-        m.max_fen,
-        m.max_fhn,
-        m.max_torque,
-    ] {
+    for x in m.reals() {
         r.push(if ok { num(x) } else { "NaN".into() });
     }
     r.push(row.status.name().into());

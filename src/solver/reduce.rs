@@ -66,6 +66,46 @@ pub struct Metrics<R> {
 unsafe impl<R: Real> bytemuck::Zeroable for Metrics<R> {}
 unsafe impl<R: Real> bytemuck::Pod for Metrics<R> {}
 
+impl<R: Real> Metrics<R> {
+    /// The reals in CSV-column order (`report::csv_out::METRIC_COLUMNS`).
+    pub fn reals(&self) -> [R; 12] {
+        [
+            self.rdte,
+            self.odte,
+            self.dte_mean,
+            self.dte_std,
+            self.dte_min,
+            self.dte_max,
+            self.separated_fraction,
+            self.back_contact_fraction,
+            self.min_film,
+            self.max_fen,
+            self.max_fhn,
+            self.max_torque,
+        ]
+    }
+
+    /// The inverse of `reals`.
+    pub fn from_reals(x: [R; 12], status: u32, diverged_sample: u32) -> Self {
+        Metrics {
+            rdte: x[0],
+            odte: x[1],
+            dte_mean: x[2],
+            dte_std: x[3],
+            dte_min: x[4],
+            dte_max: x[5],
+            separated_fraction: x[6],
+            back_contact_fraction: x[7],
+            min_film: x[8],
+            max_fen: x[9],
+            max_fhn: x[10],
+            max_torque: x[11],
+            status,
+            diverged_sample,
+        }
+    }
+}
+
 pub fn acc_reset<R: Real>(acc: &mut Acc<R>, e: R) {
     let big = R::max_value();
     *acc = Acc {
