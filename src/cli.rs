@@ -337,16 +337,9 @@ fn grid(
         .filter(|r| r.status != engine::Status::Ok)
         .count();
     eprintln!(
-        "{} instances on {} ({}) in {:.2} s, {:.3e} instance-steps/s -> {} ({} not ok)",
+        "{} instances {} -> {} ({} not ok)",
         lanes.len(),
-        out.info
-            .adapter
-            .as_ref()
-            .map(|a| a.name.clone())
-            .unwrap_or_else(|| "CPU".into()),
-        out.info.precision,
-        out.info.wall_s,
-        out.info.instance_steps_per_s,
+        out.info.summary(),
         output.display(),
         bad
     );
@@ -384,17 +377,10 @@ fn sweep(
         }
     }
     eprintln!(
-        "{} lanes x {} speeds on {} ({}) in {:.2} s, {:.3e} instance-steps/s -> {}, {}",
+        "{} lanes x {} speeds {} -> {}, {}",
         lanes.len(),
         sw.speeds.len(),
-        out.info
-            .adapter
-            .as_ref()
-            .map(|a| a.name.clone())
-            .unwrap_or_else(|| "CPU".into()),
-        out.info.precision,
-        out.info.wall_s,
-        out.info.instance_steps_per_s,
+        out.info.summary(),
         output.display(),
         jumps_path.display()
     );

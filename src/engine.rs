@@ -75,6 +75,23 @@ pub struct RunInfo {
     pub chunk_samples: Vec<u32>,
 }
 
+impl RunInfo {
+    /// "on <adapter> (<precision>) in <t> s, <r> instance-steps/s", for the
+    /// CLI's closing line.
+    pub fn summary(&self) -> String {
+        format!(
+            "on {} ({}) in {:.2} s, {:.3e} instance-steps/s",
+            self.adapter
+                .as_ref()
+                .map(|a| a.name.as_str())
+                .unwrap_or("CPU"),
+            self.precision,
+            self.wall_s,
+            self.instance_steps_per_s
+        )
+    }
+}
+
 pub struct Outcome {
     /// one row per speed of each lane, lanes in order
     pub rows: Vec<Vec<Row>>,
