@@ -41,12 +41,32 @@ fn main() {
     let gpu = open_backend(Backend::Gpu, None, Precision::F32)
         .expect("a GPU adapter (lavapipe will do)")
         .expect("gpu");
+    let gpu64 = open_backend(Backend::Gpu, None, Precision::F64)
+        .ok()
+        .flatten();
     println!(
         "GPU: {} ({}), CPU: {} threads",
         gpu.desc.name,
         gpu.desc.backend,
         rayon::current_num_threads()
     );
+    // compile the pipelines before timing anything: a pipeline is built once
+    // per run (and per model) and would otherwise count as integration time
+    let warm = lanes(64);
+    execute(
+        &warm,
+        &sim(8, Precision::F32),
+        Some(&gpu),
+        &|_, _| {},
+        &|| false,
+    )
+    .unwrap();
+    if let Some(g) = &gpu64 {
+        execute(&warm, &sim(8, Precision::F64), Some(g), &|_, _| {}, &|| {
+            false
+        })
+        .unwrap();
+    }
     println!(
         "{:>8} {:>9} {:>16} {:>16} {:>16} {:>8}",
         "N", "samples", "GPU f32 steps/s", "GPU f64 steps/s", "CPU f64 steps/s", "GPU/CPU"
@@ -61,9 +81,6 @@ fn main() {
             &|| false,
         )
         .unwrap();
-        let gpu64 = open_backend(Backend::Gpu, None, Precision::F64)
-            .ok()
-            .flatten();
         let g64 = gpu64.as_ref().map(|g| {
             execute(
                 &l,
@@ -77,7 +94,7 @@ fn main() {
         let nc = n.min(4096);
         let c = execute(
             &l[..nc],
-            &sim(samples, Precision::F32),
+            &sim(samples, Precision::F64),
             None,
             &|_, _| {},
             &|| false,

@@ -1,14 +1,27 @@
-//! Instance-steps per second per model on the GPU (a quick look; the
-//! benchmark is benches/throughput.rs).
+//! Instance-steps per second per model on the GPU against the CPU path in the
+//! same run (a quick look; the benchmark is benches/throughput.rs).
+//!
+//! `MODELS=MNF,MWF` picks models, `SAMPLES=8000` the samples per instance
+//! (half discarded); each GPU run is preceded by a short one that compiles
+//! its pipeline, so the timing is the integration alone.
 use gearlube_gpu::config::{Precision, Simulation, Substeps};
 use gearlube_gpu::engine::{Backend, execute, open_backend};
 use gearlube_gpu::model::{Model, Options, Physical};
 use gearlube_gpu::schedule::Lane;
 fn main() {
+    gearlube_gpu::gpu::context::quiet_loader();
     let gpu = open_backend(Backend::Gpu, None, Precision::F32)
         .unwrap()
         .unwrap();
+    let samples: u32 = std::env::var("SAMPLES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(4000);
+    let only = std::env::var("MODELS").unwrap_or_default();
     for m in Model::ALL {
+        if !only.is_empty() && !only.contains(&format!("{m:?}")) {
+            continue;
+        }
         let l: Vec<Lane> = (0..16384)
             .map(|i| Lane {
                 phys: Physical::default(),
@@ -21,12 +34,18 @@ fn main() {
             })
             .collect();
         let s = Simulation {
-            discard: 1000,
-            average: 1000,
+            discard: samples / 2,
+            average: samples / 2,
             substeps: Substeps::Fixed(1),
             precision: Precision::F32,
             ..Default::default()
         };
+        let warm = Simulation {
+            discard: 4,
+            average: 4,
+            ..s.clone()
+        };
+        execute(&l, &warm, Some(&gpu), &|_, _| {}, &|| false).unwrap();
         let o = execute(&l, &s, Some(&gpu), &|_, _| {}, &|| false).unwrap();
         let c = execute(&l[..4096], &s, None, &|_, _| {}, &|| false).unwrap();
         let (g, c) = (o.info.instance_steps_per_s, c.info.instance_steps_per_s);

@@ -135,22 +135,29 @@ fn is_sane(p: Params, e: real, v: real) -> bool {
 
 // ---- rk4.rs ----------------------------------------------------------------
 
-// Counted by the host as `substeps` loop iterations per sample.
-fn rk4_sample(p: Params, sp: Speed, substeps: u32, psi: ptr<function, u32>, e: ptr<function, real>, v: ptr<function, real>) {
+// Counted by the host as `substeps` loop iterations per sample. `a` is DTE''
+// at the current state (the first stage); returns the forces at the new one.
+fn rk4_sample(p: Params, sp: Speed, substeps: u32, psi: ptr<function, u32>, e: ptr<function, real>, v: ptr<function, real>, a: ptr<function, real>) -> Forces {
     let h = sp.h;
     let half = 0.5 * h;
     let sixth = h / 6.0;
+    var f: Forces;
     for (var n = 0u; n < substeps; n++) {
-        let k1 = rhs(p, *psi, sp.omega_p, *e, *v);
         let pm = *psi + sp.inc_half;
-        let k2 = rhs(p, pm, sp.omega_p, *e + half * k1.x, *v + half * k1.y);
-        let k3 = rhs(p, pm, sp.omega_p, *e + half * k2.x, *v + half * k2.y);
         let pe = *psi + sp.inc_sub;
-        let k4 = rhs(p, pe, sp.omega_p, *e + h * k3.x, *v + h * k3.y);
+        let m_half = mesh_at(p, phase_real(pm), sp.omega_p);
+        let m_end = mesh_at(p, phase_real(pe), sp.omega_p);
+        let k1 = vec2<real>(*v, *a);
+        let k2 = rhs_at(p, pm, m_half, *e + half * k1.x, *v + half * k1.y);
+        let k3 = rhs_at(p, pm, m_half, *e + half * k2.x, *v + half * k2.y);
+        let k4 = rhs_at(p, pe, m_end, *e + h * k3.x, *v + h * k3.y);
         *e = *e + sixth * (k1.x + 2.0 * k2.x + 2.0 * k3.x + k4.x);
         *v = *v + sixth * (k1.y + 2.0 * k2.y + 2.0 * k3.y + k4.y);
         *psi = pe;
+        f = forces_at(p, pe, m_end, *e, *v);
+        *a = f.accel;
     }
+    return f;
 }
 
 // ---- lane.rs ---------------------------------------------------------------
@@ -219,18 +226,21 @@ fn integrate(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
         // k counts the samples actually done: should a driver cut a loop
         // short, the point stays unfinished and the host reports it
         var k = 1u;
+        // the first stage of a segment's first step; later ones come from
+        // the step before (rk4_sample)
+        var a = forces(p, psi, sp.omega_p, e, v).accel;
         if in_discard {
             for (; k <= seg; k++) {
-                rk4_sample(p, sp, run.substeps, &psi, &e, &v);
+                rk4_sample(p, sp, run.substeps, &psi, &e, &v, &a);
                 bad = select(bad, st.sample + k, bad == 0u && !is_sane(p, e, v));
             }
             acc.e_prev = e;
         } else {
             for (; k <= seg; k++) {
-                rk4_sample(p, sp, run.substeps, &psi, &e, &v);
+                let f = rk4_sample(p, sp, run.substeps, &psi, &e, &v, &a);
                 let j = st.sample + k;
                 bad = select(bad, j, bad == 0u && !is_sane(p, e, v));
-                acc_add(&acc, p, j - run.n_discard, e, forces(p, psi, sp.omega_p, e, v));
+                acc_add(&acc, p, j - run.n_discard, e, f);
             }
         }
         st.sample = st.sample + (k - 1u);

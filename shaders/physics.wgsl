@@ -104,12 +104,29 @@ struct Params {
     _pad: u32,
 }
 
+// kinematics and phase-only film/friction factors of one pair (physics.rs)
 struct Pair {
     rho_p: real,
     rho_g: real,
     r_eq: real,
     u: real,
     u_s: real,
+    lam_h: real,
+    sq: real,
+    ent: real,
+    hydro: real,
+}
+
+// both pairs at one phase: a step needs two of these, not four
+struct Mesh {
+    pair_new: Pair,
+    pair_old: Pair,
+}
+
+// h^(-1/2), h^(-3/2) of one flank, shared by its two pairs
+struct Gap {
+    ish: real,
+    ih3: real,
 }
 
 struct Regime {
@@ -195,7 +212,23 @@ fn pair_at(p: Params, s: real, omega_p: real) -> Pair {
     let r_eq = 2.0 * rho_p * rho_g / (rho_p + rho_g);
     let u_p = omega_p * rho_p;
     let u_g = omega_p * p.gear_ratio * rho_g;
-    return Pair(rho_p, rho_g, r_eq, 0.5 * (u_p + u_g), u_p - u_g);
+    return pair_film(p, Pair(rho_p, rho_g, r_eq, 0.5 * (u_p + u_g), u_p - u_g, 0.0, 0.0, 0.0, 0.0));
+}
+
+fn pair_film(p: Params, pair: Pair) -> Pair {
+    let sr = sqrt(pair.r_eq);
+    let k = 3.0 * p.eta * p.w * sr;
+    var out = pair;
+    out.lam_h = p.a / sr;
+    out.sq = k * pair.r_eq;
+    out.ent = k * p.a * pair.u;
+    out.hydro = real(1.57079632679489661923) * p.w * p.eta * pair.u_s * sr;
+    return out;
+}
+
+fn mesh_at(p: Params, psi: real, omega_p: real) -> Mesh {
+    let s_new = contact_point(p, psi);
+    return Mesh(pair_at(p, s_new, omega_p), pair_at(p, s_new + p.p_b, omega_p));
 }
 
 fn mesh_stiffness(p: Params, double: bool) -> real {
@@ -225,7 +258,7 @@ fn elastic_force(p: Params, contact: u32, k: real, e: real, v: real) -> real {
     return 0.0;
 }
 
-// series below 0.5 (28 terms), closed form above: see film_phi in physics.rs
+// polynomial below 0.5, closed form above: see film_phi in physics.rs
 fn film_phi(lam: real) -> real {
     if lam < 0.5 {
         return film_phi_series(lam);
@@ -235,59 +268,62 @@ fn film_phi(lam: real) -> real {
     return (lam * (l2 - 1.0) + w * w * atan_pos(lam)) / (w * w);
 }
 
+// lam^3 P(lam^2), Estrin's scheme; WIDE (f64) comes from the host header
 fn film_phi_series(lam: real) -> real {
-    let l2 = lam * lam;
-    var q = real(-4.0 * 28.0 * 29.0 / 57.0);
-    q = q * l2 + (4.0 * 27.0 * 28.0 / 55.0);
-    q = q * l2 + (-4.0 * 26.0 * 27.0 / 53.0);
-    q = q * l2 + (4.0 * 25.0 * 26.0 / 51.0);
-    q = q * l2 + (-4.0 * 24.0 * 25.0 / 49.0);
-    q = q * l2 + (4.0 * 23.0 * 24.0 / 47.0);
-    q = q * l2 + (-4.0 * 22.0 * 23.0 / 45.0);
-    q = q * l2 + (4.0 * 21.0 * 22.0 / 43.0);
-    q = q * l2 + (-4.0 * 20.0 * 21.0 / 41.0);
-    q = q * l2 + (4.0 * 19.0 * 20.0 / 39.0);
-    q = q * l2 + (-4.0 * 18.0 * 19.0 / 37.0);
-    q = q * l2 + (4.0 * 17.0 * 18.0 / 35.0);
-    q = q * l2 + (-4.0 * 16.0 * 17.0 / 33.0);
-    q = q * l2 + (4.0 * 15.0 * 16.0 / 31.0);
-    q = q * l2 + (-4.0 * 14.0 * 15.0 / 29.0);
-    q = q * l2 + (4.0 * 13.0 * 14.0 / 27.0);
-    q = q * l2 + (-4.0 * 12.0 * 13.0 / 25.0);
-    q = q * l2 + (4.0 * 11.0 * 12.0 / 23.0);
-    q = q * l2 + (-4.0 * 10.0 * 11.0 / 21.0);
-    q = q * l2 + (4.0 * 9.0 * 10.0 / 19.0);
-    q = q * l2 + (-4.0 * 8.0 * 9.0 / 17.0);
-    q = q * l2 + (4.0 * 7.0 * 8.0 / 15.0);
-    q = q * l2 + (-4.0 * 6.0 * 7.0 / 13.0);
-    q = q * l2 + (4.0 * 5.0 * 6.0 / 11.0);
-    q = q * l2 + (-4.0 * 4.0 * 5.0 / 9.0);
-    q = q * l2 + (4.0 * 3.0 * 4.0 / 7.0);
-    q = q * l2 + (-4.0 * 2.0 * 3.0 / 5.0);
-    q = q * l2 + (4.0 * 1.0 * 2.0 / 3.0);
-    return q * l2 * lam;
+    let z = lam * lam;
+    let z2 = z * z;
+    let z4 = z2 * z2;
+    var q: real;
+    if WIDE {
+        let p0 = real(2.666666666666666666119941) + real(-4.7999999999999988797253) * z;
+        let p1 = real(6.857142857142475255861673) + real(-8.888888888837317300093103) * z;
+        let p2 = real(10.9090909054252481043998) + real(-12.92307676511740412615039) * z;
+        let p3 = real(14.93332885164922315648096) + real(-16.94108827517460983658886) * z;
+        let p4 = real(18.94612331617713290495136) + real(-20.93949877552875297698164) * z;
+        let p5 = real(22.85766037424250704716938) + real(-24.39480113613356441455585) * z;
+        let p6 = real(24.56189172469420582588312) + real(-21.45112796581818968407097) * z;
+        let p7 = real(13.84954761726318405696788) + real(-4.723061427375629107443479) * z;
+        let q0 = p0 + p1 * z2;
+        let q1 = p2 + p3 * z2;
+        let q2 = p4 + p5 * z2;
+        let q3 = p6 + p7 * z2;
+        let o0 = q0 + q1 * z4;
+        let o1 = q2 + q3 * z4;
+        q = o0 + o1 * (z4 * z4);
+    } else {
+        let p0 = real(2.666666663456688242592372) + real(-4.799998352907885891590238) * z;
+        let p1 = real(6.857002963856228697950295) + real(-8.884315002361225096858985) * z;
+        let p2 = real(10.83456537718000368002309) + real(-12.24755155708685770335287) * z;
+        let p3 = real(11.37990751963445499863378) + real(-6.091378394435833668714497) * z;
+        let q0 = p0 + p1 * z2;
+        let q1 = p2 + p3 * z2;
+        q = q0 + q1 * z4;
+    }
+    return q * z * lam;
+}
+
+fn gap_at(p: Params, x: real) -> Gap {
+    let h = max(x, p.h_min);
+    let ish = 1.0 / sqrt(h);
+    return Gap(ish, ish * ish * ish);
 }
 
 // (squeeze part, entraining part) of one pair
-fn film_force(p: Params, pair: Pair, x: real, xdot: real) -> vec2<real> {
-    let h = max(x, p.h_min);
-    let sr = sqrt(pair.r_eq);
-    let sh = sqrt(h);
-    let lam = p.a / (sr * sh);
+fn film_force(p: Params, pair: Pair, g: Gap, xdot: real) -> vec2<real> {
+    let lam = pair.lam_h * g.ish;
     var phi: real;
     if (p.flags & FLAG_PHI_SERIES) != 0u {
         phi = film_phi_series(lam);
     } else {
         phi = film_phi(lam);
     }
-    let scale = 3.0 * p.eta * p.w * sr * phi / (h * sh);
+    let q = phi * g.ih3;
     let xdot_sq = min(xdot, 0.0);
-    return vec2<real>(-scale * pair.r_eq * xdot_sq, scale * p.a * pair.u);
+    return vec2<real>(-(pair.sq * q) * xdot_sq, pair.ent * q);
 }
 
-fn hydro_friction(p: Params, pair: Pair, x: real) -> real {
-    let h = max(x, p.h_min);
-    return real(1.57079632679489661923) * p.w * p.eta * pair.u_s * sqrt(pair.r_eq / h);
+fn hydro_friction(pair: Pair, g: Gap) -> real {
+    return pair.hydro * g.ish;
 }
 
 fn coulomb_friction(p: Params, f_en_pair: real, sgn: real) -> real {
@@ -303,14 +339,13 @@ fn sign_of(x: real) -> real {
     return 0.0;
 }
 
-fn forces_in(p: Params, reg: Regime, psi: real, omega_p: real, e: real, v: real) -> Forces {
+fn forces_in(p: Params, reg: Regime, mesh: Mesh, e: real, v: real) -> Forces {
+    let pair_new = mesh.pair_new;
+    let pair_old = mesh.pair_old;
     let k = mesh_stiffness(p, reg.double);
-    let s_new = contact_point(p, psi);
-    let pair_new = pair_at(p, s_new, omega_p);
-    let pair_old = pair_at(p, s_new + p.p_b, omega_p);
     let npairs = select(1u, 2u, reg.double);
     let f_en = elastic_force(p, reg.contact, k, e, v);
-    let f_en_pair = f_en / real(npairs);
+    let f_en_pair = f_en * select(real(1.0), real(0.5), reg.double);
 
     var f_sq = real(0.0);
     var f_ent = real(0.0);
@@ -318,24 +353,26 @@ fn forces_in(p: Params, reg: Regime, psi: real, omega_p: real, e: real, v: real)
     let in_contact_film = (p.flags & FLAG_FILM_IN_CONTACT) != 0u;
     let apart = reg.contact == CONTACT_APART;
     let x_drive = select(p.h_min, -(e + p.delta_s), apart);
+    let g_drive = gap_at(p, x_drive);
     if has_film && (apart || (in_contact_film && reg.contact == CONTACT_DRIVE)) {
-        let f1 = film_force(p, pair_new, x_drive, -v);
+        let f1 = film_force(p, pair_new, g_drive, -v);
         f_sq = f_sq + f1.x;
         f_ent = f_ent + f1.y;
         if reg.double {
-            let f2 = film_force(p, pair_old, x_drive, -v);
+            let f2 = film_force(p, pair_old, g_drive, -v);
             f_sq = f_sq + f2.x;
             f_ent = f_ent + f2.y;
         }
     }
     let both = (p.flags & FLAG_FILMS_BOTH) != 0u;
     let x_back = select(p.h_min, e + p.delta_s + 2.0 * p.b, apart);
+    let g_back = gap_at(p, x_back);
     if has_film && both && (apart || (in_contact_film && reg.contact == CONTACT_BACK)) {
-        let f1 = film_force(p, pair_new, x_back, v);
+        let f1 = film_force(p, pair_new, g_back, v);
         f_sq = f_sq - f1.x;
         f_ent = f_ent - f1.y;
         if reg.double {
-            let f2 = film_force(p, pair_old, x_back, v);
+            let f2 = film_force(p, pair_old, g_back, v);
             f_sq = f_sq - f2.x;
             f_ent = f_ent - f2.y;
         }
@@ -355,11 +392,11 @@ fn forces_in(p: Params, reg: Regime, psi: real, omega_p: real, e: real, v: real)
             ff_new = coulomb_friction(p, f_en_pair, sg_new);
             ff_old = coulomb_friction(p, f_en_pair, sg_old);
         } else if has_film {
-            ff_new = hydro_friction(p, pair_new, x_drive);
-            ff_old = hydro_friction(p, pair_old, x_drive);
+            ff_new = hydro_friction(pair_new, g_drive);
+            ff_old = hydro_friction(pair_old, g_drive);
             if both {
-                ff_new = ff_new + hydro_friction(p, pair_new, x_back);
-                ff_old = ff_old + hydro_friction(p, pair_old, x_back);
+                ff_new = ff_new + hydro_friction(pair_new, g_back);
+                ff_old = ff_old + hydro_friction(pair_old, g_back);
             }
         }
         if !reg.double {
@@ -374,12 +411,16 @@ fn forces_in(p: Params, reg: Regime, psi: real, omega_p: real, e: real, v: real)
                   p.r_p * f_n - t_fp, accel, reg.contact, npairs);
 }
 
-fn forces(p: Params, psi_u: u32, omega_p: real, e: real, v: real) -> Forces {
+fn forces_at(p: Params, psi_u: u32, mesh: Mesh, e: real, v: real) -> Forces {
     let double = psi_u < p.zone_u;
     let reg = regime_at(p, double, e);
-    return forces_in(p, reg, phase_real(psi_u), omega_p, e, v);
+    return forces_in(p, reg, mesh, e, v);
 }
 
-fn rhs(p: Params, psi_u: u32, omega_p: real, e: real, v: real) -> vec2<real> {
-    return vec2<real>(v, forces(p, psi_u, omega_p, e, v).accel);
+fn forces(p: Params, psi_u: u32, omega_p: real, e: real, v: real) -> Forces {
+    return forces_at(p, psi_u, mesh_at(p, phase_real(psi_u), omega_p), e, v);
+}
+
+fn rhs_at(p: Params, psi_u: u32, mesh: Mesh, e: real, v: real) -> vec2<real> {
+    return vec2<real>(v, forces_at(p, psi_u, mesh, e, v).accel);
 }

@@ -211,10 +211,7 @@ pub fn run_cpu(
                 &p,
                 &speeds,
                 win,
-                &mut Rk4 {
-                    dt: sim.dt,
-                    substeps: n,
-                },
+                &mut Rk4::new(sim.dt, n),
                 Start::default(),
                 |_| {},
             );

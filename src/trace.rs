@@ -286,10 +286,7 @@ pub fn compute(
             opt.model = model;
             let p: Params<f64> = Params::new(&cfg.phys, &opt);
             let (n, _) = choose(&bound(&cfg.phys, &opt, sim.dt), sim.substeps);
-            let mut stepper = Rk4 {
-                dt: sim.dt,
-                substeps: n,
-            };
+            let mut stepper = Rk4::new(sim.dt, n);
             let speed = |r: f64| Speed::new(r, cfg.phys.teeth_pinion, sim.dt, n);
             let mut start = Start::<f64>::default();
             // one call per speed: the lane driver carries nothing but the

@@ -68,7 +68,7 @@ fn cpu_run<R: Real>(
     for p in params {
         let first = p.speed_first as usize;
         let sp = &speeds[first..first + p.speed_count as usize];
-        let mut rk4 = Rk4 { dt: DT, substeps };
+        let mut rk4 = Rk4::new(DT, substeps);
         let (m, _) = run_lane(p, sp, win, &mut rk4, Start::default(), |_| {});
         out[p.out_first as usize..p.out_first as usize + m.len()].copy_from_slice(&m);
     }

@@ -172,11 +172,17 @@ fn params_film(eta: f64, w: f64, a: f64, h_min: f64) -> Params<f64> {
     )
 }
 
+/// A pair with the given R and u (its film factors derived from them).
 fn pair_with(p: &Params<f64>, r: f64, u: f64) -> Pair<f64> {
     let mut pair = physics::pair_at(p, 0.3 * p.p_b, 100.0);
     pair.r_eq = r;
     pair.u = u;
-    pair
+    physics::pair_film(p, pair)
+}
+
+/// The film force of one pair at gap x.
+fn film_at(p: &Params<f64>, pair: &Pair<f64>, x: f64, xdot: f64) -> (f64, f64) {
+    physics::film_force(p, pair, &physics::gap_at(p, x), xdot)
 }
 
 const DT: f64 = 1e-5;
@@ -280,7 +286,7 @@ fn film_force_matches_quadrature_of_eq11() {
         }
         let p = params_film(eta, w, a, h_min);
         let pair = pair_with(&p, r, u);
-        let (sq, ent) = physics::film_force(&p, &pair, x, xdot);
+        let (sq, ent) = film_at(&p, &pair, x, xdot);
 
         let xdot_sq = xdot.min(0.0);
         let f_sq = w * q.integrate(
@@ -319,16 +325,16 @@ fn film_force_rules() {
     // MODEL.md §5: squeeze only while the film thins; saturation below h_min.
     let p = params_film(0.25, 0.02, 100e-6, 2e-6);
     let pair = pair_with(&p, 0.02, 5.0);
-    let (sq, ent) = physics::film_force(&p, &pair, 1e-5, 0.05);
-    let (sq0, ent0) = physics::film_force(&p, &pair, 1e-5, -0.05);
+    let (sq, ent) = film_at(&p, &pair, 1e-5, 0.05);
+    let (sq0, ent0) = film_at(&p, &pair, 1e-5, -0.05);
     assert_eq!(sq, 0.0, "a receding film carries no squeeze force");
     assert_eq!(ent, ent0, "the entraining part does not depend on ẋ");
     assert!(
         sq0 > 0.0 && ent0 > 0.0,
         "thinning film pushes the flanks apart"
     );
-    let sat = physics::film_force(&p, &pair, 0.5e-6, -0.05);
-    let at = physics::film_force(&p, &pair, 2e-6, -0.05);
+    let sat = film_at(&p, &pair, 0.5e-6, -0.05);
+    let at = film_at(&p, &pair, 2e-6, -0.05);
     assert_eq!(sat, at, "below h_min the force is evaluated at h_min");
 }
 
@@ -347,7 +353,7 @@ fn film_force_limits() {
         let x: f64 = 1e-6;
         let a = lam * (r * x).sqrt();
         let p = params_film(eta, w, a, 1e-9);
-        let (sq, ent) = physics::film_force(&p, &pair_with(&p, r, 0.0), x, xdot);
+        let (sq, ent) = film_at(&p, &pair_with(&p, r, 0.0), x, xdot);
         assert_eq!(ent, 0.0);
         let lim = 1.5 * std::f64::consts::PI * eta * w * r.powf(1.5) * (-xdot) / x.powf(1.5);
         sq / lim - 1.0
@@ -370,7 +376,7 @@ fn film_force_limits() {
         let (a, u) = (10e-6, 3.0);
         let x = (a / lam).powi(2) / r;
         let p = params_film(eta, w, a, 1e-9);
-        let (sq, ent) = physics::film_force(&p, &pair_with(&p, r, u), x, xdot);
+        let (sq, ent) = film_at(&p, &pair_with(&p, r, u), x, xdot);
         let lim_sq = 8.0 * eta * w * a.powi(3) * (-r * xdot) / (r * x.powi(3));
         let lim_ent = 8.0 * eta * w * a.powi(3) * (a * u) / (r * x.powi(3));
         (
@@ -400,46 +406,58 @@ fn film_force_limits() {
 // 3. the small-λ series of film_phi
 // ---------------------------------------------------------------------------
 
+/// MODEL.md's series, summed directly to convergence in f64 (alternating
+/// terms decaying by ≥ 1/λ² ≥ 4: 80 terms reach below 1e-40 at λ = 0.5).
+fn phi_taylor(l: f64) -> f64 {
+    let mut sum = 0.0;
+    for n in (1..80).rev() {
+        let n = n as f64;
+        let s = if (n as u32) % 2 == 1 { 1.0 } else { -1.0 };
+        sum += s * 4.0 * n * (n + 1.0) * l.powf(2.0 * n + 1.0) / (2.0 * n + 1.0);
+    }
+    sum
+}
+
 #[test]
-fn film_phi_series_joins_closed_form() {
-    // tolerance 1e-12 (brief): the f64 closed form loses ~eps·λ/Φ ≈ 4e-15 at
-    // λ = 0.1 to cancellation; the 16-term series truncates at ~λ^35 ≈ 1e-17.
-    for &l in &[0.1, 0.2, 0.29999, 0.30001, 0.5, 1.0, 3.0] {
-        let got: f64 = physics::film_phi(l);
-        let want = phi_closed(l);
-        assert!(
-            rel(got, want) < 1e-12,
-            "Φ({l}) = {got} vs {want}: {:e}",
-            rel(got, want)
-        );
+fn film_phi_polynomial_matches_series_and_closed_form() {
+    let (mut worst64, mut worst32) = (0.0f64, 0.0f64);
+    for i in 0..=2000 {
+        // λ from 1e-4 to 0.5, log-spaced, and the end point itself
+        let l = 1e-4 * (0.5f64 / 1e-4).powf(i as f64 / 2000.0);
+        let want = phi_taylor(l);
+        let got: f64 = physics::film_phi_series(l);
+        // tolerance: the interpolant is within 3e-19 of Φ (scripts/phi_fit.py);
+        // evaluating it costs a few eps (its terms sum to 2.5 P at λ = 0.5),
+        // the reference sum about as much: 1e-15 is 4.5 eps
+        assert!(rel(got, want) < 1e-15, "f64 Φ({l}) = {got} vs {want}");
+        worst64 = worst64.max(rel(got, want));
+        let got32 = physics::film_phi_series(l as f32) as f64;
+        // tolerance: interpolant 1.8e-9, λ rounded to f32 (3 eps_f32 after
+        // λ³) and the evaluation (2.5 eps_f32): 1e-6 is ~8 eps_f32
+        assert!(rel(got32, want) < 1e-6, "f32 Φ({l}) = {got32} vs {want}");
+        worst32 = worst32.max(rel(got32, want));
+        if l >= 0.1 {
+            // tolerance: the f64 closed form loses ~eps/λ² ≈ 2e-14 at 0.1
+            assert!(
+                rel(want, phi_closed(l)) < 1e-13,
+                "series vs closed form at {l}"
+            );
+        }
     }
-    // continuity across the switch: the jump between the two branches is the
-    // slope times the gap (Φ' = 8λ²/(1+λ²)³ ≈ 0.55 at 0.3) plus rounding
-    let lo: f64 = physics::film_phi(0.3 - 1e-12);
-    let hi: f64 = physics::film_phi(0.3 + 1e-12);
-    let slope = 8.0 * 0.09 / 1.09f64.powi(3);
-    let jump = (hi - lo - slope * 2e-12).abs() / phi_closed(0.3);
+    eprintln!("Φ polynomial vs series: worst relative f64 {worst64:.2e}, f32 {worst32:.2e}");
+    // film_phi switches to the closed form at 0.5: both sides agree there
+    // within their own accuracy (tolerance: 1e-13 covers the closed form's
+    // cancellation, ~eps/λ² ≈ 1e-15 at 0.5, with margin)
+    for &l in &[0.5 - 1e-12, 0.5, 0.5 + 1e-12, 1.0, 3.0] {
+        let got: f64 = physics::film_phi(l);
+        assert!(rel(got, phi_closed(l)) < 1e-13, "Φ({l}) = {got}");
+    }
+    let lo: f64 = physics::film_phi(0.5 - 1e-12);
+    let hi: f64 = physics::film_phi(0.5 + 1e-12);
+    let slope = 8.0 * 0.25 / 1.25f64.powi(3);
+    let jump = (hi - lo - slope * 2e-12).abs() / phi_closed(0.5);
     // tolerance: both branches are within ~1e-15 of Φ, so 1e-13 relative
-    assert!(jump < 1e-13, "jump at 0.3: {jump:e}");
-    // the series as MODEL.md writes it, summed directly to convergence
-    let direct = |l: f64| {
-        (1..60)
-            .map(|n| {
-                let n = n as f64;
-                let s = if (n as u32) % 2 == 1 { 1.0 } else { -1.0 };
-                s * 4.0 * n * (n + 1.0) * l.powf(2.0 * n + 1.0) / (2.0 * n + 1.0)
-            })
-            .sum::<f64>()
-    };
-    for &l in &[0.1, 0.29999] {
-        let got: f64 = physics::film_phi(l);
-        // tolerance: both sums are of alternating terms decaying by ≥ 1/λ² ≥ 11
-        assert!(rel(got, direct(l)) < 1e-13, "series at {l}");
-        assert!(
-            rel(direct(l), phi_closed(l)) < 1e-12,
-            "MODEL.md series vs closed form at {l}"
-        );
-    }
+    assert!(jump < 1e-13, "jump at 0.5: {jump:e}");
 }
 
 // ---------------------------------------------------------------------------
@@ -474,10 +492,7 @@ fn quasi_static_mean_at_100rpm() {
         &p,
         &sp,
         REF_WINDOW,
-        &mut Rk4 {
-            dt: DT,
-            substeps: 1,
-        },
+        &mut Rk4::new(DT, 1),
         Start::default(),
         |s| {
             let k = if s.psi < p.zone_u {
@@ -534,10 +549,7 @@ fn constant_stiffness_stays_static() {
                     &p,
                     &sp,
                     REF_WINDOW,
-                    &mut Rk4 {
-                        dt: DT,
-                        substeps: 1,
-                    },
+                    &mut Rk4::new(DT, 1),
                     Start::default(),
                     |_| {},
                 );
@@ -603,10 +615,7 @@ fn friction_power_never_positive() {
             &p,
             &sp,
             REF_WINDOW,
-            &mut Rk4 {
-                dt: DT,
-                substeps: 1,
-            },
+            &mut Rk4::new(DT, 1),
             Start::default(),
             |s| {
                 let f = s.forces;

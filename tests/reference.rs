@@ -71,10 +71,7 @@ fn run(pt: &Point) -> Metrics<f64> {
         &p,
         &sp,
         win,
-        &mut Rk4 {
-            dt: DT,
-            substeps: pt.substeps,
-        },
+        &mut Rk4::new(DT, pt.substeps),
         Start::default(),
         |_| {},
     );

@@ -35,7 +35,7 @@ fn rk4<R: Real>(p: &Params<R>, rpm: f64, substeps: u32) -> Metrics<R> {
         p,
         &sp,
         WINDOW,
-        &mut Rk4 { dt: DT, substeps },
+        &mut Rk4::new(DT, substeps),
         Start::default(),
         |_| {},
     );
@@ -293,10 +293,7 @@ fn rk45_lands_on_samples() {
                 &p,
                 &[Speed::new(1613.0, 50.0, DT, ns)],
                 win,
-                &mut Rk4 {
-                    dt: DT,
-                    substeps: ns,
-                },
+                &mut Rk4::new(DT, ns),
                 Start::default(),
                 |s| out.push(s.e),
             );

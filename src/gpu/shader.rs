@@ -5,8 +5,9 @@ use crate::model::Real;
 pub const PHYSICS_WGSL: &str = include_str!("../../shaders/physics.wgsl");
 pub const INTEGRATE_WGSL: &str = include_str!("../../shaders/integrate.wgsl");
 
-/// The full kernel source for one precision: a two-line header fixing `real`,
-/// then the physics, then the integrator.
+/// The full kernel source for one precision: a three-line header fixing
+/// `real` (and with it `WIDE`, as `Real::WIDE`), then the physics, then the
+/// integrator.
 pub fn source<R: Real>() -> String {
     let max = if R::WGSL == "f32" {
         "3.40282346638528859812e38"
@@ -14,8 +15,9 @@ pub fn source<R: Real>() -> String {
         "1.7976931348623157e308"
     };
     format!(
-        "alias real = {};\nconst REAL_MAX: real = {max};\n{PHYSICS_WGSL}\n{INTEGRATE_WGSL}",
-        R::WGSL
+        "alias real = {};\nconst REAL_MAX: real = {max};\nconst WIDE: bool = {};\n{PHYSICS_WGSL}\n{INTEGRATE_WGSL}",
+        R::WGSL,
+        R::WIDE
     )
 }
 

@@ -26,7 +26,9 @@ pub const CONTACT_BACK: u32 = 2;
 /// and is bit-identical on every backend.
 pub const PHASE_SCALE: f64 = 1.0 / 4294967296.0;
 
-/// Kinematics of one tooth pair at distance `s` from A along the LOA.
+/// Kinematics of one tooth pair at distance `s` from A along the LOA, and
+/// the factors of its film and friction forces that depend only on where the
+/// pair is (phase-only: one RK4 step needs them at two phases, not four).
 #[derive(Clone, Copy, Debug)]
 pub struct Pair<R> {
     pub rho_p: R,
@@ -37,6 +39,31 @@ pub struct Pair<R> {
     pub u: R,
     /// sliding velocity u_s
     pub u_s: R,
+    /// a / sqrt(R): λ = lam_h / sqrt(h)
+    pub lam_h: R,
+    /// 3 η w R^{3/2}: squeeze force = sq Φ(λ) (-ẋ_sq) / h^{3/2}
+    pub sq: R,
+    /// 3 η w sqrt(R) a u: entraining force = ent Φ(λ) / h^{3/2}
+    pub ent: R,
+    /// (π/2) w η u_s sqrt(R): hydrodynamic friction = hydro / sqrt(h)
+    pub hydro: R,
+}
+
+/// Both pairs at one mesh phase (the old one one base pitch behind).
+#[derive(Clone, Copy, Debug)]
+pub struct Mesh<R> {
+    pub pair_new: Pair<R>,
+    pub pair_old: Pair<R>,
+}
+
+/// Powers of one flank's film thickness h = max(x, h_min), shared by both
+/// pairs on that flank.
+#[derive(Clone, Copy, Debug)]
+pub struct Gap<R> {
+    /// h^{-1/2}
+    pub ish: R,
+    /// h^{-3/2}
+    pub ih3: R,
 }
 
 /// What is held fixed across one step of the adaptive solver; the fixed-step
@@ -115,12 +142,41 @@ pub fn pair_at<R: Real>(p: &Params<R>, s: R, omega_p: R) -> Pair<R> {
     let r_eq = R::c(2.0) * rho_p * rho_g / (rho_p + rho_g);
     let u_p = omega_p * rho_p;
     let u_g = omega_p * p.gear_ratio * rho_g;
+    pair_film(
+        p,
+        Pair {
+            rho_p,
+            rho_g,
+            r_eq,
+            u: R::c(0.5) * (u_p + u_g),
+            u_s: u_p - u_g,
+            lam_h: R::zero(),
+            sq: R::zero(),
+            ent: R::zero(),
+            hydro: R::zero(),
+        },
+    )
+}
+
+/// The phase-only factors of MODEL.md §5 and §6 from R, u and u_s.
+pub fn pair_film<R: Real>(p: &Params<R>, pair: Pair<R>) -> Pair<R> {
+    let sr = pair.r_eq.sqrt();
+    let k = R::c(3.0) * p.eta * p.w * sr;
     Pair {
-        rho_p,
-        rho_g,
-        r_eq,
-        u: R::c(0.5) * (u_p + u_g),
-        u_s: u_p - u_g,
+        lam_h: p.a / sr,
+        sq: k * pair.r_eq,
+        ent: k * p.a * pair.u,
+        hydro: R::c(0.5 * std::f64::consts::PI) * p.w * p.eta * pair.u_s * sr,
+        ..pair
+    }
+}
+
+/// Both pairs at phase ψ.
+pub fn mesh_at<R: Real>(p: &Params<R>, psi: R, omega_p: R) -> Mesh<R> {
+    let s_new = contact_point(p, psi);
+    Mesh {
+        pair_new: pair_at(p, s_new, omega_p),
+        pair_old: pair_at(p, s_new + p.p_b, omega_p),
     }
 }
 
@@ -166,12 +222,11 @@ pub fn elastic_force<R: Real>(p: &Params<R>, contact: u32, k: R, e: R, v: R) -> 
     }
 }
 
-/// Φ(λ) of MODEL.md §5. Below λ = 0.5 the series, above it the closed form,
-/// which loses eps/λ² to cancellation for small λ (6e-6 in f32 at the spec's
-/// 0.1). 28 terms keep the series' first omitted term below 1e-16 relative at
-/// 0.5, and the switch that high means the reference geometry (λ <= 0.46)
-/// never leaves the series: on a GPU, lanes on both sides of a branch pay for
-/// both, and this function was most of the mixed models' cost on lavapipe.
+/// Φ(λ) of MODEL.md §5. Below λ = 0.5 a polynomial, above it the closed
+/// form, which loses eps/λ² to cancellation for small λ (6e-6 in f32 at the
+/// spec's 0.1). The switch is that high so that the reference geometry
+/// (λ <= 0.46) never leaves the polynomial: on a GPU, lanes on both sides of
+/// a branch pay for both.
 pub const PHI_SERIES_BELOW: f64 = 0.5;
 
 pub fn film_phi<R: Real>(lam: R) -> R {
@@ -184,65 +239,113 @@ pub fn film_phi<R: Real>(lam: R) -> R {
     }
 }
 
-/// sum_{n=1..28} (-1)^(n+1) 4 n (n+1) / (2n+1) λ^(2n+1), Horner in λ²
+/// Φ(λ) = λ³ P(λ²) for λ <= 0.5, P the Chebyshev interpolant of Φ/λ³ on
+/// λ² in [0, 1/4] (scripts/phi_fit.py, 50-digit arithmetic): degree 7 for
+/// f32 (relative error 1.8e-9), 15 for f64 (3e-19). The Taylor series of
+/// MODEL.md needs 16 and 32 terms for the same accuracy at λ = 0.5 (its
+/// radius of convergence is 1, the interpolant's error falls like 17.9^-n),
+/// and evaluating this was most of the mixed models' cost on lavapipe.
+/// Estrin's scheme: fewer dependent steps than Horner, same rounding class
+/// (the coefficients alternate; Σ|c_k| (1/4)^k / P(1/4) = 2.5).
 pub fn film_phi_series<R: Real>(lam: R) -> R {
-    let l2 = lam * lam;
-    {
-        let mut q = R::c(-4.0 * 28.0 * 29.0 / 57.0);
-        q = q * l2 + R::c(4.0 * 27.0 * 28.0 / 55.0);
-        q = q * l2 + R::c(-4.0 * 26.0 * 27.0 / 53.0);
-        q = q * l2 + R::c(4.0 * 25.0 * 26.0 / 51.0);
-        q = q * l2 + R::c(-4.0 * 24.0 * 25.0 / 49.0);
-        q = q * l2 + R::c(4.0 * 23.0 * 24.0 / 47.0);
-        q = q * l2 + R::c(-4.0 * 22.0 * 23.0 / 45.0);
-        q = q * l2 + R::c(4.0 * 21.0 * 22.0 / 43.0);
-        q = q * l2 + R::c(-4.0 * 20.0 * 21.0 / 41.0);
-        q = q * l2 + R::c(4.0 * 19.0 * 20.0 / 39.0);
-        q = q * l2 + R::c(-4.0 * 18.0 * 19.0 / 37.0);
-        q = q * l2 + R::c(4.0 * 17.0 * 18.0 / 35.0);
-        q = q * l2 + R::c(-4.0 * 16.0 * 17.0 / 33.0);
-        q = q * l2 + R::c(4.0 * 15.0 * 16.0 / 31.0);
-        q = q * l2 + R::c(-4.0 * 14.0 * 15.0 / 29.0);
-        q = q * l2 + R::c(4.0 * 13.0 * 14.0 / 27.0);
-        q = q * l2 + R::c(-4.0 * 12.0 * 13.0 / 25.0);
-        q = q * l2 + R::c(4.0 * 11.0 * 12.0 / 23.0);
-        q = q * l2 + R::c(-4.0 * 10.0 * 11.0 / 21.0);
-        q = q * l2 + R::c(4.0 * 9.0 * 10.0 / 19.0);
-        q = q * l2 + R::c(-4.0 * 8.0 * 9.0 / 17.0);
-        q = q * l2 + R::c(4.0 * 7.0 * 8.0 / 15.0);
-        q = q * l2 + R::c(-4.0 * 6.0 * 7.0 / 13.0);
-        q = q * l2 + R::c(4.0 * 5.0 * 6.0 / 11.0);
-        q = q * l2 + R::c(-4.0 * 4.0 * 5.0 / 9.0);
-        q = q * l2 + R::c(4.0 * 3.0 * 4.0 / 7.0);
-        q = q * l2 + R::c(-4.0 * 2.0 * 3.0 / 5.0);
-        q = q * l2 + R::c(4.0 * 1.0 * 2.0 / 3.0);
-        q * l2 * lam
+    let z = lam * lam;
+    let z2 = z * z;
+    let z4 = z2 * z2;
+    let q = if R::WIDE {
+        let c = |x: f64| R::c(x);
+        let p0 = c(PHI_F64[0]) + c(PHI_F64[1]) * z;
+        let p1 = c(PHI_F64[2]) + c(PHI_F64[3]) * z;
+        let p2 = c(PHI_F64[4]) + c(PHI_F64[5]) * z;
+        let p3 = c(PHI_F64[6]) + c(PHI_F64[7]) * z;
+        let p4 = c(PHI_F64[8]) + c(PHI_F64[9]) * z;
+        let p5 = c(PHI_F64[10]) + c(PHI_F64[11]) * z;
+        let p6 = c(PHI_F64[12]) + c(PHI_F64[13]) * z;
+        let p7 = c(PHI_F64[14]) + c(PHI_F64[15]) * z;
+        let q0 = p0 + p1 * z2;
+        let q1 = p2 + p3 * z2;
+        let q2 = p4 + p5 * z2;
+        let q3 = p6 + p7 * z2;
+        let o0 = q0 + q1 * z4;
+        let o1 = q2 + q3 * z4;
+        o0 + o1 * (z4 * z4)
+    } else {
+        let c = |x: f64| R::c(x);
+        let p0 = c(PHI_F32[0]) + c(PHI_F32[1]) * z;
+        let p1 = c(PHI_F32[2]) + c(PHI_F32[3]) * z;
+        let p2 = c(PHI_F32[4]) + c(PHI_F32[5]) * z;
+        let p3 = c(PHI_F32[6]) + c(PHI_F32[7]) * z;
+        let q0 = p0 + p1 * z2;
+        let q1 = p2 + p3 * z2;
+        q0 + q1 * z4
+    };
+    q * z * lam
+}
+
+/// Coefficients of P, lowest degree first (printed by scripts/phi_fit.py;
+/// shaders/physics.wgsl holds the same digits).
+// the digits as printed, so the WGSL copy can be compared with them
+#[allow(clippy::excessive_precision)]
+pub const PHI_F32: [f64; 8] = [
+    2.666666663456688242592372,
+    -4.799998352907885891590238,
+    6.857002963856228697950295,
+    -8.884315002361225096858985,
+    10.83456537718000368002309,
+    -12.24755155708685770335287,
+    11.37990751963445499863378,
+    -6.091378394435833668714497,
+];
+#[allow(clippy::excessive_precision)]
+pub const PHI_F64: [f64; 16] = [
+    2.666666666666666666119941,
+    -4.7999999999999988797253,
+    6.857142857142475255861673,
+    -8.888888888837317300093103,
+    10.9090909054252481043998,
+    -12.92307676511740412615039,
+    14.93332885164922315648096,
+    -16.94108827517460983658886,
+    18.94612331617713290495136,
+    -20.93949877552875297698164,
+    22.85766037424250704716938,
+    -24.39480113613356441455585,
+    24.56189172469420582588312,
+    -21.45112796581818968407097,
+    13.84954761726318405696788,
+    -4.723061427375629107443479,
+];
+
+/// Film thickness powers of one flank at gap x, saturated below h_min.
+pub fn gap_at<R: Real>(p: &Params<R>, x: R) -> Gap<R> {
+    let h = x.max(p.h_min);
+    let ish = R::one() / h.sqrt();
+    Gap {
+        ish,
+        ih3: ish * ish * ish,
     }
 }
 
 /// Film force of one pair (squeeze part, entraining part), MODEL.md §5:
-/// 3 η w sqrt(R) (a u - R ẋ_sq) Φ(λ) / x^(3/2), saturated below h_min,
+/// 3 η w sqrt(R) (a u - R ẋ_sq) Φ(λ) / h^(3/2), h = max(x, h_min),
 /// squeeze only while the film thins.
-pub fn film_force<R: Real>(p: &Params<R>, pair: &Pair<R>, x: R, xdot: R) -> (R, R) {
-    let h = x.max(p.h_min);
-    let (sr, sh) = (pair.r_eq.sqrt(), h.sqrt());
-    let lam = p.a / (sr * sh);
-    // where the host has shown λ stays in the series' range, the closed form
-    // is not even compiled into the kernel (a GPU pays for both branches)
+pub fn film_force<R: Real>(p: &Params<R>, pair: &Pair<R>, g: &Gap<R>, xdot: R) -> (R, R) {
+    let lam = pair.lam_h * g.ish;
+    // where the host has shown λ stays in the polynomial's range, the closed
+    // form is not even compiled into the kernel (a GPU pays for both branches)
     let phi = if p.flags & FLAG_PHI_SERIES != 0 {
         film_phi_series(lam)
     } else {
         film_phi(lam)
     };
-    let scale = R::c(3.0) * p.eta * p.w * sr * phi / (h * sh);
+    let q = phi * g.ih3;
     let xdot_sq = xdot.min(R::zero());
-    (-scale * pair.r_eq * xdot_sq, scale * p.a * pair.u)
+    (-(pair.sq * q) * xdot_sq, pair.ent * q)
 }
 
-/// Half-Sommerfeld Couette friction of one pair apart (MODEL.md §6).
-pub fn hydro_friction<R: Real>(p: &Params<R>, pair: &Pair<R>, x: R) -> R {
-    let h = x.max(p.h_min);
-    R::c(0.5 * std::f64::consts::PI) * p.w * p.eta * pair.u_s * (pair.r_eq / h).sqrt()
+/// Half-Sommerfeld Couette friction of one pair apart (MODEL.md §6):
+/// (π/2) w η u_s sqrt(R / h).
+pub fn hydro_friction<R: Real>(pair: &Pair<R>, g: &Gap<R>) -> R {
+    pair.hydro * g.ish
 }
 
 /// Coulomb friction of one pair in contact: μ |F_en,pair|, signed like u_s.
@@ -264,22 +367,13 @@ fn sign_of<R: Real>(x: R) -> R {
 /// All forces in a given regime. Within a regime this is smooth in (ψ, e, v)
 /// apart from the kinks of |F|, min(ẋ, 0) and saturation, which is what the
 /// adaptive solver needs.
-pub fn forces_in<R: Real>(
-    p: &Params<R>,
-    reg: &Regime<R>,
-    psi: R,
-    omega_p: R,
-    e: R,
-    v: R,
-) -> Forces<R> {
+pub fn forces_in<R: Real>(p: &Params<R>, reg: &Regime<R>, mesh: &Mesh<R>, e: R, v: R) -> Forces<R> {
     let zero = R::zero();
+    let (pair_new, pair_old) = (&mesh.pair_new, &mesh.pair_old);
     let k = mesh_stiffness(p, reg.double);
-    let s_new = contact_point(p, psi);
-    let pair_new = pair_at(p, s_new, omega_p);
-    let pair_old = pair_at(p, s_new + p.p_b, omega_p);
     let npairs = if reg.double { 2u32 } else { 1u32 };
     let f_en = elastic_force(p, reg.contact, k, e, v);
-    let f_en_pair = f_en / R::c(npairs as f64);
+    let f_en_pair = f_en * if reg.double { R::c(0.5) } else { R::one() };
 
     let mut f_sq = zero;
     let mut f_ent = zero;
@@ -288,12 +382,13 @@ pub fn forces_in<R: Real>(
     let apart = reg.contact == CONTACT_APART;
     // drive flank: gap b - DTE; held at h_min while touching (film_in_contact)
     let x_drive = if apart { -(e + p.delta_s) } else { p.h_min };
+    let g_drive = gap_at(p, x_drive);
     if has_film && (apart || (in_contact_film && reg.contact == CONTACT_DRIVE)) {
-        let (sq, ent) = film_force(p, &pair_new, x_drive, -v);
+        let (sq, ent) = film_force(p, pair_new, &g_drive, -v);
         f_sq = f_sq + sq;
         f_ent = f_ent + ent;
         if reg.double {
-            let (sq, ent) = film_force(p, &pair_old, x_drive, -v);
+            let (sq, ent) = film_force(p, pair_old, &g_drive, -v);
             f_sq = f_sq + sq;
             f_ent = f_ent + ent;
         }
@@ -305,12 +400,13 @@ pub fn forces_in<R: Real>(
     } else {
         p.h_min
     };
+    let g_back = gap_at(p, x_back);
     if has_film && both && (apart || (in_contact_film && reg.contact == CONTACT_BACK)) {
-        let (sq, ent) = film_force(p, &pair_new, x_back, v);
+        let (sq, ent) = film_force(p, pair_new, &g_back, v);
         f_sq = f_sq - sq;
         f_ent = f_ent - ent;
         if reg.double {
-            let (sq, ent) = film_force(p, &pair_old, x_back, v);
+            let (sq, ent) = film_force(p, pair_old, &g_back, v);
             f_sq = f_sq - sq;
             f_ent = f_ent - ent;
         }
@@ -329,11 +425,11 @@ pub fn forces_in<R: Real>(
             ff_new = coulomb_friction(p, f_en_pair, sg_new);
             ff_old = coulomb_friction(p, f_en_pair, sg_old);
         } else if has_film {
-            ff_new = hydro_friction(p, &pair_new, x_drive);
-            ff_old = hydro_friction(p, &pair_old, x_drive);
+            ff_new = hydro_friction(pair_new, &g_drive);
+            ff_old = hydro_friction(pair_old, &g_drive);
             if both {
-                ff_new = ff_new + hydro_friction(p, &pair_new, x_back);
-                ff_old = ff_old + hydro_friction(p, &pair_old, x_back);
+                ff_new = ff_new + hydro_friction(pair_new, &g_back);
+                ff_old = ff_old + hydro_friction(pair_old, &g_back);
             }
         }
         if !reg.double {
@@ -360,14 +456,20 @@ pub fn forces_in<R: Real>(
     }
 }
 
-/// All forces at a state of the fixed-step path: zone from the exact phase.
-pub fn forces<R: Real>(p: &Params<R>, psi_u: u32, omega_p: R, e: R, v: R) -> Forces<R> {
+/// All forces at a state of the fixed-step path, the pairs already known at
+/// its phase: zone from the exact phase.
+pub fn forces_at<R: Real>(p: &Params<R>, psi_u: u32, mesh: &Mesh<R>, e: R, v: R) -> Forces<R> {
     let double = psi_u < p.zone_u;
     let reg = regime_at(p, double, e);
-    forces_in(p, &reg, phase_real(psi_u), omega_p, e, v)
+    forces_in(p, &reg, mesh, e, v)
+}
+
+/// All forces at a state of the fixed-step path.
+pub fn forces<R: Real>(p: &Params<R>, psi_u: u32, omega_p: R, e: R, v: R) -> Forces<R> {
+    forces_at(p, psi_u, &mesh_at(p, phase_real(psi_u), omega_p), e, v)
 }
 
 /// Right-hand side (e', v') of the fixed-step path.
-pub fn rhs<R: Real>(p: &Params<R>, psi_u: u32, omega_p: R, e: R, v: R) -> (R, R) {
-    (v, forces(p, psi_u, omega_p, e, v).accel)
+pub fn rhs_at<R: Real>(p: &Params<R>, psi_u: u32, mesh: &Mesh<R>, e: R, v: R) -> (R, R) {
+    (v, forces_at(p, psi_u, mesh, e, v).accel)
 }

@@ -14,12 +14,15 @@ pub trait Real:
 {
     /// WGSL name of the type, spliced into the shader source.
     const WGSL: &'static str;
+    /// f64: the wider polynomial of `film_phi_series`
+    const WIDE: bool;
     fn c(x: f64) -> Self;
     fn f64(self) -> f64;
 }
 
 impl Real for f32 {
     const WGSL: &'static str = "f32";
+    const WIDE: bool = false;
     #[inline(always)]
     fn c(x: f64) -> Self {
         x as f32
@@ -32,6 +35,7 @@ impl Real for f32 {
 
 impl Real for f64 {
     const WGSL: &'static str = "f64";
+    const WIDE: bool = true;
     #[inline(always)]
     fn c(x: f64) -> Self {
         x

@@ -4,13 +4,22 @@
 //! instance is a lane of one speed.
 
 use super::reduce::{Acc, Metrics, STATUS_DIVERGED, acc_add, acc_finish, acc_reset, is_sane};
-use crate::model::physics::{Forces, forces};
+use crate::model::physics::Forces;
 use crate::model::{Params, Real, Speed};
 
 /// Advances the state by one sample interval.
 pub trait Stepper<R: Real> {
-    fn sample(&mut self, p: &Params<R>, sp: &Speed<R>, psi: &mut u32, e: &mut R, v: &mut R);
-    /// Called when a lane starts or changes speed.
+    /// Returns the forces at the new state.
+    fn sample(
+        &mut self,
+        p: &Params<R>,
+        sp: &Speed<R>,
+        psi: &mut u32,
+        e: &mut R,
+        v: &mut R,
+    ) -> Forces<R>;
+    /// Called when a lane starts or changes speed (or the state was set
+    /// from outside).
     fn reset(&mut self) {}
 }
 
@@ -62,7 +71,7 @@ pub fn run_lane<R: Real, S: Stepper<R>>(
         stepper.reset();
         acc_reset(&mut acc, e);
         for i in 1..=win.discard + win.average {
-            stepper.sample(p, sp, &mut psi, &mut e, &mut v);
+            let f = stepper.sample(p, sp, &mut psi, &mut e, &mut v);
             if !is_sane(p, e, v) {
                 out[k].status = STATUS_DIVERGED;
                 out[k].diverged_sample = i;
@@ -71,7 +80,6 @@ pub fn run_lane<R: Real, S: Stepper<R>>(
             if i <= win.discard {
                 acc.e_prev = e;
             } else {
-                let f = forces(p, psi, sp.omega_p, e, v);
                 let j = i - win.discard;
                 acc_add(&mut acc, p, j, e, &f);
                 observe(&Sample {

@@ -2,12 +2,19 @@
 //! `shaders/integrate.wgsl`.
 
 use super::lane::Stepper;
-use crate::model::physics::rhs;
+use crate::model::physics::{Forces, forces, forces_at, mesh_at, phase_real, rhs_at};
 use crate::model::{Params, Real, Speed};
 
-/// One sample interval of RK4 in `substeps` equal steps. The phase is a u32
-/// fraction of a cycle advanced by integer increments: exact, wrapped by
-/// overflow, identical on CPU and GPU.
+/// One sample interval of RK4 in `substeps` equal steps; returns the forces
+/// at the new state. The phase is a u32 fraction of a cycle advanced by
+/// integer increments: exact, wrapped by overflow, identical on CPU and GPU.
+///
+/// `a` is DTE'' at the current state, the first stage: the forces at a step's
+/// end are needed anyway (reductions) and are the next step's first stage, so
+/// a step costs four force evaluations, not five. The pairs depend only on
+/// the phase, and a step meets two phases (the middle, shared by stages 2
+/// and 3, and the end, shared by stage 4 and the end forces).
+#[allow(clippy::too_many_arguments)]
 pub fn rk4_sample<R: Real>(
     p: &Params<R>,
     sp: &Speed<R>,
@@ -15,33 +22,68 @@ pub fn rk4_sample<R: Real>(
     psi: &mut u32,
     e: &mut R,
     v: &mut R,
-) {
+    a: &mut R,
+) -> Forces<R> {
     let h = sp.h;
     let half = R::c(0.5) * h;
     let sixth = h / R::c(6.0);
     let two = R::c(2.0);
+    let mut f = Forces::default();
     for _ in 0..substeps {
-        let (k1e, k1v) = rhs(p, *psi, sp.omega_p, *e, *v);
         let pm = psi.wrapping_add(sp.inc_half);
-        let (k2e, k2v) = rhs(p, pm, sp.omega_p, *e + half * k1e, *v + half * k1v);
-        let (k3e, k3v) = rhs(p, pm, sp.omega_p, *e + half * k2e, *v + half * k2v);
         let pe = psi.wrapping_add(sp.inc_sub);
-        let (k4e, k4v) = rhs(p, pe, sp.omega_p, *e + h * k3e, *v + h * k3v);
+        let m_half = mesh_at(p, phase_real(pm), sp.omega_p);
+        let m_end = mesh_at(p, phase_real(pe), sp.omega_p);
+        let (k1e, k1v) = (*v, *a);
+        let (k2e, k2v) = rhs_at(p, pm, &m_half, *e + half * k1e, *v + half * k1v);
+        let (k3e, k3v) = rhs_at(p, pm, &m_half, *e + half * k2e, *v + half * k2v);
+        let (k4e, k4v) = rhs_at(p, pe, &m_end, *e + h * k3e, *v + h * k3v);
         *e = *e + sixth * (k1e + two * k2e + two * k3e + k4e);
         *v = *v + sixth * (k1v + two * k2v + two * k3v + k4v);
         *psi = pe;
+        f = forces_at(p, pe, &m_end, *e, *v);
+        *a = f.accel;
     }
+    f
 }
 
 /// RK4 as a sample stepper for the lane driver. The speed table must have
 /// been built for the same number of substeps (`Speed::new`).
-pub struct Rk4 {
+pub struct Rk4<R> {
     pub dt: f64,
     pub substeps: u32,
+    /// DTE'' at the current state, once known (cleared with the speed)
+    accel: Option<R>,
 }
 
-impl<R: Real> Stepper<R> for Rk4 {
-    fn sample(&mut self, p: &Params<R>, sp: &Speed<R>, psi: &mut u32, e: &mut R, v: &mut R) {
-        rk4_sample(p, sp, self.substeps, psi, e, v);
+impl<R> Rk4<R> {
+    pub fn new(dt: f64, substeps: u32) -> Self {
+        Rk4 {
+            dt,
+            substeps,
+            accel: None,
+        }
+    }
+}
+
+impl<R: Real> Stepper<R> for Rk4<R> {
+    fn reset(&mut self) {
+        self.accel = None;
+    }
+
+    fn sample(
+        &mut self,
+        p: &Params<R>,
+        sp: &Speed<R>,
+        psi: &mut u32,
+        e: &mut R,
+        v: &mut R,
+    ) -> Forces<R> {
+        let mut a = self
+            .accel
+            .unwrap_or_else(|| forces(p, *psi, sp.omega_p, *e, *v).accel);
+        let f = rk4_sample(p, sp, self.substeps, psi, e, v, &mut a);
+        self.accel = Some(a);
+        f
     }
 }

@@ -22,8 +22,8 @@
 
 use super::lane::Stepper;
 use crate::model::physics::{
-    CONTACT_APART, CONTACT_BACK, PHASE_SCALE, Regime, contact_point, contact_state, forces_in,
-    pair_at,
+    CONTACT_APART, CONTACT_BACK, Forces, PHASE_SCALE, Regime, contact_point, contact_state, forces,
+    forces_in, mesh_at, pair_at,
 };
 use crate::model::{Params, Speed};
 
@@ -181,7 +181,7 @@ impl Rk45 {
             let psi = psi_at(t);
             Y::new(
                 y[1],
-                forces_in(p, reg, psi - psi.floor(), omega, y[0], y[1]).accel,
+                forces_in(p, reg, &mesh_at(p, psi - psi.floor(), omega), y[0], y[1]).accel,
             )
         };
         let mut k = [Y::zeros(); 7];
@@ -238,7 +238,7 @@ impl Stepper<f64> for Rk45 {
         psi: &mut u32,
         e: &mut f64,
         v: &mut f64,
-    ) {
+    ) -> Forces<f64> {
         let psi0 = *psi as f64 * PHASE_SCALE;
         let dpsi = sp.inc_sub as f64 * PHASE_SCALE;
         let dt = self.dt;
@@ -280,7 +280,7 @@ impl Stepper<f64> for Rk45 {
                     if self.h < 1e-14 * dt {
                         // cannot meet the tolerance: let the lane's sanity check see it
                         *e = f64::NAN;
-                        return;
+                        return forces(p, *psi, sp.omega_p, *e, *v);
                     }
                     continue;
                 }
@@ -350,5 +350,6 @@ impl Stepper<f64> for Rk45 {
         *e = y[0];
         *v = y[1];
         *psi = psi.wrapping_add(sp.inc_sub);
+        forces(p, *psi, sp.omega_p, *e, *v)
     }
 }
