@@ -3,7 +3,8 @@
 //!
 //! `MODELS=MNF,MWF` picks models, `SAMPLES=8000` the samples per instance
 //! (half discarded); each GPU run is preceded by a short one that compiles
-//! its pipeline, so the timing is the integration alone.
+//! its pipeline, so the timing is the integration alone. `GPU_ONLY=1` skips
+//! the CPU run.
 use gearlube_gpu::config::{Precision, Simulation, Substeps};
 use gearlube_gpu::engine::{Backend, execute, open_backend};
 use gearlube_gpu::model::{Model, Options, Physical};
@@ -47,6 +48,10 @@ fn main() {
         };
         execute(&l, &warm, Some(&gpu), &|_, _| {}, &|| false).unwrap();
         let o = execute(&l, &s, Some(&gpu), &|_, _| {}, &|| false).unwrap();
+        if std::env::var("GPU_ONLY").is_ok() {
+            println!("{m:?}: GPU f32 {:.3e} steps/s", o.info.instance_steps_per_s);
+            continue;
+        }
         let c = execute(&l[..4096], &s, None, &|_, _| {}, &|| false).unwrap();
         let (g, c) = (o.info.instance_steps_per_s, c.info.instance_steps_per_s);
         println!(

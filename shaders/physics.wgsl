@@ -115,6 +115,7 @@ struct Pair {
     sq: real,
     ent: real,
     hydro: real,
+    lever: real,
 }
 
 // both pairs at one phase: a step needs two of these, not four
@@ -206,20 +207,24 @@ fn contact_point(p: Params, psi: real) -> real {
     return p.p_b * psi;
 }
 
+// R = n/d and 1/R = d/n from one division, 1/(n d)
 fn pair_at(p: Params, s: real, omega_p: real) -> Pair {
     let rho_p = p.rho_p0 + s;
     let rho_g = p.rho_g0 - s;
-    let r_eq = 2.0 * rho_p * rho_g / (rho_p + rho_g);
+    let n = 2.0 * rho_p * rho_g;
+    let d = rho_p + rho_g;
+    let inv_nd = 1.0 / (n * d);
     let u_p = omega_p * rho_p;
     let u_g = omega_p * p.gear_ratio * rho_g;
-    return pair_film(p, Pair(rho_p, rho_g, r_eq, 0.5 * (u_p + u_g), u_p - u_g, 0.0, 0.0, 0.0, 0.0));
+    let lever = -(p.rp_over_ip * rho_p + p.rg_over_ig * rho_g);
+    return pair_film(p, Pair(rho_p, rho_g, n * n * inv_nd, 0.5 * (u_p + u_g), u_p - u_g, 0.0, 0.0, 0.0, 0.0, lever), d * d * inv_nd);
 }
 
-fn pair_film(p: Params, pair: Pair) -> Pair {
+fn pair_film(p: Params, pair: Pair, inv_r: real) -> Pair {
     let sr = sqrt(pair.r_eq);
     let k = 3.0 * p.eta * p.w * sr;
     var out = pair;
-    out.lam_h = p.a / sr;
+    out.lam_h = p.a * sr * inv_r;
     out.sq = k * pair.r_eq;
     out.ent = k * p.a * pair.u;
     out.hydro = real(1.57079632679489661923) * p.w * p.eta * pair.u_s * sr;
@@ -268,9 +273,14 @@ fn film_phi(lam: real) -> real {
     return (lam * (l2 - 1.0) + w * w * atan_pos(lam)) / (w * w);
 }
 
-// lam^3 P(lam^2), Estrin's scheme; WIDE (f64) comes from the host header
+// lam^3 P(lam^2): see film_phi_series in physics.rs
 fn film_phi_series(lam: real) -> real {
     let z = lam * lam;
+    return film_phi_poly(z) * (z * lam);
+}
+
+// P(z), Estrin's scheme; WIDE (f64) comes from the host header
+fn film_phi_poly(z: real) -> real {
     let z2 = z * z;
     let z4 = z2 * z2;
     var q: real;
@@ -299,25 +309,26 @@ fn film_phi_series(lam: real) -> real {
         let q1 = p2 + p3 * z2;
         q = q0 + q1 * z4;
     }
-    return q * z * lam;
+    return q;
 }
 
 fn gap_at(p: Params, x: real) -> Gap {
     let h = max(x, p.h_min);
-    let ish = 1.0 / sqrt(h);
-    return Gap(ish, ish * ish * ish);
+    let ih = 1.0 / h;
+    let ish = sqrt(h) * ih;
+    return Gap(ish, ish * ih);
 }
 
 // (squeeze part, entraining part) of one pair
 fn film_force(p: Params, pair: Pair, g: Gap, xdot: real) -> vec2<real> {
     let lam = pair.lam_h * g.ish;
-    var phi: real;
+    var q: real;
     if (p.flags & FLAG_PHI_SERIES) != 0u {
-        phi = film_phi_series(lam);
+        let z = lam * lam;
+        q = film_phi_poly(z) * (z * lam * g.ih3);
     } else {
-        phi = film_phi(lam);
+        q = film_phi(lam) * g.ih3;
     }
-    let q = phi * g.ih3;
     let xdot_sq = min(xdot, 0.0);
     return vec2<real>(-(pair.sq * q) * xdot_sq, pair.ent * q);
 }
@@ -345,7 +356,8 @@ fn forces_in(p: Params, reg: Regime, mesh: Mesh, e: real, v: real) -> Forces {
     let k = mesh_stiffness(p, reg.double);
     let npairs = select(1u, 2u, reg.double);
     let f_en = elastic_force(p, reg.contact, k, e, v);
-    let f_en_pair = f_en * select(real(1.0), real(0.5), reg.double);
+    let share = select(real(1.0), real(0.5), reg.double);
+    let f_en_pair = f_en * share;
 
     var f_sq = real(0.0);
     var f_ent = real(0.0);
@@ -379,9 +391,12 @@ fn forces_in(p: Params, reg: Regime, mesh: Mesh, e: real, v: real) -> Forces {
     }
     let f_hn = f_sq + f_ent;
 
+    // friction's share of DTE'' through the pairs' levers: see physics.rs
     var ff_new = real(0.0);
     var ff_old = real(0.0);
+    var accel_f = real(0.0);
     if (p.flags & FLAG_FRICTION) != 0u {
+        let old_on = select(real(0.0), real(1.0), reg.double);
         if !apart {
             var sg_new = sign_of(pair_new.u_s);
             var sg_old = sign_of(pair_old.u_s);
@@ -391,13 +406,21 @@ fn forces_in(p: Params, reg: Regime, mesh: Mesh, e: real, v: real) -> Forces {
             }
             ff_new = coulomb_friction(p, f_en_pair, sg_new);
             ff_old = coulomb_friction(p, f_en_pair, sg_old);
+            let per_abs_fen = p.mu * share * (sg_new * pair_new.lever + old_on * sg_old * pair_old.lever);
+            accel_f = abs(f_en) * per_abs_fen;
         } else if has_film {
+            var ish = g_drive.ish;
+            if both {
+                ish = g_drive.ish + g_back.ish;
+            }
             ff_new = hydro_friction(pair_new, g_drive);
             ff_old = hydro_friction(pair_old, g_drive);
             if both {
                 ff_new = ff_new + hydro_friction(pair_new, g_back);
                 ff_old = ff_old + hydro_friction(pair_old, g_back);
             }
+            let per_ish = pair_new.hydro * pair_new.lever + old_on * pair_old.hydro * pair_old.lever;
+            accel_f = ish * per_ish;
         }
         if !reg.double {
             ff_old = 0.0;
@@ -406,7 +429,7 @@ fn forces_in(p: Params, reg: Regime, mesh: Mesh, e: real, v: real) -> Forces {
     let t_fp = -(ff_new * pair_new.rho_p + ff_old * pair_old.rho_p);
     let t_fg = ff_new * pair_new.rho_g + ff_old * pair_old.rho_g;
     let f_n = f_en + f_hn;
-    let accel = (p.f_static - f_n) * p.inv_me + p.rp_over_ip * t_fp - p.rg_over_ig * t_fg;
+    let accel = (p.f_static - f_en) * p.inv_me + accel_f - f_hn * p.inv_me;
     return Forces(f_en, f_sq, f_ent, f_hn, ff_new + ff_old, t_fp, t_fg, f_n,
                   p.r_p * f_n - t_fp, accel, reg.contact, npairs);
 }

@@ -400,15 +400,13 @@ fn layout_check_catches_mismatches() {
 
 /// The Φ polynomial's coefficients are written out twice, in
 /// src/model/physics.rs and in shaders/physics.wgsl: every `real(<literal>)`
-/// of the WGSL `film_phi_series`, in order, must be the Rust constant (f64
+/// of the WGSL `film_phi_poly`, in order, must be the Rust constant (f64
 /// branch first, then f32), digit for digit as f64.
 #[test]
 fn phi_coefficients_match_wgsl() {
     use gearlube_gpu::model::physics::{PHI_F32, PHI_F64};
     let src = shader::PHYSICS_WGSL;
-    let start = src
-        .find("fn film_phi_series")
-        .expect("film_phi_series in WGSL");
+    let start = src.find("fn film_phi_poly").expect("film_phi_poly in WGSL");
     let body = &src[start..start + src[start..].find("\n}\n").expect("end of fn")];
     let lits: Vec<f64> = body
         .split("real(")

@@ -177,7 +177,7 @@ fn pair_with(p: &Params<f64>, r: f64, u: f64) -> Pair<f64> {
     let mut pair = physics::pair_at(p, 0.3 * p.p_b, 100.0);
     pair.r_eq = r;
     pair.u = u;
-    physics::pair_film(p, pair)
+    physics::pair_film(p, pair, 1.0 / r)
 }
 
 /// The film force of one pair at gap x.

@@ -47,6 +47,8 @@ pub struct Pair<R> {
     pub ent: R,
     /// (π/2) w η u_s sqrt(R): hydrodynamic friction = hydro / sqrt(h)
     pub hydro: R,
+    /// DTE'' per unit friction force of this pair, -(ρ_p r_p/I_p + ρ_g r_g/I_g)
+    pub lever: R,
 }
 
 /// Both pairs at one mesh phase (the old one one base pitch behind).
@@ -136,10 +138,13 @@ pub fn contact_point<R: Real>(p: &Params<R>, psi: R) -> R {
 }
 
 /// Radii of curvature (Eq. 13, 15) and surface velocities (Eq. 16, 19).
+/// R = n/d and 1/R = d/n from one division, 1/(n d).
 pub fn pair_at<R: Real>(p: &Params<R>, s: R, omega_p: R) -> Pair<R> {
     let rho_p = p.rho_p0 + s;
     let rho_g = p.rho_g0 - s;
-    let r_eq = R::c(2.0) * rho_p * rho_g / (rho_p + rho_g);
+    let n = R::c(2.0) * rho_p * rho_g;
+    let d = rho_p + rho_g;
+    let inv_nd = R::one() / (n * d);
     let u_p = omega_p * rho_p;
     let u_g = omega_p * p.gear_ratio * rho_g;
     pair_film(
@@ -147,23 +152,25 @@ pub fn pair_at<R: Real>(p: &Params<R>, s: R, omega_p: R) -> Pair<R> {
         Pair {
             rho_p,
             rho_g,
-            r_eq,
+            r_eq: n * n * inv_nd,
             u: R::c(0.5) * (u_p + u_g),
             u_s: u_p - u_g,
             lam_h: R::zero(),
             sq: R::zero(),
             ent: R::zero(),
             hydro: R::zero(),
+            lever: -(p.rp_over_ip * rho_p + p.rg_over_ig * rho_g),
         },
+        d * d * inv_nd,
     )
 }
 
-/// The phase-only factors of MODEL.md §5 and §6 from R, u and u_s.
-pub fn pair_film<R: Real>(p: &Params<R>, pair: Pair<R>) -> Pair<R> {
+/// The phase-only factors of MODEL.md §5 and §6 from R (and 1/R), u, u_s.
+pub fn pair_film<R: Real>(p: &Params<R>, pair: Pair<R>, inv_r: R) -> Pair<R> {
     let sr = pair.r_eq.sqrt();
     let k = R::c(3.0) * p.eta * p.w * sr;
     Pair {
-        lam_h: p.a / sr,
+        lam_h: p.a * sr * inv_r,
         sq: k * pair.r_eq,
         ent: k * p.a * pair.u,
         hydro: R::c(0.5 * std::f64::consts::PI) * p.w * p.eta * pair.u_s * sr,
@@ -249,10 +256,15 @@ pub fn film_phi<R: Real>(lam: R) -> R {
 /// (the coefficients alternate; Σ|c_k| (1/4)^k / P(1/4) = 2.5).
 pub fn film_phi_series<R: Real>(lam: R) -> R {
     let z = lam * lam;
+    film_phi_poly(z) * (z * lam)
+}
+
+/// P(z) of `film_phi_series`.
+pub fn film_phi_poly<R: Real>(z: R) -> R {
     let z2 = z * z;
     let z4 = z2 * z2;
-    let q = if R::WIDE {
-        let c = |x: f64| R::c(x);
+    let c = |x: f64| R::c(x);
+    if R::WIDE {
         let p0 = c(PHI_F64[0]) + c(PHI_F64[1]) * z;
         let p1 = c(PHI_F64[2]) + c(PHI_F64[3]) * z;
         let p2 = c(PHI_F64[4]) + c(PHI_F64[5]) * z;
@@ -269,7 +281,6 @@ pub fn film_phi_series<R: Real>(lam: R) -> R {
         let o1 = q2 + q3 * z4;
         o0 + o1 * (z4 * z4)
     } else {
-        let c = |x: f64| R::c(x);
         let p0 = c(PHI_F32[0]) + c(PHI_F32[1]) * z;
         let p1 = c(PHI_F32[2]) + c(PHI_F32[3]) * z;
         let p2 = c(PHI_F32[4]) + c(PHI_F32[5]) * z;
@@ -277,8 +288,7 @@ pub fn film_phi_series<R: Real>(lam: R) -> R {
         let q0 = p0 + p1 * z2;
         let q1 = p2 + p3 * z2;
         q0 + q1 * z4
-    };
-    q * z * lam
+    }
 }
 
 /// Coefficients of P, lowest degree first (printed by scripts/phi_fit.py;
@@ -316,13 +326,13 @@ pub const PHI_F64: [f64; 16] = [
 ];
 
 /// Film thickness powers of one flank at gap x, saturated below h_min.
+/// sqrt(h) and 1/h are independent (on the critical path of every stage,
+/// their latencies overlap where 1/sqrt(h) would add them).
 pub fn gap_at<R: Real>(p: &Params<R>, x: R) -> Gap<R> {
     let h = x.max(p.h_min);
-    let ish = R::one() / h.sqrt();
-    Gap {
-        ish,
-        ih3: ish * ish * ish,
-    }
+    let ih = R::one() / h;
+    let ish = h.sqrt() * ih;
+    Gap { ish, ih3: ish * ih }
 }
 
 /// Film force of one pair (squeeze part, entraining part), MODEL.md §5:
@@ -331,13 +341,14 @@ pub fn gap_at<R: Real>(p: &Params<R>, x: R) -> Gap<R> {
 pub fn film_force<R: Real>(p: &Params<R>, pair: &Pair<R>, g: &Gap<R>, xdot: R) -> (R, R) {
     let lam = pair.lam_h * g.ish;
     // where the host has shown λ stays in the polynomial's range, the closed
-    // form is not even compiled into the kernel (a GPU pays for both branches)
-    let phi = if p.flags & FLAG_PHI_SERIES != 0 {
-        film_phi_series(lam)
+    // form is not even compiled into the kernel (a GPU pays for both branches);
+    // λ³ h^{-3/2} is formed while the polynomial is evaluated
+    let q = if p.flags & FLAG_PHI_SERIES != 0 {
+        let z = lam * lam;
+        film_phi_poly(z) * (z * lam * g.ih3)
     } else {
-        film_phi(lam)
+        film_phi(lam) * g.ih3
     };
-    let q = phi * g.ih3;
     let xdot_sq = xdot.min(R::zero());
     (-(pair.sq * q) * xdot_sq, pair.ent * q)
 }
@@ -373,7 +384,8 @@ pub fn forces_in<R: Real>(p: &Params<R>, reg: &Regime<R>, mesh: &Mesh<R>, e: R, 
     let k = mesh_stiffness(p, reg.double);
     let npairs = if reg.double { 2u32 } else { 1u32 };
     let f_en = elastic_force(p, reg.contact, k, e, v);
-    let f_en_pair = f_en * if reg.double { R::c(0.5) } else { R::one() };
+    let share = if reg.double { R::c(0.5) } else { R::one() };
+    let f_en_pair = f_en * share;
 
     let mut f_sq = zero;
     let mut f_ent = zero;
@@ -413,9 +425,15 @@ pub fn forces_in<R: Real>(p: &Params<R>, reg: &Regime<R>, mesh: &Mesh<R>, e: R, 
     }
     let f_hn = f_sq + f_ent;
 
+    // friction forces of the pairs, and their share of DTE'' (through the
+    // pairs' levers): in contact |F_en| times a phase-only factor, apart
+    // h^{-1/2} times one, so the friction adds two operations, not eight, to
+    // the chain from the state to DTE''
     let mut ff_new = zero;
     let mut ff_old = zero;
+    let mut accel_f = zero;
     if p.flags & FLAG_FRICTION != 0 {
+        let old_on = if reg.double { R::one() } else { zero };
         if !apart {
             let (sg_new, sg_old) = if reg.locked {
                 (reg.sign_new, reg.sign_old)
@@ -424,13 +442,24 @@ pub fn forces_in<R: Real>(p: &Params<R>, reg: &Regime<R>, mesh: &Mesh<R>, e: R, 
             };
             ff_new = coulomb_friction(p, f_en_pair, sg_new);
             ff_old = coulomb_friction(p, f_en_pair, sg_old);
+            let per_abs_fen =
+                p.mu * share * (sg_new * pair_new.lever + old_on * sg_old * pair_old.lever);
+            accel_f = f_en.abs() * per_abs_fen;
         } else if has_film {
+            let ish = if both {
+                g_drive.ish + g_back.ish
+            } else {
+                g_drive.ish
+            };
             ff_new = hydro_friction(pair_new, &g_drive);
             ff_old = hydro_friction(pair_old, &g_drive);
             if both {
                 ff_new = ff_new + hydro_friction(pair_new, &g_back);
                 ff_old = ff_old + hydro_friction(pair_old, &g_back);
             }
+            let per_ish =
+                pair_new.hydro * pair_new.lever + old_on * pair_old.hydro * pair_old.lever;
+            accel_f = ish * per_ish;
         }
         if !reg.double {
             ff_old = zero;
@@ -439,7 +468,9 @@ pub fn forces_in<R: Real>(p: &Params<R>, reg: &Regime<R>, mesh: &Mesh<R>, e: R, 
     let t_fp = -(ff_new * pair_new.rho_p + ff_old * pair_old.rho_p);
     let t_fg = ff_new * pair_new.rho_g + ff_old * pair_old.rho_g;
     let f_n = f_en + f_hn;
-    let accel = (p.f_static - f_n) * p.inv_me + p.rp_over_ip * t_fp - p.rg_over_ig * t_fg;
+    // = (F_static - F_n)/m_e + r_p T_fp/I_p - r_g T_fg/I_g, the film (the
+    // longest chain) entering last
+    let accel = (p.f_static - f_en) * p.inv_me + accel_f - f_hn * p.inv_me;
     Forces {
         f_en,
         f_hn_squeeze: f_sq,
