@@ -28,7 +28,7 @@ struct Speed {
     // RK4 substep length (s)
     h: real,
     inc_sub: u32,
-    inc_half: u32,
+    inc_rem: u32,
 }
 
 // ---- reduce.rs -------------------------------------------------------------
@@ -135,6 +135,14 @@ fn is_sane(p: Params, e: real, v: real) -> bool {
 
 // ---- rk4.rs ----------------------------------------------------------------
 
+// Speed::substep_advance in params.rs: substeps add up to the sample's advance
+fn substep_advance(sp: Speed, substeps: u32, carry: ptr<function, u32>) -> u32 {
+    *carry = *carry + sp.inc_rem;
+    let over = *carry >= substeps;
+    *carry = select(*carry, *carry - substeps, over);
+    return select(sp.inc_sub, sp.inc_sub + 1u, over);
+}
+
 // Counted by the host as `substeps` loop iterations per sample. `a` is DTE''
 // at the current state (the first stage); returns the forces at the new one.
 fn rk4_sample(p: Params, sp: Speed, substeps: u32, psi: ptr<function, u32>, e: ptr<function, real>, v: ptr<function, real>, a: ptr<function, real>) -> Forces {
@@ -142,9 +150,11 @@ fn rk4_sample(p: Params, sp: Speed, substeps: u32, psi: ptr<function, u32>, e: p
     let half = 0.5 * h;
     let sixth = h / 6.0;
     var f: Forces;
+    var carry = 0u;
     for (var n = 0u; n < substeps; n++) {
-        let pm = *psi + sp.inc_half;
-        let pe = *psi + sp.inc_sub;
+        let inc = substep_advance(sp, substeps, &carry);
+        let pm = *psi + (inc >> 1u);
+        let pe = *psi + inc;
         let m_half = mesh_at(p, phase_real(pm), sp.omega_p);
         let m_end = mesh_at(p, phase_real(pe), sp.omega_p);
         let k1 = vec2<real>(*v, *a);

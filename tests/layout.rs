@@ -72,7 +72,7 @@ fn rust_layouts<R: Real>() -> Vec<RustLayout> {
             out_first,
             _pad,
         ),
-        rust_layout!(Speed<R>, "Speed", omega_p, h, inc_sub, inc_half),
+        rust_layout!(Speed<R>, "Speed", omega_p, h, inc_sub, inc_rem),
         rust_layout!(
             Acc<R>,
             "Acc",

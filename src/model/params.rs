@@ -307,6 +307,12 @@ impl<R: Real> Params<R> {
 }
 
 /// One entry of the speed table: what changes with the operating speed.
+///
+/// The mesh phase advances by I = round(2^32 f_m dt) per sample, exactly:
+/// substep j advances it by inc_sub or inc_sub + 1 (a carry every time j
+/// inc_rem passes a multiple of the substep count), so n substeps add up to
+/// I and the phase never drifts from the sample clock whatever n is. A
+/// midpoint is half its substep's advance (within 2^-32 of a cycle).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Speed<R> {
@@ -314,10 +320,10 @@ pub struct Speed<R> {
     pub omega_p: R,
     /// RK4 substep length dt / substeps (s)
     pub h: R,
-    /// mesh-phase advance per RK4 substep, u32 fraction of a cycle
+    /// I / substeps: the mesh-phase advance of a substep, u32 fraction of a cycle
     pub inc_sub: u32,
-    /// the same over half a substep (RK4's midpoint stages)
-    pub inc_half: u32,
+    /// I mod substeps, spread over the substeps of a sample
+    pub inc_rem: u32,
 }
 
 // SAFETY: as for Params: two reals then two u32, no padding for f32 or f64.
@@ -327,14 +333,26 @@ unsafe impl<R: Real> bytemuck::Pod for Speed<R> {}
 impl<R: Real> Speed<R> {
     pub fn new(rpm: f64, teeth_pinion: f64, dt: f64, substeps: u32) -> Self {
         let f_m = teeth_pinion * rpm / 60.0;
-        let h = dt / substeps as f64;
-        let inc = (f_m * h * 4294967296.0).round();
-        let half = (0.5 * f_m * h * 4294967296.0).round();
+        // a sample advances the phase by less than a cycle: the sample step
+        // is bounded far below a mesh period by the substep bound (§8)
+        let inc = (f_m * dt * 4294967296.0).round().min(4294967295.0) as u32;
         Speed {
             omega_p: R::c(std::f64::consts::PI * rpm / 30.0),
-            h: R::c(h),
-            inc_sub: inc as u32,
-            inc_half: half as u32,
+            h: R::c(dt / substeps as f64),
+            inc_sub: inc / substeps,
+            inc_rem: inc % substeps,
+        }
+    }
+
+    /// The phase advance of the next substep; `carry` runs from 0 at the
+    /// start of a sample. Twin of `substep_advance` in integrate.wgsl.
+    pub fn substep_advance(&self, substeps: u32, carry: &mut u32) -> u32 {
+        *carry += self.inc_rem;
+        if *carry >= substeps {
+            *carry -= substeps;
+            self.inc_sub + 1
+        } else {
+            self.inc_sub
         }
     }
 }

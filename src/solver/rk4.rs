@@ -7,7 +7,8 @@ use crate::model::{Params, Real, Speed};
 
 /// One sample interval of RK4 in `substeps` equal steps; returns the forces
 /// at the new state. The phase is a u32 fraction of a cycle advanced by
-/// integer increments: exact, wrapped by overflow, identical on CPU and GPU.
+/// integer increments that add up to the sample's (`Speed`): exact, wrapped
+/// by overflow, identical on CPU and GPU.
 ///
 /// `a` is DTE'' at the current state, the first stage: the forces at a step's
 /// end are needed anyway (reductions) and are the next step's first stage, so
@@ -29,9 +30,11 @@ pub fn rk4_sample<R: Real>(
     let sixth = h / R::c(6.0);
     let two = R::c(2.0);
     let mut f = Forces::default();
+    let mut carry = 0;
     for _ in 0..substeps {
-        let pm = psi.wrapping_add(sp.inc_half);
-        let pe = psi.wrapping_add(sp.inc_sub);
+        let inc = sp.substep_advance(substeps, &mut carry);
+        let pm = psi.wrapping_add(inc >> 1);
+        let pe = psi.wrapping_add(inc);
         let m_half = mesh_at(p, phase_real(pm), sp.omega_p);
         let m_end = mesh_at(p, phase_real(pe), sp.omega_p);
         let (k1e, k1v) = (*v, *a);

@@ -239,6 +239,8 @@ impl Stepper<f64> for Rk45 {
         e: &mut f64,
         v: &mut f64,
     ) -> Forces<f64> {
+        // a table for one substep: inc_sub is then the whole sample's advance
+        debug_assert_eq!(sp.inc_rem, 0, "RK45 needs Speed::new(.., 1)");
         let psi0 = *psi as f64 * PHASE_SCALE;
         let dpsi = sp.inc_sub as f64 * PHASE_SCALE;
         let dt = self.dt;
