@@ -29,6 +29,8 @@ struct Speed {
     h: real,
     inc_sub: u32,
     inc_rem: u32,
+    inc_frac: u32,
+    _pad: u32,
 }
 
 // ---- reduce.rs -------------------------------------------------------------
@@ -135,6 +137,14 @@ fn is_sane(p: Params, e: real, v: real) -> bool {
 
 // ---- rk4.rs ----------------------------------------------------------------
 
+// Speed::sample_carry in params.rs: the phase's fraction below one unit
+fn sample_carry(sp: Speed, frac: ptr<function, u32>) -> u32 {
+    let f = *frac + sp.inc_frac;
+    let wrapped = f < *frac;
+    *frac = f;
+    return select(0u, 1u, wrapped);
+}
+
 // Speed::substep_advance in params.rs: substeps add up to the sample's advance
 fn substep_advance(sp: Speed, substeps: u32, carry: ptr<function, u32>) -> u32 {
     *carry = *carry + sp.inc_rem;
@@ -145,14 +155,16 @@ fn substep_advance(sp: Speed, substeps: u32, carry: ptr<function, u32>) -> u32 {
 
 // Counted by the host as `substeps` loop iterations per sample. `a` is DTE''
 // at the current state (the first stage); returns the forces at the new one.
-fn rk4_sample(p: Params, sp: Speed, substeps: u32, psi: ptr<function, u32>, e: ptr<function, real>, v: ptr<function, real>, a: ptr<function, real>) -> Forces {
+fn rk4_sample(p: Params, sp: Speed, substeps: u32, psi: ptr<function, u32>, frac: ptr<function, u32>, e: ptr<function, real>, v: ptr<function, real>, a: ptr<function, real>) -> Forces {
     let h = sp.h;
     let half = 0.5 * h;
     let sixth = h / 6.0;
     var f: Forces;
     var carry = 0u;
+    var extra = sample_carry(sp, frac);
     for (var n = 0u; n < substeps; n++) {
-        let inc = substep_advance(sp, substeps, &carry);
+        let inc = substep_advance(sp, substeps, &carry) + extra;
+        extra = 0u;
         let pm = *psi + (inc >> 1u);
         let pe = *psi + inc;
         let m_half = mesh_at(p, phase_real(pm), sp.omega_p);
@@ -177,6 +189,9 @@ struct State {
     v: real,
     acc: Acc,
     psi: u32,
+    // the phase's fraction below one unit (Speed), cleared with the speed
+    psi_frac: u32,
+    _pad: u32,
     // samples done at the current speed
     sample: u32,
     speed_k: u32,
@@ -224,6 +239,7 @@ fn integrate(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
     var e = st.e;
     var v = st.v;
     var psi = st.psi;
+    var frac = st.psi_frac;
     var acc = st.acc;
     var left = run.chunk;
     var bad = 0u;
@@ -241,13 +257,13 @@ fn integrate(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
         var a = forces(p, psi, sp.omega_p, e, v).accel;
         if in_discard {
             for (; k <= seg; k++) {
-                rk4_sample(p, sp, run.substeps, &psi, &e, &v, &a);
+                rk4_sample(p, sp, run.substeps, &psi, &frac, &e, &v, &a);
                 bad = select(bad, st.sample + k, bad == 0u && !is_sane(p, e, v));
             }
             acc.e_prev = e;
         } else {
             for (; k <= seg; k++) {
-                let f = rk4_sample(p, sp, run.substeps, &psi, &e, &v, &a);
+                let f = rk4_sample(p, sp, run.substeps, &psi, &frac, &e, &v, &a);
                 let j = st.sample + k;
                 bad = select(bad, j, bad == 0u && !is_sane(p, e, v));
                 acc_add(&acc, p, j - run.n_discard, e, f);
@@ -270,11 +286,13 @@ fn integrate(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
             }
             sp = speeds[p.speed_first + st.speed_k];
             acc_reset(&acc, e);
+            frac = 0u;
         }
     }
     st.e = e;
     st.v = v;
     st.psi = psi;
+    st.psi_frac = frac;
     st.acc = acc;
     states[i] = st;
 }

@@ -72,7 +72,16 @@ fn rust_layouts<R: Real>() -> Vec<RustLayout> {
             out_first,
             _pad,
         ),
-        rust_layout!(Speed<R>, "Speed", omega_p, h, inc_sub, inc_rem),
+        rust_layout!(
+            Speed<R>,
+            "Speed",
+            omega_p,
+            h,
+            inc_sub,
+            inc_rem,
+            inc_frac,
+            _pad
+        ),
         rust_layout!(
             Acc<R>,
             "Acc",
@@ -126,7 +135,19 @@ fn rust_layouts<R: Real>() -> Vec<RustLayout> {
             contact,
             pairs,
         ),
-        rust_layout!(GpuState<R>, "State", e, v, acc, psi, sample, speed_k, lane),
+        rust_layout!(
+            GpuState<R>,
+            "State",
+            e,
+            v,
+            acc,
+            psi,
+            psi_frac,
+            _pad,
+            sample,
+            speed_k,
+            lane
+        ),
         rust_layout!(Probe<R>, "Probe", e, v, omega_p, psi, instance),
     ];
     // RunUniform's padding is one `[u32; 3]` in Rust and three u32 in WGSL

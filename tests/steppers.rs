@@ -175,14 +175,18 @@ fn rk4_f32_agrees_with_f64() {
         //   205 µm in f32, i.e. to ~half an ulp = 3e-8; allow 5e-7 (8 ulp).
         //   Measured ≤ 7.5e-8.
         // - ODTE, std: statistics of the ~0.5–6 µm motion itself; the f32
-        //   trajectory stays within ~1e-12 m of the f64 one, ~1e-6 of these.
-        //   Measured ≤ 5.1e-7 (ODTE) and ≤ 5.3e-7 (std); allow 5e-6.
-        //   (Far tighter than the ~1e-3 one might expect: the deviation form
-        //   keeps the digits that matter.)
+        //   trajectory stays within ~1e-12 m of the f64 one, ~1e-6 of these,
+        //   except where friction's sign flips: ψ in f32 resolves ~6e-8 of a
+        //   cycle, so a stage landing that close to the pitch point can see
+        //   the other sign of u_s than in f64, a one-stage jump of 2 μ F_en.
+        //   Measured: DNF ≤ 2.2e-7, the friction models up to 7.1e-6 (1217
+        //   rpm, one substep; MWF here, DWF in tests/gpu_kernel.rs); allow
+        //   5e-5. (Still far tighter than the ~1e-3 one might expect: the
+        //   deviation form keeps the digits that matter.)
         // - separated fraction: a sample at a crossing may fall on either
         //   side; allow 10 of 20000 samples.
         let sep = (b.separated_fraction as f64 - a.separated_fraction).abs();
-        if d[0] > 5e-7 || d[2] > 5e-7 || d[1] > 5e-6 || d[3] > 5e-6 || sep > 5e-4 {
+        if d[0] > 5e-7 || d[2] > 5e-7 || d[1] > 5e-5 || d[3] > 5e-5 || sep > 5e-4 {
             fails.push(format!(
                 "{rpm} {} {eta} ns={ns}: {d:?} sep {sep:e}",
                 model.name()

@@ -29,13 +29,16 @@ pub struct GpuState<R> {
     pub v: R,
     pub acc: Acc<R>,
     pub psi: u32,
+    /// the phase's fraction below one unit (`Speed`)
+    pub psi_frac: u32,
+    pub _pad: u32,
     pub sample: u32,
     pub speed_k: u32,
     pub lane: u32,
 }
 
 // SAFETY: repr(C); 2 reals, an Acc (13 reals + 2 u32, size a multiple of 8),
-// 4 u32: no padding for f32 or f64 (layout tests); R sealed to f32/f64.
+// 6 u32: no padding for f32 or f64 (layout tests); R sealed to f32/f64.
 unsafe impl<R: Real> bytemuck::Zeroable for GpuState<R> {}
 unsafe impl<R: Real> bytemuck::Pod for GpuState<R> {}
 

@@ -199,6 +199,8 @@ pub fn run_batch<R: Real>(
                 v,
                 acc,
                 psi,
+                psi_frac: 0,
+                _pad: 0,
                 sample: 0,
                 speed_k: 0,
                 lane: LANE_RUNNING,

@@ -308,11 +308,13 @@ impl<R: Real> Params<R> {
 
 /// One entry of the speed table: what changes with the operating speed.
 ///
-/// The mesh phase advances by I = round(2^32 f_m dt) per sample, exactly:
-/// substep j advances it by inc_sub or inc_sub + 1 (a carry every time j
-/// inc_rem passes a multiple of the substep count), so n substeps add up to
-/// I and the phase never drifts from the sample clock whatever n is. A
-/// midpoint is half its substep's advance (within 2^-32 of a cycle).
+/// The mesh phase advances by 2^32 f_m dt per sample, a whole part I and a
+/// fraction carried in a second u32 (a 64-bit phase whose upper half is the
+/// phase): the sample clock and the mesh never drift apart, however long the
+/// run. Substep j advances the phase by inc_sub or inc_sub + 1 (a carry every
+/// time j inc_rem passes a multiple of the substep count), so n substeps add
+/// up to I whatever n is, plus the fraction's carry on the first. A midpoint
+/// is half its substep's advance (within 2^-32 of a cycle).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Speed<R> {
@@ -324,9 +326,12 @@ pub struct Speed<R> {
     pub inc_sub: u32,
     /// I mod substeps, spread over the substeps of a sample
     pub inc_rem: u32,
+    /// the fraction of the sample's advance below one unit, times 2^32
+    pub inc_frac: u32,
+    pub _pad: u32,
 }
 
-// SAFETY: as for Params: two reals then two u32, no padding for f32 or f64.
+// SAFETY: as for Params: two reals then four u32, no padding for f32 or f64.
 unsafe impl<R: Real> bytemuck::Zeroable for Speed<R> {}
 unsafe impl<R: Real> bytemuck::Pod for Speed<R> {}
 
@@ -335,13 +340,27 @@ impl<R: Real> Speed<R> {
         let f_m = teeth_pinion * rpm / 60.0;
         // a sample advances the phase by less than a cycle: the sample step
         // is bounded far below a mesh period by the substep bound (§8)
-        let inc = (f_m * dt * 4294967296.0).round().min(4294967295.0) as u32;
+        let exact = (f_m * dt * 4294967296.0).min(4294967295.0);
+        let whole = exact.floor();
+        let inc = whole as u32;
+        let frac = ((exact - whole) * 4294967296.0).round().min(4294967295.0) as u32;
         Speed {
             omega_p: R::c(std::f64::consts::PI * rpm / 30.0),
             h: R::c(dt / substeps as f64),
             inc_sub: inc / substeps,
             inc_rem: inc % substeps,
+            inc_frac: frac,
+            _pad: 0,
         }
+    }
+
+    /// Advances the phase's fraction by one sample; 1 when it wraps (the
+    /// sample then advances the phase by one unit more). Twin of
+    /// `sample_carry` in integrate.wgsl.
+    pub fn sample_carry(&self, frac: &mut u32) -> u32 {
+        let (f, wrapped) = frac.overflowing_add(self.inc_frac);
+        *frac = f;
+        wrapped as u32
     }
 
     /// The phase advance of the next substep; `carry` runs from 0 at the

@@ -7,8 +7,9 @@ use crate::model::{Params, Real, Speed};
 
 /// One sample interval of RK4 in `substeps` equal steps; returns the forces
 /// at the new state. The phase is a u32 fraction of a cycle advanced by
-/// integer increments that add up to the sample's (`Speed`): exact, wrapped
-/// by overflow, identical on CPU and GPU.
+/// integer increments that add up to the sample's (`Speed`), `frac` its
+/// fraction below one unit: exact, wrapped by overflow, identical on CPU and
+/// GPU.
 ///
 /// `a` is DTE'' at the current state, the first stage: the forces at a step's
 /// end are needed anyway (reductions) and are the next step's first stage, so
@@ -21,6 +22,7 @@ pub fn rk4_sample<R: Real>(
     sp: &Speed<R>,
     substeps: u32,
     psi: &mut u32,
+    frac: &mut u32,
     e: &mut R,
     v: &mut R,
     a: &mut R,
@@ -31,8 +33,10 @@ pub fn rk4_sample<R: Real>(
     let two = R::c(2.0);
     let mut f = Forces::default();
     let mut carry = 0;
+    let mut extra = sp.sample_carry(frac);
     for _ in 0..substeps {
-        let inc = sp.substep_advance(substeps, &mut carry);
+        let inc = sp.substep_advance(substeps, &mut carry) + extra;
+        extra = 0;
         let pm = psi.wrapping_add(inc >> 1);
         let pe = psi.wrapping_add(inc);
         let m_half = mesh_at(p, phase_real(pm), sp.omega_p);
@@ -57,6 +61,9 @@ pub struct Rk4<R> {
     pub substeps: u32,
     /// DTE'' at the current state, once known (cleared with the speed)
     accel: Option<R>,
+    /// the phase's fraction below one unit (cleared with the speed, as the
+    /// kernel does: less than 2^-32 of a cycle)
+    frac: u32,
 }
 
 impl<R> Rk4<R> {
@@ -65,6 +72,7 @@ impl<R> Rk4<R> {
             dt,
             substeps,
             accel: None,
+            frac: 0,
         }
     }
 }
@@ -72,6 +80,7 @@ impl<R> Rk4<R> {
 impl<R: Real> Stepper<R> for Rk4<R> {
     fn reset(&mut self) {
         self.accel = None;
+        self.frac = 0;
     }
 
     fn sample(
@@ -85,7 +94,7 @@ impl<R: Real> Stepper<R> for Rk4<R> {
         let mut a = self
             .accel
             .unwrap_or_else(|| forces(p, *psi, sp.omega_p, *e, *v).accel);
-        let f = rk4_sample(p, sp, self.substeps, psi, e, v, &mut a);
+        let f = rk4_sample(p, sp, self.substeps, psi, &mut self.frac, e, v, &mut a);
         self.accel = Some(a);
         f
     }

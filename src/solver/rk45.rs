@@ -81,6 +81,8 @@ pub struct Rk45 {
     atol: Y,
     h: f64,
     mode: Option<u32>,
+    /// the phase's fraction below one unit (`Speed`), as RK4 carries it
+    frac: u32,
     pub steps: u64,
     pub rejected: u64,
     pub events: u64,
@@ -137,6 +139,7 @@ impl Rk45 {
             atol: Y::new(floor, floor * omega_n),
             h: dt,
             mode: None,
+            frac: 0,
             steps: 0,
             rejected: 0,
             events: 0,
@@ -229,6 +232,7 @@ impl Stepper<f64> for Rk45 {
     /// (a reused stepper must not carry the previous lane's).
     fn reset(&mut self) {
         self.mode = None;
+        self.frac = 0;
     }
 
     fn sample(
@@ -241,8 +245,9 @@ impl Stepper<f64> for Rk45 {
     ) -> Forces<f64> {
         // a table for one substep: inc_sub is then the whole sample's advance
         debug_assert_eq!(sp.inc_rem, 0, "RK45 needs Speed::new(.., 1)");
-        let psi0 = *psi as f64 * PHASE_SCALE;
-        let dpsi = sp.inc_sub as f64 * PHASE_SCALE;
+        // the continuous phase between the sample's ends, fraction included
+        let psi0 = (*psi as f64 + self.frac as f64 * PHASE_SCALE) * PHASE_SCALE;
+        let dpsi = (sp.inc_sub as f64 + sp.inc_frac as f64 * PHASE_SCALE) * PHASE_SCALE;
         let dt = self.dt;
         let psi_at = move |t: f64| psi0 + dpsi * t / dt;
         // segment ends: known phase breakpoints inside (0, dt), then dt
@@ -351,7 +356,8 @@ impl Stepper<f64> for Rk45 {
         self.mode = Some(mode);
         *e = y[0];
         *v = y[1];
-        *psi = psi.wrapping_add(sp.inc_sub);
+        let extra = sp.sample_carry(&mut self.frac);
+        *psi = psi.wrapping_add(sp.inc_sub).wrapping_add(extra);
         forces(p, *psi, sp.omega_p, *e, *v)
     }
 }
