@@ -80,18 +80,16 @@ fn run(pt: &Point) -> Metrics<f64> {
 
 /// (name, how it is compared, tolerance). Why each tolerance is what it is:
 /// - rdte, dte_mean (brief: 1e-5 relative): means of DTE ≈ 205 µm. Measured
-///   ≤ 3.1e-6. What differs is the mesh phase: the engine advances a u32
-///   phase by an increment rounded once per substep, so its mesh frequency is
-///   off by up to 0.5/increment (~1e-7 with 10 substeps) and the phase drifts
-///   by up to ~1e-4 cycles over the 1.2e5 samples, which moves where the
-///   stiffness jumps fall. (An RK4 driven by the exact phase k·f_m·h through
-///   the same `physics::rhs` reproduces points 0–3 and 17 to ~1e-14.) At 1217
-///   rpm with one substep that drift (9.5e-6 cycles) just exceeds the
-///   1/120000-cycle grid on which integer rpm puts the samples, a grid that
-///   contains the zone edge ψ = 0.75, hence its ~9e-7.
+///   ≤ 3.6e-8. The mesh phase is a 64-bit fixed-point fraction of a cycle
+///   (`Speed`), so it does not drift from the sample clock; what is left is
+///   the phase's 2^-32 resolution at the stages and the order of the f64
+///   arithmetic. (With a 32-bit phase, whose increment was rounded, the
+///   frequency was off by up to 0.5/increment and this was 9.4e-7 at 1217
+///   rpm, 3.1e-6 with the increment also rounded per substep.)
 /// - odte (brief: 2e-3 relative): RMS of sample differences (~0.5 µm), which
 ///   carries RK4's first-order error at the jumps, so it is the most sensitive
-///   to any detail of where a jump falls. Measured ≤ 2.7e-4.
+///   to any detail of where a jump falls. Measured ≤ 7.2e-6 (2.7e-4 with
+///   the 32-bit phase).
 /// - dte_std: RMS of the ~3 µm motion about the mean, a second moment like
 ///   ODTE; same tolerance, 2e-3. Measured ≤ 2.1e-4.
 /// - dte_min, dte_max: single samples at the extremes of the motion, compared

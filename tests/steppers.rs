@@ -268,10 +268,9 @@ fn rk45_handles_contact_events() {
 fn rk45_lands_on_samples() {
     // Pointwise, sample by sample, over the transient from static equilibrium
     // and into the periodic motion (3000 samples = 2.4 ms, 80 mesh cycles at
-    // 1613 rpm, with separations): RK45 against RK4 with 100 substeps. Over a
-    // run this short the phase increments of the two speed tables (rounded
-    // per substep) drift apart by < 1e-5 cycles, so the comparison sees only
-    // the steppers. A stepper that reported its state at any time but the
+    // 1613 rpm, with separations): RK45 against RK4 with 100 substeps. Both
+    // follow the same 64-bit phase (RK45 continuously, RK4 at its substeps,
+    // within 2^-32 of a cycle), so the comparison sees only the steppers. A stepper that reported its state at any time but the
     // sample time would be off by ~|v|·Δt; one sample off is 1.6 µm here.
     let n = 3000;
     let win = Window {

@@ -110,9 +110,8 @@ fn periodic_point_repeats_with_the_mesh_period() {
         );
         // The 1e-6 relative (to the DTE). What is left after the
         // discard is the transient (decays like exp(-ζ ω_n t), e^-2000 after
-        // 1 s: nothing) and the phase increment's rounding to 2^-32 of a
-        // cycle (0.4 units per sample, ~1e-8 of a cycle per period): both
-        // far below it. The stricter bound on the peak-to-peak swing of
+        // 1 s: nothing) and the phase's 2^-32-cycle resolution at the
+        // stages: both far below it. The stricter bound on the peak-to-peak swing of
         // DTE (a few µm) and on T_mp keeps the test from passing on the
         // 200 µm offset alone.
         assert!(
