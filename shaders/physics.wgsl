@@ -263,9 +263,11 @@ fn elastic_force(p: Params, contact: u32, k: real, e: real, v: real) -> real {
     return 0.0;
 }
 
-// polynomial below 0.5, closed form above: see film_phi in physics.rs
+// polynomial below PHI_SERIES_BELOW, closed form above: see film_phi in physics.rs
+const PHI_SERIES_BELOW = 0.5;
+
 fn film_phi(lam: real) -> real {
-    if lam < 0.5 {
+    if lam < PHI_SERIES_BELOW {
         return film_phi_series(lam);
     }
     let l2 = lam * lam;

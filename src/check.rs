@@ -25,15 +25,9 @@ pub const TOLERANCES: [(&str, f64); 6] = [
     ("dte_max", 5e-3),
 ];
 
+/// A metric of the table above by name.
 fn get(m: &Metrics<f64>, name: &str) -> f64 {
-    match name {
-        "rdte" => m.rdte,
-        "odte" => m.odte,
-        "dte_mean" => m.dte_mean,
-        "dte_std" => m.dte_std,
-        "dte_min" => m.dte_min,
-        _ => m.dte_max,
-    }
+    m.get(name).expect("a metric name")
 }
 
 pub fn run(path: &Path, samples: usize, adapter: Option<&str>) -> Result<(), Failure> {

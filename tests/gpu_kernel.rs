@@ -16,7 +16,7 @@ use gearlube_gpu::gpu::layout::Probe;
 use gearlube_gpu::gpu::{Batch, Gpu, Kernel, probe, run_batch, shader};
 use gearlube_gpu::model::physics::{self, CONTACT_APART, CONTACT_BACK, CONTACT_DRIVE, Forces};
 use gearlube_gpu::model::*;
-use gearlube_gpu::solver::reduce::{STATUS_DIVERGED, STATUS_NOT_RUN, STATUS_OK};
+use gearlube_gpu::solver::reduce::{METRIC_NAMES, STATUS_DIVERGED, STATUS_NOT_RUN, STATUS_OK};
 use gearlube_gpu::solver::rk4::Rk4;
 use gearlube_gpu::solver::{Metrics, Start, Window, run_lane};
 use rayon::prelude::*;
@@ -544,39 +544,6 @@ fn gpu_reference<R: Real>(gpu: &Gpu) -> Vec<Metrics<R>> {
     out
 }
 
-const METRIC_NAMES: [&str; 12] = [
-    "rdte",
-    "odte",
-    "dte_mean",
-    "dte_std",
-    "dte_min",
-    "dte_max",
-    "separated_fraction",
-    "back_contact_fraction",
-    "min_film",
-    "max_fen",
-    "max_fhn",
-    "max_torque",
-];
-
-fn metric_reals<R: Real>(m: &Metrics<R>) -> [f64; 12] {
-    [
-        m.rdte,
-        m.odte,
-        m.dte_mean,
-        m.dte_std,
-        m.dte_min,
-        m.dte_max,
-        m.separated_fraction,
-        m.back_contact_fraction,
-        m.min_film,
-        m.max_fen,
-        m.max_fhn,
-        m.max_torque,
-    ]
-    .map(|x| x.f64())
-}
-
 /// Tolerance of one metric: |gpu - cpu| / max(|cpu|, scale) <= tol.
 struct Tol {
     tol: f64,
@@ -604,7 +571,10 @@ fn compare_metrics<R: Real>(
             ));
             continue;
         }
-        let (g, c) = (metric_reals(&gpu[i]), metric_reals(&cpu[i]));
+        let (g, c) = (
+            gpu[i].reals().map(|x| x.f64()),
+            cpu[i].reals().map(|x| x.f64()),
+        );
         for k in 0..12 {
             let r = rel(g[k], c[k], tols[k].scale);
             if r > worst[k].0 || r.is_nan() {

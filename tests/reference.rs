@@ -119,19 +119,9 @@ const CHECKS: [(&str, Cmp); 9] = [
     ("max_fhn", Cmp::Peak(2e-2)),
 ];
 
+/// A metric of the table above by name.
 fn get(m: &Metrics<f64>, name: &str) -> f64 {
-    match name {
-        "rdte" => m.rdte,
-        "odte" => m.odte,
-        "dte_mean" => m.dte_mean,
-        "dte_std" => m.dte_std,
-        "dte_min" => m.dte_min,
-        "dte_max" => m.dte_max,
-        "separated_fraction" => m.separated_fraction,
-        "max_fen" => m.max_fen,
-        "max_fhn" => m.max_fhn,
-        _ => unreachable!(),
-    }
+    m.get(name).expect("a metric name")
 }
 
 #[test]

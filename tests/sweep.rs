@@ -10,19 +10,15 @@
 //! value.
 
 use gearlube_gpu::config::{self, Direction};
+mod common;
+
 use gearlube_gpu::engine::{self, Outcome, Status};
 use gearlube_gpu::gpu::Gpu;
 use gearlube_gpu::report::jumps::{self, JumpSummary};
 use gearlube_gpu::schedule::{self, Lane};
 
 fn gpu() -> Gpu {
-    gearlube_gpu::gpu::context::quiet_loader();
-    match Gpu::open(None, false) {
-        Ok(g) => g,
-        Err(e) => panic!(
-            "the sweep tests need a GPU adapter (lavapipe will do: apt-get install -y mesa-vulkan-drivers libvulkan1) and none could be opened: {e:#}"
-        ),
-    }
+    common::open_gpu(false)
 }
 
 /// DNF at the ambient viscosity: the reference case's primary resonance

@@ -6,20 +6,7 @@ use crate::engine::{Row, Status};
 use crate::schedule::Lane;
 use anyhow::Result;
 
-pub const METRIC_COLUMNS: [&str; 12] = [
-    "rdte",
-    "odte",
-    "dte_mean",
-    "dte_std",
-    "dte_min",
-    "dte_max",
-    "separated_fraction",
-    "back_contact_fraction",
-    "min_film",
-    "max_fen",
-    "max_fhn",
-    "max_torque",
-];
+pub use crate::solver::reduce::METRIC_NAMES as METRIC_COLUMNS;
 
 pub fn header(extra: &[&str], sweep: bool) -> Vec<String> {
     let mut h: Vec<String> = ["model", "speed_rpm", "viscosity", "film_width"]

@@ -66,8 +66,25 @@ pub struct Metrics<R> {
 unsafe impl<R: Real> bytemuck::Zeroable for Metrics<R> {}
 unsafe impl<R: Real> bytemuck::Pod for Metrics<R> {}
 
+/// Names of the reals of `Metrics`, in the order of `Metrics::reals` (the CSV
+/// columns, the checkpoint, the tests' tables).
+pub const METRIC_NAMES: [&str; 12] = [
+    "rdte",
+    "odte",
+    "dte_mean",
+    "dte_std",
+    "dte_min",
+    "dte_max",
+    "separated_fraction",
+    "back_contact_fraction",
+    "min_film",
+    "max_fen",
+    "max_fhn",
+    "max_torque",
+];
+
 impl<R: Real> Metrics<R> {
-    /// The reals in CSV-column order (`report::csv_out::METRIC_COLUMNS`).
+    /// The reals in `METRIC_NAMES` order.
     pub fn reals(&self) -> [R; 12] {
         [
             self.rdte,
@@ -83,6 +100,12 @@ impl<R: Real> Metrics<R> {
             self.max_fhn,
             self.max_torque,
         ]
+    }
+
+    /// One real by its `METRIC_NAMES` name.
+    pub fn get(&self, name: &str) -> Option<R> {
+        let k = METRIC_NAMES.iter().position(|n| *n == name)?;
+        Some(self.reals()[k])
     }
 
     /// The inverse of `reals`.
