@@ -413,6 +413,13 @@ pub fn open_backend(
         Backend::Gpu => Ok(Some(Gpu::open(adapter, f64)?)),
         Backend::Auto => {
             if gpu::context::list().is_empty() {
+                // what scripts/test.sh sets under CI=true: a machine that
+                // must have an adapter fails rather than falls back
+                if std::env::var("GEARLUBE_REQUIRE_GPU").is_ok_and(|v| v == "1") {
+                    anyhow::bail!(
+                        "no GPU adapter found and GEARLUBE_REQUIRE_GPU=1: not falling back to the CPU"
+                    );
+                }
                 eprintln!(
                     "warning: no GPU adapter found; running on the CPU (f64 RK4). Use --backend gpu to require one."
                 );

@@ -387,3 +387,43 @@ fn f64_on_an_adapter_without_shader_f64_is_a_config_error() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
+
+#[test]
+fn auto_falls_back_to_the_cpu_unless_a_gpu_is_required() {
+    // WGPU_BACKEND=dx12 on Linux: an instance with no adapter at all
+    let d = tmp();
+    let cfg = write(
+        d.path(),
+        "auto.toml",
+        "[simulation]\ndiscard = 100\naverage = 100\n[grid]\nspeed_rpm = [1217.0]\n",
+    );
+    let run = |require: bool| {
+        let mut c = bin();
+        c.env("WGPU_BACKEND", "dx12")
+            .env_remove("GEARLUBE_REQUIRE_GPU")
+            .args(["grid"])
+            .arg(&cfg)
+            .arg("-o")
+            .arg(d.path().join(format!("auto-{require}.csv")))
+            .args(["--backend", "auto"]);
+        if require {
+            c.env("GEARLUBE_REQUIRE_GPU", "1");
+        }
+        c.output().unwrap()
+    };
+    let o = run(false);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert_eq!(
+        err.lines()
+            .filter(|l| l.starts_with("warning: no GPU adapter"))
+            .count(),
+        1,
+        "one warning line: {err}"
+    );
+    let o = run(true);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "must fail: {err}");
+    assert!(err.contains("GEARLUBE_REQUIRE_GPU"), "{err}");
+    assert!(!d.path().join("auto-true.csv").exists());
+}
