@@ -50,8 +50,10 @@ fn main() {
         gpu.desc.backend,
         rayon::current_num_threads()
     );
-    // compile the pipelines before timing anything: a pipeline is built once
-    // per run (and per model) and would otherwise count as integration time
+    // compile each kernel once before timing anything: `execute` builds its
+    // kernel per call, and Mesa keeps compiled shaders in its disk cache, so
+    // the timed calls pay a cache hit (~0.2 s on lavapipe here) instead of a
+    // compile (~0.6 s, measured with MESA_SHADER_CACHE_DISABLE=true)
     let warm = lanes(64);
     execute(
         &warm,

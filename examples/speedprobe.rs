@@ -3,7 +3,8 @@
 //!
 //! `MODELS=MNF,MWF` picks models, `SAMPLES=8000` the samples per instance
 //! (half discarded); each GPU run is preceded by a short one that compiles
-//! its pipeline, so the timing is the integration alone. `GPU_ONLY=1` skips
+//! its pipeline into Mesa's shader cache, so the timed run pays a cache hit,
+//! not a compile. `GPU_ONLY=1` skips
 //! the CPU run.
 use gearlube_gpu::config::{Precision, Simulation, Substeps};
 use gearlube_gpu::engine::{Backend, execute, open_backend};
