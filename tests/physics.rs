@@ -4,6 +4,9 @@
 //! pressure, Eq. 11, integrated numerically; std `atan`; the asymptotic limits
 //! of MODEL.md §5), never by calling the code under test twice.
 
+mod common;
+
+use common::Rng;
 use gearlube_gpu::model::physics::{self, CONTACT_APART, Pair};
 use gearlube_gpu::model::*;
 use gearlube_gpu::solver::rk4::Rk4;
@@ -12,29 +15,6 @@ use gearlube_gpu::solver::*;
 // ---------------------------------------------------------------------------
 // helpers
 // ---------------------------------------------------------------------------
-
-/// xorshift64* — tiny, seeded, deterministic.
-struct Rng(u64);
-impl Rng {
-    fn next_u64(&mut self) -> u64 {
-        let mut x = self.0;
-        x ^= x >> 12;
-        x ^= x << 25;
-        x ^= x >> 27;
-        self.0 = x;
-        x.wrapping_mul(0x2545_F491_4F6C_DD1D)
-    }
-    /// uniform in [0, 1)
-    fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.unit()
-    }
-    fn log_uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        (lo.ln() + (hi.ln() - lo.ln()) * self.unit()).exp()
-    }
-}
 
 /// Nodes and weights of n-point Gauss–Legendre on [-1, 1], by Newton on the
 /// Legendre recurrence (no tabulated constants to mistype).
