@@ -248,6 +248,11 @@ unsafe impl<R: Real> bytemuck::Pod for Params<R> {}
 /// How far past the backlash DTE may go before an instance counts as
 /// diverged: 50 static deflections beyond the flank is a tooth force ~50x the
 /// load, far outside the model's validity, but never reached by a stable run.
+/// Under a light load 50 deflections are too little room for a real impact
+/// (at 0.5 N m, 7.7e-7 m: a stable back-flank contact at 4217 rpm, η = 1 Pa s,
+/// counted as diverged), so the margin is at least half the backlash b/2
+/// (a tooth force of k_m b/2, ~46 kN for the reference gear, still far
+/// outside what a stable run reaches).
 pub const DIVERGE_DEFLECTIONS: f64 = 50.0;
 
 impl<R: Real> Params<R> {
@@ -295,7 +300,9 @@ impl<R: Real> Params<R> {
             a: R::c(0.5 * phys.film_width),
             h_min: R::c(phys.roughness),
             mu: R::c(phys.friction),
-            diverge_bound: R::c(2.0 * d.b + DIVERGE_DEFLECTIONS * d.static_deflection.abs()),
+            diverge_bound: R::c(
+                2.0 * d.b + (DIVERGE_DEFLECTIONS * d.static_deflection.abs()).max(0.5 * d.b),
+            ),
             flags,
             zone_u,
             speed_first: 0,
