@@ -43,6 +43,7 @@ struct Acc {
     blk_e2: real,
     blk_d2: real,
     e_prev: real,
+    e_ref: real,
     min_e: real,
     max_e: real,
     min_film: real,
@@ -71,14 +72,20 @@ struct Metrics {
 }
 
 fn acc_reset(acc: ptr<function, Acc>, e: real) {
-    *acc = Acc(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, e, REAL_MAX, -REAL_MAX, REAL_MAX, 0.0, 0.0, 0.0, 0u, 0u);
+    *acc = Acc(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, e, e, REAL_MAX, -REAL_MAX, REAL_MAX, 0.0, 0.0, 0.0, 0u, 0u);
+}
+
+fn acc_start_average(acc: ptr<function, Acc>, e: real) {
+    (*acc).e_prev = e;
+    (*acc).e_ref = e;
 }
 
 fn acc_add(acc: ptr<function, Acc>, p: Params, i: u32, e: real, f: Forces) {
     let d = e - (*acc).e_prev;
     (*acc).e_prev = e;
-    (*acc).blk_e = (*acc).blk_e + e;
-    (*acc).blk_e2 = (*acc).blk_e2 + e * e;
+    let s = e - (*acc).e_ref;
+    (*acc).blk_e = (*acc).blk_e + s;
+    (*acc).blk_e2 = (*acc).blk_e2 + s * s;
     (*acc).blk_d2 = (*acc).blk_d2 + d * d;
     if i % BLOCK == 0u {
         (*acc).tot_e = (*acc).tot_e + (*acc).blk_e;
@@ -112,7 +119,7 @@ fn acc_finish(acc: Acc, p: Params, n: u32) -> Metrics {
     let m2 = (acc.tot_e2 + acc.blk_e2) * inv_n;
     let var_e = max(m2 - m * m, 0.0);
     let dte_static = p.b + p.delta_s;
-    let mean = dte_static + m;
+    let mean = dte_static + acc.e_ref + m;
     return Metrics(
         sqrt(mean * mean + var_e),
         sqrt((acc.tot_d2 + acc.blk_d2) * inv_n),
@@ -260,7 +267,7 @@ fn integrate(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
                 rk4_sample(p, sp, run.substeps, &psi, &frac, &e, &v, &a);
                 bad = select(bad, st.sample + k, bad == 0u && !is_sane(p, e, v));
             }
-            acc.e_prev = e;
+            acc_start_average(&acc, e);
         } else {
             for (; k <= seg; k++) {
                 let f = rk4_sample(p, sp, run.substeps, &psi, &frac, &e, &v, &a);

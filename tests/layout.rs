@@ -92,6 +92,7 @@ fn rust_layouts<R: Real>() -> Vec<RustLayout> {
             blk_e2,
             blk_d2,
             e_prev,
+            e_ref,
             min_e,
             max_e,
             min_film,

@@ -3,7 +3,9 @@
 //! CPU twin of the kernel's main loop in `shaders/integrate.wgsl`; a grid
 //! instance is a lane of one speed.
 
-use super::reduce::{Acc, Metrics, STATUS_DIVERGED, acc_add, acc_finish, acc_reset, is_sane};
+use super::reduce::{
+    Acc, Metrics, STATUS_DIVERGED, acc_add, acc_finish, acc_reset, acc_start_average, is_sane,
+};
 use crate::model::physics::Forces;
 use crate::model::{Params, Real, Speed};
 
@@ -78,7 +80,7 @@ pub fn run_lane<R: Real, S: Stepper<R>>(
                 return (out, Start { e, v, psi });
             }
             if i <= win.discard {
-                acc.e_prev = e;
+                acc_start_average(&mut acc, e);
             } else {
                 let j = i - win.discard;
                 acc_add(&mut acc, p, j, e, &f);

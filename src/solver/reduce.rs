@@ -26,6 +26,11 @@ pub struct Acc<R> {
     pub blk_d2: R,
     /// e at the previous sample (for ODTE's differences)
     pub e_prev: R,
+    /// e at the end of the discard: the sums are of e - e_ref, so the
+    /// variance is not the difference of two large numbers where the motion
+    /// is small beside its distance from static equilibrium (a film holding
+    /// the flanks apart: in f32 that cancellation cost 2e-4 of the std)
+    pub e_ref: R,
     pub min_e: R,
     pub max_e: R,
     pub min_film: R,
@@ -36,7 +41,7 @@ pub struct Acc<R> {
     pub n_back: u32,
 }
 
-// SAFETY: repr(C), R is f32 or f64 (sealed), 13 reals then 2 u32: no padding
+// SAFETY: repr(C), R is f32 or f64 (sealed), 14 reals then 2 u32: no padding
 // (the size is a multiple of 8 for f64).
 unsafe impl<R: Real> bytemuck::Zeroable for Acc<R> {}
 unsafe impl<R: Real> bytemuck::Pod for Acc<R> {}
@@ -133,6 +138,7 @@ pub fn acc_reset<R: Real>(acc: &mut Acc<R>, e: R) {
     let big = R::max_value();
     *acc = Acc {
         e_prev: e,
+        e_ref: e,
         min_e: big,
         max_e: -big,
         min_film: big,
@@ -143,12 +149,20 @@ pub fn acc_reset<R: Real>(acc: &mut Acc<R>, e: R) {
     };
 }
 
+/// The state at the end of the discard: the first difference reaches back
+/// to it, and the sums are taken about it.
+pub fn acc_start_average<R: Real>(acc: &mut Acc<R>, e: R) {
+    acc.e_prev = e;
+    acc.e_ref = e;
+}
+
 /// Add sample `i` (1-based within the averaging window) at state e.
 pub fn acc_add<R: Real>(acc: &mut Acc<R>, p: &Params<R>, i: u32, e: R, f: &Forces<R>) {
     let d = e - acc.e_prev;
     acc.e_prev = e;
-    acc.blk_e = acc.blk_e + e;
-    acc.blk_e2 = acc.blk_e2 + e * e;
+    let s = e - acc.e_ref;
+    acc.blk_e = acc.blk_e + s;
+    acc.blk_e2 = acc.blk_e2 + s * s;
     acc.blk_d2 = acc.blk_d2 + d * d;
     if i.is_multiple_of(BLOCK) {
         acc.tot_e = acc.tot_e + acc.blk_e;
@@ -183,7 +197,7 @@ pub fn acc_finish<R: Real>(acc: &Acc<R>, p: &Params<R>, n: u32) -> Metrics<R> {
     let m2 = (acc.tot_e2 + acc.blk_e2) * inv_n;
     let var = (m2 - m * m).max(R::zero());
     let dte_static = p.b + p.delta_s;
-    let mean = dte_static + m;
+    let mean = dte_static + acc.e_ref + m;
     Metrics {
         rdte: (mean * mean + var).sqrt(),
         odte: ((acc.tot_d2 + acc.blk_d2) * inv_n).sqrt(),
