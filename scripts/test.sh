@@ -5,13 +5,18 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-if ! ls /usr/share/vulkan/icd.d/*.json >/dev/null 2>&1; then
+# Mesa's lavapipe (Vulkan, the adapter of the GPU tests) and Mesa's EGL with
+# llvmpipe (wgpu's GL backend: the test of an adapter without SHADER_F64)
+need=()
+ls /usr/share/vulkan/icd.d/*.json >/dev/null 2>&1 || need+=(mesa-vulkan-drivers libvulkan1)
+ls /usr/share/glvnd/egl_vendor.d/*mesa*.json >/dev/null 2>&1 || need+=(libegl1 libegl-mesa0 libgl1-mesa-dri)
+if [ ${#need[@]} -gt 0 ]; then
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
-    echo "installing Mesa's lavapipe (software Vulkan) for the GPU tests"
+    echo "installing Mesa's software adapters for the GPU tests: ${need[*]}"
     apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq mesa-vulkan-drivers libvulkan1 >/dev/null
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${need[@]}" >/dev/null
   else
-    echo "warning: no Vulkan driver and not root: GPU tests will use wgpu's GL backend if any" >&2
+    echo "warning: not root, cannot install ${need[*]}: the GPU tests that need them will fail and say so" >&2
   fi
 fi
 

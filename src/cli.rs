@@ -142,6 +142,18 @@ pub enum Failure {
     Check(String),
 }
 
+impl Failure {
+    /// The exit status the README promises: 2 for an invalid config, 1 for a
+    /// failed run or check, 130 for an interrupted one.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            Failure::Config(_) => 2,
+            Failure::Run(e) if e.to_string().starts_with("interrupted") => 130,
+            Failure::Run(_) | Failure::Check(_) => 1,
+        }
+    }
+}
+
 impl From<ConfigError> for Failure {
     fn from(e: ConfigError) -> Self {
         Failure::Config(e)
@@ -449,21 +461,13 @@ pub fn run(cli: Cli) -> i32 {
     };
     match r {
         Ok(()) => 0,
-        Err(Failure::Config(e)) => {
-            eprintln!("error: {e}");
-            2
-        }
-        Err(Failure::Run(e)) => {
-            eprintln!("error: {e:#}");
-            if e.to_string().starts_with("interrupted") {
-                130
-            } else {
-                1
+        Err(f) => {
+            match &f {
+                Failure::Config(e) => eprintln!("error: {e}"),
+                Failure::Run(e) => eprintln!("error: {e:#}"),
+                Failure::Check(s) => eprintln!("check failed: {s}"),
             }
-        }
-        Err(Failure::Check(s)) => {
-            eprintln!("check failed: {s}");
-            1
+            f.exit_code()
         }
     }
 }

@@ -299,7 +299,7 @@ fn run_gpu_typed<R: Real>(
             .chunk_samples
             .unwrap_or(cap)
             .min((sim.discard + sim.average).max(1));
-        if chunk > cap {
+        if chunk > cap && !gpu::shader::chunk_cap_bypassed() {
             bail!(
                 "chunk_samples = {chunk} exceeds {cap}, the most that stays under the software driver's loop cap with {n} substeps{}",
                 if fourier {

@@ -180,8 +180,7 @@ pub fn run_batch<R: Real>(
         .iter()
         .any(|p| p.flags & crate::model::physics::FLAG_FOURIER != 0);
     let cap = max_chunk(b.substeps, fourier, b.discard + b.average);
-    // GEARLUBE_UNSAFE_CHUNK lets examples/capprobe.rs go past the budget on purpose
-    if b.chunk == 0 || (b.chunk > cap && std::env::var_os("GEARLUBE_UNSAFE_CHUNK").is_none()) {
+    if b.chunk == 0 || (b.chunk > cap && !super::shader::chunk_cap_bypassed()) {
         bail!(
             "chunk of {} samples per dispatch is outside 1..={cap} for {} substeps (loop cap)",
             b.chunk,

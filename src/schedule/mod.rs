@@ -54,6 +54,48 @@ fn product(
     Ok(out)
 }
 
+/// `[simulation] chunk_samples` against the loop cap of the substeps each
+/// lane will run with: a config error before anything runs, not a failure
+/// once the GPU is open (`chunk_cap_bypassed` lets it through on purpose).
+pub fn validate_chunk(cfg: &Config, lanes: &[Lane]) -> Result<(), ConfigError> {
+    let Some(chunk) = cfg.sim.chunk_samples else {
+        return Ok(());
+    };
+    if crate::gpu::shader::chunk_cap_bypassed() {
+        return Ok(());
+    }
+    let spp = cfg.sim.discard + cfg.sim.average;
+    let chunk = chunk.min(spp.max(1));
+    let mut seen: Vec<(u32, bool)> = vec![];
+    for lane in lanes {
+        let (n, _) = substeps::choose(
+            &substeps::bound(&lane.phys, &lane.opt, cfg.sim.dt),
+            cfg.sim.substeps,
+        );
+        let fourier = lane.opt.profile == crate::model::ContactProfile::Fourier30;
+        if seen.contains(&(n, fourier)) {
+            continue;
+        }
+        seen.push((n, fourier));
+        let cap = crate::gpu::shader::max_chunk(n, fourier, spp);
+        if chunk > cap {
+            return Err(ConfigError {
+                file: cfg.file.display().to_string(),
+                key: "[simulation] chunk_samples".into(),
+                message: format!(
+                    "{chunk} is not allowed: at most {cap} samples per dispatch stay under the software driver's loop cap with {n} substeps{} (leave the key out for the largest)",
+                    if fourier {
+                        " and the fourier30 profile"
+                    } else {
+                        ""
+                    }
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
 /// The lanes of `[grid]`: one per combination of its axes.
 pub fn grid_lanes(cfg: &Config) -> Result<Vec<Lane>, ConfigError> {
     let axes = cfg.grid.as_ref().ok_or_else(|| ConfigError {
@@ -73,6 +115,7 @@ pub fn grid_lanes(cfg: &Config) -> Result<Vec<Lane>, ConfigError> {
             direction: None,
         });
     }
+    validate_chunk(cfg, &lanes)?;
     Ok(lanes)
 }
 
@@ -105,6 +148,7 @@ pub fn sweep_lanes(cfg: &Config) -> Result<Vec<Lane>, ConfigError> {
             });
         }
     }
+    validate_chunk(cfg, &lanes)?;
     Ok(lanes)
 }
 
