@@ -2,6 +2,10 @@
 //! errors (exit status 2, the key named), a 100,000-instance grid on the
 //! software adapter, and `check`.
 
+// `!(x <= tol)` is how these tests say "beyond the tolerance, or NaN": a
+// NaN must fail, which `x > tol` would let through.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -36,6 +40,15 @@ viscosity = [0.052, 0.25]
 model = ["DNF", "MWF"]
 torque = [150.0, 100.0]
 "#;
+
+fn out_path(dir: &Path, backend: &str) -> PathBuf {
+    dir.join(format!("{backend}.csv"))
+}
+
+fn header_of(path: &Path) -> Vec<String> {
+    let mut r = csv::Reader::from_path(path).unwrap();
+    r.headers().unwrap().iter().map(String::from).collect()
+}
 
 fn rows(path: &Path) -> Vec<csv::StringRecord> {
     let mut r = csv::Reader::from_path(path).unwrap();
@@ -97,14 +110,30 @@ fn grid_writes_csv_and_manifest_on_both_backends() {
         }
         out.push(rs);
     }
-    // GPU f32 against CPU f64 RK4, same substeps: periodic points (tolerances
-    // as in tests/gpu_kernel.rs: f32 rounding only)
-    for (a, b) in out[0].iter().zip(&out[1]) {
-        for (col, tol) in [(5usize, 1e-5), (6, 2e-3)] {
-            let (x, y): (f64, f64) = (a[col].parse().unwrap(), b[col].parse().unwrap());
-            assert!((x / y - 1.0).abs() < tol, "{:?} vs {:?}", a, b);
-        }
+    // GPU f32 against CPU f64 RK4, same substeps, periodic points: f32
+    // rounding only (tests/gpu_kernel.rs measures it on 78 points). RDTE on
+    // its deviation from static equilibrium relative to the motion's peak
+    // to peak (the ~205 um of backlash and deflection are exact on both
+    // sides), ODTE relative; ~10x the worst measured here [printed].
+    let col = |h: &str| {
+        header_of(&out_path(d.path(), "cpu"))
+            .iter()
+            .position(|x| x == h)
+            .unwrap()
+    };
+    let (rdte, odte, lo, hi) = (col("rdte"), col("odte"), col("dte_min"), col("dte_max"));
+    let (mut wr, mut wo) = (0.0f64, 0.0f64);
+    for (c, g) in out[0].iter().zip(&out[1]) {
+        let f = |r: &csv::StringRecord, k: usize| r[k].parse::<f64>().unwrap();
+        let p2p = f(c, hi) - f(c, lo);
+        wr = wr.max((f(g, rdte) - f(c, rdte)).abs() / p2p);
+        wo = wo.max((f(g, odte) / f(c, odte) - 1.0).abs());
     }
+    eprintln!("GPU f32 vs CPU f64: RDTE {wr:.2e} of the peak to peak, ODTE {wo:.2e}");
+    // [RDTE 5.7e-6: one f32 ulp of RDTE, 1.5e-11 m of ~205 um, against a
+    // peak to peak of ~2.5 um, is already 6e-6; ODTE 1.4e-7; the 24 points
+    // of SMALL]
+    assert!(wr <= 3e-5 && wo <= 1.5e-6, "RDTE {wr:e}, ODTE {wo:e}");
     // refuses to overwrite without --force
     let o = bin()
         .args(["grid"])
@@ -311,6 +340,50 @@ fn hundred_thousand_instances_on_the_software_adapter() {
             assert!(r[c].parse::<f64>().unwrap().is_finite(), "{r:?}");
         }
     }
+    // every row is the instance it says it is, in the order of the lanes
+    // (the Cartesian product, speed slowest), and a spread sample of them
+    // is what the CPU's f64 RK4 computes for that instance
+    let text = std::fs::read_to_string(&cfg).unwrap();
+    let c = gearlube_gpu::config::parse_str(&text, "big.toml").unwrap();
+    let lanes = gearlube_gpu::schedule::grid_lanes(&c).unwrap();
+    assert_eq!(lanes.len(), rs.len());
+    for (l, r) in lanes.iter().zip(&rs) {
+        assert_eq!(&r[0], l.opt.model.name());
+        assert_eq!(r[1].parse::<f64>().unwrap(), l.speeds[0]);
+        assert_eq!(r[2].parse::<f64>().unwrap(), l.phys.viscosity);
+    }
+    let pick: Vec<usize> = (0..500).map(|k| k * 199 + 17).collect();
+    let sub: Vec<_> = pick.iter().map(|&i| lanes[i].clone()).collect();
+    let cpu = gearlube_gpu::engine::execute(&sub, &c.sim, None, &|_, _| {}, &|| false).unwrap();
+    // worst (RDTE, ODTE) without friction and with it
+    let mut w = [[0.0f64; 2]; 2];
+    for (&i, row) in pick.iter().zip(&cpu.rows) {
+        let m = &row[0].m;
+        let g = |k: usize| rs[i][k].parse::<f64>().unwrap();
+        let f = lanes[i].opt.model.has_friction() as usize;
+        // RDTE on its deviation, relative to the peak to peak; ODTE relative
+        w[f][0] = w[f][0].max((g(4) - m.rdte).abs() / (m.dte_max - m.dte_min));
+        w[f][1] = w[f][1].max((g(5) / m.odte - 1.0).abs());
+        // sample counts: one sample of 50 at most may sit on the other side
+        assert!(
+            (g(10) - m.separated_fraction).abs() <= 1.5 / 50.0,
+            "{:?} vs {m:?}",
+            rs[i]
+        );
+    }
+    eprintln!(
+        "500 rows against CPU f64 RK4 (RDTE of the peak to peak, ODTE): no friction {:.2e} {:.2e}, friction {:.2e} {:.2e}",
+        w[0][0], w[0][1], w[1][0], w[1][1]
+    );
+    // f32 rounding on a short window, transients included (all 200 samples
+    // are the first of the run), ~10x the worst: without friction [RDTE
+    // 9.7e-6, near one f32 ulp of RDTE against the peak to peak; ODTE
+    // 9.9e-7]. With friction [7.9e-4, 3.9e-3, DWF and MWF at 3000 rpm, a
+    // speed where a cycle is 40 samples and one RK4 stage per cycle lands on
+    // the pitch point itself: f32 and f64 see opposite signs of a vanishing
+    // u_s there, a one-stage jump of 2 μ F_en repeated every cycle]
+    assert!(w[0][0] <= 1e-4 && w[0][1] <= 1e-5, "{w:?}");
+    assert!(w[1][0] <= 8e-3 && w[1][1] <= 4e-2, "{w:?}");
 }
 
 #[test]
@@ -371,6 +444,12 @@ fn f64_on_an_adapter_without_shader_f64_is_a_config_error() {
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !err.contains("no GPU adapter") && !err.contains("no adapter matches"),
+        "this test needs wgpu's GL backend on Mesa's llvmpipe, i.e. Mesa's EGL \
+         (Debian: apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri; scripts/test.sh \
+         installs them as root): {err}"
+    );
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(
         err.contains("[simulation] precision") && err.contains("SHADER_F64"),

@@ -3,11 +3,18 @@
 //! fail, saying why, when no adapter is there (never a silent pass).
 //!
 //! 1. `probe` (forces at given states) term by term against `physics::forces`;
-//! 2. whole runs of the reference points, f32 and f64, against CPU f64 RK4;
+//! 2. whole runs of the reference points, and of points that reach what
+//!    they do not (a film that never lets the flanks touch, the back flank,
+//!    films = "both", film_in_contact), f32 and f64, against CPU f64 RK4;
 //! 3. chunking (samples per dispatch) changes nothing;
-//! 4. runs far longer than lavapipe's 65,535-iteration loop cap, and the
-//!    loop budget at every chunk size the runner allows;
+//! 4. runs far longer than lavapipe's 65,535-iteration loop cap, a dispatch
+//!    2% over the cap is cut short (the runner's count is the driver's), and
+//!    the largest chunk the runner allows completes;
 //! 5. a diverging lane is reported and leaves the others untouched.
+
+// `!(x <= tol)` is how these tests say "beyond the tolerance, or NaN": a
+// NaN must fail, which `x > tol` would let through.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 mod common;
 
@@ -37,6 +44,21 @@ fn gpu_run<R: Real>(
     chunk: u32,
 ) -> Vec<Metrics<R>> {
     let start = vec![(R::zero(), R::zero(), 0u32); params.len()];
+    gpu_run_from(gpu, kernel, params, speeds, win, substeps, chunk, &start)
+}
+
+/// The same from given (e, v, psi) starts.
+#[allow(clippy::too_many_arguments)]
+fn gpu_run_from<R: Real>(
+    gpu: &Gpu,
+    kernel: &Kernel<R>,
+    params: &[Params<R>],
+    speeds: &[Speed<R>],
+    win: Window,
+    substeps: u32,
+    chunk: u32,
+    start: &[(R, R, u32)],
+) -> Vec<Metrics<R>> {
     run_batch(
         gpu,
         kernel,
@@ -48,7 +70,7 @@ fn gpu_run<R: Real>(
             average: win.average,
             substeps,
             chunk,
-            start: &start,
+            start,
         },
         &mut |_| {},
         &|| false,
@@ -77,6 +99,42 @@ fn cpu_run<R: Real>(
 
 fn has_fourier<R: Real>(params: &[Params<R>]) -> bool {
     params.iter().any(|p| p.flags & physics::FLAG_FOURIER != 0)
+}
+
+/// Mesa's llvmpipe (lavapipe on Vulkan, or GL): the adapter these tests are
+/// written for. Under CI=true it must be the one in use: on a real GPU the
+/// loop-cap tests pass without testing anything.
+fn software(gpu: &Gpu) -> bool {
+    let sw = gpu.desc.name.contains("llvmpipe");
+    if std::env::var("CI").is_ok_and(|v| v == "true") {
+        assert!(
+            sw,
+            "CI runs the GPU tests on Mesa's software adapter (llvmpipe); this is {}",
+            gpu.desc.name
+        );
+    }
+    sw
+}
+
+/// Where the GPU f32 run differs from its CPU f32 twin, or None. The kernel
+/// does the twin's operations in the twin's order: on llvmpipe every row of
+/// these tests is bit-identical (measured: all of them), so any difference
+/// is a bug. Another driver may contract a*b + c into an FMA (one f32
+/// rounding, ~1e-7 in the probe test), which an attracting orbit does not
+/// grow: there RDTE within 1e-6 and ODTE within 1e-5 (f32 against f64
+/// differs by 8e-8 and 7e-6 on the reference points).
+fn twin_difference(gpu: &Gpu, g: &Metrics<f32>, c: &Metrics<f32>) -> Option<String> {
+    if g.status != c.status {
+        return Some(format!("status GPU {} CPU {}", g.status, c.status));
+    }
+    if software(gpu) {
+        return (g != c).then(|| format!("not bit-identical: GPU {g:?}\n  CPU {c:?}"));
+    }
+    let (r, o) = (
+        rel(g.rdte as f64, c.rdte as f64, 0.0),
+        rel(g.odte as f64, c.odte as f64, 0.0),
+    );
+    (!(r <= 1e-6 && o <= 1e-5)).then(|| format!("RDTE {r:.1e}, ODTE {o:.1e}: GPU {g:?} CPU {c:?}"))
 }
 
 // ---------------------------------------------------------------------------
@@ -392,15 +450,16 @@ fn probe_matches_cpu_forces_term_by_term() {
         exercised.iter().all(|&n| n >= 100),
         "a model option was hardly exercised: {exercised:?}"
     );
-    // 1e-5: the kernel runs the twin's operations in the twin's order, so
-    // only the driver's freedom to contract a*b + c into an FMA (Vulkan
-    // allows it) separates them: one or two f32 roundings (6e-8 each) per
-    // term, amplified at most by the cancellation that the scales absorb.
-    // Measured ~1e-7 at worst; a wrong term or operand is >= 1e-3.
+    // The kernel runs the twin's operations in the twin's order, so only
+    // the driver's freedom to contract a*b + c into an FMA (Vulkan allows
+    // it) separates them: one or two f32 roundings (6e-8 each) per term,
+    // amplified at most by the cancellation that the scales absorb
+    // [1.4e-7 at worst, hydrodynamic friction in a thin film; printed
+    // above]: 1.5e-6. A wrong term or operand is >= 1e-3.
     for k in 0..10 {
         let (r, i) = worst32[k];
         assert!(
-            r <= 1e-5,
+            r <= 1.5e-6,
             "{}: GPU {:e} vs CPU {:e} (relative {r:.2e}) at probe {i} {:?}, instance {} ({})",
             FORCE_NAMES[k],
             force_reals(&out[i])[k],
@@ -451,15 +510,15 @@ fn probe_f64_matches_cpu_f64() {
         write!(rep, " {} {:.1e}", FORCE_NAMES[k], worst[k].0).unwrap();
     }
     eprintln!("{rep}");
-    // 1e-12: the same f64 operations in the same order with the same
-    // polynomials; an FMA contraction is one f64 rounding (1.1e-16) per
-    // term, amplified by the cancellation the scales absorb. 1e-12 leaves
-    // ~1e4 of room and still catches an f32 constant or operation slipping
-    // into the f64 kernel (~1e-7).
+    // The same f64 operations in the same order with the same polynomials;
+    // an FMA contraction is one f64 rounding (1.1e-16) per term, amplified
+    // by the cancellation the scales absorb [2.7e-16, friction; printed
+    // above]: 3e-15, and an f32 constant or operation slipping into the
+    // f64 kernel is ~1e-7.
     for k in 0..10 {
         let (r, i) = worst[k];
         assert!(
-            r <= 1e-12,
+            r <= 3e-15,
             "{}: {r:.2e} at probe {i} {:?} ({})",
             FORCE_NAMES[k],
             probes[i],
@@ -469,7 +528,8 @@ fn probe_f64_matches_cpu_f64() {
 }
 
 // ---------------------------------------------------------------------------
-// 2. the reference points end to end
+// 2. the reference points, and points that exercise what they do not,
+//    end to end
 // ---------------------------------------------------------------------------
 
 /// The window of tests/data/reference_points.json.
@@ -478,63 +538,232 @@ const REF_WIN: Window = Window {
     average: 20_000,
 };
 
-fn ref_specs(sel: &[RefPoint]) -> Vec<(Physical, Options, Vec<f64>)> {
-    sel.iter()
-        .map(|pt| {
-            (
-                physical(pt.viscosity),
-                options(pt.model, pt.profile),
-                vec![pt.rpm],
-            )
+/// One operating point run on both sides from a given start.
+#[derive(Clone, Debug)]
+struct Case {
+    label: String,
+    phys: Physical,
+    opt: Options,
+    rpm: f64,
+    substeps: u32,
+    /// (e, v, psi) at the start
+    start: (f64, f64, u32),
+    /// an attracting periodic orbit: rounding is forgotten within a few
+    /// damping times, f32 and f64 trajectories stay together and the f32
+    /// comparison is pointwise; otherwise only f64 vs f64 is
+    attracting: bool,
+}
+
+fn ref_cases() -> Vec<Case> {
+    reference_points()
+        .into_iter()
+        .map(|pt| Case {
+            label: pt.label(),
+            phys: physical(pt.viscosity),
+            opt: options(pt.model, pt.profile),
+            rpm: pt.rpm,
+            substeps: pt.substeps,
+            start: (0.0, 0.0, 0),
+            attracting: true,
         })
         .collect()
 }
 
-/// CPU f64 RK4 of every reference point with the point's substeps, in the
-/// file's order: computed once (both CPU cores), shared by the f32 and f64
-/// GPU tests.
+/// What the reference points never reach: the film that never lets the
+/// flanks touch (min_film > 0), the back flank, films = "both",
+/// film_in_contact, friction under the film. Substeps as `auto` picks them.
+fn extra_cases() -> Vec<Case> {
+    let auto = |phys: &Physical, opt: &Options| {
+        gearlube_gpu::schedule::substeps::choose(
+            &gearlube_gpu::schedule::substeps::bound(phys, opt, DT),
+            gearlube_gpu::config::Substeps::Auto,
+        )
+        .0
+    };
+    let mut out = vec![];
+    let mut add = |label: &str, phys: Physical, opt: Options, rpm: f64, start, attracting| {
+        out.push(Case {
+            label: label.into(),
+            substeps: auto(&phys, &opt),
+            phys,
+            opt,
+            rpm,
+            start,
+            attracting,
+        })
+    };
+    let base = options(Model::MWF, ContactProfile::Exact);
+    let both = Options {
+        films: Films::Both,
+        ..base
+    };
+    let fic = Options {
+        film_in_contact: true,
+        ..base
+    };
+    let mnf = options(Model::MNF, ContactProfile::Exact);
+    // the film carries the load, min_film ~2.2 um
+    add(
+        "MNF eta=5.2 4217 rpm, floating",
+        physical(5.2),
+        mnf,
+        4217.0,
+        (0.0, 0.0, 0),
+        true,
+    );
+    add(
+        "MWF eta=5.2 2011 rpm, floating",
+        physical(5.2),
+        base,
+        2011.0,
+        (0.0, 0.0, 0),
+        true,
+    );
+    // between two films, never touching either flank
+    let light = Physical {
+        torque: 10.0,
+        ..physical(0.25)
+    };
+    add(
+        "MWF films=both T=10 4217 rpm",
+        light.clone(),
+        both,
+        4217.0,
+        (0.0, 0.0, 0),
+        true,
+    );
+    add(
+        "MWF films=both 4217 rpm",
+        physical(0.25),
+        both,
+        4217.0,
+        (0.0, 0.0, 0),
+        true,
+    );
+    add(
+        "MWF film_in_contact 3011 rpm",
+        physical(0.25),
+        fic,
+        3011.0,
+        (0.0, 0.0, 0),
+        true,
+    );
+    add(
+        "MWF film_in_contact 4217 rpm",
+        physical(0.25),
+        fic,
+        4217.0,
+        (0.0, 0.0, 0),
+        true,
+    );
+    // a light load the film throws against the back flank: no periodic
+    // orbit (f32 and f64 part), so only GPU f64 vs CPU f64 is pointwise
+    let feather = Physical {
+        torque: 0.001,
+        ..physical(5.2)
+    };
+    add(
+        "MWF eta=5.2 T=0.001 4217 rpm, back flank",
+        feather,
+        base,
+        4217.0,
+        (0.0, 0.0, 0),
+        false,
+    );
+    // the impact oscillator of tests/steppers.rs (closed form there): both
+    // flanks hit every cycle
+    // (undamped, so rounding is never forgotten: not attracting)
+    let (phys, e0) = impact_oscillator();
+    add(
+        "DNF impact oscillator",
+        phys,
+        options(Model::DNF, ContactProfile::Exact),
+        3011.0,
+        (e0, 0.0, 0),
+        false,
+    );
+    out
+}
+
+/// No load, no damping, constant stiffness (contact ratio 1), started in
+/// back contact 50 um deep: a rattle between the flanks whose contact
+/// fractions and peak force have a closed form (tests/steppers.rs).
+fn impact_oscillator() -> (Physical, f64) {
+    let phys = Physical {
+        torque: 0.0,
+        damping_ratio: 0.0,
+        contact_ratio: 1.0,
+        ..Physical::default()
+    };
+    let b = 0.5 * phys.backlash;
+    (phys, -2.0 * b - 50e-6)
+}
+
+/// CPU f64 RK4 of the cases, in order, both CPU cores.
+fn cpu_cases(cases: &[Case]) -> Vec<Metrics<f64>> {
+    cases
+        .par_iter()
+        .map(|c| {
+            let (p, s) = lanes::<f64>(&[(c.phys.clone(), c.opt, vec![c.rpm])], c.substeps);
+            let mut rk4 = Rk4::new(DT, c.substeps);
+            let start = Start {
+                e: c.start.0,
+                v: c.start.1,
+                psi: c.start.2,
+            };
+            run_lane(&p[0], &s, REF_WIN, &mut rk4, start, |_| {}).0[0]
+        })
+        .collect()
+}
+
+/// CPU f64 RK4 of the reference points and the extra cases, computed once
+/// and shared by the f32 and f64 GPU tests.
 fn cpu_reference() -> &'static [Metrics<f64>] {
     static CELL: OnceLock<Vec<Metrics<f64>>> = OnceLock::new();
     CELL.get_or_init(|| {
         let t = Instant::now();
-        let pts = reference_points();
-        let out: Vec<Metrics<f64>> = pts
-            .par_iter()
-            .map(|pt| {
-                let (p, s) = lanes::<f64>(&ref_specs(std::slice::from_ref(pt)), pt.substeps);
-                cpu_run(&p, &s, REF_WIN, pt.substeps)[0]
-            })
-            .collect();
+        let mut cases = ref_cases();
+        cases.extend(extra_cases());
+        let out = cpu_cases(&cases);
         eprintln!(
-            "CPU f64 RK4 of {} reference points: {:.1} s",
-            pts.len(),
+            "CPU f64 RK4 of {} points: {:.1} s",
+            cases.len(),
             t.elapsed().as_secs_f64()
         );
         out
     })
 }
 
-/// The reference points on the GPU, one batch per substeps value (as
-/// examples/gpucheck.rs does), results in the file's order.
-fn gpu_reference<R: Real>(gpu: &Gpu) -> Vec<Metrics<R>> {
+/// The cases on the GPU, one batch per substeps value, in order.
+fn gpu_cases<R: Real>(gpu: &Gpu, cases: &[Case]) -> Vec<Metrics<R>> {
     let kernel = Kernel::<R>::new(gpu).expect("kernel compiles");
-    let pts = reference_points();
-    assert_eq!(pts.len(), 72, "tests/data/reference_points.json changed");
-    let mut out = vec![Metrics::<R>::default(); pts.len()];
-    let mut substeps: Vec<u32> = pts.iter().map(|p| p.substeps).collect();
+    let mut out = vec![Metrics::<R>::default(); cases.len()];
+    let mut substeps: Vec<u32> = cases.iter().map(|p| p.substeps).collect();
     substeps.sort();
     substeps.dedup();
     for ns in substeps {
-        let idx: Vec<usize> = (0..pts.len()).filter(|&i| pts[i].substeps == ns).collect();
-        let sel: Vec<RefPoint> = idx.iter().map(|&i| pts[i].clone()).collect();
-        let (params, speeds) = lanes::<R>(&ref_specs(&sel), ns);
+        let idx: Vec<usize> = (0..cases.len())
+            .filter(|&i| cases[i].substeps == ns)
+            .collect();
+        let specs: Vec<_> = idx
+            .iter()
+            .map(|&i| (cases[i].phys.clone(), cases[i].opt, vec![cases[i].rpm]))
+            .collect();
+        let (params, speeds) = lanes::<R>(&specs, ns);
+        let start: Vec<(R, R, u32)> = idx
+            .iter()
+            .map(|&i| {
+                let (e, v, psi) = cases[i].start;
+                (R::c(e), R::c(v), psi)
+            })
+            .collect();
         let chunk = shader::max_chunk(ns, has_fourier(&params), REF_WIN.discard + REF_WIN.average);
         let t = Instant::now();
-        let m = gpu_run(gpu, &kernel, &params, &speeds, REF_WIN, ns, chunk);
+        let m = gpu_run_from(gpu, &kernel, &params, &speeds, REF_WIN, ns, chunk, &start);
         eprintln!(
             "GPU {} substeps {ns}: {} points in {:.1} s",
             R::WGSL,
-            sel.len(),
+            idx.len(),
             t.elapsed().as_secs_f64()
         );
         for (k, &i) in idx.iter().enumerate() {
@@ -544,30 +773,47 @@ fn gpu_reference<R: Real>(gpu: &Gpu) -> Vec<Metrics<R>> {
     out
 }
 
-/// Tolerance of one metric: |gpu - cpu| / max(|cpu|, scale) <= tol.
-struct Tol {
-    tol: f64,
-    scale: f64,
+/// How the difference of one metric is measured.
+#[derive(Clone, Copy, Debug)]
+enum Cmp {
+    /// |gpu - cpu| / max(|cpu|, floor)
+    Rel(f64),
+    /// A DTE-valued metric (RDTE, mean, min, max): ~205 um of its value
+    /// are backlash and static deflection, which both sides hold exactly,
+    /// so the difference is taken relative to the dynamic part, the peak to
+    /// peak of the motion (CPU dte_max - dte_min)
+    Dev,
 }
 
-/// Compares every metric of every point, prints the worst case of each, and
+/// Tolerance of one metric.
+struct Tol {
+    tol: f64,
+    cmp: Cmp,
+}
+
+fn diff(g: f64, c: f64, cmp: Cmp, cpu: &Metrics<f64>) -> f64 {
+    match cmp {
+        Cmp::Rel(floor) => rel(g, c, floor),
+        Cmp::Dev => rel(g, c, 0.0) * c.abs() / (cpu.dte_max - cpu.dte_min).max(1e-12),
+    }
+}
+
+/// Compares every metric of every case, prints the worst of each, and
 /// returns the failures.
 fn compare_metrics<R: Real>(
     what: &str,
-    pts: &[RefPoint],
+    cases: &[Case],
     gpu: &[Metrics<R>],
     cpu: &[Metrics<f64>],
     tols: &[Tol; 12],
 ) -> Vec<String> {
     let mut failures = Vec::new();
     let mut worst = [(0.0f64, 0usize); 12];
-    for i in 0..pts.len() {
+    for i in 0..cases.len() {
         if gpu[i].status != STATUS_OK || cpu[i].status != STATUS_OK {
             failures.push(format!(
                 "{}: status GPU {} CPU {}",
-                pts[i].label(),
-                gpu[i].status,
-                cpu[i].status
+                cases[i].label, gpu[i].status, cpu[i].status
             ));
             continue;
         }
@@ -576,35 +822,25 @@ fn compare_metrics<R: Real>(
             cpu[i].reals().map(|x| x.f64()),
         );
         for k in 0..12 {
-            let r = rel(g[k], c[k], tols[k].scale);
+            let r = diff(g[k], c[k], tols[k].cmp, &cpu[i]);
             if r > worst[k].0 || r.is_nan() {
                 worst[k] = (r, i);
             }
-            if r.is_nan() || r > tols[k].tol {
+            if !(r <= tols[k].tol) {
                 failures.push(format!(
                     "{}: {} GPU {:e} CPU {:e}: {r:.2e} > {:.1e}",
-                    pts[i].label(),
-                    METRIC_NAMES[k],
-                    g[k],
-                    c[k],
-                    tols[k].tol
+                    cases[i].label, METRIC_NAMES[k], g[k], c[k], tols[k].tol
                 ));
             }
         }
     }
-    let mut rep = format!(
-        "{what}: worst |gpu - cpu| / max(|cpu|, scale) over {} points\n",
-        pts.len()
-    );
+    let mut rep = format!("{what}: worst difference over {} points\n", cases.len());
     for k in 0..12 {
         let (r, i) = worst[k];
         writeln!(
             rep,
-            "  {:>22}: {:.2e} (tolerance {:.1e}) at {}",
-            METRIC_NAMES[k],
-            r,
-            tols[k].tol,
-            pts[i].label()
+            "  {:>22}: {:.2e} (tolerance {:.1e}, {:?}) at {}",
+            METRIC_NAMES[k], r, tols[k].tol, tols[k].cmp, cases[i].label
         )
         .unwrap();
     }
@@ -615,90 +851,58 @@ fn compare_metrics<R: Real>(
 #[test]
 fn reference_points_gpu_f32_vs_cpu_f64() {
     let gpu = open_gpu(false);
-    let g = gpu_reference::<f32>(&gpu);
-    let c = cpu_reference();
-    let pts = reference_points();
+    let mut cases = ref_cases();
+    assert_eq!(cases.len(), 72, "tests/data/reference_points.json changed");
+    cases.extend(extra_cases());
+    let all_cpu = cpu_reference();
+    // f32 and f64 trajectories part where the orbit does not attract
+    let keep: Vec<usize> = (0..cases.len()).filter(|&i| cases[i].attracting).collect();
+    let cases: Vec<Case> = keep.iter().map(|&i| cases[i].clone()).collect();
+    let c: Vec<Metrics<f64>> = keep.iter().map(|&i| all_cpu[i]).collect();
+    let g = gpu_cases::<f32>(&gpu, &cases);
     let n = REF_WIN.average as f64;
     let h_min = Physical::default().roughness;
     // Both sides integrate the same RK4 with the same substeps from the same
-    // start, so what separates them is f32 rounding alone (in the state, the
-    // forces and the streamed sums; measured worst cases in brackets, on
-    // lavapipe, Mesa 22.3.6).
+    // start, so what separates them is f32 rounding alone: in the state
+    // (the deviation e from static equilibrium, rounded to ~6e-8 of itself),
+    // the forces and the streamed sums. Each tolerance is ~10x the worst
+    // measured over the 72 reference points and the extra cases [in
+    // brackets, with where; lavapipe, Mesa 22.3.6]. A wrong term, a wrong
+    // operand or a missing first difference moves these by >= 1e-3.
+    let t = |tol, cmp| Tol { tol, cmp };
     let tols = [
-        // RDTE: the acceptance bound [8e-8]
-        Tol {
-            tol: 1e-5,
-            scale: 0.0,
-        },
-        // ODTE: the acceptance bound, the size of RK4's own error against an
-        // accurate solver (MODEL.md §8) [5e-7]
-        Tol {
-            tol: 2e-3,
-            scale: 0.0,
-        },
-        // mean DTE: carries RDTE (RDTE² = mean² + var, var ~1e-4 mean²) [4e-8]
-        Tol {
-            tol: 1e-5,
-            scale: 0.0,
-        },
-        // std of DTE, ~2-4 um: from sums of e and e² in deviations, blocked
-        // by 256, so f32 rounding of the sums is bounded by
-        // (256 + n/256) eps ~ 2e-5; no cancellation (mean deviation << std).
-        // 1e-4 is 5x that bound [5e-7]
-        Tol {
-            tol: 1e-4,
-            scale: 0.0,
-        },
-        // min / max DTE: one sample each, b + δ_s + e with e good to a few
-        // f32 ulps of the deviation (~1e-12 m of 2e-4 m) [6e-8]
-        Tol {
-            tol: 1e-5,
-            scale: 0.0,
-        },
-        Tol {
-            tol: 1e-5,
-            scale: 0.0,
-        },
-        // separated / back-contact fraction: counts; a sample whose |DTE|
-        // lies within the f32-f64 trajectory difference (~1e-11 m) of b can
-        // land on the other side. Allowed: 3 samples of the 20,000, i.e. an
-        // absolute 1.5e-4 (scale 1 makes the bound absolute) [identical
-        // counts; the f32 fraction is count/n rounded to f32, ~4e-9]
-        Tol {
-            tol: 3.0 / n,
-            scale: 1.0,
-        },
-        Tol {
-            tol: 3.0 / n,
-            scale: 1.0,
-        },
-        // minimum film: 0 whenever the flanks touch (all 72 points do); an
-        // absolute floor of h_min, and 1e-4 of it is ~4e2 f32 ulps of the
-        // gap [exactly 0 on both sides]
-        Tol {
-            tol: 1e-4,
-            scale: h_min,
-        },
-        // peak forces and torque: one sample each, F_en = k δ + c v at the
-        // deepest mesh (δ ~ 1.3e-5 m), so a DTE difference of ~1e-11 m is
-        // ~1e-6 of it; the film peak goes as x^(-3/2) of a gap >= h_min. 1e-4
-        // leaves ~100x over the measured, far below what a wrong term would
-        // make (>= 1e-3). Scale 1 N only avoids 0/0 for models without film.
-        // [6.5e-7, 8.0e-7, 6.6e-7]
-        Tol {
-            tol: 1e-4,
-            scale: 1.0,
-        },
-        Tol {
-            tol: 1e-4,
-            scale: 1.0,
-        },
-        Tol {
-            tol: 1e-4,
-            scale: 1.0,
-        },
+        // RDTE, mean, min, max: relative to the peak to peak of the motion
+        // (Cmp::Dev). Worst where that motion is smallest, the flanks held
+        // apart between two films (films=both, T = 10 N m: peak to peak
+        // ~0.1 um) [3.2e-6, 9.0e-6, 2.6e-5, 8.8e-6 there; on the reference
+        // points 4e-7 .. 2e-6]
+        t(3e-5, Cmp::Dev),
+        // ODTE: one-stage Coulomb sign flips at a pitch-point crossing that
+        // f32 resolves differently (tests/steppers.rs) [7.1e-6, DWF 1217 rpm]
+        t(7e-5, Cmp::Rel(0.0)),
+        t(1e-4, Cmp::Dev),
+        // std of DTE, summed about the state at the end of the discard in
+        // blocks of 256 [5.4e-6, DWF 1217 rpm]
+        t(5e-5, Cmp::Rel(0.0)),
+        t(3e-4, Cmp::Dev),
+        t(1e-4, Cmp::Dev),
+        // separated / back-contact fraction: counts, so a difference is a
+        // whole sample (1/n = 5e-5) or nothing; a sample within the f32-f64
+        // difference of a flank may land on the other side. One sample is
+        // the smallest bound there is [identical counts everywhere; 2.4e-8
+        // is count/n rounded to f32]
+        t(1.5 / n, Cmp::Rel(1.0)),
+        t(1.5 / n, Cmp::Rel(1.0)),
+        // minimum film, relative, zeros compared against h_min [5.7e-7, MWF
+        // eta=5.2 2011 rpm, where the film never lets the flanks touch]
+        t(6e-6, Cmp::Rel(h_min)),
+        // peak F_en, F_hn, pinion torque: one sample each; 1 N floor only
+        // against 0/0 for models without film [4.9e-7, 1.3e-6, 4.9e-7]
+        t(5e-6, Cmp::Rel(1.0)),
+        t(1.5e-5, Cmp::Rel(1.0)),
+        t(5e-6, Cmp::Rel(1.0)),
     ];
-    let failures = compare_metrics("GPU f32 vs CPU f64 RK4", &pts, &g, c, &tols);
+    let failures = compare_metrics("GPU f32 vs CPU f64 RK4", &cases, &g, &c, &tols);
     assert!(
         failures.is_empty(),
         "{} failures:\n{}",
@@ -715,38 +919,55 @@ fn reference_points_gpu_f64_vs_cpu_f64() {
         "the adapter ({}) must offer SHADER_F64 (lavapipe does)",
         gpu.desc.name
     );
-    let g = gpu_reference::<f64>(&gpu);
+    let mut cases = ref_cases();
+    cases.extend(extra_cases());
+    let g = gpu_cases::<f64>(&gpu, &cases);
     let c = cpu_reference();
-    let pts = reference_points();
-    let identical = (0..pts.len()).filter(|&i| g[i] == c[i]).count();
+    let identical = (0..cases.len()).filter(|&i| g[i] == c[i]).count();
     eprintln!(
         "GPU f64 Metrics bit-identical to CPU f64 at {identical} of {} points",
-        pts.len()
+        cases.len()
+    );
+    // The kernel does the twin's f64 operations in the twin's order with
+    // the same polynomial transcendentals; on lavapipe (what CI runs) every
+    // point is bit-identical [80 of 80], the impact oscillator and the
+    // non-periodic back-flank point included, and anything else is a bug.
+    // Another driver may contract a*b + c into an FMA (1 ulp, 1e-16, which
+    // an attracting orbit keeps near 1e-13): there, 1e-12 on the attracting
+    // points, and fractions within one sample.
+    if gpu.desc.name.contains("llvmpipe") {
+        let differ: Vec<&str> = (0..cases.len())
+            .filter(|&i| g[i] != c[i])
+            .map(|i| cases[i].label.as_str())
+            .collect();
+        assert!(
+            differ.is_empty(),
+            "not bit-identical on llvmpipe: {differ:?}"
+        );
+    }
+    let keep: Vec<usize> = (0..cases.len()).filter(|&i| cases[i].attracting).collect();
+    let (cases, g, c): (Vec<Case>, Vec<Metrics<f64>>, Vec<Metrics<f64>>) = (
+        keep.iter().map(|&i| cases[i].clone()).collect(),
+        keep.iter().map(|&i| g[i]).collect(),
+        keep.iter().map(|&i| c[i]).collect(),
     );
     let n = REF_WIN.average as f64;
-    let h_min = Physical::default().roughness;
-    // RDTE to 1e-9: the acceptance bound. The kernel does the twin's f64
-    // operations in the twin's order with the same polynomial
-    // transcendentals, so anything beyond a contraction into FMA (1 ulp,
-    // 1e-16, on a stable orbit staying ~1e-13) is a bug; 1e-9 is also used
-    // for the other real metrics. Fractions as for f32 (3 samples). [all 0:
-    // bit-identical on lavapipe today]
-    let t = |tol, scale| Tol { tol, scale };
+    let t = |tol, cmp| Tol { tol, cmp };
     let tols = [
-        t(1e-9, 0.0),
-        t(1e-9, 0.0),
-        t(1e-9, 0.0),
-        t(1e-9, 0.0),
-        t(1e-9, 0.0),
-        t(1e-9, 0.0),
-        t(3.0 / n, 1.0),
-        t(3.0 / n, 1.0),
-        t(1e-9, h_min),
-        t(1e-9, 1.0),
-        t(1e-9, 1.0),
-        t(1e-9, 1.0),
+        t(1e-12, Cmp::Dev),
+        t(1e-12, Cmp::Rel(0.0)),
+        t(1e-12, Cmp::Dev),
+        t(1e-12, Cmp::Rel(0.0)),
+        t(1e-12, Cmp::Dev),
+        t(1e-12, Cmp::Dev),
+        t(1.5 / n, Cmp::Rel(1.0)),
+        t(1.5 / n, Cmp::Rel(1.0)),
+        t(1e-12, Cmp::Rel(2e-6)),
+        t(1e-12, Cmp::Rel(1.0)),
+        t(1e-12, Cmp::Rel(1.0)),
+        t(1e-12, Cmp::Rel(1.0)),
     ];
-    let failures = compare_metrics("GPU f64 vs CPU f64 RK4", &pts, &g, c, &tols);
+    let failures = compare_metrics("GPU f64 vs CPU f64 RK4", &cases, &g, &c, &tols);
     assert!(
         failures.is_empty(),
         "{} failures:\n{}",
@@ -835,15 +1056,9 @@ fn chunking_is_invisible() {
         c.len()
     );
     for (row, (g, c)) in runs[0].1.iter().zip(&c).enumerate() {
-        // rounding-level agreement, as in `runs_beyond_the_loop_cap`
-        assert!(
-            rel(g.rdte as f64, c.rdte as f64, 0.0) <= 1e-6,
-            "row {row}: {g:?} vs {c:?}"
-        );
-        assert!(
-            rel(g.odte as f64, c.odte as f64, 0.0) <= 1e-5,
-            "row {row}: {g:?} vs {c:?}"
-        );
+        if let Some(d) = twin_difference(&gpu, g, c) {
+            panic!("row {row}: {d}");
+        }
     }
 }
 
@@ -893,31 +1108,11 @@ fn runs_beyond_the_loop_cap() {
             rel(g.odte as f64, c.odte as f64, 0.0),
         );
         worst = (worst.0.max(r), worst.1.max(o));
-        // The CPU twin does the same f32 operations in the same order; the
-        // driver may contract a*b + c into FMAs (probe test: ~1e-7 in the
-        // friction terms), and on these stable periodic orbits such
-        // roundings do not grow. f32 vs f64 on the reference points differ
-        // by <= 8e-8 (RDTE) and 5e-7 (ODTE); the bounds are ~10x that, while
-        // a run cut short by the cap is off by percent.
-        assert!(
-            r <= 1e-6,
-            "row {row}: RDTE GPU {:e} CPU {:e}",
-            g.rdte,
-            c.rdte
-        );
-        assert!(
-            o <= 1e-5,
-            "row {row}: ODTE GPU {:e} CPU {:e}",
-            g.odte,
-            c.odte
-        );
-        let n = win.average as f64;
-        assert!(
-            (g.separated_fraction - c.separated_fraction).abs() as f64 <= 3.0 / n,
-            "row {row}: separated fraction GPU {} CPU {}",
-            g.separated_fraction,
-            c.separated_fraction
-        );
+        // the twin's rounding and nothing else, while a run cut short by
+        // the cap is off by percent (or unfinished)
+        if let Some(d) = twin_difference(&gpu, g, c) {
+            panic!("row {row}: {d}");
+        }
     }
     let same = g.iter().zip(&c).filter(|(a, b)| a == b).count();
     eprintln!(
@@ -928,39 +1123,65 @@ fn runs_beyond_the_loop_cap() {
     );
 }
 
-/// Samples per operating point (discard + average) for the budget checks:
-/// from windows so short that every few samples start a new segment of the
-/// kernel's loop up to the reference window.
-const WINDOWS: [u32; 7] = [2, 7, 50, 1000, 5000, 30_000, 120_000];
-
-/// The budget: no chunk the runner accepts may cost more loop iterations
-/// than the cap, for any substeps, either profile and any window, by the
-/// runner's own count...
+/// The runner's count against the driver's: a dispatch whose samples cost
+/// more loop iterations than the cap, by the runner's own count, must be
+/// cut short on this adapter, and the lane then comes back unfinished
+/// (STATUS_NOT_RUN, which the engine turns into an error, never a row).
+/// Over the cap by as little as 2% for several substeps and both profiles:
+/// were the runner's per-sample count too high (chunks smaller than they
+/// could be) by more than that, these dispatches would complete; too low,
+/// and `one_full_chunk_completes` fails. (`max_chunk` keeps under
+/// LOOP_BUDGET, 8% below the cap.) Needs the software adapter: a real GPU
+/// has no cap, and under CI=true anything else is an error.
 #[test]
-fn loop_budget_respects_the_cap() {
-    for fourier in [false, true] {
-        for ns in 1..=64 {
-            for spp in WINDOWS {
-                let c = shader::max_chunk(ns, fourier, spp);
-                let per = shader::loop_iterations_per_sample(ns, fourier);
-                let what = format!("substeps {ns}, fourier {fourier}, {spp} samples per point");
-                assert!(
-                    c as u64 * per <= shader::LOOP_CAP,
-                    "{what}: {c} samples x {per} iterations > {}",
-                    shader::LOOP_CAP
-                );
-                let total = shader::loop_iterations(c, ns, fourier, spp);
-                assert!(
-                    total <= shader::LOOP_CAP,
-                    "{what}: a chunk of {c} costs {total} iterations"
-                );
-                // and a chunk is offered whenever one sample fits
-                if shader::loop_iterations(1, ns, fourier, spp) <= shader::LOOP_BUDGET {
-                    assert!(c >= 1, "{what}: no chunk offered");
-                }
+fn the_cap_is_where_the_runner_counts_it() {
+    let gpu = open_gpu(false);
+    let sw = software(&gpu);
+    // SAFETY: set before this test starts a run; only the chunk checks read
+    // it, and every other test stays below the cap anyway
+    unsafe { std::env::set_var("GEARLUBE_UNSAFE_CHUNK", "1") };
+    let kernel = Kernel::<f32>::new(&gpu).expect("f32 kernel compiles");
+    let mut failures = vec![];
+    // (a real GPU has no cap to find: nothing to measure there)
+    let profiles = if sw {
+        vec![ContactProfile::Exact, ContactProfile::Fourier30]
+    } else {
+        eprintln!("{} has no loop cap to find", gpu.desc.name);
+        vec![]
+    };
+    for profile in profiles {
+        let fourier = profile == ContactProfile::Fourier30;
+        for ns in [1u32, 2, 5] {
+            let per = shader::loop_iterations_per_sample(ns, fourier);
+            // one point of exactly the chunk: one segment, every sample averaged
+            let over = ((shader::LOOP_CAP as f64 * 1.02) / per as f64).ceil() as u32;
+            assert!(shader::loop_iterations(over, ns, fourier, over) > shader::LOOP_CAP);
+            let spec = vec![(physical(0.25), options(Model::MWF, profile), vec![3011.0])];
+            let (params, speeds) = lanes::<f32>(&spec, ns);
+            let win = Window {
+                discard: 0,
+                average: over,
+            };
+            let g = gpu_run(&gpu, &kernel, &params, &speeds, win, ns, over);
+            eprintln!(
+                "{profile:?} substeps {ns}: one dispatch of {over} samples (~{} loop iterations counted, cap {}): status {}",
+                shader::loop_iterations(over, ns, fourier, over),
+                shader::LOOP_CAP,
+                g[0].status
+            );
+            if g[0].status != STATUS_NOT_RUN {
+                failures.push(format!(
+                    "{profile:?} substeps {ns}: a dispatch 2% over the cap completed (status {})",
+                    g[0].status
+                ));
             }
         }
     }
+    assert!(
+        failures.is_empty(),
+        "the driver counts fewer loop iterations than the runner budgets:\n{}",
+        failures.join("\n")
+    );
 }
 
 /// ... and in fact: one dispatch of max_chunk samples, the most loop
@@ -1025,8 +1246,7 @@ fn one_full_chunk_completes() {
                         rel(g.odte as f64, c.odte as f64, 0.0),
                     );
                     worst = (worst.0.max(r), worst.1.max(o));
-                    // rounding-level agreement, as in `runs_beyond_the_loop_cap`
-                    bad |= g.status != STATUS_OK || !(r <= 1e-6 && o <= 1e-5);
+                    bad |= g.status != STATUS_OK || twin_difference(&gpu, g, c).is_some();
                 }
                 eprintln!(
                     "{profile:?} substeps {ns:>2}, {speeds_n:>2} x {spp:>5} samples in a dispatch of \

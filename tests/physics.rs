@@ -283,12 +283,12 @@ fn film_force_matches_quadrature_of_eq11() {
         );
         let (es, ee) = (rel(sq, f_sq), rel(ent, f_ent));
         worst = (worst.0.max(es), worst.1.max(ee));
-        // tolerance (brief): 1e-9 relative. The closed form is exact; the
-        // quadrature is checked to 10·QUAD_REL = 1e-11, and the pressure
-        // formula loses at most ~eps/(3λ²) ≈ 1e-12 to cancellation at the
-        // smallest λ here (5.6e-3).
+        // tolerance: the closed form is exact; the quadrature is checked
+        // to 10·QUAD_REL = 1e-11, and the pressure formula loses at most
+        // ~eps/(3λ²) ≈ 1e-12 to cancellation at the smallest λ here (5.6e-3)
+        // [worst 1.1e-12, printed below]. (The brief asked for 1e-9.)
         assert!(
-            es < 1e-9 && ee < 1e-9,
+            es < 1e-11 && ee < 1e-11,
             "x={x:e} xdot={xdot:e} u={u} R={r} a={a:e} λ={lam:.3e}: squeeze {sq} vs {f_sq} ({es:e}), entraining {ent} vs {f_ent} ({ee:e})"
         );
     }

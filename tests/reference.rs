@@ -78,28 +78,31 @@ fn run(pt: &Point) -> Metrics<f64> {
     m[0]
 }
 
-/// (name, how it is compared, tolerance). Why each tolerance is what it is:
-/// - rdte, dte_mean (brief: 1e-5 relative): means of DTE ≈ 205 µm. Measured
-///   ≤ 3.6e-8. The mesh phase is a 64-bit fixed-point fraction of a cycle
-///   (`Speed`), so it does not drift from the sample clock; what is left is
-///   the phase's 2^-32 resolution at the stages and the order of the f64
-///   arithmetic. (With a 32-bit phase, whose increment was rounded, the
-///   frequency was off by up to 0.5/increment and this was 9.4e-7 at 1217
-///   rpm, 3.1e-6 with the increment also rounded per substep.)
-/// - odte (brief: 2e-3 relative): RMS of sample differences (~0.5 µm), which
-///   carries RK4's first-order error at the jumps, so it is the most sensitive
-///   to any detail of where a jump falls. Measured ≤ 7.2e-6 (2.7e-4 with
-///   the 32-bit phase).
-/// - dte_std: RMS of the ~3 µm motion about the mean, a second moment like
-///   ODTE; same tolerance, 2e-3. Measured ≤ 2.1e-4.
-/// - dte_min, dte_max: single samples at the extremes of the motion, compared
-///   absolutely: 1e-7 m is 5e-4 of DTE and ~1.5% of the ~6 µm peak deviation.
-///   Measured ≤ 2.4e-8 m (fourier30 MWF 4217 rpm, 10 substeps).
-/// - separated_fraction: a sample next to a contact change can fall on either
-///   side; 10 of the 20000 samples (5e-4 absolute). Measured ≤ 4 samples.
-/// - max_fen, max_fhn: peaks, "for orientation only" per the data file;
-///   2% relative. Measured ≤ 1.7e-3. A zero reference (no film, or no
-///   separation) must be reproduced as exactly zero.
+/// (name, how it is compared, tolerance). Both sides are f64 RK4 with the
+/// same substeps from the same start, so what separates them is arithmetic:
+/// the phase's 2^-32 resolution at the stages (the mesh phase here is a
+/// 64-bit fixed-point fraction of a cycle, `Speed`, that never drifts from
+/// the sample clock) and the order of the operations. Each tolerance is
+/// ~10x the worst measured [in brackets] over the 72 points; the brief's
+/// looser bounds (1e-5 for RDTE, 2e-3 for ODTE) are what RK4 itself is good
+/// for against an accurate solver, not what one RK4 owes another.
+/// - rdte, dte_mean: means of DTE ≈ 205 um [3.6e-8, 4.0e-8]. (With a 32-bit
+///   phase, whose increment was rounded, the frequency was off by up to
+///   0.5/increment and this was 9.4e-7 at 1217 rpm.)
+/// - odte: RMS of sample differences (~0.5 um), which carries RK4's
+///   first-order error at the jumps, so it is the most sensitive to any
+///   detail of where a jump falls [7.2e-6; 2.7e-4 with the 32-bit phase].
+/// - dte_std: RMS of the ~3 um motion about the mean [6.3e-6].
+/// - dte_min, dte_max: single samples at the extremes of the motion, in
+///   metres [1.7e-11 m, fourier30 MWF 4217 rpm, 10 substeps; dte_max
+///   identical to 2e-17]; 2e-10 m for both, the extreme falling on another
+///   sample is ~1e-8.
+/// - separated_fraction: a count, so a difference is a whole sample (1/20000)
+///   or nothing [identical everywhere]: one sample.
+/// - max_fen, max_fhn: peaks [1.6e-5, 3.0e-12]; F_en's peak sits right after
+///   a stiffness switch, where the phase's resolution matters most. A zero
+///   reference (no film, or no separation) must be reproduced as exactly
+///   zero.
 #[derive(Clone, Copy)]
 enum Cmp {
     Rel(f64),
@@ -108,15 +111,15 @@ enum Cmp {
 }
 
 const CHECKS: [(&str, Cmp); 9] = [
-    ("rdte", Cmp::Rel(1e-5)),
-    ("odte", Cmp::Rel(2e-3)),
-    ("dte_mean", Cmp::Rel(1e-5)),
-    ("dte_std", Cmp::Rel(2e-3)),
-    ("dte_min", Cmp::Abs(1e-7)),
-    ("dte_max", Cmp::Abs(1e-7)),
-    ("separated_fraction", Cmp::Abs(5e-4)),
-    ("max_fen", Cmp::Peak(2e-2)),
-    ("max_fhn", Cmp::Peak(2e-2)),
+    ("rdte", Cmp::Rel(4e-7)),
+    ("odte", Cmp::Rel(7e-5)),
+    ("dte_mean", Cmp::Rel(4e-7)),
+    ("dte_std", Cmp::Rel(6e-5)),
+    ("dte_min", Cmp::Abs(2e-10)),
+    ("dte_max", Cmp::Abs(2e-10)),
+    ("separated_fraction", Cmp::Abs(1.5 / 20000.0)),
+    ("max_fen", Cmp::Peak(2e-4)),
+    ("max_fhn", Cmp::Peak(3e-11)),
 ];
 
 /// A metric of the table above by name.

@@ -78,6 +78,7 @@ fn killed_run_resumes_to_the_same_csv() {
         !out.exists(),
         "a killed run must not leave a result under the final name"
     );
+    let killed_checkpoint = std::fs::read(&ck).unwrap();
     // without --resume the checkpoint is protected
     let o = bin()
         .args(["grid"])
@@ -104,35 +105,33 @@ fn killed_run_resumes_to_the_same_csv() {
         !ck.exists(),
         "the checkpoint is removed once the result is complete"
     );
-    let man: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(d.path().join("part.manifest.json")).unwrap(),
-    )
-    .unwrap();
-    assert_eq!(man["resumed"], true);
-    // a checkpoint from another config is refused
-    ok(bin()
-        .args(["grid"])
-        .arg(&cfg)
-        .arg("-o")
-        .arg(d.path().join("x.csv"))
-        .args(["--backend", "cpu", "--block", "64"]));
-    std::fs::copy(
-        d.path().join("part.manifest.json"),
-        d.path().join("unused.json"),
-    )
-    .unwrap();
+    let manifest = |name: &str| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(d.path().join(name)).unwrap()).unwrap()
+    };
+    let (resumed, whole) = (
+        manifest("part.manifest.json"),
+        manifest("full.manifest.json"),
+    );
+    assert_eq!(resumed["resumed"], true);
+    // the lanes in the checkpoint were reused, not recomputed: the resumed
+    // run integrated only the others (the bytes above match either way)
+    let steps = |m: &serde_json::Value| m["instance_steps"].as_u64().unwrap();
+    let per_lane = steps(&whole) / 64;
+    assert_eq!(
+        steps(&resumed),
+        steps(&whole) - kept as u64 * per_lane,
+        "resumed run: {} instance-steps, full {} for 64 lanes, {kept} lanes were checkpointed",
+        steps(&resumed),
+        steps(&whole)
+    );
+    // the checkpoint of one config is refused by another (here: one more
+    // speed, so the same lane count would not do either)
     let other = write(
         d.path(),
         "h.toml",
-        &GRID.replace("count = 16", "count = 15"),
+        &GRID.replace("count = 16", "count = 17"),
     );
-    std::fs::write(
-        d.path().join("y.checkpoint"),
-        std::fs::read_to_string(&cfg)
-            .map(|_| "{\"gearlube_checkpoint\":1,\"config_hash\":\"0\",\"lanes\":60}\n")
-            .unwrap(),
-    )
-    .unwrap();
+    std::fs::write(d.path().join("y.checkpoint"), &killed_checkpoint).unwrap();
     let o = bin()
         .args(["grid"])
         .arg(&other)
@@ -146,6 +145,73 @@ fn killed_run_resumes_to_the_same_csv() {
         "{}",
         String::from_utf8_lossy(&o.stderr)
     );
+}
+
+/// Ctrl-C: the run stops after the current chunk, says so, keeps what it
+/// finished, exits with 130 (the README), and --resume completes it to the
+/// same bytes as a run never interrupted.
+#[test]
+fn interrupt_stops_cleanly_and_resumes() {
+    let d = tempfile::tempdir().unwrap();
+    // ~1 s on the CPU, so that the interrupt lands well inside the run
+    let cfg = write(
+        d.path(),
+        "g.toml",
+        &GRID.replace("discard = 20000", "discard = 100000"),
+    );
+    let full = d.path().join("full.csv");
+    ok(bin().args(["grid"]).arg(&cfg).arg("-o").arg(&full).args([
+        "--backend",
+        "cpu",
+        "--block",
+        "4",
+    ]));
+    let out = d.path().join("part.csv");
+    let ck = d.path().join("part.checkpoint");
+    let child = bin()
+        .args(["grid"])
+        .arg(&cfg)
+        .arg("-o")
+        .arg(&out)
+        .args(["--backend", "cpu", "--block", "4"])
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while std::fs::read_to_string(&ck)
+        .map(|t| t.lines().count())
+        .unwrap_or(0)
+        < 1 + 4
+    {
+        assert!(t0.elapsed() < Duration::from_secs(120), "no progress");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let st = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    assert!(
+        err.contains("interrupt") && err.contains("--resume"),
+        "{err}"
+    );
+    assert!(
+        !out.exists(),
+        "no result under the final name after an interrupt"
+    );
+    let kept = std::fs::read_to_string(&ck).unwrap().lines().count() - 1;
+    assert!((4..64).contains(&kept), "{kept} lanes kept");
+    ok(bin().args(["grid"]).arg(&cfg).arg("-o").arg(&out).args([
+        "--backend",
+        "cpu",
+        "--block",
+        "4",
+        "--resume",
+    ]));
+    assert_eq!(std::fs::read(&full).unwrap(), std::fs::read(&out).unwrap());
 }
 
 #[test]
@@ -320,10 +386,15 @@ mod random_values {
             } else {
                 format!("[simulation]\n{} = {v}\n[grid]\nspeed_rpm = [1000.0]\n", sim[i - PARAMS.len()])
             };
-            let r = std::panic::catch_unwind(|| parse_str(&text, "random.toml").map(|c| gearlube_gpu::schedule::grid_lanes(&c).map(|l| l.len())));
+            let r = std::panic::catch_unwind(|| {
+                parse_str(&text, "random.toml").and_then(|c| gearlube_gpu::schedule::grid_lanes(&c).map(|l| l.len()))
+            });
             prop_assert!(r.is_ok(), "panicked on {text:?}");
-            if let Ok(Err(e)) = &r {
+            if let Ok(Err(e)) = r {
                 prop_assert!(e.to_string().starts_with("random.toml"), "{e}");
+                // what the CLI exits with for it: 2, an invalid config
+                let f = gearlube_gpu::cli::Failure::from(e);
+                prop_assert_eq!(f.exit_code(), 2);
             }
         }
     }

@@ -136,6 +136,7 @@ fn gpu_and_cpu_agree_on_one_lane_pair() {
     // "never use such a point for a pointwise CPU-GPU check"), the
     // comparison would measure branch choice, not arithmetic.
     let mut compared = 0;
+    let mut worst = 0.0f64;
     for (lane, (rg, rc)) in lanes.iter().zip(og.rows.iter().zip(&oc.rows)) {
         let o = |rows: &[engine::Row], k: usize| rows[k].m.odte;
         let n = rg.len();
@@ -155,13 +156,16 @@ fn gpu_and_cpu_agree_on_one_lane_pair() {
                 continue;
             }
             let (x, y) = (rg[k].m.rdte, rc[k].m.rdte);
-            // 1e-4 relative: RDTE ~ 200 µm is dominated by the backlash and
-            // mean deflection, which f32 (integrating the deviation from
-            // static equilibrium) holds to ~1e-7; the oscillation about it
-            // agrees to well under 1% on periodic points.
+            // RDTE ~ 200 um is dominated by the backlash and the mean
+            // deflection, which both sides hold exactly: compared relative
+            // to the motion's peak to peak, f32 rounding only, ~10x the
+            // worst measured [1.5e-6 over the 26 points compared]
+            let p2p = rc[k].m.dte_max - rc[k].m.dte_min;
+            let d = (x - y).abs() / p2p;
+            worst = worst.max(d);
             assert!(
-                (x - y).abs() <= 1e-4 * y.abs(),
-                "{:?} {} rpm: RDTE GPU {x:e} CPU {y:e}",
+                d <= 1.5e-5,
+                "{:?} {} rpm: RDTE GPU {x:e} CPU {y:e} ({d:.1e} of the peak to peak)",
                 lane.direction,
                 lane.speeds[k]
             );
@@ -171,7 +175,7 @@ fn gpu_and_cpu_agree_on_one_lane_pair() {
     // of the 46 points 14 are near a jump by the rule above and a few more
     // are steep (the superharmonic rise on the up branch near 2000 rpm);
     // demand a real comparison of the rest
-    eprintln!("compared RDTE at {compared} points");
+    eprintln!("compared RDTE at {compared} points, worst {worst:.2e} of the peak to peak");
     assert!(compared >= 25, "only {compared} points compared");
 }
 
@@ -218,10 +222,10 @@ fn continuation_differs_from_static_start_inside_the_overlap() {
     assert!(jumps::split(u, d) > tol);
     // ... a start from static equilibrium (flanks in contact, at rest)
     // settles on the lower, in-contact solution, i.e. the up branch's
-    // (same integrator and window, so equal to 1%: only the transient's
-    // remnant differs) ...
+    // (same integrator and window: only the transient's remnant after the
+    // short discard differs [1.2e-3]) ...
     assert!(
-        jumps::split(u, s0) < 0.01,
+        jumps::split(u, s0) < 5e-3,
         "up {u:e} vs static start {s0:e}"
     );
     // ... so the down branch's separated solution exists only because its
@@ -230,15 +234,17 @@ fn continuation_differs_from_static_start_inside_the_overlap() {
         jumps::split(d, s0) > 1.0,
         "down {d:e} vs static start {s0:e}"
     );
-    // above the overlap both branches and the static start coincide (1%:
-    // the same periodic solution reached from three histories)
+    // above the overlap both branches and the static start coincide: the
+    // same periodic solution reached from three histories [4.0e-4 between
+    // the branches, the down branch and the static start identical]
     let (u2, d2, s2) = (
         at(Direction::Up, outside),
         at(Direction::Down, outside),
         og.rows[1][0].m.odte,
     );
+    eprintln!("{outside:.0} rpm: ODTE up {u2:e} down {d2:e} static start {s2:e}");
     assert!(
-        jumps::split(u2, d2) < 0.01 && jumps::split(u2, s2) < 0.01,
+        jumps::split(u2, d2) < 5e-3 && jumps::split(u2, s2) < 5e-3,
         "{outside} rpm: {u2:e} {d2:e} {s2:e}"
     );
 }

@@ -2,6 +2,10 @@
 //! RDTE (same stepper), force columns against the model's functions, the
 //! CLI's outputs and errors, and the paper's 2500 rpm down branch.
 
+// `!(x <= tol)` is how these tests say "beyond the tolerance, or NaN": a
+// NaN must fail, which `x > tol` would let through.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use gearlube_gpu::config::{Config, parse_str};
 use gearlube_gpu::engine::run_cpu;
 use gearlube_gpu::model::physics::{CONTACT_APART, forces};
@@ -108,24 +112,19 @@ fn periodic_point_repeats_with_the_mesh_period() {
             amp,
             worst_tmp / tmp_scale
         );
-        // The 1e-6 relative (to the DTE). What is left after the
-        // discard is the transient (decays like exp(-ζ ω_n t), e^-2000 after
-        // 1 s: nothing) and the phase's 2^-32-cycle resolution at the
-        // stages: both far below it. The stricter bound on the peak-to-peak swing of
-        // DTE (a few µm) and on T_mp keeps the test from passing on the
-        // 200 µm offset alone.
+        // At 3000 rpm a cycle is 40 samples exactly, so the phase at every
+        // stage repeats bit for bit and what is left after the discard is
+        // the transient (decays like exp(-ζ ω_n t), e^-2000 after 1 s:
+        // nothing) and rounding. Bounded on the peak-to-peak swing of DTE (a
+        // few um), not on its 200 um offset [<= 4.6e-15 of the swing, T_mp
+        // 6.2e-16 of its peak]
         assert!(
-            worst_dte <= 1e-6 * dte_scale,
-            "{}: {worst_dte:e}",
-            t.model.name()
-        );
-        assert!(
-            worst_dte <= 1e-6 * amp,
+            worst_dte <= 5e-14 * amp,
             "{}: {worst_dte:e} vs swing {amp:e}",
             t.model.name()
         );
         assert!(
-            worst_tmp <= 1e-6 * tmp_scale,
+            worst_tmp <= 1e-14 * tmp_scale,
             "{}: T_mp {worst_tmp:e}",
             t.model.name()
         );
@@ -202,10 +201,10 @@ fn rms_over_the_averaging_window_is_the_grid_rdte() {
                 &r[im]
             );
             // Same stepper, same samples: only the summation differs (the
-            // grid sums e = DTE - DTE_static in blocks of 256 and forms
-            // sqrt(mean² + var); here DTE² is summed directly), a few ulps
-            // of 20000 terms, ~1e-13.
-            assert!(rel <= 1e-9, "{} {rpm}: {rel:e}", &r[im]);
+            // grid sums e = DTE - DTE_static about the state at the end of
+            // the discard in blocks of 256 and forms sqrt(mean² + var); here
+            // DTE² is summed directly) [<= 1.5e-14]
+            assert!(rel <= 1.5e-13, "{} {rpm}: {rel:e}", &r[im]);
             checked += 1;
         }
     }
@@ -251,7 +250,8 @@ fn down_branch_is_the_sweep_lane() {
             t.model.name()
         );
         // the same trajectory as the sweep's down lane: summation order only
-        assert!(rel <= 1e-9, "{}: {rel:e}", t.model.name());
+        // [<= 6.1e-15]
+        assert!(rel <= 6e-14, "{}: {rel:e}", t.model.name());
     }
     // the upper branch separates here: the film/friction columns are exercised
     assert!(
@@ -328,10 +328,10 @@ fn force_columns_match_the_model_at_the_recorded_states() {
     assert_eq!(states.len(), 4);
     for ((m, name), (scale, e)) in &err {
         eprintln!("{m} {name}: scale {scale:.3e}, max error {e:.3e}");
-        // rounding of the written state only (see above); 1e-9 of the
-        // column's scale leaves five orders of magnitude of margin
+        // rounding of the written state only (see above) [<= 1.5e-15 of
+        // the column's scale, F_en 7.3e-12 N of 5.6e3]: 2e-14
         assert!(
-            *e <= 1e-9 * scale.max(1e-30),
+            *e <= 2e-14 * scale.max(1e-30),
             "{m} {name}: {e:e} of {scale:e}"
         );
     }
