@@ -2,6 +2,7 @@
 
 pub mod checkpoint;
 pub mod csv_out;
+pub mod dynamics_plots;
 pub mod jumps;
 pub mod manifest;
 pub mod merge;

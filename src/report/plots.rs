@@ -30,7 +30,7 @@ fn e<E: std::fmt::Debug>(x: E) -> anyhow::Error {
 }
 
 /// Colours that stay apart on white (Tableau 10).
-const PALETTE: [RGBColor; 10] = [
+pub(super) const PALETTE: [RGBColor; 10] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
@@ -107,7 +107,7 @@ fn describe(lane: &Lane, fields: &[&str]) -> String {
     parts.join(", ")
 }
 
-fn sig(x: f64) -> String {
+pub(super) fn sig(x: f64) -> String {
     let s = format!("{:.3}", x);
     let s = s.trim_end_matches('0').trim_end_matches('.').to_string();
     if x != 0.0 && (x.abs() < 0.01 || x.abs() >= 1e5) {
@@ -259,6 +259,31 @@ fn draw_lines<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Lines) -> R
     Ok(())
 }
 
+/// Ticks for a log axis from lo to hi: 1, 2, 5 times powers of ten, or
+/// every 1..9 times when that gives fewer than three, so that even a range
+/// within one decade is labelled.
+pub(super) fn nice_log_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    let pick = |mantissas: &[f64]| -> Vec<f64> {
+        let (k0, k1) = (lo.log10().floor() as i32 - 1, hi.log10().ceil() as i32 + 1);
+        let mut v = vec![];
+        for k in k0..=k1 {
+            for m in mantissas {
+                let t = m * 10f64.powi(k);
+                if t >= lo * (1.0 - 1e-9) && t <= hi * (1.0 + 1e-9) {
+                    v.push(t);
+                }
+            }
+        }
+        v
+    };
+    let t = pick(&[1.0, 2.0, 5.0]);
+    if t.len() >= 3 {
+        return t;
+    }
+    let t = pick(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0]);
+    if t.len() >= 2 { t } else { vec![lo, hi] }
+}
+
 /// A heatmap: ODTE over (speed, axis value) for one direction of one group.
 struct Heat {
     title: String,
@@ -270,7 +295,7 @@ struct Heat {
     log_y: bool,
 }
 
-fn edges(v: &[f64], log: bool) -> Vec<f64> {
+pub(super) fn edges(v: &[f64], log: bool) -> Vec<f64> {
     let n = v.len();
     let f = |x: f64| if log { x.ln() } else { x };
     let g = |x: f64| if log { x.exp() } else { x };
@@ -329,6 +354,8 @@ fn draw_heat<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Heat) -> Res
                 .disable_mesh()
                 .x_desc("pinion speed (rpm)")
                 .y_desc(d.axis_label.as_str())
+                .x_label_formatter(&|x| format!("{x:.0}"))
+                .y_label_formatter(&|y| sig(*y))
                 .label_style(("sans-serif", 18))
                 .axis_desc_style(("sans-serif", 20))
                 .draw()
@@ -349,25 +376,34 @@ fn draw_heat<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Heat) -> Res
         .y_label_area_size(90);
     if d.log_y {
         body!(
-            b.build_cartesian_2d(x0..x1, (y0..y1).log_scale())
-                .map_err(e)?
+            b.build_cartesian_2d(
+                x0..x1,
+                (y0..y1).log_scale().with_key_points(nice_log_ticks(y0, y1))
+            )
+            .map_err(e)?
         );
     } else {
         body!(b.build_cartesian_2d(x0..x1, y0..y1).map_err(e)?);
     }
-    // colour bar
+    // colour bar, with ticks at round values even within one decade
     let mut cb = ChartBuilder::on(&bar)
         .margin_top(60)
         .margin_bottom(72)
         .margin_right(10)
         .y_label_area_size(70)
         .caption("ODTE (µm)", ("sans-serif", 18))
-        .build_cartesian_2d(0.0..1.0, (zmin..zmax).log_scale())
+        .build_cartesian_2d(
+            0.0..1.0,
+            (zmin..zmax)
+                .log_scale()
+                .with_key_points(nice_log_ticks(zmin, zmax)),
+        )
         .map_err(e)?;
     cb.configure_mesh()
         .disable_x_mesh()
         .disable_x_axis()
         .disable_y_mesh()
+        .y_label_formatter(&|v| sig(*v))
         .label_style(("sans-serif", 16))
         .draw()
         .map_err(e)?;
@@ -544,8 +580,75 @@ macro_rules! emit {
     }};
 }
 
+/// `grid --plot`: on a grid with two axes of more than one value, speed and
+/// a scalar, the map of the period (`<stem>_period.png`).
+pub fn grid_plots(
+    csv: &Path,
+    cfg: &crate::config::Config,
+    axes: &[crate::config::Axis],
+    lanes: &[Lane],
+    rows: &[Vec<Row>],
+) -> Result<Vec<PathBuf>> {
+    use crate::config::{AxisKey, AxisValues};
+    let multi: Vec<&crate::config::Axis> = axes.iter().filter(|a| a.values.len() > 1).collect();
+    let other = match multi.as_slice() {
+        [a, b] if a.key == AxisKey::Speed => b,
+        [a, b] if b.key == AxisKey::Speed => a,
+        _ => {
+            eprintln!(
+                "plot: the period map needs a grid over speed and one scalar axis; none drawn"
+            );
+            return Ok(vec![]);
+        }
+    };
+    let (AxisKey::Param(key), AxisValues::Numbers(_)) = (&other.key, &other.values) else {
+        eprintln!("plot: the period map needs a scalar second axis (not the model); none drawn");
+        return Ok(vec![]);
+    };
+    if cfg.sim.diag.poincare_points == 0 {
+        eprintln!("plot: [diagnostics] poincare_points = 0: no period to map");
+        return Ok(vec![]);
+    }
+    let spec = param_spec(key).expect("a parameter axis");
+    let value = |l: &Lane| *(spec.field)(&mut l.phys.clone());
+    let mut speeds: Vec<f64> = lanes.iter().map(|l| l.speeds[0]).collect();
+    let mut values: Vec<f64> = lanes.iter().map(value).collect();
+    for v in [&mut speeds, &mut values] {
+        v.sort_by(f64::total_cmp);
+        v.dedup();
+    }
+    let mut period = vec![vec![None; speeds.len()]; values.len()];
+    for (l, r) in lanes.iter().zip(rows) {
+        let k = speeds
+            .iter()
+            .position(|&s| s == l.speeds[0])
+            .expect("a speed");
+        let j = values.iter().position(|&v| v == value(l)).expect("a value");
+        period[j][k] = (r[0].status == Status::Ok).then_some(r[0].diag.period);
+    }
+    let log_y = values[0] > 0.0 && values[values.len() - 1] / values[0] > 8.0;
+    let path = csv.with_file_name(format!("{}_period.png", stem(csv)));
+    super::dynamics_plots::period_map(
+        &path,
+        &super::dynamics_plots::PeriodMap {
+            title: format!(
+                "Period of the motion (Poincaré section, {} stepping) — {}",
+                cfg.sim.stepping.name(),
+                describe(&lanes[0], &["model"])
+            ),
+            y_label: format!("{} ({})", spec.help, spec.unit),
+            speeds,
+            values,
+            log_y,
+            period,
+        },
+    )?;
+    Ok(vec![path])
+}
+
 pub fn sweep_plots(
     csv: &Path,
+    cfg: &crate::config::Config,
     lanes: &[Lane],
     rows: &[Vec<Row>],
     jumps: &[JumpSummary],
@@ -614,6 +717,94 @@ pub fn sweep_plots(
         };
         let p = dir.join(format!("{st}_{}", m.name().to_lowercase()));
         emit!(out, p, svg, draw_lines, &d);
+    }
+
+    // the motion's diagnostics: bifurcation diagram and order plot, the
+    // same (at most SUBSET_PAIRS) pairs as the line plots, a panel each
+    let diag = &cfg.sim.diag;
+    let subset = if chosen.len() < jumps.len() {
+        format!(" ({} of {} lane pairs)", chosen.len(), jumps.len())
+    } else {
+        String::new()
+    };
+    let pairs: Vec<super::dynamics_plots::Pair> = chosen
+        .iter()
+        .take(SUBSET_PAIRS)
+        .map(|&i| {
+            let j = &jumps[i];
+            let label = if vary.is_empty() {
+                lane_of(j).opt.model.name().to_string()
+            } else {
+                describe(lane_of(j), &vary)
+            };
+            let sections = |li: Option<usize>| -> Vec<(f64, f64)> {
+                let Some(li) = li else { return vec![] };
+                let st = lanes[li].phys.derived().dte_static;
+                lanes[li]
+                    .speeds
+                    .iter()
+                    .zip(&rows[li])
+                    .filter(|(_, r)| r.status == Status::Ok)
+                    .flat_map(|(&sp, r)| {
+                        r.diag.sections.iter().map(move |x| (sp, (st + x[0]) * 1e6))
+                    })
+                    .collect()
+            };
+            let order = |li: Option<usize>, k: usize| -> Vec<(f64, f64)> {
+                let Some(li) = li else { return vec![] };
+                let mut v: Vec<(f64, f64)> = lanes[li]
+                    .speeds
+                    .iter()
+                    .zip(&rows[li])
+                    .filter(|(_, r)| r.status == Status::Ok)
+                    .map(|(&sp, r)| (sp, r.diag.amps[k] * 1e6))
+                    .collect();
+                v.sort_by(|a, b| a.0.total_cmp(&b.0));
+                v
+            };
+            super::dynamics_plots::Pair {
+                label,
+                up: sections(j.up),
+                down: sections(j.down),
+                orders: diag
+                    .harmonics
+                    .iter()
+                    .enumerate()
+                    .map(|(k, h)| {
+                        (
+                            crate::observe::order_name(*h),
+                            order(j.up, k),
+                            order(j.down, k),
+                        )
+                    })
+                    .collect(),
+            }
+        })
+        .collect();
+    if diag.poincare_points > 0 && pairs.iter().any(|p| !p.up.is_empty() || !p.down.is_empty()) {
+        let p = dir.join(format!("{st}_bifurcation.png"));
+        super::dynamics_plots::bifurcation(
+            &p,
+            &format!(
+                "Bifurcation diagram: DTE at the last {} cycle starts of each speed, {} stepping — {common_text}{fic}{subset}",
+                diag.poincare_points,
+                cfg.sim.stepping.name()
+            ),
+            &pairs,
+        )?;
+        out.push(p);
+    }
+    if !diag.harmonics.is_empty() {
+        let p = dir.join(format!("{st}_orders.png"));
+        super::dynamics_plots::orders(
+            &p,
+            &format!(
+                "Mesh-order amplitudes of DTE, {} stepping — {common_text}{fic}{subset}",
+                cfg.sim.stepping.name()
+            ),
+            &pairs,
+        )?;
+        out.push(p);
     }
 
     // heatmaps and overlap plots over viscosity / film width

@@ -1,0 +1,332 @@
+//! Plots of the motion's diagnostics (plotters, PNG): the bifurcation
+//! diagram (Poincaré DTE against speed, both sweep directions), the order
+//! plot (amp_k against speed, the plot NVH engineers read for whine) and, on
+//! a two-axis grid, the map of the period (categorical).
+
+use super::plots::{PALETTE, nice_log_ticks};
+use anyhow::{Result, anyhow};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::Path;
+
+fn e<E: std::fmt::Debug>(x: E) -> anyhow::Error {
+    anyhow!("plot: {x:?}")
+}
+
+/// (speed rpm, value) points of one branch.
+pub type Branch = Vec<(f64, f64)>;
+
+/// One lane pair of a sweep: its label, and per direction the points.
+pub struct Pair {
+    pub label: String,
+    /// (speed rpm, section DTE µm) of the up and down branches
+    pub up: Vec<(f64, f64)>,
+    pub down: Vec<(f64, f64)>,
+    /// per order: (name, up (speed, amp µm), down)
+    pub orders: Vec<(String, Branch, Branch)>,
+}
+
+const UP: RGBColor = RGBColor(31, 119, 180);
+const DOWN: RGBColor = RGBColor(255, 127, 14);
+
+/// Figure size and panel grid for n panels, two columns when more than one.
+fn layout(n: usize) -> (u32, u32, usize, usize) {
+    let cols = if n > 1 { 2 } else { 1 };
+    let rows = n.div_ceil(cols).max(1);
+    (
+        if cols == 1 { 1200 } else { 1800 },
+        80 + 560 * rows as u32,
+        rows,
+        cols,
+    )
+}
+
+fn range(pts: impl Iterator<Item = (f64, f64)>) -> ((f64, f64), (f64, f64)) {
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for (x, y) in pts {
+        if x.is_finite() && y.is_finite() {
+            x0 = x0.min(x);
+            x1 = x1.max(x);
+            y0 = y0.min(y);
+            y1 = y1.max(y);
+        }
+    }
+    if !x0.is_finite() {
+        return ((0.0, 1.0), (0.0, 1.0));
+    }
+    let px = ((x1 - x0) * 0.03).max(x0.abs() * 0.01).max(1e-9);
+    let py = ((y1 - y0) * 0.05).max(y0.abs() * 1e-4).max(1e-9);
+    ((x0 - px, x1 + px), (y0 - py, y1 + py))
+}
+
+fn bifurcation_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Pair) -> Result<()> {
+    let ((x0, x1), (y0, y1)) = range(p.up.iter().chain(&p.down).copied());
+    let mut chart = ChartBuilder::on(area)
+        .caption(&p.label, ("sans-serif", 22))
+        .margin(14)
+        .x_label_area_size(50)
+        .y_label_area_size(86)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc("pinion speed (rpm)")
+        .y_desc("DTE at each cycle start ψ = 0 (µm)")
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .y_label_formatter(&|y| format!("{y:.0}"))
+        .label_style(("sans-serif", 16))
+        .axis_desc_style(("sans-serif", 18))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(e)?;
+    for (pts, c, name, dx) in [
+        (&p.up, UP, "up branch", -0.0015),
+        (&p.down, DOWN, "down branch", 0.0015),
+    ] {
+        // the two directions side by side, a hair apart in speed, so that
+        // coinciding branches stay visible
+        chart
+            .draw_series(
+                pts.iter()
+                    .map(|&(x, y)| Circle::new((x * (1.0 + dx), y), 2, c.filled())),
+            )
+            .map_err(e)?
+            .label(name)
+            .legend(move |(x, y)| Circle::new((x + 10, y), 4, c.filled()));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 15))
+        .draw()
+        .map_err(e)?;
+    Ok(())
+}
+
+/// `<stem>_bifurcation.png`: one panel per lane pair.
+pub fn bifurcation(path: &Path, title: &str, pairs: &[Pair]) -> Result<()> {
+    let (w, h, rows, cols) = layout(pairs.len());
+    let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
+    root.fill(&WHITE).map_err(e)?;
+    let (top, body) = root.split_vertically(60);
+    top.titled(title, ("sans-serif", 26)).map_err(e)?;
+    for (area, p) in body.split_evenly((rows, cols)).iter().zip(pairs) {
+        bifurcation_panel(area, p)?;
+    }
+    root.present().map_err(e)?;
+    Ok(())
+}
+
+fn orders_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Pair) -> Result<()> {
+    let all = p
+        .orders
+        .iter()
+        .flat_map(|o| o.1.iter().chain(&o.2))
+        .copied();
+    let ((x0, x1), _) = range(all.clone());
+    let ys: Vec<f64> = all
+        .map(|x| x.1)
+        .filter(|y| *y > 0.0 && y.is_finite())
+        .collect();
+    let ymax = ys.iter().copied().fold(1e-6, f64::max) * 1.6;
+    // three decades below the strongest order: weaker ones are noise here
+    let ymin = (ys.iter().copied().fold(f64::INFINITY, f64::min)).max(ymax * 1e-3);
+    let ymin = if ymin.is_finite() && ymin < ymax {
+        ymin
+    } else {
+        ymax * 1e-3
+    };
+    let ticks = nice_log_ticks(ymin, ymax);
+    let mut chart = ChartBuilder::on(area)
+        .caption(&p.label, ("sans-serif", 22))
+        .margin(14)
+        .x_label_area_size(50)
+        .y_label_area_size(86)
+        .build_cartesian_2d(x0..x1, (ymin..ymax).log_scale().with_key_points(ticks))
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc("pinion speed (rpm)")
+        .y_desc("order amplitude amp_k (µm)")
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .y_label_formatter(&|v| super::plots::sig(*v))
+        .label_style(("sans-serif", 16))
+        .axis_desc_style(("sans-serif", 18))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(e)?;
+    // runs of points above the axis' floor (an order that vanishes leaves
+    // a gap, not a line along the bottom)
+    let runs = |v: &Vec<(f64, f64)>| -> Vec<Vec<(f64, f64)>> {
+        let mut out: Vec<Vec<(f64, f64)>> = vec![];
+        let mut cur = vec![];
+        for &(x, y) in v {
+            if y >= ymin && y.is_finite() {
+                cur.push((x, y));
+            } else if !cur.is_empty() {
+                out.push(std::mem::take(&mut cur));
+            }
+        }
+        if !cur.is_empty() {
+            out.push(cur);
+        }
+        out
+    };
+    for (i, (name, up, down)) in p.orders.iter().enumerate() {
+        let c = PALETTE[i % PALETTE.len()];
+        chart
+            .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())
+            .map_err(e)?
+            .label(format!("order {name} (up solid, down dashed)"))
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x - 2, y), (x + 22, y)], c.stroke_width(2))
+            });
+        for r in runs(up) {
+            chart
+                .draw_series(LineSeries::new(r, c.stroke_width(2)))
+                .map_err(e)?;
+        }
+        for r in runs(down) {
+            chart
+                .draw_series(DashedLineSeries::new(r, 6, 4, c.stroke_width(2)))
+                .map_err(e)?;
+        }
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 15))
+        .draw()
+        .map_err(e)?;
+    Ok(())
+}
+
+/// `<stem>_orders.png`: one panel per lane pair.
+pub fn orders(path: &Path, title: &str, pairs: &[Pair]) -> Result<()> {
+    let (w, h, rows, cols) = layout(pairs.len());
+    let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
+    root.fill(&WHITE).map_err(e)?;
+    let (top, body) = root.split_vertically(60);
+    top.titled(title, ("sans-serif", 26)).map_err(e)?;
+    for (area, p) in body.split_evenly((rows, cols)).iter().zip(pairs) {
+        orders_panel(area, p)?;
+    }
+    root.present().map_err(e)?;
+    Ok(())
+}
+
+/// The period classes of the map and their colours.
+pub const PERIOD_CLASSES: [(&str, RGBColor); 8] = [
+    ("1", RGBColor(44, 160, 44)),
+    ("2", RGBColor(31, 119, 180)),
+    ("3", RGBColor(148, 103, 189)),
+    ("4", RGBColor(23, 190, 207)),
+    ("5-8", RGBColor(255, 127, 14)),
+    ("9-32", RGBColor(214, 39, 40)),
+    ("longer", RGBColor(140, 86, 75)),
+    ("none", RGBColor(200, 200, 200)),
+];
+
+pub fn period_class(p: u32) -> usize {
+    match p {
+        0 => 7,
+        1..=4 => p as usize - 1,
+        5..=8 => 4,
+        9..=32 => 5,
+        _ => 6,
+    }
+}
+
+/// A two-axis map of the period: speed along x, the other axis along y;
+/// `period[j][k]` for value j and speed k (None: not ok).
+pub struct PeriodMap {
+    pub title: String,
+    pub y_label: String,
+    pub speeds: Vec<f64>,
+    pub values: Vec<f64>,
+    pub log_y: bool,
+    pub period: Vec<Vec<Option<u32>>>,
+}
+
+pub fn period_map(path: &Path, m: &PeriodMap) -> Result<()> {
+    let root = BitMapBackend::new(path, (1200, 760)).into_drawing_area();
+    root.fill(&WHITE).map_err(e)?;
+    let (main, legend) = root.split_horizontally(1200 - 170);
+    let xe = super::plots::edges(&m.speeds, false);
+    let ye = super::plots::edges(&m.values, m.log_y);
+    let (x0, x1) = (xe[0], *xe.last().expect("edges"));
+    let (y0, y1) = (ye[0], *ye.last().expect("edges"));
+    let cells: Vec<_> = (0..m.values.len())
+        .flat_map(|j| {
+            let (xe, ye) = (&xe, &ye);
+            (0..m.speeds.len()).map(move |k| {
+                let c = match m.period[j][k] {
+                    Some(p) => PERIOD_CLASSES[period_class(p)].1,
+                    None => WHITE,
+                };
+                Rectangle::new([(xe[k], ye[j]), (xe[k + 1], ye[j + 1])], c.filled())
+            })
+        })
+        .collect();
+    macro_rules! body {
+        ($chart:expr) => {{
+            let mut chart = $chart;
+            chart
+                .configure_mesh()
+                .disable_mesh()
+                .x_desc("pinion speed (rpm)")
+                .y_desc(m.y_label.as_str())
+                .x_label_formatter(&|x| format!("{x:.0}"))
+                .y_label_formatter(&|y| super::plots::sig(*y))
+                .label_style(("sans-serif", 18))
+                .axis_desc_style(("sans-serif", 20))
+                .draw()
+                .map_err(e)?;
+            chart.draw_series(cells).map_err(e)?;
+        }};
+    }
+    let mut b = ChartBuilder::on(&main);
+    b.caption(&m.title, ("sans-serif", 22))
+        .margin(16)
+        .x_label_area_size(56)
+        .y_label_area_size(90);
+    if m.log_y {
+        body!(
+            b.build_cartesian_2d(
+                x0..x1,
+                (y0..y1).log_scale().with_key_points(nice_log_ticks(y0, y1))
+            )
+            .map_err(e)?
+        );
+    } else {
+        body!(b.build_cartesian_2d(x0..x1, y0..y1).map_err(e)?);
+    }
+    // the legend: one swatch per class
+    legend
+        .draw(&Text::new("period", (10, 70), ("sans-serif", 20)))
+        .map_err(e)?;
+    for (i, (name, c)) in PERIOD_CLASSES.iter().enumerate() {
+        let y = 110 + 40 * i as i32;
+        legend
+            .draw(&Rectangle::new([(12, y), (42, y + 26)], c.filled()))
+            .map_err(e)?;
+        legend
+            .draw(&Text::new(
+                name.to_string(),
+                (52, y + 4),
+                ("sans-serif", 18),
+            ))
+            .map_err(e)?;
+    }
+    root.present().map_err(e)?;
+    Ok(())
+}
