@@ -1,15 +1,8 @@
 // Lockstep ensemble integration: one invocation owns one instance (a lane of
-// operating speeds), state and running reductions stay in the storage buffer
-// between dispatches, only Metrics are read back. Twin of
-// src/solver/{reduce.rs, rk4.rs, lane.rs}.
-
-const BLOCK: u32 = 256u;
-const STATUS_NOT_RUN: u32 = 0u;
-const STATUS_OK: u32 = 1u;
-const STATUS_DIVERGED: u32 = 2u;
-const LANE_RUNNING: u32 = 0u;
-const LANE_DONE: u32 = 1u;
-const LANE_DIVERGED: u32 = 2u;
+// operating speeds), state and running reductions stay in the storage buffers
+// between dispatches, only the observers' outputs are read back. Twin of
+// src/solver/lane.rs with the schemes of stepping/ and the observers of
+// observe/.
 
 struct Run {
     n_discard: u32,
@@ -18,187 +11,50 @@ struct Run {
     // samples per dispatch, sized by the host to stay under the loop cap
     chunk: u32,
     n_instances: u32,
-    _p0: u32,
+    // section slots per row (0: no section)
+    n_points: u32,
     _p1: u32,
     _p2: u32,
 }
 
-struct Speed {
-    omega_p: real,
-    // RK4 substep length (s)
-    h: real,
-    inc_sub: u32,
-    inc_rem: u32,
-    inc_frac: u32,
-    _pad: u32,
-}
-
-// ---- reduce.rs -------------------------------------------------------------
-
-struct Acc {
-    tot_e: real,
-    tot_e2: real,
-    tot_d2: real,
-    blk_e: real,
-    blk_e2: real,
-    blk_d2: real,
-    e_prev: real,
-    e_ref: real,
-    min_e: real,
-    max_e: real,
-    min_film: real,
-    max_fen: real,
-    max_fhn: real,
-    max_torque: real,
-    n_sep: u32,
-    n_back: u32,
-}
-
-struct Metrics {
-    rdte: real,
-    odte: real,
-    dte_mean: real,
-    dte_std: real,
-    dte_min: real,
-    dte_max: real,
-    separated_fraction: real,
-    back_contact_fraction: real,
-    min_film: real,
-    max_fen: real,
-    max_fhn: real,
-    max_torque: real,
-    status: u32,
-    diverged_sample: u32,
-}
-
-fn acc_reset(acc: ptr<function, Acc>, e: real) {
-    *acc = Acc(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, e, e, REAL_MAX, -REAL_MAX, REAL_MAX, 0.0, 0.0, 0.0, 0u, 0u);
-}
-
-fn acc_start_average(acc: ptr<function, Acc>, e: real) {
-    (*acc).e_prev = e;
-    (*acc).e_ref = e;
-}
-
-fn acc_add(acc: ptr<function, Acc>, p: Params, i: u32, e: real, f: Forces) {
-    let d = e - (*acc).e_prev;
-    (*acc).e_prev = e;
-    let s = e - (*acc).e_ref;
-    (*acc).blk_e = (*acc).blk_e + s;
-    (*acc).blk_e2 = (*acc).blk_e2 + s * s;
-    (*acc).blk_d2 = (*acc).blk_d2 + d * d;
-    if i % BLOCK == 0u {
-        (*acc).tot_e = (*acc).tot_e + (*acc).blk_e;
-        (*acc).tot_e2 = (*acc).tot_e2 + (*acc).blk_e2;
-        (*acc).tot_d2 = (*acc).tot_d2 + (*acc).blk_d2;
-        (*acc).blk_e = 0.0;
-        (*acc).blk_e2 = 0.0;
-        (*acc).blk_d2 = 0.0;
-    }
-    (*acc).min_e = min((*acc).min_e, e);
-    (*acc).max_e = max((*acc).max_e, e);
-    if f.contact == CONTACT_APART {
-        (*acc).n_sep = (*acc).n_sep + 1u;
-    }
-    if f.contact == CONTACT_BACK {
-        (*acc).n_back = (*acc).n_back + 1u;
-    }
-    var film = max(-(e + p.delta_s), 0.0);
-    if (p.flags & FLAG_FILMS_BOTH) != 0u {
-        film = min(film, max(e + p.delta_s + 2.0 * p.b, 0.0));
-    }
-    (*acc).min_film = min((*acc).min_film, film);
-    (*acc).max_fen = max((*acc).max_fen, abs(f.f_en));
-    (*acc).max_fhn = max((*acc).max_fhn, abs(f.f_hn));
-    (*acc).max_torque = max((*acc).max_torque, abs(f.t_mp));
-}
-
-fn acc_finish(acc: Acc, p: Params, n: u32) -> Metrics {
-    let inv_n = 1.0 / real(n);
-    let m = (acc.tot_e + acc.blk_e) * inv_n;
-    let m2 = (acc.tot_e2 + acc.blk_e2) * inv_n;
-    let var_e = max(m2 - m * m, 0.0);
-    let dte_static = p.b + p.delta_s;
-    let mean = dte_static + acc.e_ref + m;
-    return Metrics(
-        sqrt(mean * mean + var_e),
-        sqrt((acc.tot_d2 + acc.blk_d2) * inv_n),
-        mean,
-        sqrt(var_e),
-        dte_static + acc.min_e,
-        dte_static + acc.max_e,
-        real(acc.n_sep) * inv_n,
-        real(acc.n_back) * inv_n,
-        acc.min_film,
-        acc.max_fen,
-        acc.max_fhn,
-        acc.max_torque,
-        STATUS_OK,
-        0u,
-    );
-}
-
-fn is_sane(p: Params, e: real, v: real) -> bool {
-    return abs(e) <= p.diverge_bound && abs(v) < REAL_MAX;
-}
-
-// ---- rk4.rs ----------------------------------------------------------------
-
-// Speed::sample_carry in params.rs: the phase's fraction below one unit
-fn sample_carry(sp: Speed, frac: ptr<function, u32>) -> u32 {
-    let f = *frac + sp.inc_frac;
-    let wrapped = f < *frac;
-    *frac = f;
-    return select(0u, 1u, wrapped);
-}
-
-// Speed::substep_advance in params.rs: substeps add up to the sample's advance
-fn substep_advance(sp: Speed, substeps: u32, carry: ptr<function, u32>) -> u32 {
-    *carry = *carry + sp.inc_rem;
-    let over = *carry >= substeps;
-    *carry = select(*carry, *carry - substeps, over);
-    return select(sp.inc_sub, sp.inc_sub + 1u, over);
-}
-
-// Counted by the host as `substeps` loop iterations per sample. `a` is DTE''
-// at the current state (the first stage); returns the forces at the new one.
-fn rk4_sample(p: Params, sp: Speed, substeps: u32, psi: ptr<function, u32>, frac: ptr<function, u32>, e: ptr<function, real>, v: ptr<function, real>, a: ptr<function, real>) -> Forces {
-    let h = sp.h;
-    let half = 0.5 * h;
-    let sixth = h / 6.0;
-    var f: Forces;
-    var carry = 0u;
-    var extra = sample_carry(sp, frac);
-    for (var n = 0u; n < substeps; n++) {
-        let inc = substep_advance(sp, substeps, &carry) + extra;
-        extra = 0u;
-        let pm = *psi + (inc >> 1u);
-        let pe = *psi + inc;
-        let m_half = mesh_at(p, phase_real(pm), sp.omega_p);
-        let m_end = mesh_at(p, phase_real(pe), sp.omega_p);
-        let k1 = vec2<real>(*v, *a);
-        let k2 = rhs_at(p, pm, m_half, *e + half * k1.x, *v + half * k1.y);
-        let k3 = rhs_at(p, pm, m_half, *e + half * k2.x, *v + half * k2.y);
-        let k4 = rhs_at(p, pe, m_end, *e + h * k3.x, *v + h * k3.y);
-        *e = *e + sixth * (k1.x + 2.0 * k2.x + 2.0 * k3.x + k4.x);
-        *v = *v + sixth * (k1.y + 2.0 * k2.y + 2.0 * k3.y + k4.y);
-        *psi = pe;
-        f = forces_at(p, pe, m_end, *e, *v);
-        *a = f.accel;
-    }
-    return f;
-}
+// The model switches of this pipeline (Params.flags of every instance it
+// runs). As a pipeline constant they let the driver's compiler drop the
+// branches of other models: software drivers execute both sides of a branch
+// under a lane mask, so without this DNF paid for the film and fourier30 terms.
+// 0xFFFFFFFF: not specialised, each instance's own flags (mixed batches).
+override FLAGS: u32 = 0xFFFFFFFFu;
+// 0: sample-locked, 1: mesh-locked (src/stepping)
+override STEPPING: u32 = 0u;
+// the section observer compiled in
+override POINCARE: bool = false;
 
 // ---- lane.rs ---------------------------------------------------------------
 
 struct State {
     e: real,
     v: real,
+    // DTE'' at (e, v), mesh-locked
+    a: real,
     acc: Acc,
+    // the integration's phase and cycles (sample-locked: also the clock's)
     psi: u32,
-    // the phase's fraction below one unit (Speed), cleared with the speed
+    // the sample clock's fraction below one unit, cleared with the speed
     psi_frac: u32,
-    _pad: u32,
+    cycles: u32,
+    // mesh-locked: the sample clock at the last sample
+    s_psi: u32,
+    s_cycles: u32,
+    // mesh-locked: the piece of a segment the integration is in; `planned`
+    // bit 0: the piece is valid, bit 1: `a` is
+    pc_k: u32,
+    pc_u0: u32,
+    pc_end: u32,
+    pc_n: u32,
+    pc_inc: u32,
+    pc_j: u32,
+    planned: u32,
+    // section points seen at this operating point
+    sec_count: u32,
     // samples done at the current speed
     sample: u32,
     speed_k: u32,
@@ -215,17 +71,258 @@ fn instance_index(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
     return gid.x + gid.y * nwg.x * 64u;
 }
 
+fn diverged_row() -> Metrics {
+    return Metrics(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, STATUS_DIVERGED, 0u);
+}
+
+// The operating point's observers finish into its row.
+fn finish_point(p: Params, row: u32, acc: Acc, ord: OrderSet, sec: u32) {
+    metrics[row] = acc_finish(acc, p, run.n_average);
+    if ORDER_COUNT > 0u {
+        orders_finish(ord, row, (acc.tot_e + acc.blk_e) / real(run.n_average), run.n_average);
+    }
+    if POINCARE {
+        poincare_finish(row, sec);
+    }
+}
+
 // The samples of a dispatch run in segments that end where the phase changes
 // (end of discard, end of an operating point), so the hot loops have no exits
 // and no stores: lavapipe runs a loop with a conditional break and store about
 // 3x slower. Divergence is tracked branch-free (first bad sample) and acted on
 // at the segment's end; the results equal the per-sample CPU twin's.
-// The model switches of this pipeline (Params.flags of every instance it
-// runs). As a pipeline constant they let the driver's compiler drop the
-// branches of other models: software drivers execute both sides of a branch
-// under a lane mask, so without this DNF paid for the film and fourier30 terms.
-// 0xFFFFFFFF: not specialised, each instance's own flags (mixed batches).
-override FLAGS: u32 = 0xFFFFFFFFu;
+fn sample_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
+    var sp = speeds[p.speed_first + (*st).speed_k];
+    let total = run.n_discard + run.n_average;
+    var e = (*st).e;
+    var v = (*st).v;
+    var clock = Clock((*st).psi, (*st).psi_frac, (*st).cycles);
+    var acc = (*st).acc;
+    var ord = orders_load(inst);
+    var sec = (*st).sec_count;
+    var left = run.chunk;
+    var bad = 0u;
+    loop {
+        if left == 0u {
+            break;
+        }
+        let in_discard = (*st).sample < run.n_discard;
+        let seg = min(left, select(total, run.n_discard, in_discard) - (*st).sample);
+        let row = p.out_first + (*st).speed_k;
+        // k counts the samples actually done: should a driver cut a loop
+        // short, the point stays unfinished and the host reports it
+        var k = 1u;
+        // the first stage of a segment's first step; later ones come from
+        // the step before (rk4_sample)
+        var a = forces(p, clock.psi, sp.omega_p, e, v).accel;
+        if in_discard {
+            for (; k <= seg; k++) {
+                rk4_sample(p, sp, run.substeps, &clock, &e, &v, &a, false, row, &sec);
+                bad = select(bad, (*st).sample + k, bad == 0u && !is_sane(p, e, v));
+            }
+            acc_start_average(&acc, e);
+        } else {
+            for (; k <= seg; k++) {
+                let f = rk4_sample(p, sp, run.substeps, &clock, &e, &v, &a, true, row, &sec);
+                let j = (*st).sample + k;
+                bad = select(bad, j, bad == 0u && !is_sane(p, e, v));
+                acc_add(&acc, p, j - run.n_discard, e, f);
+                if ORDER_COUNT > 0u {
+                    orders_add(&ord, j - run.n_discard, e - acc.e_ref, clock.cycles, clock.psi);
+                }
+            }
+        }
+        (*st).sample = (*st).sample + (k - 1u);
+        left = left - seg;
+        if bad != 0u {
+            var m = diverged_row();
+            m.diverged_sample = bad;
+            metrics[row] = m;
+            (*st).lane = LANE_DIVERGED;
+            break;
+        }
+        if (*st).sample == total {
+            finish_point(p, row, acc, ord, sec);
+            (*st).speed_k = (*st).speed_k + 1u;
+            (*st).sample = 0u;
+            if (*st).speed_k == p.speed_count {
+                (*st).lane = LANE_DONE;
+                break;
+            }
+            sp = speeds[p.speed_first + (*st).speed_k];
+            acc_reset(&acc, e);
+            ord = orders_clear();
+            sec = 0u;
+            clock.frac = 0u;
+        }
+    }
+    (*st).e = e;
+    (*st).v = v;
+    (*st).psi = clock.psi;
+    (*st).psi_frac = clock.frac;
+    (*st).cycles = clock.cycles;
+    (*st).acc = acc;
+    (*st).sec_count = sec;
+    if ORDER_COUNT > 0u {
+        orders_store(inst, ord);
+    }
+}
+
+// Segmented like the sample-locked loop (discard, average, the point's
+// end), so finishing a point and changing speed stay out of the hot loop.
+// Inside a segment one iteration is one step: the steps of a sample interval
+// vary from lane to lane (a cut adds one), and a lockstep loop over samples
+// would pay each lane's extra step for all of them. The step that holds a
+// sample reads it off its Hermite interpolant (cheap: the force peaks are
+// taken at the step ends, so a sample needs no force evaluation). The same
+// steps in the same order as the CPU twin.
+fn mesh_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
+    var sp = speeds[p.speed_first + (*st).speed_k];
+    let total = run.n_discard + run.n_average;
+    var e = (*st).e;
+    var v = (*st).v;
+    var a = (*st).a;
+    var u = (*st).psi;
+    var cyc = (*st).cycles;
+    var clock = Clock((*st).s_psi, (*st).psi_frac, (*st).s_cycles);
+    var pc = Piece((*st).pc_k, (*st).pc_u0, (*st).pc_end, (*st).pc_n, (*st).pc_inc, (*st).pc_j);
+    var planned = ((*st).planned & 1u) != 0u;
+    var a_valid = ((*st).planned & 2u) != 0u;
+    var acc = (*st).acc;
+    var ord = orders_load(inst);
+    var sec = (*st).sec_count;
+    var left = run.chunk;
+    var bad = 0u;
+    loop {
+        if left == 0u {
+            break;
+        }
+        let in_discard = (*st).sample < run.n_discard;
+        let seg = min(left, select(total, run.n_discard, in_discard) - (*st).sample);
+        let row = p.out_first + (*st).speed_k;
+        if !a_valid {
+            a = forces_locked(p, sp.seg_regime[segment_of(sp, u)], u, sp.omega_p, e, v).accel;
+            a_valid = true;
+        }
+        // the last sample's state (where the next speed starts)
+        var es = e;
+        var vs = v;
+        // samples done in this segment, and the next one's clock
+        var k = 0u;
+        var s = clock;
+        clock_advance(sp, &s);
+        loop {
+            if k == seg {
+                break;
+            }
+            let i = (*st).sample + k + 1u;
+            if !planned {
+                pc = plan_piece(sp, run.substeps, u);
+                planned = true;
+            }
+            let flags = sp.seg_regime[pc.k];
+            let ba = piece_step(pc);
+            // the sample is ahead of the boundary by less than a cycle
+            let rel = s.psi - ba.x;
+            let holds = rel < ba.y || (rel == ba.y && s.frac == 0u);
+            let end_flags = select(flags, sp.seg_regime[(pc.k + 1u) % sp.n_seg], pc.j + 1u == pc.n);
+            let h = real(ba.y) * sp.h_unit;
+            let stp = rk4_step_in(p, flags, end_flags, sp.omega_p, ba.x, ba.y, h, e, v, a);
+            let keep = holds && i == total;
+            if holds {
+                let th = (real(rel) + real(s.frac) * PHASE_SCALE) / real(ba.y);
+                let x = hermite(e, v, stp.e, stp.v, h, th);
+                es = x.x;
+                vs = x.y;
+                bad = select(bad, i, bad == 0u && !is_sane(p, es, vs));
+                if !in_discard {
+                    acc_add_sample(&acc, p, i - run.n_discard, es, contact_state(p, es));
+                    if ORDER_COUNT > 0u {
+                        orders_add(&ord, i - run.n_discard, es - acc.e_ref, s.cycles, s.psi);
+                    }
+                }
+                clock = s;
+                clock_advance(sp, &s);
+                k = k + 1u;
+            }
+            if !keep {
+                // a step's end belongs to the interval of the next sample
+                // after it: averaged or not
+                let averaged = select(i > run.n_discard, i >= run.n_discard && i < total, holds);
+                if averaged {
+                    acc_add_peaks(&acc, abs(stp.f.f_en), abs(stp.f.f_hn), abs(stp.f.t_mp));
+                }
+                e = stp.e;
+                v = stp.v;
+                a = stp.f.accel;
+                pc.j = pc.j + 1u;
+                if pc.j == pc.n {
+                    u = pc.end;
+                    planned = false;
+                    if pc.end == 0u {
+                        cyc = cyc + 1u;
+                        if POINCARE && averaged {
+                            poincare_add(row, &sec, e, v);
+                        }
+                    }
+                }
+            }
+        }
+        (*st).sample = (*st).sample + k;
+        left = left - seg;
+        if in_discard {
+            acc_start_average(&acc, es);
+        }
+        if bad != 0u {
+            var m = diverged_row();
+            m.diverged_sample = bad;
+            metrics[row] = m;
+            (*st).lane = LANE_DIVERGED;
+            break;
+        }
+        if (*st).sample == total {
+            finish_point(p, row, acc, ord, sec);
+            // the next speed starts at this sample
+            e = es;
+            v = vs;
+            u = clock.psi;
+            cyc = clock.cycles;
+            planned = false;
+            a_valid = false;
+            (*st).speed_k = (*st).speed_k + 1u;
+            (*st).sample = 0u;
+            if (*st).speed_k == p.speed_count {
+                (*st).lane = LANE_DONE;
+                break;
+            }
+            sp = speeds[p.speed_first + (*st).speed_k];
+            acc_reset(&acc, e);
+            ord = orders_clear();
+            sec = 0u;
+            clock.frac = 0u;
+        }
+    }
+    (*st).e = e;
+    (*st).v = v;
+    (*st).a = a;
+    (*st).psi = u;
+    (*st).cycles = cyc;
+    (*st).s_psi = clock.psi;
+    (*st).psi_frac = clock.frac;
+    (*st).s_cycles = clock.cycles;
+    (*st).pc_k = pc.k;
+    (*st).pc_u0 = pc.u0;
+    (*st).pc_end = pc.end;
+    (*st).pc_n = pc.n;
+    (*st).pc_inc = pc.inc;
+    (*st).pc_j = pc.j;
+    (*st).planned = select(0u, 1u, planned) | select(0u, 2u, a_valid);
+    (*st).acc = acc;
+    (*st).sec_count = sec;
+    if ORDER_COUNT > 0u {
+        orders_store(inst, ord);
+    }
+}
 
 @compute @workgroup_size(64)
 fn integrate(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
@@ -241,66 +338,11 @@ fn integrate(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
     if FLAGS != 0xFFFFFFFFu {
         p.flags = FLAGS;
     }
-    var sp = speeds[p.speed_first + st.speed_k];
-    let total = run.n_discard + run.n_average;
-    var e = st.e;
-    var v = st.v;
-    var psi = st.psi;
-    var frac = st.psi_frac;
-    var acc = st.acc;
-    var left = run.chunk;
-    var bad = 0u;
-    loop {
-        if left == 0u {
-            break;
-        }
-        let in_discard = st.sample < run.n_discard;
-        let seg = min(left, select(total, run.n_discard, in_discard) - st.sample);
-        // k counts the samples actually done: should a driver cut a loop
-        // short, the point stays unfinished and the host reports it
-        var k = 1u;
-        // the first stage of a segment's first step; later ones come from
-        // the step before (rk4_sample)
-        var a = forces(p, psi, sp.omega_p, e, v).accel;
-        if in_discard {
-            for (; k <= seg; k++) {
-                rk4_sample(p, sp, run.substeps, &psi, &frac, &e, &v, &a);
-                bad = select(bad, st.sample + k, bad == 0u && !is_sane(p, e, v));
-            }
-            acc_start_average(&acc, e);
-        } else {
-            for (; k <= seg; k++) {
-                let f = rk4_sample(p, sp, run.substeps, &psi, &frac, &e, &v, &a);
-                let j = st.sample + k;
-                bad = select(bad, j, bad == 0u && !is_sane(p, e, v));
-                acc_add(&acc, p, j - run.n_discard, e, f);
-            }
-        }
-        st.sample = st.sample + (k - 1u);
-        left = left - seg;
-        if bad != 0u {
-            metrics[p.out_first + st.speed_k] = Metrics(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, STATUS_DIVERGED, bad);
-            st.lane = LANE_DIVERGED;
-            break;
-        }
-        if st.sample == total {
-            metrics[p.out_first + st.speed_k] = acc_finish(acc, p, run.n_average);
-            st.speed_k = st.speed_k + 1u;
-            st.sample = 0u;
-            if st.speed_k == p.speed_count {
-                st.lane = LANE_DONE;
-                break;
-            }
-            sp = speeds[p.speed_first + st.speed_k];
-            acc_reset(&acc, e);
-            frac = 0u;
-        }
+    if STEPPING == 0u {
+        sample_locked_run(i, &st, p);
+    } else {
+        mesh_locked_run(i, &st, p);
     }
-    st.e = e;
-    st.v = v;
-    st.psi = psi;
-    st.psi_frac = frac;
-    st.acc = acc;
     states[i] = st;
 }
 
@@ -325,4 +367,29 @@ fn probe(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
     }
     let q = probes[i];
     probe_out[i] = forces(params[q.instance], q.psi, q.omega_p, q.e, q.v);
+}
+
+// ---- the orders observer fed given samples ----------------------------------
+
+// s = e - e_ref, the sample's phase and cycles
+struct OrderSample {
+    s: real,
+    psi: u32,
+    cycles: u32,
+}
+
+@group(0) @binding(11) var<storage, read> order_samples: array<OrderSample>;
+
+// one invocation: every sample into the orders, amplitudes into row 0
+@compute @workgroup_size(1)
+fn orders_probe() {
+    var ord = orders_clear();
+    let n = arrayLength(&order_samples);
+    var sum = real(0.0);
+    for (var i = 0u; i < n; i++) {
+        let x = order_samples[i];
+        orders_add(&ord, i + 1u, x.s, x.cycles, x.psi);
+        sum = sum + x.s;
+    }
+    orders_finish(ord, 0u, sum / real(n), n);
 }

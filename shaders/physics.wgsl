@@ -1,7 +1,7 @@
 // The gear-pair model of MODEL.md: the GPU twin of src/model/math.rs and
 // src/model/physics.rs. Same functions, same names, same order; read them
-// side by side. `real` (f32 or f64) and REAL_MAX come from the header the host
-// prepends (src/gpu/shader.rs).
+// side by side. `real` (f32 or f64), REAL_MAX and the shared constants come
+// from the header the host prepends (src/gpu/shader.rs).
 
 // ---- math.rs ---------------------------------------------------------------
 // Polynomials instead of built-ins: f64 built-ins return NaN on lavapipe and
@@ -64,16 +64,8 @@ fn sincos_2pi(psi: real) -> vec2<real> {
 
 // ---- physics.rs ------------------------------------------------------------
 
-const FLAG_FILM: u32 = 1u;
-const FLAG_FRICTION: u32 = 2u;
-const FLAG_FOURIER: u32 = 4u;
-const FLAG_FILMS_BOTH: u32 = 8u;
-const FLAG_FILM_IN_CONTACT: u32 = 16u;
-const FLAG_PHI_SERIES: u32 = 32u;
-
-const CONTACT_DRIVE: u32 = 0u;
-const CONTACT_APART: u32 = 1u;
-const CONTACT_BACK: u32 = 2u;
+// FLAG_*, CONTACT_* and the other constants shared with Rust come from the
+// generated header (src/gpu/shader.rs).
 
 struct Params {
     inv_me: real,
@@ -154,7 +146,7 @@ struct Forces {
 }
 
 fn phase_real(psi_u: u32) -> real {
-    return real(psi_u) * real(2.3283064365386962890625e-10);
+    return real(psi_u) * PHASE_SCALE;
 }
 
 // rotation recurrence: error ~ i eps, no 1/sin(theta) amplification.

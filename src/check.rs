@@ -84,7 +84,7 @@ pub fn run(path: &Path, samples: usize, adapter: Option<&str>) -> Result<(), Fai
             lane.speeds[0],
             lane.phys.viscosity
         );
-        if row.status != Status::Ok || reference[i].status != crate::solver::reduce::STATUS_OK {
+        if row.status != Status::Ok || reference[i].status != crate::observe::moments::STATUS_OK {
             println!(
                 "  not comparable: GPU {} / CPU status {}",
                 row.status.name(),

@@ -40,6 +40,10 @@ pub struct JobArgs {
     /// Lanes per checkpointed block (finished blocks survive an interruption)
     #[arg(long, default_value_t = 8192)]
     pub block: usize,
+    /// Also write every kept Poincaré section point, `<name>_poincare.csv`
+    /// ([diagnostics] poincare_points of them per row)
+    #[arg(long)]
+    pub poincare: bool,
 }
 
 fn parse_shard(s: &str) -> Result<(usize, usize), String> {
@@ -68,6 +72,9 @@ pub enum Command {
         /// Overwrite an existing output
         #[arg(long)]
         force: bool,
+        /// Write PNG plots beside the CSV (a two-axis grid: the period map)
+        #[arg(long)]
+        plot: bool,
         #[command(flatten)]
         job: JobArgs,
     },
@@ -207,7 +214,8 @@ pub fn open_backend_for(
     })
 }
 
-/// The config's identity for checkpoints and shards.
+/// The config's identity for checkpoints and shards (the command, with
+/// what changes a row's content, such as `--poincare`).
 pub fn config_hash(cfg: &config::Config, command: &str) -> u64 {
     let text = toml::to_string(&cfg.raw).unwrap_or_default();
     report::checkpoint::fnv1a(format!("{command}\n{text}").as_bytes())
@@ -239,7 +247,17 @@ pub fn run_job(
             (a, lanes[a..z].to_vec())
         }
     };
-    let hash = config_hash(cfg, command);
+    let hash = config_hash(
+        cfg,
+        &format!(
+            "{command}{}",
+            if cfg.sim.keep_sections {
+                " (section points kept)"
+            } else {
+                ""
+            }
+        ),
+    );
     let ck_path = report::checkpoint::path_for(output);
     let (mut ck, done) = if job.resume {
         report::checkpoint::Checkpoint::resume(output, hash, lanes.len())?
@@ -325,23 +343,60 @@ fn write_manifest(output: &Path, man: &serde_json::Value) -> Result<(), Failure>
     Ok(())
 }
 
+/// The rows CSV (and with --poincare the section points) of a finished run.
+fn write_rows(
+    cfg: &config::Config,
+    output: &Path,
+    lanes: &[crate::schedule::Lane],
+    out: &engine::Outcome,
+    extra: &[&str],
+    sweep: bool,
+    job: &JobArgs,
+) -> Result<(), Failure> {
+    let layout = report::csv_out::Layout {
+        extra,
+        sweep,
+        diag: &cfg.sim.diag,
+        f32: out.info.precision == "f32",
+    };
+    report::write_atomic(output, &report::csv_out::render(lanes, &out.rows, &layout)?)?;
+    if job.poincare {
+        report::write_atomic(
+            &report::sibling(output, "_poincare.csv"),
+            &report::csv_out::render_sections(lanes, &out.rows, &layout)?,
+        )?;
+    }
+    Ok(())
+}
+
 fn grid(
     config: &Path,
     output: &Path,
     b: &BackendArgs,
     force: bool,
+    plot: bool,
     job: &JobArgs,
 ) -> Result<(), Failure> {
-    let cfg = config::load(config)?;
+    let mut cfg = config::load(config)?;
+    cfg.sim.keep_sections = job.poincare;
     let lanes = crate::schedule::grid_lanes(&cfg)?;
+    if job.poincare {
+        report::check_writable(
+            &report::sibling(output, "_poincare.csv"),
+            force || job.resume,
+        )?;
+    }
     let (lanes, out, man) = run_job(&cfg, lanes, "grid", output, b, force || job.resume, job)?;
-    let extra = crate::schedule::extra_columns(cfg.grid.as_deref().unwrap_or(&[]));
-    report::write_atomic(
-        output,
-        &report::csv_out::render(&lanes, &out.rows, &extra, false)?,
-    )?;
+    let axes = cfg.grid.as_deref().unwrap_or(&[]);
+    let extra = crate::schedule::extra_columns(axes);
+    write_rows(&cfg, output, &lanes, &out, &extra, false, job)?;
     write_manifest(output, &man)?;
     std::fs::remove_file(report::checkpoint::path_for(output)).ok();
+    if plot {
+        for f in report::plots::grid_plots(output, &cfg, axes, &lanes, &out.rows)? {
+            eprintln!("plot: {}", f.display());
+        }
+    }
     let bad = out
         .rows
         .iter()
@@ -368,23 +423,28 @@ fn sweep(
     svg: bool,
     job: &JobArgs,
 ) -> Result<(), Failure> {
-    let cfg = config::load(config)?;
+    let mut cfg = config::load(config)?;
+    // the bifurcation diagram is drawn from the section points
+    cfg.sim.keep_sections = job.poincare || (plot && cfg.sim.diag.poincare_points > 0);
     let lanes = crate::schedule::sweep_lanes(&cfg)?;
     let sw = cfg.sweep.as_ref().expect("sweep_lanes checked it");
     let jumps_path = report::sibling(output, "_jumps.csv");
     report::check_writable(&jumps_path, force || job.resume)?;
+    if job.poincare {
+        report::check_writable(
+            &report::sibling(output, "_poincare.csv"),
+            force || job.resume,
+        )?;
+    }
     let (lanes, out, man) = run_job(&cfg, lanes, "sweep", output, b, force || job.resume, job)?;
     let extra = crate::schedule::extra_columns(&sw.axes);
-    report::write_atomic(
-        output,
-        &report::csv_out::render(&lanes, &out.rows, &extra, true)?,
-    )?;
+    write_rows(&cfg, output, &lanes, &out, &extra, true, job)?;
     let jumps = report::jumps::summarize(&lanes, &out.rows, sw.overlap_tolerance);
     report::write_atomic(&jumps_path, &report::jumps::render(&jumps, &lanes, &extra)?)?;
     write_manifest(output, &man)?;
     std::fs::remove_file(report::checkpoint::path_for(output)).ok();
     if plot {
-        for f in report::plots::sweep_plots(output, &lanes, &out.rows, &jumps, &extra, svg)? {
+        for f in report::plots::sweep_plots(output, &cfg, &lanes, &out.rows, &jumps, &extra, svg)? {
             eprintln!("plot: {}", f.display());
         }
     }
@@ -427,8 +487,9 @@ pub fn run(cli: Cli) -> i32 {
             output,
             backend,
             force,
+            plot,
             job,
-        } => grid(config, output, backend, *force, job),
+        } => grid(config, output, backend, *force, *plot, job),
         Command::Merge {
             shards,
             output,

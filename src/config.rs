@@ -6,6 +6,8 @@
 //! the allowed range).
 
 use crate::model::{ContactProfile, Films, Model, Options, Physical};
+use crate::observe::Diagnostics;
+use crate::stepping::Stepping;
 use std::fmt;
 use std::path::{Path, PathBuf};
 use toml::{Table, Value};
@@ -226,6 +228,12 @@ pub struct Simulation {
     pub precision: Precision,
     /// GPU samples per dispatch; None: the largest the loop cap allows
     pub chunk_samples: Option<u32>,
+    pub stepping: Stepping,
+    /// `[diagnostics]`
+    pub diag: Diagnostics,
+    /// keep every row's section points (`--poincare`), not only its period
+    /// and spread
+    pub keep_sections: bool,
 }
 
 impl Default for Simulation {
@@ -237,6 +245,9 @@ impl Default for Simulation {
             substeps: Substeps::Auto,
             precision: Precision::F32,
             chunk_samples: None,
+            stepping: Stepping::SampleLocked,
+            diag: Diagnostics::default(),
+            keep_sections: false,
         }
     }
 }
@@ -660,7 +671,15 @@ pub fn parse_str(text: &str, file: &str) -> Result<Config, ConfigError> {
         }
     })?;
 
-    let top = ["model", "gear", "lubricant", "simulation", "grid", "sweep"];
+    let top = [
+        "model",
+        "gear",
+        "lubricant",
+        "simulation",
+        "diagnostics",
+        "grid",
+        "sweep",
+    ];
     for k in root.keys() {
         if !top.contains(&k.as_str()) {
             return Err(unknown(&c, "", k, &top));
@@ -760,6 +779,15 @@ pub fn parse_str(text: &str, file: &str) -> Result<Config, ConfigError> {
                     };
                 }
                 "chunk_samples" => sim.chunk_samples = Some(integer(&c, tb, k, v, 1)?),
+                "stepping" => {
+                    sim.stepping = if string(&c, tb, k, v, &["sample-locked", "mesh-locked"])?
+                        == "sample-locked"
+                    {
+                        Stepping::SampleLocked
+                    } else {
+                        Stepping::MeshLocked
+                    };
+                }
                 _ => {
                     return Err(unknown(
                         &c,
@@ -773,12 +801,14 @@ pub fn parse_str(text: &str, file: &str) -> Result<Config, ConfigError> {
                             "contact_profile",
                             "precision",
                             "chunk_samples",
+                            "stepping",
                         ],
                     ));
                 }
             }
         }
     }
+    sim.diag = parse_diagnostics(&c, &root)?;
     if sim.discard as u64 + sim.average as u64 > u32::MAX as u64 {
         return Err(c.err(
             "simulation",
@@ -871,6 +901,64 @@ pub fn parse_str(text: &str, file: &str) -> Result<Config, ConfigError> {
     };
     validate_instance(&cfg, &cfg.phys, None)?;
     Ok(cfg)
+}
+
+fn parse_diagnostics(c: &Ctx, root: &Table) -> Result<Diagnostics, ConfigError> {
+    let mut d = Diagnostics::default();
+    let Some(t) = sub_table(c, root, "diagnostics")? else {
+        return Ok(d);
+    };
+    let tb = "diagnostics";
+    let max_points = crate::observe::poincare::MAX_POINTS;
+    for (k, v) in t {
+        match k.as_str() {
+            "poincare_points" => {
+                let n = integer(c, tb, k, v, 0)?;
+                if n == 1 || n > max_points {
+                    return Err(c.err(tb, k, format!("{n} is not allowed: 0 (no section) or 2..={max_points} section points per operating point")));
+                }
+                d.poincare_points = n;
+            }
+            "harmonics" => {
+                let a = v.as_array().ok_or_else(|| {
+                    c.err(
+                        tb,
+                        k,
+                        format!(
+                            "expected a list of mesh orders, e.g. [0.5, 1, 2, 3], found {}",
+                            type_name(v)
+                        ),
+                    )
+                })?;
+                let mut hs = vec![];
+                for x in a {
+                    let h = number(c, tb, k, x)?;
+                    let m = 4.0 * h;
+                    if !(h > 0.0 && h <= 8.0 && m == m.round()) {
+                        return Err(c.err(tb, k, format!("{h} is not allowed: a mesh order k with 0 < k <= 8 and 4k a whole number (0.25, 0.5, 1, 1.5, ...)")));
+                    }
+                    if hs.contains(&h) {
+                        return Err(c.err(tb, k, format!("{h} is listed twice")));
+                    }
+                    hs.push(h);
+                }
+                if hs.len() > crate::observe::orders::MAX_ORDERS {
+                    return Err(c.err(
+                        tb,
+                        k,
+                        format!(
+                            "{} orders are not allowed: at most {}",
+                            hs.len(),
+                            crate::observe::orders::MAX_ORDERS
+                        ),
+                    ));
+                }
+                d.harmonics = hs;
+            }
+            _ => return Err(unknown(c, tb, k, &["poincare_points", "harmonics"])),
+        }
+    }
+    Ok(d)
 }
 
 pub fn load(path: &Path) -> Result<Config, ConfigError> {

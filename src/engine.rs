@@ -1,15 +1,17 @@
 //! Runs lanes on a backend: groups them by substeps, batches them to the
-//! device's limits, and turns the kernel's (or the CPU twin's) Metrics into
-//! f64 rows with a status.
+//! device's limits, and turns the kernel's (or the CPU twin's) observer
+//! outputs into f64 rows with a status.
 
 use crate::config::{Precision, Simulation};
+use crate::gpu::shader::LoopShape;
 use crate::gpu::{self, AdapterDesc, Gpu, Kernel};
 use crate::model::{Params, Real, Speed};
+use crate::observe::moments::{Metrics, STATUS_DIVERGED, STATUS_NOT_RUN};
+use crate::observe::poincare;
 use crate::schedule::Lane;
 use crate::schedule::substeps::{Bound, bound, choose};
-use crate::solver::reduce::{Metrics, STATUS_DIVERGED, STATUS_NOT_RUN};
-use crate::solver::rk4::Rk4;
-use crate::solver::{Start, Window, run_lane};
+use crate::solver::{Point, Start, Window, run_lane_observed};
+use crate::stepping::{self, Stepping, cuts};
 use anyhow::{Result, bail};
 use rayon::prelude::*;
 use std::collections::{BTreeMap, HashMap};
@@ -45,10 +47,25 @@ impl Status {
     }
 }
 
-#[derive(Clone, Copy, Debug)]
+/// The diagnostics of one row beyond the moments (`[diagnostics]`).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Diag {
+    /// smallest n with which the kept section points repeat, 0: none
+    pub period: u32,
+    /// max - min of the kept section DTE values (m)
+    pub spread: f64,
+    /// amp_k per order (m)
+    pub amps: Vec<f64>,
+    /// the kept section points, oldest first (deviation e, rate), when the
+    /// run keeps them (`Simulation::keep_sections`)
+    pub sections: Vec<[f64; 2]>,
+}
+
+#[derive(Clone, Debug)]
 pub struct Row {
     pub m: Metrics<f64>,
     pub status: Status,
+    pub diag: Diag,
 }
 
 #[derive(Clone, Debug, serde::Serialize)]
@@ -158,12 +175,23 @@ fn total_steps(lanes: &[Lane], substeps: &[u32], sim: &Simulation) -> (u64, u64)
     (samples, steps)
 }
 
-/// Metrics of one lane to rows: rows after a divergence are skipped; a row
-/// left unrun without one means the kernel was cut short.
-fn to_rows(ms: &[Metrics<f64>]) -> Result<Vec<Row>> {
+/// One lane's points to rows: rows after a divergence are skipped; a row
+/// left unrun without one means the kernel was cut short. The period and
+/// spread come from the kept section points, the same code for every
+/// backend, with the floor of the precision they were computed in.
+fn to_rows(
+    lane: &Lane,
+    pts: Vec<Point<f64>>,
+    sim: &Simulation,
+    f32_precision: bool,
+) -> Result<Vec<Row>> {
     let mut dead = false;
-    ms.iter()
-        .map(|m| {
+    let d = lane.phys.derived();
+    let omega_n = (lane.phys.mesh_stiffness / d.m_e).sqrt();
+    let floor = poincare::period_floor(f32_precision);
+    pts.into_iter()
+        .map(|pt| {
+            let m = pt.m;
             let status = if dead {
                 Status::Skipped
             } else if m.status == STATUS_DIVERGED {
@@ -174,7 +202,17 @@ fn to_rows(ms: &[Metrics<f64>]) -> Result<Vec<Row>> {
             } else {
                 Status::Ok
             };
-            Ok(Row { m: *m, status })
+            let mut diag = Diag {
+                amps: pt.amps,
+                ..Diag::default()
+            };
+            if sim.diag.poincare_points > 0 {
+                (diag.period, diag.spread) = poincare::classify(&pt.sections, omega_n, floor);
+                if sim.keep_sections {
+                    diag.sections = pt.sections;
+                }
+            }
+            Ok(Row { m, status, diag })
         })
         .collect()
 }
@@ -183,13 +221,65 @@ fn widen<R: Real>(m: &Metrics<R>) -> Metrics<f64> {
     Metrics::from_reals(m.reals().map(|x| x.f64()), m.status, m.diverged_sample)
 }
 
-/// CPU path: f64 RK4 with the chosen substeps, lanes in parallel.
+/// The speed table of a lane for a scheme: with the mesh-locked schedule of
+/// the lane's cuts where it needs one.
+pub fn lane_speeds<R: Real>(lane: &Lane, sim: &Simulation, substeps: u32) -> Vec<Speed<R>> {
+    let cuts = lane_cuts(lane, sim.stepping);
+    lane.speeds
+        .iter()
+        .map(|&r| {
+            let s = Speed::new(r, lane.phys.teeth_pinion, sim.dt, substeps);
+            match &cuts {
+                Some(c) => s.with_cuts(c, substeps),
+                None => s,
+            }
+        })
+        .collect()
+}
+
+/// The cuts of a lane when its scheme is mesh-locked.
+pub fn lane_cuts(lane: &Lane, stepping: Stepping) -> Option<cuts::Cuts> {
+    (stepping == Stepping::MeshLocked)
+        .then(|| cuts::cuts(&Params::<f64>::new(&lane.phys, &lane.opt)))
+}
+
+/// The loop shape of a lane's dispatches: its substeps and, mesh-locked,
+/// the most cuts one sample interval of its speeds can hold.
+pub fn loop_shape(lane: &Lane, sim: &Simulation, substeps: u32) -> LoopShape {
+    LoopShape {
+        substeps,
+        mesh_cuts: lane_cuts(lane, sim.stepping).map(|c| {
+            lane.speeds
+                .iter()
+                .map(|&r| {
+                    let sp = Speed::<f64>::new(r, lane.phys.teeth_pinion, sim.dt, substeps);
+                    c.most_in_window(sp.inc_whole as u64 + 1)
+                })
+                .max()
+                .unwrap_or(0)
+        }),
+    }
+}
+
+/// The shape that bounds both.
+fn worst_shape(a: LoopShape, b: LoopShape) -> LoopShape {
+    LoopShape {
+        substeps: a.substeps.max(b.substeps),
+        mesh_cuts: match (a.mesh_cuts, b.mesh_cuts) {
+            (Some(x), Some(y)) => Some(x.max(y)),
+            (x, y) => x.or(y),
+        },
+    }
+}
+
+/// CPU path: f64 RK4 of the configured scheme with the chosen substeps,
+/// lanes in parallel.
 pub fn run_cpu(
     lanes: &[Lane],
     substeps: &[u32],
     sim: &Simulation,
     progress: Progress,
-) -> Result<Vec<Vec<Metrics<f64>>>> {
+) -> Result<Vec<Vec<Point<f64>>>> {
     let done = AtomicU64::new(0);
     let per = sim.discard as u64 + sim.average as u64;
     let total: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
@@ -198,22 +288,20 @@ pub fn run_cpu(
         .zip(substeps.par_iter())
         .map(|(lane, &n)| {
             let p: Params<f64> = Params::new(&lane.phys, &lane.opt);
-            let speeds: Vec<Speed<f64>> = lane
-                .speeds
-                .iter()
-                .map(|&r| Speed::new(r, lane.phys.teeth_pinion, sim.dt, n))
-                .collect();
+            let speeds: Vec<Speed<f64>> = lane_speeds(lane, sim, n);
             let win = Window {
                 discard: sim.discard,
                 average: sim.average,
             };
-            let (m, _) = run_lane(
+            let mut stepper = stepping::fixed::<f64>(sim.stepping, sim.dt, n);
+            let (m, _) = run_lane_observed(
                 &p,
                 &speeds,
                 win,
-                &mut Rk4::new(sim.dt, n),
+                &sim.diag,
+                stepper.as_mut(),
                 Start::default(),
-                |_| {},
+                None,
             );
             let d = done.fetch_add(lane.speeds.len() as u64 * per, Ordering::Relaxed);
             progress(d + lane.speeds.len() as u64 * per, total);
@@ -223,28 +311,26 @@ pub fn run_cpu(
 }
 
 /// Lays lanes out for the kernel: per-lane Params with their speed-table
-/// and output offsets; identical speed sequences share table entries.
+/// and output offsets; identical speed sequences (with the same cuts, when
+/// mesh-locked) share table entries.
 pub fn layout<R: Real>(
     lanes: &[&Lane],
     substeps: u32,
-    dt: f64,
+    sim: &Simulation,
 ) -> (Vec<Params<R>>, Vec<Speed<R>>, usize) {
     let mut params = Vec::with_capacity(lanes.len());
     let mut table: Vec<Speed<R>> = vec![];
-    let mut seen: HashMap<(Vec<u64>, u64), u32> = HashMap::new();
+    let mut seen: HashMap<(Vec<u64>, u64, Option<cuts::Cuts>), u32> = HashMap::new();
     let mut rows = 0usize;
     for lane in lanes {
         let key = (
             lane.speeds.iter().map(|s| s.to_bits()).collect::<Vec<_>>(),
             lane.phys.teeth_pinion.to_bits(),
+            lane_cuts(lane, sim.stepping),
         );
         let first = *seen.entry(key).or_insert_with(|| {
             let f = table.len() as u32;
-            table.extend(
-                lane.speeds
-                    .iter()
-                    .map(|&r| Speed::new(r, lane.phys.teeth_pinion, dt, substeps)),
-            );
+            table.extend(lane_speeds::<R>(lane, sim, substeps));
             f
         });
         let mut p: Params<R> = Params::new(&lane.phys, &lane.opt);
@@ -257,6 +343,36 @@ pub fn layout<R: Real>(
     (params, table, rows)
 }
 
+/// A batch's observer outputs, row by row, as points.
+fn points_of<R: Real>(
+    out: &gpu::BatchOut<R>,
+    first: usize,
+    count: usize,
+    points: usize,
+    orders: usize,
+) -> Vec<Point<f64>> {
+    (first..first + count)
+        .map(|row| {
+            let sections = if points > 0 {
+                poincare::chronological(
+                    &out.sections[row * points..(row + 1) * points],
+                    out.section_counts[row],
+                )
+            } else {
+                vec![]
+            };
+            Point {
+                m: widen(&out.metrics[row]),
+                sections,
+                amps: out.amps[row * orders..(row + 1) * orders]
+                    .iter()
+                    .map(|x| x.f64())
+                    .collect(),
+            }
+        })
+        .collect()
+}
+
 #[allow(clippy::too_many_arguments)]
 fn run_gpu_typed<R: Real>(
     gpu: &Gpu,
@@ -267,8 +383,8 @@ fn run_gpu_typed<R: Real>(
     progress: Progress,
     stop: &(dyn Fn() -> bool + Sync),
     chunks: &mut Vec<u32>,
-) -> Result<Vec<Vec<Metrics<f64>>>> {
-    let mut out: Vec<Vec<Metrics<f64>>> = vec![vec![]; lanes.len()];
+) -> Result<Vec<Vec<Point<f64>>>> {
+    let mut out: Vec<Vec<Point<f64>>> = vec![vec![]; lanes.len()];
     let per = sim.discard as u64 + sim.average as u64;
     let total: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
     let mut base = 0u64;
@@ -278,35 +394,40 @@ fn run_gpu_typed<R: Real>(
         let flags = Params::<f64>::new(&lanes[i].phys, &lanes[i].opt).flags;
         groups.entry((n, flags)).or_default().push(i);
     }
+    let points = sim.diag.poincare_points as usize;
+    let orders = sim.diag.orders_m();
     let max_bind = gpu.limits.max_storage_buffer_binding_size as usize;
-    let state_size = std::mem::size_of::<gpu::layout::GpuState<R>>();
-    let row_size = std::mem::size_of::<Metrics<R>>();
+    let rsz = std::mem::size_of::<R>();
+    // bytes per lane and per row of the largest buffer of each kind
+    let lane_sizes = [
+        std::mem::size_of::<gpu::layout::GpuState<R>>(),
+        std::mem::size_of::<crate::observe::orders::OrderAcc<R>>()
+            * crate::observe::orders::MAX_ORDERS
+            * (!orders.is_empty()) as usize,
+    ];
+    let row_sizes = [
+        std::mem::size_of::<Metrics<R>>(),
+        2 * rsz * points,
+        rsz * orders.len(),
+    ];
+    let spp = sim.discard + sim.average;
     for ((n, _flags), idx) in groups {
-        let fourier = idx
+        let shape = idx
             .iter()
-            .any(|&i| lanes[i].opt.profile == crate::model::ContactProfile::Fourier30);
-        let cap = gpu::shader::max_chunk(n, fourier, sim.discard + sim.average);
+            .map(|&i| loop_shape(&lanes[i], sim, n))
+            .reduce(worst_shape)
+            .unwrap_or(gpu::shader::sample_locked(n));
+        let cap = gpu::shader::max_chunk(shape, spp);
         if cap == 0 {
             bail!(
-                "{n} substeps do not fit one dispatch under the software driver's loop cap with the fourier30 profile; use at most {} substeps or the exact profile",
-                (1..=n)
-                    .rev()
-                    .find(|&k| gpu::shader::max_chunk(k, fourier, sim.discard + sim.average) > 0)
-                    .unwrap_or(1)
+                "{n} substeps do not fit one dispatch under the software driver's loop cap; use fewer substeps"
             );
         }
-        let chunk = sim
-            .chunk_samples
-            .unwrap_or(cap)
-            .min((sim.discard + sim.average).max(1));
+        let chunk = sim.chunk_samples.unwrap_or(cap).min(spp.max(1));
         if chunk > cap && !gpu::shader::chunk_cap_bypassed() {
             bail!(
-                "chunk_samples = {chunk} exceeds {cap}, the most that stays under the software driver's loop cap with {n} substeps{}",
-                if fourier {
-                    " and the fourier30 profile"
-                } else {
-                    ""
-                }
+                "chunk_samples = {chunk} exceeds {cap}, the most that stays under the software driver's loop cap with {n} substeps ({})",
+                sim.stepping.name()
             );
         }
         chunks.push(chunk);
@@ -317,9 +438,10 @@ fn run_gpu_typed<R: Real>(
             let mut rows = 0usize;
             while end < idx.len() {
                 let r = lanes[idx[end]].speeds.len();
+                let lanes_n = end - start + 1;
                 if end > start
-                    && ((end - start + 1) * state_size > max_bind
-                        || (rows + r) * row_size > max_bind
+                    && (lane_sizes.iter().any(|s| lanes_n * s > max_bind)
+                        || row_sizes.iter().any(|s| (rows + r) * s > max_bind)
                         || end - start >= 1 << 22)
                 {
                     break;
@@ -328,7 +450,7 @@ fn run_gpu_typed<R: Real>(
                 end += 1;
             }
             let batch: Vec<&Lane> = idx[start..end].iter().map(|&i| &lanes[i]).collect();
-            let (params, speeds, rows) = layout::<R>(&batch, n, sim.dt);
+            let (params, speeds, rows) = layout::<R>(&batch, n, sim);
             let starts = vec![(R::zero(), R::zero(), 0u32); batch.len()];
             let b = gpu::Batch {
                 params: &params,
@@ -338,12 +460,16 @@ fn run_gpu_typed<R: Real>(
                 average: sim.average,
                 substeps: n,
                 chunk,
+                shape,
                 start: &starts,
+                stepping: sim.stepping,
+                points: points as u32,
+                orders: &orders,
             };
             let lanes_in = batch.len() as u64;
             let max_speeds = batch.iter().map(|l| l.speeds.len()).max().unwrap_or(0) as u64;
             let batch_total = lanes_in * max_speeds * per;
-            let ms = gpu::run_batch(
+            let res = gpu::run_batch(
                 gpu,
                 kernel,
                 &b,
@@ -353,10 +479,13 @@ fn run_gpu_typed<R: Real>(
             base += batch_total;
             for (j, &i) in idx[start..end].iter().enumerate() {
                 let p = &params[j];
-                out[i] = ms[p.out_first as usize..(p.out_first + p.speed_count) as usize]
-                    .iter()
-                    .map(widen)
-                    .collect();
+                out[i] = points_of(
+                    &res,
+                    p.out_first as usize,
+                    p.speed_count as usize,
+                    points,
+                    orders.len(),
+                );
             }
             start = end;
         }
@@ -390,7 +519,7 @@ pub fn run_gpu(
     progress: Progress,
     stop: &(dyn Fn() -> bool + Sync),
     chunks: &mut Vec<u32>,
-) -> Result<Vec<Vec<Metrics<f64>>>> {
+) -> Result<Vec<Vec<Point<f64>>>> {
     match kernels {
         Kernels::F32(k) => {
             run_gpu_typed::<f32>(gpu, k, lanes, substeps, sim, progress, stop, chunks)
@@ -498,8 +627,9 @@ pub fn execute_resumable(
             (Some(g), Some(k)) => run_gpu(g, k, &sub, &subs, sim, &prog, stop, &mut chunks)?,
             _ => run_cpu(&sub, &subs, sim, &prog)?,
         };
-        for (j, &i) in block.iter().enumerate() {
-            let r = to_rows(&raw[j])?;
+        let f32_precision = gpu.is_some() && sim.precision == Precision::F32;
+        for (j, (&i, pts)) in block.iter().zip(raw).enumerate() {
+            let r = to_rows(&sub[j], pts, sim, f32_precision)?;
             (res.sink)(i, &r)?;
             rows[i] = Some(r);
         }

@@ -1,8 +1,10 @@
 //! `gearlube-gpu trace`: every sample of one operating point, per model.
 //!
-//! How a trace is made (CPU, f64 RK4 with the substeps `grid --backend cpu`
-//! would choose for the same instance, so a trace is the grid's or the
-//! sweep's own trajectory, not a look-alike):
+//! How a trace is made (CPU, f64 RK4 with the stepping and the substeps
+//! `grid --backend cpu` would choose for the same instance, so a trace is
+//! the grid's or the sweep's own trajectory, not a look-alike; mesh-locked,
+//! the recorded samples are the Hermite states at t = n dt, the forces
+//! evaluated there in the segment's regime):
 //!
 //! - **Models**: the `model` axis of `[grid]` (or, failing that, of
 //!   `[sweep]`; with `--branch` the sweep's axis is preferred), else the
@@ -36,10 +38,9 @@ use crate::cli::Failure;
 use crate::config::{self, AxisKey, AxisValues, Config, ConfigError, validate_instance};
 use crate::model::physics::{CONTACT_APART, CONTACT_BACK, CONTACT_DRIVE, Forces};
 use crate::model::{Model, Params, Speed};
+use crate::observe::moments::{Metrics, STATUS_DIVERGED};
 use crate::report;
 use crate::schedule::substeps::{bound, choose};
-use crate::solver::reduce::{Metrics, STATUS_DIVERGED};
-use crate::solver::rk4::Rk4;
 use crate::solver::{Start, Window, run_lane};
 use anyhow::anyhow;
 use rayon::prelude::*;
@@ -286,8 +287,16 @@ pub fn compute(
             opt.model = model;
             let p: Params<f64> = Params::new(&cfg.phys, &opt);
             let (n, _) = choose(&bound(&cfg.phys, &opt, sim.dt), sim.substeps);
-            let mut stepper = Rk4::new(sim.dt, n);
-            let speed = |r: f64| Speed::new(r, cfg.phys.teeth_pinion, sim.dt, n);
+            let mut stepper = crate::stepping::fixed::<f64>(sim.stepping, sim.dt, n);
+            let cuts = (sim.stepping == crate::stepping::Stepping::MeshLocked)
+                .then(|| crate::stepping::cuts::cuts(&p));
+            let speed = |r: f64| {
+                let s = Speed::new(r, cfg.phys.teeth_pinion, sim.dt, n);
+                match &cuts {
+                    Some(c) => s.with_cuts(c, n),
+                    None => s,
+                }
+            };
             let mut start = Start::<f64>::default();
             // one call per speed: the lane driver carries nothing but the
             // state between speeds, so this is the sweep lane's trajectory
@@ -296,7 +305,7 @@ pub fn compute(
                     discard: sim.discard,
                     average: sim.average,
                 };
-                let (ms, s) = run_lane(&p, &[speed(r)], win, &mut stepper, start, |_| {});
+                let (ms, s) = run_lane(&p, &[speed(r)], win, stepper.as_mut(), start, |_| {});
                 if ms[0].status == STATUS_DIVERGED {
                     return Err(diverged(model, r, &ms[0], "on the way to the traced speed"));
                 }
@@ -310,18 +319,25 @@ pub fn compute(
                 discard: sim.discard,
                 average: plan.samples,
             };
-            let (ms, _) = run_lane(&p, &[speed(plan.speed)], win, &mut stepper, start, |s| {
-                let dte = dte_static + s.e;
-                rows.push(TraceRow {
-                    t: s.index as f64 * sim.dt,
-                    psi_u: s.psi,
-                    e: s.e,
-                    dte,
-                    dte_rate: s.v,
-                    film: p.b - dte,
-                    forces: *s.forces,
-                });
-            });
+            let (ms, _) = run_lane(
+                &p,
+                &[speed(plan.speed)],
+                win,
+                stepper.as_mut(),
+                start,
+                |s| {
+                    let dte = dte_static + s.e;
+                    rows.push(TraceRow {
+                        t: s.index as f64 * sim.dt,
+                        psi_u: s.psi,
+                        e: s.e,
+                        dte,
+                        dte_rate: s.v,
+                        film: p.b - dte,
+                        forces: *s.forces,
+                    });
+                },
+            );
             if ms[0].status == STATUS_DIVERGED {
                 return Err(diverged(model, plan.speed, &ms[0], "the traced speed"));
             }

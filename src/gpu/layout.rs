@@ -1,8 +1,9 @@
 //! Buffer elements that only the GPU path needs; the physics ones (`Params`,
-//! `Speed`, `Forces`, `Acc`, `Metrics`) live with their CPU twins.
+//! `Speed`, `Forces`) and the observers' (`Acc`, `Metrics`, `OrderAcc`) live
+//! with their CPU twins.
 
 use crate::model::Real;
-use crate::solver::reduce::Acc;
+use crate::observe::moments::Acc;
 
 /// Uniform of `integrate`.
 #[repr(C)]
@@ -14,31 +15,44 @@ pub struct RunUniform {
     pub substeps: u32,
     pub chunk: u32,
     pub n_instances: u32,
-    pub _p: [u32; 3],
+    /// section slots per row (0: none)
+    pub n_points: u32,
+    pub _p: [u32; 2],
 }
 
 pub const LANE_RUNNING: u32 = 0;
 pub const LANE_DONE: u32 = 1;
 pub const LANE_DIVERGED: u32 = 2;
 
-/// Per-instance state kept on the GPU between dispatches.
+/// Per-instance state kept on the GPU between dispatches (the fields of
+/// `solver::lane` and the mesh-locked stepper's integration state).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default)]
 pub struct GpuState<R> {
     pub e: R,
     pub v: R,
+    pub a: R,
     pub acc: Acc<R>,
     pub psi: u32,
-    /// the phase's fraction below one unit (`Speed`)
     pub psi_frac: u32,
-    pub _pad: u32,
+    pub cycles: u32,
+    pub s_psi: u32,
+    pub s_cycles: u32,
+    pub pc_k: u32,
+    pub pc_u0: u32,
+    pub pc_end: u32,
+    pub pc_n: u32,
+    pub pc_inc: u32,
+    pub pc_j: u32,
+    pub planned: u32,
+    pub sec_count: u32,
     pub sample: u32,
     pub speed_k: u32,
     pub lane: u32,
 }
 
-// SAFETY: repr(C); 2 reals, an Acc (13 reals + 2 u32, size a multiple of 8),
-// 6 u32: no padding for f32 or f64 (layout tests); R sealed to f32/f64.
+// SAFETY: repr(C); 3 reals, an Acc (14 reals + 2 u32, size a multiple of 8),
+// 16 u32: no padding for f32 or f64 (layout tests); R sealed to f32/f64.
 unsafe impl<R: Real> bytemuck::Zeroable for GpuState<R> {}
 unsafe impl<R: Real> bytemuck::Pod for GpuState<R> {}
 
@@ -56,3 +70,17 @@ pub struct Probe<R> {
 // SAFETY: 3 reals + 2 u32 = 32 bytes in f64 (no padding), 20 in f32.
 unsafe impl<R: Real> bytemuck::Zeroable for Probe<R> {}
 unsafe impl<R: Real> bytemuck::Pod for Probe<R> {}
+
+/// One sample fed to the `orders_probe` entry point: s = e − e_ref, the
+/// sample's phase and cycles.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default)]
+pub struct OrderSample<R> {
+    pub s: R,
+    pub psi: u32,
+    pub cycles: u32,
+}
+
+// SAFETY: f32: 4 + 8 = 12 bytes, align 4; f64: 8 + 8 = 16, align 8: no padding.
+unsafe impl<R: Real> bytemuck::Zeroable for OrderSample<R> {}
+unsafe impl<R: Real> bytemuck::Pod for OrderSample<R> {}

@@ -6,4 +6,4 @@ pub mod runner;
 pub mod shader;
 
 pub use context::{AdapterDesc, Gpu};
-pub use runner::{Batch, Kernel, probe, run_batch};
+pub use runner::{Batch, BatchOut, Kernel, Variant, orders_probe, probe, run_batch};

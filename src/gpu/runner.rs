@@ -2,10 +2,12 @@
 //! as small as wgpu's own compute examples.
 
 use super::context::Gpu;
-use super::layout::{GpuState, LANE_RUNNING, Probe, RunUniform};
-use super::shader::{max_chunk, source};
+use super::layout::{GpuState, LANE_RUNNING, OrderSample, Probe, RunUniform};
+use super::shader::{LoopShape, chunk_cap_bypassed, max_chunk, source};
 use crate::model::{Forces, Params, Real, Speed};
-use crate::solver::reduce::{Acc, Metrics, acc_reset};
+use crate::observe::moments::{Acc, Metrics, acc_reset};
+use crate::observe::orders::{MAX_ORDERS, OrderAcc};
+use crate::stepping::Stepping;
 use anyhow::{Result, anyhow, bail};
 use std::collections::HashMap;
 use std::marker::PhantomData;
@@ -13,33 +15,64 @@ use std::sync::Mutex;
 use std::time::Instant;
 use wgpu::util::DeviceExt;
 
-/// Compiled pipelines for one precision: `integrate` once per model-flags
-/// value (a pipeline constant, `FLAGS` in the shader), `probe` general.
+/// What specialises an `integrate` pipeline (its override constants).
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+pub struct Variant {
+    /// model flags of every instance, or u32::MAX for a mixed batch
+    pub flags: u32,
+    pub stepping: Stepping,
+    pub poincare: bool,
+    /// m = 4k of each order
+    pub orders: Vec<u32>,
+}
+
+/// Compiled pipelines for one precision: `integrate` once per variant,
+/// the probes general.
 pub struct Kernel<R> {
     module: wgpu::ShaderModule,
-    integrate: Mutex<HashMap<u32, wgpu::ComputePipeline>>,
+    layout: wgpu::BindGroupLayout,
+    pipeline_layout: wgpu::PipelineLayout,
+    integrate: Mutex<HashMap<Variant, wgpu::ComputePipeline>>,
     probe: wgpu::ComputePipeline,
+    orders_probe: Mutex<HashMap<Vec<u32>, wgpu::ComputePipeline>>,
     _r: PhantomData<R>,
 }
 
-fn pipeline(
-    gpu: &Gpu,
-    module: &wgpu::ShaderModule,
-    entry: &str,
-    constants: &[(&str, f64)],
-) -> wgpu::ComputePipeline {
-    gpu.device
-        .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some(entry),
-            layout: None,
-            module,
-            entry_point: Some(entry),
-            compilation_options: wgpu::PipelineCompilationOptions {
-                constants,
-                ..Default::default()
-            },
-            cache: None,
-        })
+fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Storage { read_only },
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    }
+}
+
+/// The bindings of `integrate`: run, params, speeds, states, metrics, then
+/// the observers' (sections, section counts, order sums, amplitudes). All
+/// are bound whatever is compiled in (a disabled observer gets a one-element
+/// buffer), so the layout is fixed.
+const INTEGRATE_BINDINGS: [(u32, bool); 9] = [
+    (1, true),
+    (2, true),
+    (3, false),
+    (4, false),
+    (7, false),
+    (8, false),
+    (9, false),
+    (10, false),
+    (0, true),
+];
+
+fn order_constants(orders: &[u32]) -> Vec<(String, f64)> {
+    let mut c = vec![("ORDER_COUNT".to_string(), orders.len() as f64)];
+    for (j, m) in orders.iter().enumerate() {
+        c.push((format!("ORDER_M{j}"), *m as f64));
+    }
+    c
 }
 
 impl<R: Real> Kernel<R> {
@@ -51,7 +84,39 @@ impl<R: Real> Kernel<R> {
                 label: Some("gearlube kernel"),
                 source: wgpu::ShaderSource::Wgsl(source::<R>().into()),
             });
-        let probe = pipeline(gpu, &module, "probe", &[]);
+        let entries: Vec<wgpu::BindGroupLayoutEntry> = INTEGRATE_BINDINGS
+            .iter()
+            .map(|&(b, ro)| {
+                if b == 0 {
+                    wgpu::BindGroupLayoutEntry {
+                        binding: 0,
+                        visibility: wgpu::ShaderStages::COMPUTE,
+                        ty: wgpu::BindingType::Buffer {
+                            ty: wgpu::BufferBindingType::Uniform,
+                            has_dynamic_offset: false,
+                            min_binding_size: None,
+                        },
+                        count: None,
+                    }
+                } else {
+                    storage_entry(b, ro)
+                }
+            })
+            .collect();
+        let layout = gpu
+            .device
+            .create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("integrate"),
+                entries: &entries,
+            });
+        let pipeline_layout = gpu
+            .device
+            .create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("integrate"),
+                bind_group_layouts: &[Some(&layout)],
+                immediate_size: 0,
+            });
+        let probe = pipeline(gpu, &module, None, "probe", &[]);
         if let Some(e) = pollster::block_on(scope.pop()) {
             bail!(
                 "the {} kernel failed to compile on {}: {e}",
@@ -61,45 +126,105 @@ impl<R: Real> Kernel<R> {
         }
         Ok(Kernel {
             module,
+            layout,
+            pipeline_layout,
             integrate: Mutex::default(),
             probe,
+            orders_probe: Mutex::default(),
             _r: PhantomData,
         })
     }
 
-    fn integrate(&self, gpu: &Gpu, flags: u32) -> Result<wgpu::ComputePipeline> {
+    fn integrate(&self, gpu: &Gpu, v: &Variant) -> Result<wgpu::ComputePipeline> {
         let mut cache = self.integrate.lock().expect("pipeline cache");
-        if let Some(p) = cache.get(&flags) {
+        if let Some(p) = cache.get(v) {
             return Ok(p.clone());
         }
+        let mut constants: Vec<(String, f64)> = vec![
+            ("FLAGS".into(), v.flags as f64),
+            (
+                "STEPPING".into(),
+                match v.stepping {
+                    Stepping::SampleLocked => 0.0,
+                    Stepping::MeshLocked => 1.0,
+                },
+            ),
+            ("POINCARE".into(), v.poincare as u32 as f64),
+        ];
+        constants.extend(order_constants(&v.orders));
+        let c: Vec<(&str, f64)> = constants.iter().map(|(k, x)| (k.as_str(), *x)).collect();
         let scope = gpu.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let p = pipeline(gpu, &self.module, "integrate", &[("FLAGS", flags as f64)]);
+        let p = pipeline(
+            gpu,
+            &self.module,
+            Some(&self.pipeline_layout),
+            "integrate",
+            &c,
+        );
         if let Some(e) = pollster::block_on(scope.pop()) {
             bail!(
-                "the {} kernel failed to compile on {} (flags {flags}): {e}",
+                "the {} kernel failed to compile on {} ({v:?}): {e}",
                 R::WGSL,
                 gpu.desc.name
             );
         }
-        cache.insert(flags, p.clone());
+        cache.insert(v.clone(), p.clone());
         Ok(p)
     }
 }
 
-/// Lanes sharing substeps and averaging window, run together.
+fn pipeline(
+    gpu: &Gpu,
+    module: &wgpu::ShaderModule,
+    layout: Option<&wgpu::PipelineLayout>,
+    entry: &str,
+    constants: &[(&str, f64)],
+) -> wgpu::ComputePipeline {
+    gpu.device
+        .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some(entry),
+            layout,
+            module,
+            entry_point: Some(entry),
+            compilation_options: wgpu::PipelineCompilationOptions {
+                constants,
+                ..Default::default()
+            },
+            cache: None,
+        })
+}
+
+/// Lanes sharing substeps, stepping, diagnostics and averaging window, run
+/// together.
 pub struct Batch<'a, R> {
     /// per lane; speed_first/speed_count/out_first set
     pub params: &'a [Params<R>],
+    /// (with the mesh-locked schedule for `MeshLocked`)
     pub speeds: &'a [Speed<R>],
     /// sum of speed_count over lanes
     pub rows: usize,
     pub discard: u32,
     pub average: u32,
     pub substeps: u32,
-    /// samples per dispatch (<= max_chunk)
+    /// samples per dispatch (<= max_chunk of `shape`)
     pub chunk: u32,
+    pub shape: LoopShape,
     /// starting state per lane
     pub start: &'a [(R, R, u32)],
+    pub stepping: Stepping,
+    /// section points kept per row (0: none)
+    pub points: u32,
+    /// m = 4k of each order
+    pub orders: &'a [u32],
+}
+
+/// What a batch reports per row: the moments, the section ring (`points`
+/// slots a row) with the count of points seen, the order amplitudes.
+pub struct BatchOut<R> {
+    pub metrics: Vec<Metrics<R>>,
+    pub sections: Vec<[R; 2]>,
+    pub section_counts: Vec<u32>,
+    pub amps: Vec<R>,
 }
 
 fn storage<T: bytemuck::Pod>(gpu: &Gpu, label: &str, data: &[T], write: bool) -> wgpu::Buffer {
@@ -115,7 +240,20 @@ fn storage<T: bytemuck::Pod>(gpu: &Gpu, label: &str, data: &[T], write: bool) ->
         })
 }
 
+/// A zeroed read-write buffer of n elements (at least one).
+fn zeroed<T: bytemuck::Pod>(gpu: &Gpu, label: &str, n: usize) -> wgpu::Buffer {
+    gpu.device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some(label),
+        size: (n.max(1) * std::mem::size_of::<T>()) as u64,
+        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+        mapped_at_creation: false,
+    })
+}
+
 fn read_back<T: bytemuck::Pod>(gpu: &Gpu, src: &wgpu::Buffer, n: usize) -> Result<Vec<T>> {
+    if n == 0 {
+        return Ok(vec![]);
+    }
     let size = (n * std::mem::size_of::<T>()) as u64;
     let staging = gpu.device.create_buffer(&wgpu::BufferDescriptor {
         label: Some("staging"),
@@ -155,7 +293,14 @@ fn workgroups(gpu: &Gpu, n: usize) -> (u32, u32) {
     }
 }
 
-/// Integrates every lane of the batch on the GPU and returns the metrics rows.
+fn entry(binding: u32, buf: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
+    wgpu::BindGroupEntry {
+        binding,
+        resource: buf.as_entire_binding(),
+    }
+}
+
+/// Integrates every lane of the batch on the GPU and returns its rows.
 /// `progress(samples)` is told how many samples per lane are done after each
 /// submission; `stop()` true ends the run early with an error.
 pub fn run_batch<R: Real>(
@@ -164,8 +309,11 @@ pub fn run_batch<R: Real>(
     b: &Batch<R>,
     progress: &mut dyn FnMut(u64),
     stop: &dyn Fn() -> bool,
-) -> Result<Vec<Metrics<R>>> {
+) -> Result<BatchOut<R>> {
     let n = b.params.len();
+    if b.orders.len() > MAX_ORDERS {
+        bail!("{} orders; at most {MAX_ORDERS}", b.orders.len());
+    }
     // one model combination: a pipeline specialised to it; mixed: the
     // general one (FLAGS = u32::MAX reads each instance's flags)
     let first = b.params.first().map(|p| p.flags).unwrap_or(0);
@@ -174,17 +322,21 @@ pub fn run_batch<R: Real>(
     } else {
         u32::MAX
     };
-    let integrate = kernel.integrate(gpu, flags)?;
-    let fourier = b
-        .params
-        .iter()
-        .any(|p| p.flags & crate::model::physics::FLAG_FOURIER != 0);
-    let cap = max_chunk(b.substeps, fourier, b.discard + b.average);
-    if b.chunk == 0 || (b.chunk > cap && !super::shader::chunk_cap_bypassed()) {
+    let integrate = kernel.integrate(
+        gpu,
+        &Variant {
+            flags,
+            stepping: b.stepping,
+            poincare: b.points > 0,
+            orders: b.orders.to_vec(),
+        },
+    )?;
+    let cap = max_chunk(b.shape, b.discard + b.average);
+    if b.chunk == 0 || (b.chunk > cap && !chunk_cap_bypassed()) {
         bail!(
-            "chunk of {} samples per dispatch is outside 1..={cap} for {} substeps (loop cap)",
+            "chunk of {} samples per dispatch is outside 1..={cap} for {:?} (loop cap)",
             b.chunk,
-            b.substeps
+            b.shape
         );
     }
     let states: Vec<GpuState<R>> = b
@@ -198,11 +350,9 @@ pub fn run_batch<R: Real>(
                 v,
                 acc,
                 psi,
-                psi_frac: 0,
-                _pad: 0,
-                sample: 0,
-                speed_k: 0,
+                s_psi: psi,
                 lane: LANE_RUNNING,
+                ..GpuState::default()
             }
         })
         .collect();
@@ -212,7 +362,8 @@ pub fn run_batch<R: Real>(
         substeps: b.substeps,
         chunk: b.chunk,
         n_instances: n as u32,
-        _p: [0; 3],
+        n_points: b.points,
+        _p: [0; 2],
     };
     let oom = gpu.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
     let uniform = gpu
@@ -231,34 +382,29 @@ pub fn run_batch<R: Real>(
         &vec![Metrics::<R>::default(); b.rows.max(1)],
         true,
     );
+    let np = b.points as usize;
+    let no = b.orders.len();
+    let sections = zeroed::<[R; 2]>(gpu, "sections", b.rows * np);
+    let counts = zeroed::<u32>(gpu, "section counts", if np > 0 { b.rows } else { 0 });
+    let order_acc =
+        zeroed::<OrderAcc<R>>(gpu, "order sums", if no > 0 { n * MAX_ORDERS } else { 0 });
+    let amps = zeroed::<R>(gpu, "amplitudes", b.rows * no);
     if let Some(e) = pollster::block_on(oom.pop()) {
         bail!("out of GPU memory for {n} instances: {e}");
     }
-    let layout = integrate.get_bind_group_layout(0);
     let bind = gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
         label: Some("integrate"),
-        layout: &layout,
+        layout: &kernel.layout,
         entries: &[
-            wgpu::BindGroupEntry {
-                binding: 0,
-                resource: uniform.as_entire_binding(),
-            },
-            wgpu::BindGroupEntry {
-                binding: 1,
-                resource: params.as_entire_binding(),
-            },
-            wgpu::BindGroupEntry {
-                binding: 2,
-                resource: speeds.as_entire_binding(),
-            },
-            wgpu::BindGroupEntry {
-                binding: 3,
-                resource: state_buf.as_entire_binding(),
-            },
-            wgpu::BindGroupEntry {
-                binding: 4,
-                resource: metrics.as_entire_binding(),
-            },
+            entry(0, &uniform),
+            entry(1, &params),
+            entry(2, &speeds),
+            entry(3, &state_buf),
+            entry(4, &metrics),
+            entry(7, &sections),
+            entry(8, &counts),
+            entry(9, &order_acc),
+            entry(10, &amps),
         ],
     });
     let max_speeds = b.params.iter().map(|p| p.speed_count).max().unwrap_or(0) as u64;
@@ -295,8 +441,12 @@ pub fn run_batch<R: Real>(
             per_submit *= 2;
         }
     }
-    let out = read_back::<Metrics<R>>(gpu, &metrics, b.rows)?;
-    Ok(out)
+    Ok(BatchOut {
+        metrics: read_back::<Metrics<R>>(gpu, &metrics, b.rows)?,
+        sections: read_back::<[R; 2]>(gpu, &sections, b.rows * np)?,
+        section_counts: read_back::<u32>(gpu, &counts, if np > 0 { b.rows } else { 0 })?,
+        amps: read_back::<R>(gpu, &amps, b.rows * no)?,
+    })
 }
 
 /// Forces at given states (the term-by-term check of the kernel's physics).
@@ -318,20 +468,7 @@ pub fn probe<R: Real>(
     let bind = gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
         label: Some("probe"),
         layout: &layout,
-        entries: &[
-            wgpu::BindGroupEntry {
-                binding: 1,
-                resource: pbuf.as_entire_binding(),
-            },
-            wgpu::BindGroupEntry {
-                binding: 5,
-                resource: qbuf.as_entire_binding(),
-            },
-            wgpu::BindGroupEntry {
-                binding: 6,
-                resource: out.as_entire_binding(),
-            },
-        ],
+        entries: &[entry(1, &pbuf), entry(5, &qbuf), entry(6, &out)],
     });
     let (wx, wy) = workgroups(gpu, probes.len());
     let mut enc = gpu.device.create_command_encoder(&Default::default());
@@ -343,4 +480,43 @@ pub fn probe<R: Real>(
     }
     gpu.queue.submit([enc.finish()]);
     read_back(gpu, &out, probes.len())
+}
+
+/// The orders observer on given samples (one invocation, every sample in
+/// order): the amplitudes of `orders` (m = 4k), as `orders_finish` makes
+/// them. The test of the kernel's accumulators on a known signal.
+pub fn orders_probe<R: Real>(
+    gpu: &Gpu,
+    kernel: &Kernel<R>,
+    orders: &[u32],
+    samples: &[OrderSample<R>],
+) -> Result<Vec<R>> {
+    let pl = {
+        let mut cache = kernel.orders_probe.lock().expect("pipeline cache");
+        cache
+            .entry(orders.to_vec())
+            .or_insert_with(|| {
+                let c = order_constants(orders);
+                let c: Vec<(&str, f64)> = c.iter().map(|(k, x)| (k.as_str(), *x)).collect();
+                pipeline(gpu, &kernel.module, None, "orders_probe", &c)
+            })
+            .clone()
+    };
+    let inp = storage(gpu, "order samples", samples, false);
+    let amps = zeroed::<R>(gpu, "amplitudes", orders.len());
+    let layout = pl.get_bind_group_layout(0);
+    let bind = gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("orders_probe"),
+        layout: &layout,
+        entries: &[entry(10, &amps), entry(11, &inp)],
+    });
+    let mut enc = gpu.device.create_command_encoder(&Default::default());
+    {
+        let mut pass = enc.begin_compute_pass(&Default::default());
+        pass.set_pipeline(&pl);
+        pass.set_bind_group(0, &bind, &[]);
+        pass.dispatch_workgroups(1, 1, 1);
+    }
+    gpu.queue.submit([enc.finish()]);
+    read_back(gpu, &amps, orders.len())
 }

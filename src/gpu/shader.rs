@@ -1,24 +1,107 @@
-//! Shader source assembly and the loop-iteration budget.
+//! Shader source assembly (with the constants the twins share, generated
+//! from the Rust side) and the loop-iteration budget.
 
 use crate::model::Real;
+use crate::model::params::MAX_SEG;
+use crate::model::physics as ph;
+use crate::observe::{moments, orders};
+use crate::stepping::cuts;
 
-pub const PHYSICS_WGSL: &str = include_str!("../../shaders/physics.wgsl");
-pub const INTEGRATE_WGSL: &str = include_str!("../../shaders/integrate.wgsl");
+/// The WGSL files, in the order they are concatenated: the physics, then
+/// the stepping pieces, the observers, the kernel's entry points. Each is
+/// the twin of the Rust module of the same name.
+pub const FILES: [(&str, &str); 9] = [
+    ("physics.wgsl", include_str!("../../shaders/physics.wgsl")),
+    (
+        "stepping/clock.wgsl",
+        include_str!("../../shaders/stepping/clock.wgsl"),
+    ),
+    (
+        "stepping/hermite.wgsl",
+        include_str!("../../shaders/stepping/hermite.wgsl"),
+    ),
+    (
+        "stepping/sample_locked.wgsl",
+        include_str!("../../shaders/stepping/sample_locked.wgsl"),
+    ),
+    (
+        "stepping/mesh_locked.wgsl",
+        include_str!("../../shaders/stepping/mesh_locked.wgsl"),
+    ),
+    (
+        "observe/moments.wgsl",
+        include_str!("../../shaders/observe/moments.wgsl"),
+    ),
+    (
+        "observe/poincare.wgsl",
+        include_str!("../../shaders/observe/poincare.wgsl"),
+    ),
+    (
+        "observe/orders.wgsl",
+        include_str!("../../shaders/observe/orders.wgsl"),
+    ),
+    (
+        "integrate.wgsl",
+        include_str!("../../shaders/integrate.wgsl"),
+    ),
+];
 
-/// The full kernel source for one precision: a three-line header fixing
-/// `real` (and with it `WIDE`, as `Real::WIDE`), then the physics, then the
-/// integrator.
-pub fn source<R: Real>() -> String {
+/// Every constant the WGSL shares with Rust, by its name on both sides and
+/// its value: written into the header, so the twins cannot disagree
+/// (tests/layout.rs checks that no WGSL file defines them again).
+pub fn shared_constants() -> Vec<(&'static str, u32)> {
+    vec![
+        ("FLAG_FILM", ph::FLAG_FILM),
+        ("FLAG_FRICTION", ph::FLAG_FRICTION),
+        ("FLAG_FOURIER", ph::FLAG_FOURIER),
+        ("FLAG_FILMS_BOTH", ph::FLAG_FILMS_BOTH),
+        ("FLAG_FILM_IN_CONTACT", ph::FLAG_FILM_IN_CONTACT),
+        ("FLAG_PHI_SERIES", ph::FLAG_PHI_SERIES),
+        ("CONTACT_DRIVE", ph::CONTACT_DRIVE),
+        ("CONTACT_APART", ph::CONTACT_APART),
+        ("CONTACT_BACK", ph::CONTACT_BACK),
+        ("STATUS_NOT_RUN", moments::STATUS_NOT_RUN),
+        ("STATUS_OK", moments::STATUS_OK),
+        ("STATUS_DIVERGED", moments::STATUS_DIVERGED),
+        ("BLOCK", moments::BLOCK),
+        ("LANE_RUNNING", super::layout::LANE_RUNNING),
+        ("LANE_DONE", super::layout::LANE_DONE),
+        ("LANE_DIVERGED", super::layout::LANE_DIVERGED),
+        ("MAX_SEG", MAX_SEG as u32),
+        ("MAX_ORDERS", orders::MAX_ORDERS as u32),
+        ("REGIME_DOUBLE", cuts::REGIME_DOUBLE),
+        ("REGIME_SIGN_NEW_SHIFT", cuts::REGIME_SIGN_NEW_SHIFT),
+        ("REGIME_SIGN_OLD_SHIFT", cuts::REGIME_SIGN_OLD_SHIFT),
+    ]
+}
+
+/// The header: `real` (f32 or f64, and with it `WIDE` as `Real::WIDE`),
+/// REAL_MAX, the phase scale, the shared constants.
+pub fn header<R: Real>() -> String {
     let max = if R::WGSL == "f32" {
         "3.40282346638528859812e38"
     } else {
         "1.7976931348623157e308"
     };
-    format!(
-        "alias real = {};\nconst REAL_MAX: real = {max};\nconst WIDE: bool = {};\n{PHYSICS_WGSL}\n{INTEGRATE_WGSL}",
+    let mut h = format!(
+        "alias real = {};\nconst REAL_MAX: real = {max};\nconst WIDE: bool = {};\n// 2^-32: a u32 phase unit in cycles\nconst PHASE_SCALE: real = {:e};\n",
         R::WGSL,
-        R::WIDE
-    )
+        R::WIDE,
+        ph::PHASE_SCALE
+    );
+    for (name, value) in shared_constants() {
+        h += &format!("const {name}: u32 = {value}u;\n");
+    }
+    h
+}
+
+/// The full kernel source for one precision.
+pub fn source<R: Real>() -> String {
+    let mut s = header::<R>();
+    for (name, text) in FILES {
+        s += &format!("\n// ==== {name} ====\n{text}");
+    }
+    s
 }
 
 /// Mesa's llvmpipe/lavapipe stop an invocation silently after 65,535 loop
@@ -35,33 +118,55 @@ pub fn chunk_cap_bypassed() -> bool {
     std::env::var_os("GEARLUBE_UNSAFE_CHUNK").is_some()
 }
 
+/// What a dispatch's loop count depends on.
+#[derive(Clone, Copy, Debug)]
+pub struct LoopShape {
+    pub substeps: u32,
+    /// mesh-locked: the most cuts in any one sample interval of the batch
+    /// (`stepping::cuts`), else None (sample-locked)
+    pub mesh_cuts: Option<u32>,
+}
+
 /// Loop iterations one sample costs in `integrate`, as lavapipe counts them.
-/// Measured by bisecting the largest chunk that still completes
-/// (examples/capprobe.rs, Mesa 22.3.6): every loop costs its iterations plus
-/// one for the exit test, so the sample loop and the substep loop cost
-/// 2 + substeps (exactly 3.000 and 4.000 at 1 and 2 substeps). The fourier30
-/// series is unrolled in the kernel (with a loop it cost ~33 per call and
-/// slowed every profile 3-4x), so `_fourier` no longer adds anything; it
-/// stays in the signature so callers need not know.
-pub fn loop_iterations_per_sample(substeps: u32, _fourier: bool) -> u64 {
-    2 + substeps as u64
+/// Sample-locked, measured by bisecting the largest chunk that still
+/// completes (examples/capprobe.rs, Mesa 22.3.6): every loop costs its
+/// iterations plus one for the exit test, so the sample loop and the
+/// substep loop cost 2 + substeps (exactly 3.000 and 4.000 at 1 and 2
+/// substeps); the fourier30 series is unrolled. Mesh-locked, one iteration
+/// per step: a sample interval holds at most substeps + E + 1 steps (E the
+/// cuts in it, one more for a piece cut short by a speed change), plus the
+/// loop's exit test: substeps + E + 2 (measured by capprobe, checked in
+/// tests/gpu_kernel.rs).
+pub fn loop_iterations_per_sample(shape: LoopShape) -> u64 {
+    match shape.mesh_cuts {
+        None => 2 + shape.substeps as u64,
+        Some(cuts) => shape.substeps as u64 + cuts as u64 + 3,
+    }
 }
 
 /// Loop iterations of one dispatch of `chunk` samples: the samples, plus the
 /// segment loop (an iteration and the two inner loops' exit tests per
 /// segment, at most two segments per operating point and one more at each
 /// end). `samples_per_point` = discard + average.
-pub fn loop_iterations(chunk: u32, substeps: u32, fourier: bool, samples_per_point: u32) -> u64 {
+pub fn loop_iterations(chunk: u32, shape: LoopShape, samples_per_point: u32) -> u64 {
     let segments = 2 * (chunk as u64).div_ceil(samples_per_point.max(1) as u64) + 2;
-    chunk as u64 * loop_iterations_per_sample(substeps, fourier) + 3 * segments
+    chunk as u64 * loop_iterations_per_sample(shape) + 3 * segments
 }
 
 /// The largest samples-per-dispatch that stays within the budget (0: not
 /// even one sample fits, the substeps must come down).
-pub fn max_chunk(substeps: u32, fourier: bool, samples_per_point: u32) -> u32 {
-    let mut c = (LOOP_BUDGET / loop_iterations_per_sample(substeps, fourier)) as u32;
-    while c > 0 && loop_iterations(c, substeps, fourier, samples_per_point) > LOOP_BUDGET {
+pub fn max_chunk(shape: LoopShape, samples_per_point: u32) -> u32 {
+    let mut c = (LOOP_BUDGET / loop_iterations_per_sample(shape)) as u32;
+    while c > 0 && loop_iterations(c, shape, samples_per_point) > LOOP_BUDGET {
         c -= (c / 64).max(1);
     }
     c
+}
+
+/// The sample-locked shape.
+pub fn sample_locked(substeps: u32) -> LoopShape {
+    LoopShape {
+        substeps,
+        mesh_cuts: None,
+    }
 }

@@ -313,6 +313,11 @@ impl<R: Real> Params<R> {
     }
 }
 
+/// Segments of a mesh cycle the mesh-locked schedule can hold (cuts per
+/// cycle: ψ = 0, the zone edge, the pitch-point crossings; six at most for
+/// the fourier30 profile, measured over contact ratios 1.2-1.99).
+pub const MAX_SEG: usize = 8;
+
 /// One entry of the speed table: what changes with the operating speed.
 ///
 /// The mesh phase advances by 2^32 f_m dt per sample, a whole part I and a
@@ -322,6 +327,12 @@ impl<R: Real> Params<R> {
 /// time j inc_rem passes a multiple of the substep count), so n substeps add
 /// up to I whatever n is, plus the fraction's carry on the first. A midpoint
 /// is half its substep's advance (within 2^-32 of a cycle).
+///
+/// The mesh-locked schedule (`stepping::cuts`, filled by `with_cuts`): the
+/// cycle's segments between cuts, segment k from `seg_start[k]` to the next
+/// (the last to 2^32), integrated in `seg_steps[k]` equal steps, with
+/// `seg_regime[k]` its zone and friction signs. Keyed by the cuts as well as
+/// the speed, so lanes that share both share the entry.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Speed<R> {
@@ -329,16 +340,26 @@ pub struct Speed<R> {
     pub omega_p: R,
     /// RK4 substep length dt / substeps (s)
     pub h: R,
+    /// seconds per unit of the u32 phase, 1 / (2^32 f_m): a mesh-locked
+    /// step's length from its integer phase advance
+    pub h_unit: R,
     /// I / substeps: the mesh-phase advance of a substep, u32 fraction of a cycle
     pub inc_sub: u32,
     /// I mod substeps, spread over the substeps of a sample
     pub inc_rem: u32,
     /// the fraction of the sample's advance below one unit, times 2^32
     pub inc_frac: u32,
+    /// I, the sample's whole advance
+    pub inc_whole: u32,
+    /// segments of the mesh-locked schedule (0: none built)
+    pub n_seg: u32,
+    pub seg_start: [u32; MAX_SEG],
+    pub seg_steps: [u32; MAX_SEG],
+    pub seg_regime: [u32; MAX_SEG],
     pub _pad: u32,
 }
 
-// SAFETY: as for Params: two reals then four u32, no padding for f32 or f64.
+// SAFETY: as for Params: three reals then 30 u32, no padding for f32 or f64.
 unsafe impl<R: Real> bytemuck::Zeroable for Speed<R> {}
 unsafe impl<R: Real> bytemuck::Pod for Speed<R> {}
 
@@ -354,11 +375,43 @@ impl<R: Real> Speed<R> {
         Speed {
             omega_p: R::c(std::f64::consts::PI * rpm / 30.0),
             h: R::c(dt / substeps as f64),
+            h_unit: R::c(1.0 / (f_m * 4294967296.0)),
             inc_sub: inc / substeps,
             inc_rem: inc % substeps,
             inc_frac: frac,
+            inc_whole: inc,
+            n_seg: 0,
+            seg_start: [0; MAX_SEG],
+            seg_steps: [0; MAX_SEG],
+            seg_regime: [0; MAX_SEG],
             _pad: 0,
         }
+    }
+
+    /// The mesh-locked schedule for these cuts: segment k of phase length
+    /// L_k gets n_k = ceil(L_k / ℓ) equal steps, ℓ = I / substeps the
+    /// sample-locked substep's advance, so no step is longer than one
+    /// (integer arithmetic: the same n_k in every precision).
+    pub fn with_cuts(mut self, cuts: &crate::stepping::cuts::Cuts, substeps: u32) -> Self {
+        let n = cuts.start.len();
+        assert!(
+            (2..=MAX_SEG).contains(&n),
+            "{n} cuts per mesh cycle (2..={MAX_SEG} supported)"
+        );
+        let ell = self.inc_whole.max(1) as u64;
+        self.n_seg = n as u32;
+        for k in 0..n {
+            let end = if k + 1 < n {
+                cuts.start[k + 1] as u64
+            } else {
+                1u64 << 32
+            };
+            let len = end - cuts.start[k] as u64;
+            self.seg_start[k] = cuts.start[k];
+            self.seg_steps[k] = (len * substeps as u64).div_ceil(ell).max(1) as u32;
+            self.seg_regime[k] = cuts.regime[k];
+        }
+        self
     }
 
     /// Advances the phase's fraction by one sample; 1 when it wraps (the

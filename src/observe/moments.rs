@@ -1,6 +1,7 @@
-//! Streamed reductions per operating point (MODEL.md §8), CPU twin of the
-//! accumulator functions in `shaders/integrate.wgsl`. Nothing of a trajectory
-//! is stored: each sample updates a few running sums and extremes.
+//! Moments and extremes of each operating point (MODEL.md §8), the first
+//! observer; CPU twin of shaders/observe/moments.wgsl. Nothing of a
+//! trajectory is stored: each sample updates a few running sums and
+//! extremes.
 
 use crate::model::physics::{CONTACT_APART, CONTACT_BACK, FLAG_FILMS_BOTH, Forces};
 use crate::model::{Params, Real};
@@ -156,8 +157,52 @@ pub fn acc_start_average<R: Real>(acc: &mut Acc<R>, e: R) {
     acc.e_ref = e;
 }
 
-/// Add sample `i` (1-based within the averaging window) at state e.
+/// Add sample `i` (1-based within the averaging window) at state e with
+/// the forces there: the sample and its force peaks.
 pub fn acc_add<R: Real>(acc: &mut Acc<R>, p: &Params<R>, i: u32, e: R, f: &Forces<R>) {
+    acc_add_sample(acc, p, i, e, f.contact);
+    acc_add_peaks(acc, &Peaks::of(f));
+}
+
+/// |F_en|, |F_hn| and |T_mp| at the points a scheme takes the peaks at:
+/// the samples (sample-locked), or every step's end (mesh-locked, whose
+/// samples are interpolated states: at least one step ends per sample, so
+/// the peaks see the force at least as often, without a force evaluation
+/// at each sample).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Peaks<R> {
+    pub f_en: R,
+    pub f_hn: R,
+    pub t_mp: R,
+}
+
+impl<R: Real> Peaks<R> {
+    pub fn of(f: &Forces<R>) -> Self {
+        Peaks {
+            f_en: f.f_en.abs(),
+            f_hn: f.f_hn.abs(),
+            t_mp: f.t_mp.abs(),
+        }
+    }
+    pub fn max(self, o: Self) -> Self {
+        Peaks {
+            f_en: self.f_en.max(o.f_en),
+            f_hn: self.f_hn.max(o.f_hn),
+            t_mp: self.t_mp.max(o.t_mp),
+        }
+    }
+}
+
+/// The force peaks.
+pub fn acc_add_peaks<R: Real>(acc: &mut Acc<R>, pk: &Peaks<R>) {
+    acc.max_fen = acc.max_fen.max(pk.f_en);
+    acc.max_fhn = acc.max_fhn.max(pk.f_hn);
+    acc.max_torque = acc.max_torque.max(pk.t_mp);
+}
+
+/// Sample `i` at state e in contact state `contact`: the moments, extremes,
+/// counts and the film.
+pub fn acc_add_sample<R: Real>(acc: &mut Acc<R>, p: &Params<R>, i: u32, e: R, contact: u32) {
     let d = e - acc.e_prev;
     acc.e_prev = e;
     let s = e - acc.e_ref;
@@ -174,10 +219,10 @@ pub fn acc_add<R: Real>(acc: &mut Acc<R>, p: &Params<R>, i: u32, e: R, f: &Force
     }
     acc.min_e = acc.min_e.min(e);
     acc.max_e = acc.max_e.max(e);
-    if f.contact == CONTACT_APART {
+    if contact == CONTACT_APART {
         acc.n_sep += 1;
     }
-    if f.contact == CONTACT_BACK {
+    if contact == CONTACT_BACK {
         acc.n_back += 1;
     }
     let mut film = (-(e + p.delta_s)).max(R::zero());
@@ -185,9 +230,6 @@ pub fn acc_add<R: Real>(acc: &mut Acc<R>, p: &Params<R>, i: u32, e: R, f: &Force
         film = film.min((e + p.delta_s + R::c(2.0) * p.b).max(R::zero()));
     }
     acc.min_film = acc.min_film.min(film);
-    acc.max_fen = acc.max_fen.max(f.f_en.abs());
-    acc.max_fhn = acc.max_fhn.max(f.f_hn.abs());
-    acc.max_torque = acc.max_torque.max(f.t_mp.abs());
 }
 
 /// Metrics of an averaging window of n samples.

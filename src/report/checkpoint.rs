@@ -6,7 +6,7 @@
 //! as the bits of their f64 so a resumed CSV is byte-identical. A torn last
 //! line (power loss mid-write) is ignored.
 
-use crate::engine::{Row, Status};
+use crate::engine::{Diag, Row, Status};
 use crate::solver::Metrics;
 use anyhow::{Context, Result, bail};
 use serde_json::{Value, json};
@@ -32,22 +32,50 @@ fn status_code(s: Status) -> u64 {
     }
 }
 
+fn hex(x: f64) -> String {
+    format!("{:016x}", x.to_bits())
+}
+
+fn unhex(v: &Value) -> Option<f64> {
+    Some(f64::from_bits(u64::from_str_radix(v.as_str()?, 16).ok()?))
+}
+
 fn row_json(r: &Row) -> Value {
     let m = &r.m;
-    let reals = m.reals();
-    let bits: Vec<String> = reals
-        .iter()
-        .map(|x| format!("{:016x}", x.to_bits()))
-        .collect();
-    json!({"m": bits, "s": status_code(r.status), "d": m.diverged_sample, "k": m.status})
+    let bits: Vec<String> = m.reals().iter().map(|x| hex(*x)).collect();
+    let d = &r.diag;
+    json!({
+        "m": bits,
+        "s": status_code(r.status),
+        "d": m.diverged_sample,
+        "k": m.status,
+        "p": d.period,
+        "sp": hex(d.spread),
+        "a": d.amps.iter().map(|x| hex(*x)).collect::<Vec<_>>(),
+        "x": d.sections.iter().map(|x| [hex(x[0]), hex(x[1])]).collect::<Vec<_>>(),
+    })
 }
 
 fn row_from(v: &Value) -> Option<Row> {
     let bits = v["m"].as_array()?;
     let mut x = [0f64; 12];
     for (i, b) in bits.iter().enumerate().take(12) {
-        x[i] = f64::from_bits(u64::from_str_radix(b.as_str()?, 16).ok()?);
+        x[i] = unhex(b)?;
     }
+    let diag = Diag {
+        period: v["p"].as_u64()? as u32,
+        spread: unhex(&v["sp"])?,
+        amps: v["a"]
+            .as_array()?
+            .iter()
+            .map(unhex)
+            .collect::<Option<_>>()?,
+        sections: v["x"]
+            .as_array()?
+            .iter()
+            .map(|p| Some([unhex(&p[0])?, unhex(&p[1])?]))
+            .collect::<Option<_>>()?,
+    };
     let status = match v["s"].as_u64()? {
         0 => Status::Ok,
         1 => Status::Diverged,
@@ -56,6 +84,7 @@ fn row_from(v: &Value) -> Option<Row> {
     Some(Row {
         m: Metrics::from_reals(x, v["k"].as_u64()? as u32, v["d"].as_u64()? as u32),
         status,
+        diag,
     })
 }
 

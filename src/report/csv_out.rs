@@ -1,37 +1,59 @@
 //! Result rows as CSV: one row per operating point.
+//!
+//! Every number is written as the shortest text that reads back to the value
+//! at the precision it was computed in: a GPU f32 result as an f32 (4.620838e3,
+//! not the 4.62083837890625e3 its widening to f64 would print, digits that
+//! were never computed), a CPU or f64 result as an f64.
 
 use crate::config::Direction;
 use crate::config::param_spec;
 use crate::engine::{Row, Status};
+use crate::observe::Diagnostics;
 use crate::schedule::Lane;
 use anyhow::Result;
 
-pub use crate::solver::reduce::METRIC_NAMES as METRIC_COLUMNS;
+pub use crate::observe::moments::METRIC_NAMES as METRIC_COLUMNS;
 
-pub fn header(extra: &[&str], sweep: bool) -> Vec<String> {
+/// How the results are written.
+#[derive(Clone, Debug)]
+pub struct Layout<'a> {
+    /// swept scalar parameters beyond viscosity and film width
+    pub extra: &'a [&'a str],
+    /// a sweep: the direction column
+    pub sweep: bool,
+    pub diag: &'a Diagnostics,
+    /// the metrics were computed in f32
+    pub f32: bool,
+}
+
+pub fn header(l: &Layout) -> Vec<String> {
     let mut h: Vec<String> = ["model", "speed_rpm", "viscosity", "film_width"]
         .iter()
         .map(|s| s.to_string())
         .collect();
-    h.extend(extra.iter().map(|s| s.to_string()));
-    if sweep {
+    h.extend(l.extra.iter().map(|s| s.to_string()));
+    if l.sweep {
         h.push("direction".into());
     }
     h.extend(METRIC_COLUMNS.iter().map(|s| s.to_string()));
+    h.extend(l.diag.columns());
     h.push("status".into());
     h.push("diverged_sample".into());
     h
 }
 
-fn num(x: f64) -> String {
-    if x.is_finite() {
-        format!("{x:e}")
-    } else {
+/// The shortest text that round-trips at the computed precision.
+pub fn num(x: f64, f32: bool) -> String {
+    if !x.is_finite() {
         "NaN".into()
+    } else if f32 {
+        format!("{:e}", x as f32)
+    } else {
+        format!("{x:e}")
     }
 }
 
-pub fn record(lane: &Lane, k: usize, row: &Row, extra: &[&str], sweep: bool) -> Vec<String> {
+pub fn record(lane: &Lane, k: usize, row: &Row, l: &Layout) -> Vec<String> {
     let mut phys = lane.phys.clone();
     let mut r = vec![
         lane.opt.model.name().to_string(),
@@ -39,26 +61,37 @@ pub fn record(lane: &Lane, k: usize, row: &Row, extra: &[&str], sweep: bool) -> 
         format!("{}", lane.phys.viscosity),
         format!("{}", lane.phys.film_width),
     ];
-    for key in extra {
+    for key in l.extra {
         r.push(format!(
             "{}",
             *(param_spec(key).expect("known").field)(&mut phys)
         ));
     }
-    if sweep {
+    if l.sweep {
         r.push(match lane.direction {
             Some(Direction::Down) => "down".into(),
             _ => "up".into(),
         });
     }
-    let m = &row.m;
     let ok = row.status == Status::Ok;
-    for x in m.reals() {
-        r.push(if ok { num(x) } else { "NaN".into() });
+    let value = |x: f64| if ok { num(x, l.f32) } else { "NaN".into() };
+    for x in row.m.reals() {
+        r.push(value(x));
+    }
+    if l.diag.poincare_points > 0 {
+        r.push(if ok {
+            row.diag.period.to_string()
+        } else {
+            String::new()
+        });
+        r.push(value(row.diag.spread));
+    }
+    for j in 0..l.diag.harmonics.len() {
+        r.push(value(row.diag.amps.get(j).copied().unwrap_or(f64::NAN)));
     }
     r.push(row.status.name().into());
     r.push(if row.status == Status::Diverged {
-        m.diverged_sample.to_string()
+        row.m.diverged_sample.to_string()
     } else {
         String::new()
     });
@@ -66,12 +99,45 @@ pub fn record(lane: &Lane, k: usize, row: &Row, extra: &[&str], sweep: bool) -> 
 }
 
 /// The whole CSV as bytes.
-pub fn render(lanes: &[Lane], rows: &[Vec<Row>], extra: &[&str], sweep: bool) -> Result<Vec<u8>> {
+pub fn render(lanes: &[Lane], rows: &[Vec<Row>], l: &Layout) -> Result<Vec<u8>> {
     let mut w = csv::Writer::from_writer(vec![]);
-    w.write_record(header(extra, sweep))?;
+    w.write_record(header(l))?;
     for (lane, lr) in lanes.iter().zip(rows) {
         for (k, row) in lr.iter().enumerate() {
-            w.write_record(record(lane, k, row, extra, sweep))?;
+            w.write_record(record(lane, k, row, l))?;
+        }
+    }
+    Ok(w.into_inner()?)
+}
+
+/// The kept Poincaré section points of every row: the row's axis columns
+/// (and direction), then `cycle` (1 = the oldest kept), `dte` (m) and
+/// `dte_rate` (m/s) at the cycle's start ψ = 0.
+pub fn render_sections(lanes: &[Lane], rows: &[Vec<Row>], l: &Layout) -> Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(vec![]);
+    let mut h: Vec<String> = header(l)
+        .into_iter()
+        .take(4 + l.extra.len() + l.sweep as usize)
+        .collect();
+    h.extend(["cycle", "dte", "dte_rate"].map(String::from));
+    w.write_record(&h)?;
+    for (lane, lr) in lanes.iter().zip(rows) {
+        let dte_static = lane.phys.derived().dte_static;
+        for (k, row) in lr.iter().enumerate() {
+            if row.status != Status::Ok {
+                continue;
+            }
+            let axes: Vec<String> = record(lane, k, row, l)
+                .into_iter()
+                .take(h.len() - 3)
+                .collect();
+            for (c, x) in row.diag.sections.iter().enumerate() {
+                let mut r = axes.clone();
+                r.push((c + 1).to_string());
+                r.push(num(dte_static + x[0], false));
+                r.push(num(x[1], l.f32));
+                w.write_record(&r)?;
+            }
         }
     }
     Ok(w.into_inner()?)

@@ -66,29 +66,24 @@ pub fn validate_chunk(cfg: &Config, lanes: &[Lane]) -> Result<(), ConfigError> {
     }
     let spp = cfg.sim.discard + cfg.sim.average;
     let chunk = chunk.min(spp.max(1));
-    let mut seen: Vec<(u32, bool)> = vec![];
+    let mut seen = std::collections::HashSet::new();
     for lane in lanes {
         let (n, _) = substeps::choose(
             &substeps::bound(&lane.phys, &lane.opt, cfg.sim.dt),
             cfg.sim.substeps,
         );
-        let fourier = lane.opt.profile == crate::model::ContactProfile::Fourier30;
-        if seen.contains(&(n, fourier)) {
+        let shape = crate::engine::loop_shape(lane, &cfg.sim, n);
+        if !seen.insert((shape.substeps, shape.mesh_cuts)) {
             continue;
         }
-        seen.push((n, fourier));
-        let cap = crate::gpu::shader::max_chunk(n, fourier, spp);
+        let cap = crate::gpu::shader::max_chunk(shape, spp);
         if chunk > cap {
             return Err(ConfigError {
                 file: cfg.file.display().to_string(),
                 key: "[simulation] chunk_samples".into(),
                 message: format!(
-                    "{chunk} is not allowed: at most {cap} samples per dispatch stay under the software driver's loop cap with {n} substeps{} (leave the key out for the largest)",
-                    if fourier {
-                        " and the fourier30 profile"
-                    } else {
-                        ""
-                    }
+                    "{chunk} is not allowed: at most {cap} samples per dispatch stay under the software driver's loop cap with {n} substeps ({} stepping; leave the key out for the largest)",
+                    cfg.sim.stepping.name()
                 ),
             });
         }

@@ -3,27 +3,16 @@
 //! CPU twin of the kernel's main loop in `shaders/integrate.wgsl`; a grid
 //! instance is a lane of one speed.
 
-use super::reduce::{
-    Acc, Metrics, STATUS_DIVERGED, acc_add, acc_finish, acc_reset, acc_start_average, is_sane,
-};
 use crate::model::physics::Forces;
 use crate::model::{Params, Real, Speed};
-
-/// Advances the state by one sample interval.
-pub trait Stepper<R: Real> {
-    /// Returns the forces at the new state.
-    fn sample(
-        &mut self,
-        p: &Params<R>,
-        sp: &Speed<R>,
-        psi: &mut u32,
-        e: &mut R,
-        v: &mut R,
-    ) -> Forces<R>;
-    /// Called when a lane starts or changes speed (or the state was set
-    /// from outside).
-    fn reset(&mut self) {}
-}
+use crate::observe::Diagnostics;
+use crate::observe::moments::{
+    Acc, Metrics, STATUS_DIVERGED, acc_add_peaks, acc_add_sample, acc_finish, acc_reset,
+    acc_start_average, is_sane,
+};
+use crate::observe::orders::{OrderAcc, orders_add, orders_finish, orders_reset};
+use crate::observe::poincare::{chronological, poincare_add};
+use crate::stepping::{Clock, Stepper};
 
 /// State of an instance between samples.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -51,10 +40,21 @@ pub struct Sample<'a, R> {
     pub forces: &'a Forces<R>,
 }
 
-/// Runs a lane and returns one `Metrics` per speed. A lane that diverges
-/// reports the point where it did as diverged and the rest as not run
-/// (status 0), exactly as the GPU leaves them.
-pub fn run_lane<R: Real, S: Stepper<R>>(
+/// An observer of the averaged samples.
+pub type Observer<'a, R> = &'a mut dyn FnMut(&Sample<R>);
+
+/// Everything one operating point reports: the moments, the kept section
+/// points (oldest first, deviations e and rates) and the order amplitudes.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Point<R> {
+    pub m: Metrics<R>,
+    pub sections: Vec<[f64; 2]>,
+    pub amps: Vec<R>,
+}
+
+/// Runs a lane and returns its moments per speed (no other diagnostics);
+/// `observe` sees every averaged sample with the forces there.
+pub fn run_lane<R: Real, S: Stepper<R> + ?Sized>(
     p: &Params<R>,
     speeds: &[Speed<R>],
     win: Window,
@@ -62,39 +62,99 @@ pub fn run_lane<R: Real, S: Stepper<R>>(
     start: Start<R>,
     mut observe: impl FnMut(&Sample<R>),
 ) -> (Vec<Metrics<R>>, Start<R>) {
-    let Start {
-        mut e,
-        mut v,
-        mut psi,
-    } = start;
-    let mut out = vec![Metrics::default(); speeds.len()];
+    let (pts, end) = run_lane_observed(
+        p,
+        speeds,
+        win,
+        &Diagnostics::none(),
+        stepper,
+        start,
+        Some(&mut observe),
+    );
+    (pts.into_iter().map(|x| x.m).collect(), end)
+}
+
+/// Runs a lane with the diagnostics `diag` and returns one `Point` per
+/// speed. A lane that diverges reports the point where it did as diverged
+/// and the rest as not run (status 0), exactly as the GPU leaves them.
+pub fn run_lane_observed<R: Real, S: Stepper<R> + ?Sized>(
+    p: &Params<R>,
+    speeds: &[Speed<R>],
+    win: Window,
+    diag: &Diagnostics,
+    stepper: &mut S,
+    start: Start<R>,
+    mut observe: Option<Observer<R>>,
+) -> (Vec<Point<R>>, Start<R>) {
+    let Start { mut e, mut v, psi } = start;
+    let mut clock = Clock::at(psi);
+    let m = diag.orders_m();
+    let mut out = vec![Point::default(); speeds.len()];
     let mut acc = Acc::default();
+    let mut ord = vec![OrderAcc::<R>::default(); m.len()];
+    let mut ring = vec![[R::zero(); 2]; diag.poincare_points as usize];
+    let total = win.discard + win.average;
     for (k, sp) in speeds.iter().enumerate() {
         stepper.reset();
         acc_reset(&mut acc, e);
-        for i in 1..=win.discard + win.average {
-            let f = stepper.sample(p, sp, &mut psi, &mut e, &mut v);
+        orders_reset(&mut ord);
+        let mut count = 0u32;
+        clock.frac = 0;
+        for i in 1..=total {
+            let averaging = i > win.discard;
+            let mut section = |se: R, sv: R| {
+                if averaging {
+                    poincare_add(&mut ring, &mut count, se, sv);
+                }
+            };
+            let so = stepper.sample(p, sp, &mut clock, &mut e, &mut v, i == total, &mut section);
             if !is_sane(p, e, v) {
-                out[k].status = STATUS_DIVERGED;
-                out[k].diverged_sample = i;
-                return (out, Start { e, v, psi });
+                out[k].m.status = STATUS_DIVERGED;
+                out[k].m.diverged_sample = i;
+                return (
+                    out,
+                    Start {
+                        e,
+                        v,
+                        psi: clock.psi,
+                    },
+                );
             }
-            if i <= win.discard {
+            if !averaging {
                 acc_start_average(&mut acc, e);
             } else {
                 let j = i - win.discard;
-                acc_add(&mut acc, p, j, e, &f);
-                observe(&Sample {
-                    speed_index: k,
-                    index: j,
-                    psi,
-                    e,
-                    v,
-                    forces: &f,
-                });
+                acc_add_sample(&mut acc, p, j, e, so.contact);
+                acc_add_peaks(&mut acc, &so.peaks);
+                orders_add(&mut ord, &m, j, e - acc.e_ref, clock.cycles, clock.psi);
+                if let Some(obs) = observe.as_mut() {
+                    let f = so
+                        .forces
+                        .unwrap_or_else(|| stepper.sample_forces(p, sp, &clock, e, v));
+                    obs(&Sample {
+                        speed_index: k,
+                        index: j,
+                        psi: clock.psi,
+                        e,
+                        v,
+                        forces: &f,
+                    });
+                }
             }
         }
-        out[k] = acc_finish(&acc, p, win.average);
+        let mean_s = (acc.tot_e + acc.blk_e) / R::c(win.average as f64);
+        out[k] = Point {
+            m: acc_finish(&acc, p, win.average),
+            sections: chronological(&ring, count),
+            amps: orders_finish(&ord, mean_s, win.average),
+        };
     }
-    (out, Start { e, v, psi })
+    (
+        out,
+        Start {
+            e,
+            v,
+            psi: clock.psi,
+        },
+    )
 }

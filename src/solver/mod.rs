@@ -1,10 +1,10 @@
-//! Steppers and the lane driver on the CPU: fixed-step RK4 (f32 or f64, the
-//! kernel's twin) and adaptive Dormand–Prince RK45 in f64 (the reference).
+//! The CPU drivers: the lane (an instance walking its speeds with its
+//! observers) and the adaptive Dormand–Prince RK45 in f64, the reference the
+//! fixed-step schemes of `stepping` are checked against.
 
 pub mod lane;
-pub mod reduce;
-pub mod rk4;
 pub mod rk45;
 
-pub use lane::{Start, Stepper, Window, run_lane};
-pub use reduce::Metrics;
+pub use crate::observe::moments::Metrics;
+pub use crate::stepping::Stepper;
+pub use lane::{Point, Start, Window, run_lane, run_lane_observed};

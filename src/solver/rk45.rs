@@ -8,8 +8,8 @@
 //! steppers offer neither regime-locked stages nor exact landing on both kinds
 //! of breakpoint, so the solver here
 //! - splits every sample interval at the known phases (zone edges, wrap, the
-//!   pitch-point crossings of each pair, found once per instance by root
-//!   finding, so the `fourier30` profile's extra crossings are included),
+//!   pitch-point crossings of each pair, `stepping::cuts::reversals`, so the
+//!   `fourier30` profile's extra crossings are included),
 //! - holds the regime (zone, friction signs, contact state) fixed across each
 //!   step, so every stage sees one smooth vector field,
 //! - on a contact change inside a step, finds the crossing by regula falsi on
@@ -20,12 +20,12 @@
 //! times the static deflection for DTE and times deflection x natural
 //! frequency for its rate.
 
-use super::lane::Stepper;
 use crate::model::physics::{
-    CONTACT_APART, CONTACT_BACK, Forces, PHASE_SCALE, Regime, contact_point, contact_state, forces,
+    CONTACT_APART, CONTACT_BACK, PHASE_SCALE, Regime, contact_point, contact_state, forces,
     forces_in, mesh_at, pair_at,
 };
 use crate::model::{Params, Speed};
+use crate::stepping::{Clock, StepOut, Stepper, cuts};
 
 pub const DEFAULT_RTOL: f64 = 1e-9;
 
@@ -81,40 +81,9 @@ pub struct Rk45 {
     atol: Y,
     h: f64,
     mode: Option<u32>,
-    /// the phase's fraction below one unit (`Speed`), as RK4 carries it
-    frac: u32,
     pub steps: u64,
     pub rejected: u64,
     pub events: u64,
-}
-
-/// Where u_s of a pair at contact point s(ψ) (+ offset) changes sign, for ψ in
-/// [lo, hi): a fine scan plus bisection (sign is what friction sees).
-fn sliding_reversals(p: &Params<f64>, offset: f64, lo: f64, hi: f64, out: &mut Vec<f64>) {
-    let us = |psi: f64| pair_at(p, contact_point(p, psi) + offset, 1.0).u_s;
-    let n = 20000;
-    let mut a = lo;
-    let mut fa = us(a);
-    for i in 1..=n {
-        let b = lo + (hi - lo) * i as f64 / n as f64;
-        let fb = us(b);
-        if (fa < 0.0) != (fb < 0.0) && fa != 0.0 {
-            let (mut x0, mut x1) = (a, b);
-            for _ in 0..60 {
-                let m = 0.5 * (x0 + x1);
-                if (us(m) < 0.0) == (fa < 0.0) {
-                    x0 = m
-                } else {
-                    x1 = m
-                }
-            }
-            if x1 < hi {
-                out.push(x1);
-            }
-        }
-        a = b;
-        fa = fb;
-    }
 }
 
 impl Rk45 {
@@ -124,10 +93,7 @@ impl Rk45 {
         if zone > 0.0 {
             breaks.push(zone);
         }
-        sliding_reversals(p, 0.0, 0.0, 1.0, &mut breaks);
-        if zone > 0.0 {
-            sliding_reversals(p, p.p_b, 0.0, zone, &mut breaks);
-        }
+        breaks.extend(cuts::reversals(p));
         breaks.sort_by(|a, b| a.partial_cmp(b).unwrap());
         breaks.dedup();
         let omega_n = (2.0 * p.k_pair * p.inv_me).sqrt();
@@ -139,7 +105,6 @@ impl Rk45 {
             atol: Y::new(floor, floor * omega_n),
             h: dt,
             mode: None,
-            frac: 0,
             steps: 0,
             rejected: 0,
             events: 0,
@@ -232,41 +197,43 @@ impl Stepper<f64> for Rk45 {
     /// (a reused stepper must not carry the previous lane's).
     fn reset(&mut self) {
         self.mode = None;
-        self.frac = 0;
     }
 
     fn sample(
         &mut self,
         p: &Params<f64>,
         sp: &Speed<f64>,
-        psi: &mut u32,
+        clock: &mut Clock,
         e: &mut f64,
         v: &mut f64,
-    ) -> Forces<f64> {
+        _last: bool,
+        section: &mut dyn FnMut(f64, f64),
+    ) -> StepOut<f64> {
         // a table for one substep: inc_sub is then the whole sample's advance
         debug_assert_eq!(sp.inc_rem, 0, "RK45 needs Speed::new(.., 1)");
         // the continuous phase between the sample's ends, fraction included
-        let psi0 = (*psi as f64 + self.frac as f64 * PHASE_SCALE) * PHASE_SCALE;
+        let psi0 = (clock.psi as f64 + clock.frac as f64 * PHASE_SCALE) * PHASE_SCALE;
         let dpsi = (sp.inc_sub as f64 + sp.inc_frac as f64 * PHASE_SCALE) * PHASE_SCALE;
         let dt = self.dt;
         let psi_at = move |t: f64| psi0 + dpsi * t / dt;
-        // segment ends: known phase breakpoints inside (0, dt), then dt
-        let mut ends = Vec::with_capacity(8);
+        // segment ends: known phase breakpoints inside (0, dt), then dt;
+        // true where a cycle starts (the break at ψ = 0)
+        let mut ends: Vec<(f64, bool)> = Vec::with_capacity(8);
         for m in 0..=(dpsi.ceil() as i64 + 1) {
             for &b in &self.breaks {
                 let t = (b + m as f64 - psi0) / dpsi * dt;
                 if t > 0.0 && t < dt * (1.0 - 1e-12) {
-                    ends.push(t);
+                    ends.push((t, b == 0.0));
                 }
             }
         }
-        ends.sort_by(|a, b| a.partial_cmp(b).unwrap());
-        ends.push(dt);
+        ends.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap());
+        ends.push((dt, false));
         let mut y = Y::new(*e, *v);
         let mut mode = self.mode.unwrap_or_else(|| contact_state(p, *e));
         let mut tau = 0.0;
         let mut events_here = 0;
-        for &end in &ends {
+        for &(end, cycle_start) in &ends {
             while tau < end {
                 let mid = 0.5 * (tau + end);
                 let reg = self.regime(p, psi_at(mid), sp.omega_p, mode);
@@ -287,7 +254,7 @@ impl Stepper<f64> for Rk45 {
                     if self.h < 1e-14 * dt {
                         // cannot meet the tolerance: let the lane's sanity check see it
                         *e = f64::NAN;
-                        return forces(p, *psi, sp.omega_p, *e, *v);
+                        return StepOut::at(forces(p, clock.psi, sp.omega_p, *e, *v));
                     }
                     continue;
                 }
@@ -352,12 +319,14 @@ impl Stepper<f64> for Rk45 {
                 }
                 tau = if last && !event { end } else { tau + h_acc };
             }
+            if cycle_start {
+                section(y[0], y[1]);
+            }
         }
         self.mode = Some(mode);
         *e = y[0];
         *v = y[1];
-        let extra = sp.sample_carry(&mut self.frac);
-        *psi = psi.wrapping_add(sp.inc_sub).wrapping_add(extra);
-        forces(p, *psi, sp.omega_p, *e, *v)
+        clock.advance(sp);
+        StepOut::at(forces(p, clock.psi, sp.omega_p, *e, *v))
     }
 }

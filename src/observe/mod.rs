@@ -1,0 +1,67 @@
+//! What is kept of a trajectory, one observer per diagnostic, each with a
+//! WGSL twin of the same name in shaders/observe/: the moments and extremes
+//! of MODEL.md §8 (always), the Poincaré section and the mesh-order
+//! amplitudes of §10 (`[diagnostics]`, on by default, compiled out of the
+//! kernel when off). Each has reset / add / finish, its own columns and its
+//! own buffer.
+
+pub mod moments;
+pub mod orders;
+pub mod poincare;
+
+use serde::Serialize;
+
+/// `[diagnostics]`: which observers run beyond the moments.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Diagnostics {
+    /// section points kept per operating point (0: no section, no period)
+    pub poincare_points: u32,
+    /// mesh orders k (4k whole, 0 < k <= 8), as written
+    pub harmonics: Vec<f64>,
+}
+
+impl Default for Diagnostics {
+    fn default() -> Self {
+        Diagnostics {
+            poincare_points: 64,
+            harmonics: vec![0.5, 1.0, 2.0, 3.0],
+        }
+    }
+}
+
+impl Diagnostics {
+    /// None: only the moments.
+    pub fn none() -> Self {
+        Diagnostics {
+            poincare_points: 0,
+            harmonics: vec![],
+        }
+    }
+
+    /// m = 4k of each order.
+    pub fn orders_m(&self) -> Vec<u32> {
+        self.harmonics
+            .iter()
+            .map(|k| (4.0 * k).round() as u32)
+            .collect()
+    }
+
+    /// The CSV columns after the moments: period and spread with a section,
+    /// then amp_<k> per order, k as written in the config.
+    pub fn columns(&self) -> Vec<String> {
+        let mut c = vec![];
+        if self.poincare_points > 0 {
+            c.push("period".to_string());
+            c.push("poincare_spread".to_string());
+        }
+        for k in &self.harmonics {
+            c.push(format!("amp_{}", order_name(*k)));
+        }
+        c
+    }
+}
+
+/// An order as the config writes it: 0.5, 1, 2.25.
+pub fn order_name(k: f64) -> String {
+    format!("{k}")
+}

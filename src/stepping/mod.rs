@@ -1,0 +1,93 @@
+//! How the state is carried from one sample to the next, CPU twins of
+//! shaders/stepping/: the sample clock, the paper's sample-locked RK4, RK4
+//! locked to the mesh cycle with its cuts, and the Hermite sampler. (The
+//! adaptive reference stepper, RK45, is in `solver`.)
+
+pub mod clock;
+pub mod cuts;
+pub mod hermite;
+pub mod mesh_locked;
+pub mod sample_locked;
+
+pub use clock::Clock;
+
+use crate::model::physics::{Forces, forces};
+use crate::model::{Params, Real, Speed};
+use crate::observe::moments::Peaks;
+
+/// What a scheme reports of a sample: the contact state there, the force
+/// peaks it takes for this sample interval, and the forces at the sample
+/// when it has them anyway (the sample-locked step ends there).
+#[derive(Clone, Copy, Debug)]
+pub struct StepOut<R> {
+    pub contact: u32,
+    pub peaks: Peaks<R>,
+    pub forces: Option<Forces<R>>,
+}
+
+impl<R: Real> StepOut<R> {
+    /// A sample at which the scheme evaluated the forces.
+    pub fn at(f: Forces<R>) -> Self {
+        StepOut {
+            contact: f.contact,
+            peaks: Peaks::of(&f),
+            forces: Some(f),
+        }
+    }
+}
+
+/// `[simulation] stepping`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Stepping {
+    /// the paper's: `substeps` RK4 steps per sample, wherever the mesh's
+    /// jumps fall
+    SampleLocked,
+    /// steps that end on the cuts of the mesh cycle, samples by Hermite
+    /// interpolation
+    MeshLocked,
+}
+
+impl Stepping {
+    pub fn name(self) -> &'static str {
+        match self {
+            Stepping::SampleLocked => "sample-locked",
+            Stepping::MeshLocked => "mesh-locked",
+        }
+    }
+}
+
+/// Advances the state by one sample interval.
+pub trait Stepper<R: Real> {
+    /// Moves (e, v) and the clock to the next sample and reports it; every
+    /// cycle start passed on the way goes to `section` (its state). `last`:
+    /// the operating point's last sample (a sweep continues from it).
+    #[allow(clippy::too_many_arguments)]
+    fn sample(
+        &mut self,
+        p: &Params<R>,
+        sp: &Speed<R>,
+        clock: &mut Clock,
+        e: &mut R,
+        v: &mut R,
+        last: bool,
+        section: &mut dyn FnMut(R, R),
+    ) -> StepOut<R>;
+    /// The forces at the last sample (for observers that want them, such as
+    /// `trace`), in the regime the scheme integrated it in.
+    fn sample_forces(&self, p: &Params<R>, sp: &Speed<R>, clock: &Clock, e: R, v: R) -> Forces<R> {
+        forces(p, clock.psi, sp.omega_p, e, v)
+    }
+    /// Called when a lane starts or changes speed (or the state was set
+    /// from outside).
+    fn reset(&mut self) {}
+}
+
+/// The fixed-step stepper of a scheme (the speed table must hold the
+/// mesh-locked schedule for `MeshLocked`: `Speed::with_cuts`).
+pub fn fixed<R: Real>(s: Stepping, dt: f64, substeps: u32) -> Box<dyn Stepper<R>> {
+    match s {
+        Stepping::SampleLocked => Box::new(sample_locked::Rk4::new(dt, substeps)),
+        Stepping::MeshLocked => Box::new(mesh_locked::MeshLocked::new(substeps)),
+    }
+}
