@@ -79,11 +79,12 @@ fn grid_writes_csv_and_manifest_on_both_backends() {
         let header: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
         assert_eq!(
             header.join(","),
-            "model,speed_rpm,viscosity,film_width,torque,rdte,odte,dte_mean,dte_std,dte_min,dte_max,separated_fraction,back_contact_fraction,min_film,max_fen,max_fhn,max_torque,status,diverged_sample"
+            "model,speed_rpm,viscosity,film_width,torque,rdte,odte,dte_mean,dte_std,dte_min,dte_max,separated_fraction,back_contact_fraction,min_film,max_fen,max_fhn,max_torque,period,poincare_spread,amp_0.5,amp_1,amp_2,amp_3,status,diverged_sample"
         );
         let rs = rows(&csv_path);
         assert_eq!(rs.len(), 3 * 2 * 2 * 2, "Cartesian product of the axes");
-        assert!(rs.iter().all(|r| &r[17] == "ok"));
+        let st = header.iter().position(|h| h == "status").unwrap();
+        assert!(rs.iter().all(|r| &r[st] == "ok"));
         let man: serde_json::Value = serde_json::from_str(
             &std::fs::read_to_string(d.path().join(format!("{backend}.manifest.json"))).unwrap(),
         )
@@ -334,9 +335,12 @@ fn hundred_thousand_instances_on_the_software_adapter() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let rs = rows(&out);
     assert_eq!(rs.len(), 100_000);
+    let h = header_of(&out);
+    let col = |name: &str| h.iter().position(|x| x == name).unwrap();
+    let (first, last) = (col("rdte"), col("max_torque"));
     for r in &rs {
-        assert_eq!(&r[16], "ok", "{r:?}");
-        for c in 4..16 {
+        assert_eq!(&r[col("status")], "ok", "{r:?}");
+        for c in first..=last {
             assert!(r[c].parse::<f64>().unwrap().is_finite(), "{r:?}");
         }
     }
@@ -362,11 +366,11 @@ fn hundred_thousand_instances_on_the_software_adapter() {
         let g = |k: usize| rs[i][k].parse::<f64>().unwrap();
         let f = lanes[i].opt.model.has_friction() as usize;
         // RDTE on its deviation, relative to the peak to peak; ODTE relative
-        w[f][0] = w[f][0].max((g(4) - m.rdte).abs() / (m.dte_max - m.dte_min));
-        w[f][1] = w[f][1].max((g(5) / m.odte - 1.0).abs());
+        w[f][0] = w[f][0].max((g(col("rdte")) - m.rdte).abs() / (m.dte_max - m.dte_min));
+        w[f][1] = w[f][1].max((g(col("odte")) / m.odte - 1.0).abs());
         // sample counts: one sample of 50 at most may sit on the other side
         assert!(
-            (g(10) - m.separated_fraction).abs() <= 1.5 / 50.0,
+            (g(col("separated_fraction")) - m.separated_fraction).abs() <= 1.5 / 50.0,
             "{:?} vs {m:?}",
             rs[i]
         );

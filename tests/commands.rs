@@ -440,3 +440,147 @@ fn chunk_samples_beyond_the_loop_cap_is_a_config_error() {
     assert!(e.contains("did not finish"), "{e}");
     assert!(!out.exists());
 }
+
+#[test]
+fn diagnostics_columns_sections_file_and_period_map() {
+    let d = tempfile::tempdir().unwrap();
+    let cfg = write(
+        d.path(),
+        "g.toml",
+        "model = \"DNF\"\n[simulation]\nstepping = \"mesh-locked\"\ndiscard = 20000\naverage = 2000\n[diagnostics]\npoincare_points = 16\nharmonics = [1, 2.5]\n[grid]\nspeed_rpm = [1217.0, 3011.0, 6011.0]\ntorque = [100.0, 150.0]\n",
+    );
+    let out = d.path().join("g.csv");
+    let o = ok(bin()
+        .args(["grid"])
+        .arg(&cfg)
+        .args(["--backend", "gpu", "--poincare", "--plot", "-o"])
+        .arg(&out));
+    let (h, rows) = records(&out);
+    let c = |n: &str| {
+        h.iter()
+            .position(|x| x == n)
+            .unwrap_or_else(|| panic!("no column {n} in {h:?}"))
+    };
+    // after max_torque: period, spread, amp_<k> as the config writes k
+    assert_eq!(
+        h[c("max_torque") + 1..c("status")],
+        ["period", "poincare_spread", "amp_1", "amp_2.5"]
+    );
+    for r in &rows {
+        // permanent contact, mesh-locked: period 1
+        assert_eq!(&r[c("period")], "1", "{r:?}");
+        assert!(r[c("amp_1")].parse::<f64>().unwrap() > 1e-7, "{r:?}");
+        // f32 results written as f32: no more than 9 significant digits
+        let m = r[c("odte")]
+            .split('e')
+            .next()
+            .unwrap()
+            .replace(['.', '-'], "");
+        assert!(m.len() <= 9, "{}", &r[c("odte")]);
+    }
+    // the kept section points: 16 per row, the row's axes, cycle, dte, rate
+    let (ph, prows) = records(&d.path().join("g_poincare.csv"));
+    assert_eq!(
+        ph,
+        [
+            "model",
+            "speed_rpm",
+            "viscosity",
+            "film_width",
+            "torque",
+            "cycle",
+            "dte",
+            "dte_rate"
+        ]
+    );
+    assert_eq!(prows.len(), 6 * 16);
+    assert!(
+        prows
+            .iter()
+            .all(|r| (1..=16).contains(&r[5].parse::<u32>().unwrap()))
+    );
+    // a period map of speed x torque
+    assert!(stderr(&o).contains("g_period.png"), "{}", stderr(&o));
+    let b = std::fs::read(d.path().join("g_period.png")).unwrap();
+    assert_eq!(&b[..8], b"\x89PNG\r\n\x1a\n");
+    // the diagnostics off: the moments' columns only
+    let off = write(
+        d.path(),
+        "o.toml",
+        "[simulation]\ndiscard = 100\naverage = 100\n[diagnostics]\npoincare_points = 0\nharmonics = []\n[grid]\nspeed_rpm = [1217.0]\n",
+    );
+    ok(bin()
+        .args(["grid"])
+        .arg(&off)
+        .args(["--backend", "cpu", "-o"])
+        .arg(d.path().join("o.csv")));
+    let (h, _) = records(&d.path().join("o.csv"));
+    assert_eq!(
+        h[h.len() - 3..],
+        ["max_torque", "status", "diverged_sample"]
+    );
+}
+
+#[test]
+fn bad_diagnostics_and_stepping_exit_2_and_name_the_key() {
+    let d = tempfile::tempdir().unwrap();
+    let cases = [
+        (
+            "[simulation]\nstepping = \"cycle-locked\"",
+            "[simulation] stepping",
+        ),
+        (
+            "[diagnostics]\npoincare_points = 1",
+            "[diagnostics] poincare_points",
+        ),
+        (
+            "[diagnostics]\npoincare_points = 257",
+            "[diagnostics] poincare_points",
+        ),
+        (
+            "[diagnostics]\npoincare_points = -3",
+            "[diagnostics] poincare_points",
+        ),
+        (
+            "[diagnostics]\nharmonics = [0.3]",
+            "[diagnostics] harmonics",
+        ),
+        (
+            "[diagnostics]\nharmonics = [9.0]",
+            "[diagnostics] harmonics",
+        ),
+        (
+            "[diagnostics]\nharmonics = [0.0]",
+            "[diagnostics] harmonics",
+        ),
+        (
+            "[diagnostics]\nharmonics = [1, 1]",
+            "[diagnostics] harmonics",
+        ),
+        (
+            "[diagnostics]\nharmonics = [0.25, 0.5, 1, 2, 3, 4, 5, 6, 7]",
+            "[diagnostics] harmonics",
+        ),
+        ("[diagnostics]\nharmonics = 1", "[diagnostics] harmonics"),
+        (
+            "[diagnostics]\nlyapunov_points = 3",
+            "[diagnostics] lyapunov_points",
+        ),
+    ];
+    for (i, (body, key)) in cases.iter().enumerate() {
+        let cfg = write(
+            d.path(),
+            &format!("b{i}.toml"),
+            &format!("{body}\n[grid]\nspeed_rpm = [1000.0]\n"),
+        );
+        let o = run(bin()
+            .args(["grid"])
+            .arg(&cfg)
+            .args(["--backend", "cpu", "-o"])
+            .arg(d.path().join(format!("b{i}.csv"))));
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{body:?}: {e}");
+        assert!(e.contains(key), "{body:?}: {e}");
+        assert_eq!(e.trim().lines().count(), 1, "{e}");
+    }
+}

@@ -23,9 +23,10 @@ use gearlube_gpu::gpu::layout::Probe;
 use gearlube_gpu::gpu::{Batch, Gpu, Kernel, probe, run_batch, shader};
 use gearlube_gpu::model::physics::{self, CONTACT_APART, CONTACT_BACK, CONTACT_DRIVE, Forces};
 use gearlube_gpu::model::*;
-use gearlube_gpu::solver::reduce::{METRIC_NAMES, STATUS_DIVERGED, STATUS_NOT_RUN, STATUS_OK};
-use gearlube_gpu::solver::rk4::Rk4;
+use gearlube_gpu::observe::moments::{METRIC_NAMES, STATUS_DIVERGED, STATUS_NOT_RUN, STATUS_OK};
 use gearlube_gpu::solver::{Metrics, Start, Window, run_lane};
+use gearlube_gpu::stepping::Stepping;
+use gearlube_gpu::stepping::sample_locked::Rk4;
 use rayon::prelude::*;
 use std::fmt::Write as _;
 use std::sync::OnceLock;
@@ -70,12 +71,17 @@ fn gpu_run_from<R: Real>(
             average: win.average,
             substeps,
             chunk,
+            shape: shader::sample_locked(substeps),
             start,
+            stepping: Stepping::SampleLocked,
+            points: 0,
+            orders: &[],
         },
         &mut |_| {},
         &|| false,
     )
     .unwrap_or_else(|e| panic!("GPU run failed: {e:#}"))
+    .metrics
 }
 
 /// The same lanes through the CPU twin (`run_lane` with RK4), rows in the
@@ -95,10 +101,6 @@ fn cpu_run<R: Real>(
         out[p.out_first as usize..p.out_first as usize + m.len()].copy_from_slice(&m);
     }
     out
-}
-
-fn has_fourier<R: Real>(params: &[Params<R>]) -> bool {
-    params.iter().any(|p| p.flags & physics::FLAG_FOURIER != 0)
 }
 
 /// Mesa's llvmpipe (lavapipe on Vulkan, or GL): the adapter these tests are
@@ -757,7 +759,7 @@ fn gpu_cases<R: Real>(gpu: &Gpu, cases: &[Case]) -> Vec<Metrics<R>> {
                 (R::c(e), R::c(v), psi)
             })
             .collect();
-        let chunk = shader::max_chunk(ns, has_fourier(&params), REF_WIN.discard + REF_WIN.average);
+        let chunk = shader::max_chunk(shader::sample_locked(ns), REF_WIN.discard + REF_WIN.average);
         let t = Instant::now();
         let m = gpu_run_from(gpu, &kernel, &params, &speeds, REF_WIN, ns, chunk, &start);
         eprintln!(
@@ -1025,7 +1027,7 @@ fn chunking_is_invisible() {
         discard: 3000,
         average: 2000,
     };
-    let max = shader::max_chunk(ns, has_fourier(&params), win.discard + win.average);
+    let max = shader::max_chunk(shader::sample_locked(ns), win.discard + win.average);
     assert!(max > 1);
     // 1: a dispatch per sample; 7: boundaries that fall everywhere in the
     // window and the speed switch (7 divides neither 3000 nor 5000); 250:
@@ -1089,7 +1091,7 @@ fn runs_beyond_the_loop_cap() {
         discard: 70_000,
         average: 10_000,
     };
-    let chunk = shader::max_chunk(ns, false, win.discard + win.average);
+    let chunk = shader::max_chunk(shader::sample_locked(ns), win.discard + win.average);
     let total_steps = (win.discard + win.average) as u64 * ns as u64;
     assert!(total_steps > shader::LOOP_CAP);
     let t = Instant::now();
@@ -1150,12 +1152,13 @@ fn the_cap_is_where_the_runner_counts_it() {
         vec![]
     };
     for profile in profiles {
-        let fourier = profile == ContactProfile::Fourier30;
         for ns in [1u32, 2, 5] {
-            let per = shader::loop_iterations_per_sample(ns, fourier);
+            let per = shader::loop_iterations_per_sample(shader::sample_locked(ns));
             // one point of exactly the chunk: one segment, every sample averaged
             let over = ((shader::LOOP_CAP as f64 * 1.02) / per as f64).ceil() as u32;
-            assert!(shader::loop_iterations(over, ns, fourier, over) > shader::LOOP_CAP);
+            assert!(
+                shader::loop_iterations(over, shader::sample_locked(ns), over) > shader::LOOP_CAP
+            );
             let spec = vec![(physical(0.25), options(Model::MWF, profile), vec![3011.0])];
             let (params, speeds) = lanes::<f32>(&spec, ns);
             let win = Window {
@@ -1165,7 +1168,7 @@ fn the_cap_is_where_the_runner_counts_it() {
             let g = gpu_run(&gpu, &kernel, &params, &speeds, win, ns, over);
             eprintln!(
                 "{profile:?} substeps {ns}: one dispatch of {over} samples (~{} loop iterations counted, cap {}): status {}",
-                shader::loop_iterations(over, ns, fourier, over),
+                shader::loop_iterations(over, shader::sample_locked(ns), over),
                 shader::LOOP_CAP,
                 g[0].status
             );
@@ -1197,7 +1200,6 @@ fn one_full_chunk_completes() {
     let kernel = Kernel::<f32>::new(&gpu).expect("f32 kernel compiles");
     let mut failures = Vec::new();
     for profile in [ContactProfile::Exact, ContactProfile::Fourier30] {
-        let fourier = profile == ContactProfile::Fourier30;
         for ns in [1u32, 2, 3, 5, 10] {
             for short in [false, true] {
                 // A lane that ends inside the first dispatch: an invocation
@@ -1210,17 +1212,17 @@ fn one_full_chunk_completes() {
                 // short: ~40 points (the lane runs floor(chunk / window)
                 // windows, all but < 1 window of the chunk).
                 let (win, speeds_n, chunk) = if short {
-                    let first = shader::max_chunk(ns, fourier, 1_000_000);
+                    let first = shader::max_chunk(shader::sample_locked(ns), 1_000_000);
                     let spp = (first / 40).max(2);
-                    let chunk = shader::max_chunk(ns, fourier, spp);
+                    let chunk = shader::max_chunk(shader::sample_locked(ns), spp);
                     let win = Window {
                         discard: spp / 2,
                         average: spp - spp / 2,
                     };
                     (win, (chunk / spp).max(1) as usize, chunk)
                 } else {
-                    let c0 = shader::max_chunk(ns, fourier, 1_000_000);
-                    let chunk = shader::max_chunk(ns, fourier, c0);
+                    let c0 = shader::max_chunk(shader::sample_locked(ns), 1_000_000);
+                    let chunk = shader::max_chunk(shader::sample_locked(ns), c0);
                     let win = Window {
                         discard: 0,
                         average: chunk,
@@ -1237,7 +1239,8 @@ fn one_full_chunk_completes() {
                 let run_samples = speeds_n as u32 * spp;
                 let g = gpu_run(&gpu, &kernel, &params, &speeds, win, ns, chunk);
                 let c = cpu_run(&params, &speeds, win, ns);
-                let iters = shader::loop_iterations(run_samples.min(chunk), ns, fourier, spp);
+                let iters =
+                    shader::loop_iterations(run_samples.min(chunk), shader::sample_locked(ns), spp);
                 let mut worst = (0.0f64, 0.0f64);
                 let mut bad = false;
                 for (g, c) in g.iter().zip(&c) {
@@ -1320,8 +1323,8 @@ fn divergence_is_reported_and_contained() {
     let (p_all, s_all) = lanes::<f32>(&all, ns);
     let (p_stable, s_stable) = lanes::<f32>(&stable, ns);
     let spp = win.discard + win.average;
-    let chunk = shader::max_chunk(ns, has_fourier(&p_all), spp);
-    assert_eq!(chunk, shader::max_chunk(ns, has_fourier(&p_stable), spp));
+    let chunk = shader::max_chunk(shader::sample_locked(ns), spp);
+    assert_eq!(chunk, shader::max_chunk(shader::sample_locked(ns), spp));
     let g_all = gpu_run(&gpu, &kernel, &p_all, &s_all, win, ns, chunk);
     let g_stable = gpu_run(&gpu, &kernel, &p_stable, &s_stable, win, ns, chunk);
     let c_all = cpu_run(&p_all, &s_all, win, ns);

@@ -7,11 +7,12 @@
 //! kernel binds. The module is validated too, so a shader that no longer
 //! compiles fails here with naga's message rather than at pipeline creation.
 
-use gearlube_gpu::gpu::layout::{GpuState, Probe, RunUniform};
+use gearlube_gpu::gpu::layout::{GpuState, OrderSample, Probe, RunUniform};
 use gearlube_gpu::gpu::shader;
 use gearlube_gpu::model::physics::Forces;
 use gearlube_gpu::model::{Params, Real, Speed};
-use gearlube_gpu::solver::reduce::{Acc, Metrics};
+use gearlube_gpu::observe::moments::{Acc, Metrics};
+use gearlube_gpu::observe::orders::OrderAcc;
 use naga::{Module, Type, TypeInner};
 use std::mem::{align_of, offset_of, size_of};
 
@@ -77,9 +78,15 @@ fn rust_layouts<R: Real>() -> Vec<RustLayout> {
             "Speed",
             omega_p,
             h,
+            h_unit,
             inc_sub,
             inc_rem,
             inc_frac,
+            inc_whole,
+            n_seg,
+            seg_start,
+            seg_steps,
+            seg_regime,
             _pad
         ),
         rust_layout!(
@@ -141,18 +148,31 @@ fn rust_layouts<R: Real>() -> Vec<RustLayout> {
             "State",
             e,
             v,
+            a,
             acc,
             psi,
             psi_frac,
-            _pad,
+            cycles,
+            s_psi,
+            s_cycles,
+            pc_k,
+            pc_u0,
+            pc_end,
+            pc_n,
+            pc_inc,
+            pc_j,
+            planned,
+            sec_count,
             sample,
             speed_k,
             lane
         ),
         rust_layout!(Probe<R>, "Probe", e, v, omega_p, psi, instance),
+        rust_layout!(OrderAcc<R>, "OrderAcc", tot, blk),
+        rust_layout!(OrderSample<R>, "OrderSample", s, psi, cycles),
     ];
-    // RunUniform's padding is one `[u32; 3]` in Rust and three u32 in WGSL
-    // (`_p0.._p2`): expand the array into its elements before comparing.
+    // RunUniform's padding is one `[u32; 2]` in Rust and two u32 in WGSL
+    // (`_p1, _p2`): expand the array into its elements before comparing.
     let mut run = rust_layout!(
         RunUniform,
         "Run",
@@ -161,16 +181,17 @@ fn rust_layouts<R: Real>() -> Vec<RustLayout> {
         substeps,
         chunk,
         n_instances,
+        n_points,
         _p
     );
     let (name, off, size) = run.fields.pop().unwrap();
     assert_eq!(
         (name.as_str(), size),
-        ("_p", 12),
-        "RunUniform's padding is expected to be [u32; 3]"
+        ("_p", 8),
+        "RunUniform's padding is expected to be [u32; 2]"
     );
-    for k in 0..3 {
-        run.fields.push((format!("_p{k}"), off + 4 * k, 4));
+    for k in 0..2 {
+        run.fields.push((format!("_p{}", k + 1), off + 4 * k, 4));
     }
     v.push(run);
     v
@@ -266,13 +287,15 @@ fn layout_errors<R: Real>(module: &Module) -> Vec<String> {
 
     // The host uploads slices of these structs: the stride of each runtime
     // array the kernel binds must be the Rust element size.
-    let expect: [(&str, usize); 6] = [
+    let expect: [(&str, usize); 8] = [
         ("Params", size_of::<Params<R>>()),
         ("Speed", size_of::<Speed<R>>()),
         ("State", size_of::<GpuState<R>>()),
         ("Metrics", size_of::<Metrics<R>>()),
         ("Probe", size_of::<Probe<R>>()),
         ("Forces", size_of::<Forces<R>>()),
+        ("OrderAcc", size_of::<OrderAcc<R>>()),
+        ("OrderSample", size_of::<OrderSample<R>>()),
     ];
     for (name, size) in expect {
         let (h, _) = find_struct(module, name);
@@ -427,7 +450,8 @@ fn layout_check_catches_mismatches() {
 #[test]
 fn phi_coefficients_match_wgsl() {
     use gearlube_gpu::model::physics::{PHI_F32, PHI_F64};
-    let src = shader::PHYSICS_WGSL;
+    let src = shader::FILES[0].1;
+    assert_eq!(shader::FILES[0].0, "physics.wgsl");
     let start = src.find("fn film_phi_poly").expect("film_phi_poly in WGSL");
     let body = &src[start..start + src[start..].find("\n}\n").expect("end of fn")];
     let lits: Vec<f64> = body
@@ -437,4 +461,34 @@ fn phi_coefficients_match_wgsl() {
         .collect();
     let want: Vec<f64> = PHI_F64.iter().chain(PHI_F32.iter()).copied().collect();
     assert_eq!(lits, want, "WGSL and Rust Φ coefficients differ");
+}
+
+/// The constants the twins share are written into the kernel's header from
+/// the Rust side, and nowhere else: each must be in the parsed module with
+/// its Rust value, and no WGSL file may define one again (a copy would
+/// drift).
+#[test]
+fn shared_constants_come_from_rust() {
+    let module = parse::<f32>();
+    for (name, value) in shader::shared_constants() {
+        let (_, c) = module
+            .constants
+            .iter()
+            .find(|(_, c)| c.name.as_deref() == Some(name))
+            .unwrap_or_else(|| panic!("{name} is not a constant of the kernel"));
+        let got = match module.global_expressions[c.init] {
+            naga::Expression::Literal(naga::Literal::U32(x)) => x,
+            ref other => panic!("{name}: {other:?}"),
+        };
+        assert_eq!(got, value, "{name}");
+        for (file, text) in shader::FILES {
+            assert!(
+                !text.contains(&format!("const {name}")),
+                "shaders/{file} defines {name} again; it comes from the header"
+            );
+        }
+    }
+    // and the phase scale is 2^-32 exactly
+    assert!(shader::header::<f32>().contains("const PHASE_SCALE: real = 2.3283064365386963e-10;"));
+    assert_eq!(2.3283064365386963e-10f64, 1.0 / 4294967296.0);
 }

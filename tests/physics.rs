@@ -9,8 +9,8 @@ mod common;
 use common::Rng;
 use gearlube_gpu::model::physics::{self, CONTACT_APART, Pair};
 use gearlube_gpu::model::*;
-use gearlube_gpu::solver::rk4::Rk4;
 use gearlube_gpu::solver::*;
+use gearlube_gpu::stepping::sample_locked::Rk4;
 
 // ---------------------------------------------------------------------------
 // helpers

@@ -4,9 +4,9 @@
 //! from static equilibrium with ψ = 0, discard 1e5, average 2e4).
 
 use gearlube_gpu::model::*;
-use gearlube_gpu::solver::reduce::STATUS_OK;
-use gearlube_gpu::solver::rk4::Rk4;
+use gearlube_gpu::observe::moments::STATUS_OK;
 use gearlube_gpu::solver::*;
+use gearlube_gpu::stepping::sample_locked::Rk4;
 use rayon::prelude::*;
 use serde_json::Value;
 

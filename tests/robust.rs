@@ -327,12 +327,20 @@ fn an_unstable_instance_is_flagged_and_harms_no_other() {
                 .collect()
         };
         let (ra, rb) = (rows(&a), rows(&b));
+        let h: Vec<String> = csv::Reader::from_path(&a)
+            .unwrap()
+            .headers()
+            .unwrap()
+            .iter()
+            .map(String::from)
+            .collect();
+        let col = |n: &str| h.iter().position(|x| x == n).unwrap();
         let diverged: Vec<_> = ra.iter().filter(|r| &r[2] == "10000").collect();
         assert_eq!(diverged.len(), 2);
         for r in &diverged {
-            assert_eq!(&r[16], "diverged", "{r:?}");
+            assert_eq!(&r[col("status")], "diverged", "{r:?}");
             assert!(
-                r[17].parse::<u32>().unwrap() > 0,
+                r[col("diverged_sample")].parse::<u32>().unwrap() > 0,
                 "the sample where it diverged: {r:?}"
             );
         }

@@ -7,10 +7,10 @@
 
 use gearlube_gpu::model::physics::CONTACT_APART;
 use gearlube_gpu::model::*;
-use gearlube_gpu::solver::reduce::STATUS_OK;
-use gearlube_gpu::solver::rk4::Rk4;
+use gearlube_gpu::observe::moments::STATUS_OK;
 use gearlube_gpu::solver::rk45::{self, Rk45};
 use gearlube_gpu::solver::*;
+use gearlube_gpu::stepping::sample_locked::Rk4;
 use rayon::prelude::*;
 
 const DT: f64 = 1e-5;

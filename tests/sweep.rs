@@ -287,6 +287,7 @@ viscosity = [0.05, 0.1, 0.2]
     let dir = tempfile::tempdir().unwrap();
     let files = gearlube_gpu::report::plots::sweep_plots(
         &dir.path().join("s.csv"),
+        &cfg,
         &lanes,
         &out.rows,
         &js,
@@ -305,6 +306,7 @@ viscosity = [0.05, 0.1, 0.2]
         "s_heatmap_viscosity_down.png",
         "s_overlap_viscosity.png",
         "s_odte.svg",
+        "s_orders.png",
     ] {
         assert!(
             names.iter().any(|n| n == want),
@@ -312,6 +314,14 @@ viscosity = [0.05, 0.1, 0.2]
         );
     }
     for f in files.iter().filter(|f| f.extension().unwrap() == "png") {
-        assert_eq!(png_size(f), (1200, 760));
+        let name = f.file_name().unwrap().to_string_lossy();
+        // the diagnostics' figures hold a panel per lane pair: two columns
+        // of 560 px rows under a title
+        let want = if name.ends_with("_orders.png") || name.ends_with("_bifurcation.png") {
+            (1800, 80 + 560 * 2)
+        } else {
+            (1200, 760)
+        };
+        assert_eq!(png_size(f), want, "{name}");
     }
 }

@@ -243,7 +243,7 @@ fn down_branch_is_the_sweep_lane() {
         assert!(t.rows.len() >= c.sim.average as usize);
         let n = c.sim.average as usize;
         let rms = (t.rows[..n].iter().map(|r| r.dte * r.dte).sum::<f64>() / n as f64).sqrt();
-        let rdte = m.last().unwrap().rdte;
+        let rdte = m.last().unwrap().m.rdte;
         let rel = (rms - rdte).abs() / rdte;
         eprintln!(
             "{} down to {lowest} rpm: RMS {rms:e} sweep RDTE {rdte:e} rel {rel:.2e}",
