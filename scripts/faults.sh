@@ -145,7 +145,7 @@ for p in "${patches[@]}"; do
     run_suite "$log"
     rc=$?
     revert
-    fails=$(failed_tests "$log" | tr '\n' ' ')
+    fails=$(failed_tests "$log" | LC_ALL=C sort | tr '\n' ' ')
     secs=$(( $(date +%s) - t1 ))
     if ! built "$log"; then
         line=$(printf '%-28s ERROR   (does not compile, see %s)' "$name" "$log")
