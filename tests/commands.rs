@@ -211,6 +211,18 @@ fn sweep_interrupted_resumes_to_the_same_files() {
         std::fs::read(d.path().join("full_jumps.csv")).unwrap(),
         std::fs::read(d.path().join("part_jumps.csv")).unwrap()
     );
+    // the kept lanes were reused, not recomputed
+    let steps = |name: &str| -> u64 {
+        let m: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(d.path().join(name)).unwrap()).unwrap();
+        m["instance_steps"].as_u64().unwrap()
+    };
+    let (whole, resumed) = (steps("full.manifest.json"), steps("part.manifest.json"));
+    assert_eq!(
+        resumed,
+        whole - kept as u64 * (whole / 48),
+        "{resumed} of {whole} steps redone"
+    );
 }
 
 #[test]

@@ -212,6 +212,18 @@ fn interrupt_stops_cleanly_and_resumes() {
         "--resume",
     ]));
     assert_eq!(std::fs::read(&full).unwrap(), std::fs::read(&out).unwrap());
+    // and the kept lanes were reused: the resumed run integrated the rest only
+    let steps = |name: &str| -> u64 {
+        let m: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(d.path().join(name)).unwrap()).unwrap();
+        m["instance_steps"].as_u64().unwrap()
+    };
+    let (whole, resumed) = (steps("full.manifest.json"), steps("part.manifest.json"));
+    assert_eq!(
+        resumed,
+        whole - kept as u64 * (whole / 64),
+        "{resumed} of {whole} steps redone"
+    );
 }
 
 #[test]

@@ -556,9 +556,10 @@ fn film_and_flank_metrics_agree_with_rk45() {
         .collect();
     // RK4 with 10 substeps (with the grid's 1-2 the peaks are off by up to
     // 8%: first order at the jumps) against RK45. Tolerances ~3x the worst
-    // measured [in brackets], RK4's own error: a film or flank metric that
-    // is wrong, or a reduction that ignores it (min_film stuck at 0: error
-    // 1.0), is far outside them.
+    // measured [in brackets], RK4's own error: a film or flank force that is
+    // wrong moves these far outside them. (Both sides reduce through the
+    // same `acc_add_sample`; a fault there is
+    // `reductions_equal_a_direct_computation`'s to find.)
     let names = [
         // [6.2e-6, films=both]
         ("rdte", 2e-5),

@@ -1,0 +1,39 @@
+#!/usr/bin/env python3
+"""The seeded faults of tests/FAULTS.md as (name, file, text, faulty text):
+regenerates tests/faults/*.patch against the tree it is run in (each fault
+applied alone, `git diff` taken, the file restored). Run it after the code
+a fault touches has moved or changed; a fault whose text is gone stops it
+with the file named, so the entry can be updated by hand."""
+import subprocess, sys, os
+os.chdir(os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', '..'))
+faults = [
+ ("01-film-force", "shaders/physics.wgsl", "    let xdot_sq = min(xdot, 0.0);\n    return vec2<real>(-(pair.sq * q) * xdot_sq, pair.ent * q);", "    q = q * 1.0001;\n    let xdot_sq = min(xdot, 0.0);\n    return vec2<real>(-(pair.sq * q) * xdot_sq, pair.ent * q);"),
+ ("02-odte-first-diff-rust", "src/observe/moments.rs", "    acc.blk_d2 = acc.blk_d2 + d * d;", "    if i != 1 {\n        acc.blk_d2 = acc.blk_d2 + d * d;\n    }"),
+ ("03-odte-first-diff-wgsl", "shaders/observe/moments.wgsl", "    (*acc).blk_d2 = (*acc).blk_d2 + d * d;", "    if i != 1u {\n        (*acc).blk_d2 = (*acc).blk_d2 + d * d;\n    }"),
+ ("04-resume-recomputes", "src/cli.rs", "        report::checkpoint::Checkpoint::resume(output, hash, lanes.len())?\n", "        let (ck, _done) = report::checkpoint::Checkpoint::resume(output, hash, lanes.len())?;\n        (ck, Default::default())\n"),
+ ("05-sweep-direction", "src/report/csv_out.rs", '            Some(Direction::Down) => "down".into(),\n            _ => "up".into(),', '            Some(Direction::Down) => "up".into(),\n            _ => "down".into(),'),
+ ("06-merge-drops-row", "src/report/merge.rs", "        for l in body {", "        for l in &body[..body.len().saturating_sub(1)] {"),
+ ("07-min-film-zero-rust", "src/observe/moments.rs", "    acc.min_film = acc.min_film.min(film);", "    acc.min_film = R::zero();"),
+ ("08-min-film-zero-wgsl", "shaders/observe/moments.wgsl", "    (*acc).min_film = min((*acc).min_film, film);", "    (*acc).min_film = 0.0;"),
+ ("09-coulomb-sign-rust", "src/model/physics.rs", "                (sign_of(pair_new.u_s), sign_of(pair_old.u_s))", "                (-sign_of(pair_new.u_s), -sign_of(pair_old.u_s))"),
+ ("10-coulomb-sign-wgsl", "shaders/physics.wgsl", "            var sg_new = sign_of(pair_new.u_s);\n            var sg_old = sign_of(pair_old.u_s);", "            var sg_new = -sign_of(pair_new.u_s);\n            var sg_old = -sign_of(pair_old.u_s);"),
+ ("11-phase-advance-wgsl", "shaders/stepping/clock.wgsl", "    return select(sp.inc_sub, sp.inc_sub + 1u, over);", "    let off = select(0u, 1u, *carry == sp.inc_rem);\n    return select(sp.inc_sub, sp.inc_sub + 1u, over) + off;"),
+ ("12-phase-advance-rust", "src/model/params.rs", "        if *carry >= substeps {\n            *carry -= substeps;\n            self.inc_sub + 1\n        } else {\n            self.inc_sub\n        }", "        let adv = if *carry >= substeps {\n            *carry -= substeps;\n            self.inc_sub + 1\n        } else {\n            self.inc_sub\n        };\n        adv + (*carry == self.inc_rem) as u32"),
+ ("13-hermite-theta-wgsl", "shaders/integrate.wgsl", "            let th = (real(rel) + real(s.frac) * PHASE_SCALE) / real(ba.y);", "            let th = real(rel) / real(ba.y);"),
+ ("14-pitch-cut-dropped", "src/stepping/cuts.rs", "    if p.flags & FLAG_FRICTION != 0 {\n        for psi in reversals(p) {", "    if p.flags & FLAG_FRICTION != 0 && false {\n        for psi in reversals(p) {"),
+ ("15-section-interval-wgsl", "shaders/integrate.wgsl", "                        if POINCARE && averaged {", "                        if POINCARE && i > run.n_discard {"),
+ ("16-orders-mean-kept-wgsl", "shaders/observe/orders.wgsl", "    let re = (a.tot[0] + a.blk[0]) - mean_s * (a.tot[2] + a.blk[2]);", "    let re = (a.tot[0] + a.blk[0]);"),
+]
+os.makedirs('tests/faults', exist_ok=True)
+for f in os.listdir('tests/faults'):
+    if f.endswith('.patch'): os.remove('tests/faults/'+f)
+for name, path, old, new in faults:
+    s = open(path).read()
+    n = s.count(old)
+    if n != 1:
+        sys.exit(f"{name}: {n} matches in {path}")
+    open(path, 'w').write(s.replace(old, new))
+    d = subprocess.run(['git', 'diff', '--', path], capture_output=True, text=True).stdout
+    subprocess.run(['git', 'checkout', '--', path], check=True)
+    open(f'tests/faults/{name}.patch', 'w').write(d)
+    print(name, 'ok')
