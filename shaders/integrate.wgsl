@@ -245,10 +245,11 @@ fn mesh_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
                 clock_advance(sp, &s);
                 k = k + 1u;
             }
+            // a step's end belongs to the interval of the next sample after
+            // it: averaged or not
+            let averaged = select(i > run.n_discard, i >= run.n_discard && i < total, holds);
+            let cycle_start = !keep && pc.j + 1u == pc.n && pc.end == 0u;
             if !keep {
-                // a step's end belongs to the interval of the next sample
-                // after it: averaged or not
-                let averaged = select(i > run.n_discard, i >= run.n_discard && i < total, holds);
                 if averaged {
                     acc_add_peaks(&acc, abs(stp.f.f_en), abs(stp.f.f_hn), abs(stp.f.t_mp));
                 }
@@ -259,13 +260,11 @@ fn mesh_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
                 if pc.j == pc.n {
                     u = pc.end;
                     planned = false;
-                    if pc.end == 0u {
-                        cyc = cyc + 1u;
-                        if POINCARE && averaged {
-                            poincare_add(row, &sec, e, v);
-                        }
-                    }
+                    cyc = cyc + select(0u, 1u, pc.end == 0u);
                 }
+            }
+            if POINCARE {
+                poincare_add(row, &sec, stp.e, stp.v, cycle_start && averaged);
             }
         }
         (*st).sample = (*st).sample + k;

@@ -354,8 +354,10 @@ fn points_of<R: Real>(
     (first..first + count)
         .map(|row| {
             let sections = if points > 0 {
+                // `points` slots a row and a scratch slot (poincare.wgsl)
+                let first = row * (points + 1);
                 poincare::chronological(
-                    &out.sections[row * points..(row + 1) * points],
+                    &out.sections[first..first + points],
                     out.section_counts[row],
                 )
             } else {
@@ -407,7 +409,7 @@ fn run_gpu_typed<R: Real>(
     ];
     let row_sizes = [
         std::mem::size_of::<Metrics<R>>(),
-        2 * rsz * points,
+        2 * rsz * (points + 1),
         rsz * orders.len(),
     ];
     let spp = sim.discard + sim.average;

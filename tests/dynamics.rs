@@ -464,7 +464,7 @@ fn gpu_mesh_locked_is_its_cpu_twin() {
         );
         for pt in pts {
             let np = s.diag.poincare_points as usize;
-            let ring = &g.sections[row * np..(row + 1) * np];
+            let ring = &g.sections[row * (np + 1)..row * (np + 1) + np];
             let gs = gearlube_gpu::observe::poincare::chronological(ring, g.section_counts[row]);
             let ga: Vec<f32> = g.amps[row * 4..row * 4 + 4].to_vec();
             let same = g.metrics[row] == pt.m && gs == pt.sections && ga == pt.amps;

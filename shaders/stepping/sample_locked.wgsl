@@ -35,10 +35,11 @@ fn rk4_sample(p: Params, sp: Speed, substeps: u32, clock: ptr<function, Clock>, 
         *a = f.accel;
         let wrapped = pe < psi;
         (*clock).cycles = (*clock).cycles + select(0u, 1u, wrapped);
-        if POINCARE && wrapped && record {
+        if POINCARE {
+            // (computed whatever `wrapped`: a branch would cost as much)
             let th = real(0u - psi) / real(inc);
             let s = hermite(e0, v0, *e, *v, h, th);
-            poincare_add(row, sec_count, s.x, s.y);
+            poincare_add(row, sec_count, s.x, s.y, wrapped && record);
         }
     }
     return f;

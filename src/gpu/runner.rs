@@ -219,7 +219,8 @@ pub struct Batch<'a, R> {
 }
 
 /// What a batch reports per row: the moments, the section ring (`points`
-/// slots a row) with the count of points seen, the order amplitudes.
+/// slots a row, then a scratch slot) with the count of points seen, the
+/// order amplitudes.
 pub struct BatchOut<R> {
     pub metrics: Vec<Metrics<R>>,
     pub sections: Vec<[R; 2]>,
@@ -384,7 +385,8 @@ pub fn run_batch<R: Real>(
     );
     let np = b.points as usize;
     let no = b.orders.len();
-    let sections = zeroed::<[R; 2]>(gpu, "sections", b.rows * np);
+    // a scratch slot per row after its ring (poincare.wgsl)
+    let sections = zeroed::<[R; 2]>(gpu, "sections", if np > 0 { b.rows * (np + 1) } else { 0 });
     let counts = zeroed::<u32>(gpu, "section counts", if np > 0 { b.rows } else { 0 });
     let order_acc =
         zeroed::<OrderAcc<R>>(gpu, "order sums", if no > 0 { n * MAX_ORDERS } else { 0 });
@@ -443,7 +445,7 @@ pub fn run_batch<R: Real>(
     }
     Ok(BatchOut {
         metrics: read_back::<Metrics<R>>(gpu, &metrics, b.rows)?,
-        sections: read_back::<[R; 2]>(gpu, &sections, b.rows * np)?,
+        sections: read_back::<[R; 2]>(gpu, &sections, if np > 0 { b.rows * (np + 1) } else { 0 })?,
         section_counts: read_back::<u32>(gpu, &counts, if np > 0 { b.rows } else { 0 })?,
         amps: read_back::<R>(gpu, &amps, b.rows * no)?,
     })

@@ -41,11 +41,12 @@ pub fn quarter_phase(cycles: u32, psi: u32) -> u32 {
 }
 
 /// The quarter-order phasor z_{1/4} = exp(−2πi θ) at the quarter phase θ
-/// and its powers of two: `pow2[b]` = z_{1/4}^(2^b), b = 0..5.
-pub fn phasors<R: Real>(quarter: u32) -> [(R, R); 6] {
+/// and its powers of two: `pow2[b]` = z_{1/4}^(2^b), b = 0..5 (only the
+/// first `n` are formed: the orders' highest bit).
+pub fn phasors<R: Real>(quarter: u32, n: usize) -> [(R, R); 6] {
     let (s, c) = sincos_2pi(phase_real::<R>(quarter));
     let mut p = [(c, -s); 6];
-    for b in 1..6 {
+    for b in 1..n.min(6) {
         let (x, y) = p[b - 1];
         p[b] = (x * x - y * y, R::c(2.0) * x * y);
     }
@@ -55,10 +56,11 @@ pub fn phasors<R: Real>(quarter: u32) -> [(R, R); 6] {
 /// z_{m/4} from the powers of two.
 pub fn order_phasor<R: Real>(pow2: &[(R, R); 6], m: u32) -> (R, R) {
     let mut z = (R::one(), R::zero());
-    for (b, &(x, y)) in pow2.iter().enumerate() {
-        if m & (1 << b) != 0 {
-            z = (z.0 * x - z.1 * y, z.0 * y + z.1 * x);
-        }
+    let mut bits = m;
+    while bits != 0 {
+        let (x, y) = pow2[bits.trailing_zeros() as usize];
+        z = (z.0 * x - z.1 * y, z.0 * y + z.1 * x);
+        bits &= bits - 1;
     }
     z
 }
@@ -76,7 +78,15 @@ pub fn orders_add<R: Real>(
     cycles: u32,
     psi: u32,
 ) {
-    let pow2 = phasors::<R>(quarter_phase(cycles, psi));
+    let top = m
+        .iter()
+        .map(|&x| 32 - x.leading_zeros() as usize)
+        .max()
+        .unwrap_or(0);
+    if top == 0 {
+        return;
+    }
+    let pow2 = phasors::<R>(quarter_phase(cycles, psi), top);
     for (a, &mj) in acc.iter_mut().zip(m) {
         let (zr, zi) = order_phasor(&pow2, mj);
         a.blk[0] = a.blk[0] + s * zr;
