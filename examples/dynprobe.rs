@@ -6,6 +6,11 @@
 //! speed drifts), the pipelines compiled before the timing.
 //!
 //! `N=16384 SAMPLES=4000 REPEAT=3 cargo run --release --example dynprobe`
+//!
+//! `ONLY=mesh-locked/default` (and `BACKEND=gpu` or `cpu`) runs one
+//! variant on one side, so that a process-level timer can pair two variants
+//! run in turn: on a shared machine the pairing, not the minimum, is what
+//! holds a 10% difference.
 use gearlube_gpu::config::{Precision, Simulation, Substeps};
 use gearlube_gpu::engine::{Backend, execute, open_backend};
 use gearlube_gpu::model::{Model, Options, Physical};
@@ -54,6 +59,8 @@ fn main() {
         poincare_points: points,
         harmonics,
     };
+    let pick = std::env::var("ONLY").ok();
+    let side = std::env::var("BACKEND").ok();
     let mut variants = vec![];
     for stepping in [Stepping::SampleLocked, Stepping::MeshLocked] {
         for (dname, diag) in [
@@ -70,6 +77,12 @@ fn main() {
                 diag,
                 ..Default::default()
             };
+            if pick
+                .as_deref()
+                .is_some_and(|p| p != format!("{}/{dname}", stepping.name()))
+            {
+                continue;
+            }
             let warm = Simulation {
                 discard: 4,
                 average: 4,
@@ -83,6 +96,9 @@ fn main() {
     for _ in 0..repeat {
         for (_, _, sim, best) in variants.iter_mut() {
             for (k, cpu) in [false, true].into_iter().enumerate() {
+                if side.as_deref().is_some_and(|b| b != ["gpu", "cpu"][k]) {
+                    continue;
+                }
                 let o = if cpu {
                     execute(&lanes[..nc], sim, None, &|_, _| {}, &|| false)
                 } else {
