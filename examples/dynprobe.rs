@@ -1,8 +1,8 @@
 //! What the motion's diagnostics and mesh-locked stepping cost, on the GPU
 //! (f32) and the CPU path (f64 RK4, all cores), on the same grid: MWF at
 //! η = 0.25 Pa s, speeds spread over 1000–7000 rpm, one substep. For each
-//! scheme, without diagnostics and with the default ones (64 section points,
-//! orders 0.5, 1, 2, 3); each the fastest of `REPEAT` runs (the machine's
+//! scheme, without diagnostics, with the default ones (64 section points,
+//! orders 0.5, 1, 2, 3) and with the default ones and the Lyapunov shadow; each the fastest of `REPEAT` runs (the machine's
 //! speed drifts), the pipelines compiled before the timing.
 //!
 //! `N=16384 SAMPLES=4000 REPEAT=3 cargo run --release --example dynprobe`
@@ -58,6 +58,7 @@ fn main() {
     let only = |points: u32, harmonics: Vec<f64>| Diagnostics {
         poincare_points: points,
         harmonics,
+        ..Diagnostics::none()
     };
     let pick = std::env::var("ONLY").ok();
     let side = std::env::var("BACKEND").ok();
@@ -68,6 +69,13 @@ fn main() {
             ("section", only(64, vec![])),
             ("orders", only(0, vec![0.5, 1.0, 2.0, 3.0])),
             ("default", Diagnostics::default()),
+            (
+                "lyapunov",
+                Diagnostics {
+                    lyapunov: true,
+                    ..Diagnostics::default()
+                },
+            ),
         ] {
             let sim = Simulation {
                 discard: samples / 2,

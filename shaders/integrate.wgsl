@@ -13,8 +13,9 @@ struct Run {
     n_instances: u32,
     // section slots per row (0: no section)
     n_points: u32,
-    _p1: u32,
-    _p2: u32,
+    // the Lyapunov offset d0, f32 bits
+    d0_bits: u32,
+    _p: u32,
 }
 
 // The model switches of this pipeline (Params.flags of every instance it
@@ -27,6 +28,8 @@ override FLAGS: u32 = 0xFFFFFFFFu;
 override STEPPING: u32 = 0u;
 // the section observer compiled in
 override POINCARE: bool = false;
+// the Lyapunov shadow compiled in
+override LYAPUNOV: bool = false;
 
 // ---- lane.rs ---------------------------------------------------------------
 
@@ -35,6 +38,11 @@ struct State {
     v: real,
     // DTE'' at (e, v), mesh-locked
     a: real,
+    // the Lyapunov shadow (observe/lyapunov.wgsl)
+    sh_e: real,
+    sh_v: real,
+    sh_a: real,
+    sh_sum: real,
     acc: Acc,
     // the integration's phase and cycles (sample-locked: also the clock's)
     psi: u32,
@@ -59,6 +67,9 @@ struct State {
     sample: u32,
     speed_k: u32,
     lane: u32,
+    // the shadow runs
+    sh_on: u32,
+    _pad: u32,
 }
 
 @group(0) @binding(0) var<uniform> run: Run;
@@ -75,8 +86,12 @@ fn diverged_row() -> Metrics {
     return Metrics(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, STATUS_DIVERGED, 0u);
 }
 
-// The operating point's observers finish into its row.
-fn finish_point(p: Params, row: u32, acc: Acc, ord: OrderSet, sec: u32) {
+// The operating point's observers finish into its row; (e, v): where the
+// instance is, beside the shadow.
+fn finish_point(p: Params, row: u32, acc: Acc, ord: OrderSet, sec: u32, sh: Shadow, e: real, v: real) {
+    if LYAPUNOV {
+        lyap_sums[row] = shadow_finish(sh, e, v, inv_omega_n(p));
+    }
     metrics[row] = acc_finish(acc, p, run.n_average);
     if ORDER_COUNT > 0u {
         orders_finish(ord, row, (acc.tot_e + acc.blk_e) / real(run.n_average), run.n_average);
@@ -100,6 +115,9 @@ fn sample_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
     var acc = (*st).acc;
     var ord = orders_load(inst);
     var sec = (*st).sec_count;
+    var sh = Shadow((*st).sh_e, (*st).sh_v, (*st).sh_a, (*st).sh_sum);
+    var sh_on = (*st).sh_on != 0u;
+    let inv_wn = inv_omega_n(p);
     var left = run.chunk;
     var bad = 0u;
     loop {
@@ -117,13 +135,24 @@ fn sample_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
         var a = forces(p, clock.psi, sp.omega_p, e, v).accel;
         if in_discard {
             for (; k <= seg; k++) {
-                rk4_sample(p, sp, run.substeps, &clock, &e, &v, &a, false, row, &sec);
+                rk4_sample(p, sp, run.substeps, &clock, &e, &v, &a, false, row, &sec, &sh, false);
                 bad = select(bad, (*st).sample + k, bad == 0u && !is_sane(p, e, v));
             }
             acc_start_average(&acc, e);
         } else {
+            if LYAPUNOV && !sh_on {
+                // the averaging window starts here
+                sh = shadow_start(e, v);
+                sh.a = forces(p, clock.psi, sp.omega_p, sh.e, sh.v).accel;
+                sh_on = true;
+            }
             for (; k <= seg; k++) {
-                let f = rk4_sample(p, sp, run.substeps, &clock, &e, &v, &a, true, row, &sec);
+                let c0 = clock.cycles;
+                let f = rk4_sample(p, sp, run.substeps, &clock, &e, &v, &a, true, row, &sec, &sh, true);
+                if LYAPUNOV && clock.cycles != c0 {
+                    shadow_renormalize(&sh, e, v, inv_wn);
+                    sh.a = forces(p, clock.psi, sp.omega_p, sh.e, sh.v).accel;
+                }
                 let j = (*st).sample + k;
                 bad = select(bad, j, bad == 0u && !is_sane(p, e, v));
                 acc_add(&acc, p, j - run.n_discard, e, f);
@@ -142,7 +171,8 @@ fn sample_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
             break;
         }
         if (*st).sample == total {
-            finish_point(p, row, acc, ord, sec);
+            finish_point(p, row, acc, ord, sec, sh, e, v);
+            sh_on = false;
             (*st).speed_k = (*st).speed_k + 1u;
             (*st).sample = 0u;
             if (*st).speed_k == p.speed_count {
@@ -163,9 +193,18 @@ fn sample_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
     (*st).cycles = clock.cycles;
     (*st).acc = acc;
     (*st).sec_count = sec;
+    store_shadow(st, sh, sh_on);
     if ORDER_COUNT > 0u {
         orders_store(inst, ord);
     }
+}
+
+fn store_shadow(st: ptr<function, State>, sh: Shadow, on: bool) {
+    (*st).sh_e = sh.e;
+    (*st).sh_v = sh.v;
+    (*st).sh_a = sh.a;
+    (*st).sh_sum = sh.sum;
+    (*st).sh_on = select(0u, 1u, on);
 }
 
 // Segmented like the sample-locked loop (discard, average, the point's
@@ -191,6 +230,9 @@ fn mesh_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
     var acc = (*st).acc;
     var ord = orders_load(inst);
     var sec = (*st).sec_count;
+    var sh = Shadow((*st).sh_e, (*st).sh_v, (*st).sh_a, (*st).sh_sum);
+    var sh_on = (*st).sh_on != 0u;
+    let inv_wn = inv_omega_n(p);
     var left = run.chunk;
     var bad = 0u;
     loop {
@@ -203,6 +245,14 @@ fn mesh_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
         if !a_valid {
             a = forces_locked(p, sp.seg_regime[segment_of(sp, u)], u, sp.omega_p, e, v).accel;
             a_valid = true;
+        }
+        if LYAPUNOV && !in_discard && !sh_on {
+            // the averaging window starts here, at the integration's
+            // boundary (ahead of its first sample by less than a step)
+            let b = select(u, piece_step(pc).x, planned);
+            sh = shadow_start(e, v);
+            sh.a = forces_locked(p, sp.seg_regime[segment_of(sp, b)], b, sp.omega_p, sh.e, sh.v).accel;
+            sh_on = true;
         }
         // the last sample's state (where the next speed starts)
         var es = e;
@@ -227,7 +277,8 @@ fn mesh_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
             let holds = rel < ba.y || (rel == ba.y && s.frac == 0u);
             let end_flags = select(flags, sp.seg_regime[(pc.k + 1u) % sp.n_seg], pc.j + 1u == pc.n);
             let h = real(ba.y) * sp.h_unit;
-            let stp = rk4_step_in(p, flags, end_flags, sp.omega_p, ba.x, ba.y, h, e, v, a);
+            let ms = step_meshes(p, sp.omega_p, ba.x, ba.y);
+            let stp = rk4_step_mesh(p, flags, end_flags, ms, h, e, v, a);
             let keep = holds && i == total;
             if holds {
                 let th = (real(rel) + real(s.frac) * PHASE_SCALE) / real(ba.y);
@@ -253,6 +304,13 @@ fn mesh_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
                 if averaged {
                     acc_add_peaks(&acc, abs(stp.f.f_en), abs(stp.f.f_hn), abs(stp.f.t_mp));
                 }
+                if LYAPUNOV && sh_on {
+                    // the shadow takes the instance's step, in the same regime
+                    let ss = rk4_step_mesh(p, flags, end_flags, ms, h, sh.e, sh.v, sh.a);
+                    sh.e = ss.e;
+                    sh.v = ss.v;
+                    sh.a = ss.f.accel;
+                }
                 e = stp.e;
                 v = stp.v;
                 a = stp.f.accel;
@@ -261,6 +319,10 @@ fn mesh_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
                     u = pc.end;
                     planned = false;
                     cyc = cyc + select(0u, 1u, pc.end == 0u);
+                    if LYAPUNOV && sh_on && pc.end == 0u {
+                        shadow_renormalize(&sh, e, v, inv_wn);
+                        sh.a = forces_locked(p, end_flags, 0u, sp.omega_p, sh.e, sh.v).accel;
+                    }
                 }
             }
             if POINCARE {
@@ -280,7 +342,8 @@ fn mesh_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
             break;
         }
         if (*st).sample == total {
-            finish_point(p, row, acc, ord, sec);
+            finish_point(p, row, acc, ord, sec, sh, e, v);
+            sh_on = false;
             // the next speed starts at this sample
             e = es;
             v = vs;
@@ -318,6 +381,7 @@ fn mesh_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
     (*st).planned = select(0u, 1u, planned) | select(0u, 2u, a_valid);
     (*st).acc = acc;
     (*st).sec_count = sec;
+    store_shadow(st, sh, sh_on);
     if ORDER_COUNT > 0u {
         orders_store(inst, ord);
     }

@@ -1,28 +1,65 @@
 //! `gearlube-gpu check`: a sample of the grid on the GPU and on the adaptive
 //! f64 RK45, side by side, with stated tolerances.
+//!
+//! The sample is stratified: the i-th instance takes, along each axis, the
+//! value at the i-th point of a Halton sequence (the model axis in base 2,
+//! so that the models take turns; the others in bases 3, 5, 7, …), so a few
+//! samples already cover every model and the whole range of every axis.
+//! The reference also runs a Poincaré section and the Lyapunov shadow:
+//! where it is chaotic, trajectories legitimately diverge and only the
+//! statistics can agree, with the looser tolerances of `CHAOTIC`.
 
-use crate::cli::Failure;
-use crate::config;
+use crate::config::{self, Axis, Config};
 use crate::engine::{self, Backend, Status};
 use crate::model::{Params, Speed};
+use crate::observe::lyapunov::motion;
+use crate::observe::{Diagnostics, poincare};
+use crate::schedule::Lane;
+use crate::session::Failure;
 use crate::solver::rk45::{DEFAULT_RTOL, Rk45};
-use crate::solver::{Metrics, Start, Window, run_lane};
+use crate::solver::{Metrics, Start, Window, run_lane_observed};
 use rayon::prelude::*;
 use std::path::Path;
 
-/// (name, tolerance, getter). RDTE and ODTE: MODEL.md §8 measured RK4 at
-/// dt = 1e-5 within 1e-5 (RDTE) and 0.05–0.3% (ODTE) of an accurate solver on
-/// periodic points; f32 adds ~1e-7. The others follow the same waveform:
-/// the mean like RDTE; std like ODTE's first-order error. Min and max are
-/// single sampled values of a waveform with jumps in its curvature, measured
-/// up to 1.5e-3 relative (3e-7 m) at 5981 rpm: also ODTE's tolerance.
+/// (name, tolerance). RDTE and ODTE: MODEL.md §8 measured RK4 at dt = 1e-5
+/// within 1e-5 (RDTE) and 0.05–0.3% (ODTE) of an accurate solver on
+/// periodic points in contact; f32 adds ~1e-7. The others follow the same
+/// waveform: the mean like RDTE; std like ODTE's first-order error. Where
+/// the flanks separate, sample-locked RK4 straddles the contact jumps at a
+/// different place every cycle, and the mean of DTE and the extremes move
+/// with it: over all 64 instances of configs/paper.toml (sample-locked,
+/// f32 on lavapipe against RK45) RDTE and the mean measured up to 1.34e-4
+/// (MWF 0.052 Pa s, 2011 rpm), ODTE 3.9e-3, std 3.1e-3, min 5.3e-3 (MWF
+/// 0.052 Pa s, 3989 rpm: a single extreme sample), max 2.5e-3. About 1.5-2x
+/// those: `check` is a verdict on the engine, and an RK4 this far from RK45
+/// is worth a look.
 pub const TOLERANCES: [(&str, f64); 6] = [
-    ("rdte", 2e-5),
+    ("rdte", 2e-4),
     ("odte", 5e-3),
-    ("dte_mean", 2e-5),
+    ("dte_mean", 2e-4),
     ("dte_std", 5e-3),
-    ("dte_min", 5e-3),
+    ("dte_min", 1e-2),
     ("dte_max", 5e-3),
+];
+
+/// Where the reference is chaotic: its statistics over the window against
+/// the GPU's, another trajectory on the same attractor, and a chaotic
+/// window's statistics scatter from one trajectory to the next. Measured:
+/// CPU f64 against GPU f32 RK4 on the chaotic points of the MWF η = 0.25
+/// Pa s down sweeps (4000-sample windows): RDTE and mean up to 1.2e-3, ODTE
+/// 8e-4, std 2e-3, min 7.1e-2, max 3.3e-3; RK45 against GPU f32 from static
+/// equilibrium (MWF, 10 N m, 1551 and 1629 rpm, 10,000 samples): RDTE and
+/// mean 2.6e-4, ODTE 1.5e-2 and 3.9e-2, std 5.4e-2, min 6.3e-4, max 5.7e-5.
+/// At 1710 rpm there the two land on motions whose std differs by 87%:
+/// beyond any tolerance, and worth the user's eye (a longer window, or the
+/// attractor census).
+pub const CHAOTIC: [(&str, f64); 6] = [
+    ("rdte", 2e-3),
+    ("odte", 0.15),
+    ("dte_mean", 2e-3),
+    ("dte_std", 0.15),
+    ("dte_min", 0.3),
+    ("dte_max", 2e-2),
 ];
 
 /// A metric of the table above by name.
@@ -30,95 +67,218 @@ fn get(m: &Metrics<f64>, name: &str) -> f64 {
     m.get(name).expect("a metric name")
 }
 
+/// The radical inverse of i in base b (the Halton sequence's coordinate).
+fn halton(mut i: usize, b: usize) -> f64 {
+    let (mut f, mut r) = (1.0, 0.0);
+    while i > 0 {
+        f /= b as f64;
+        r += f * (i % b) as f64;
+        i /= b;
+    }
+    r
+}
+
+/// Indices into the grid's lanes (the product of `axes`, the first axis
+/// outermost) of `n` instances spread over every axis; fewer when the grid
+/// has fewer.
+pub fn stratified(axes: &[Axis], total: usize, n: usize) -> Vec<usize> {
+    const PRIMES: [usize; 12] = [2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37];
+    let sizes: Vec<usize> = axes.iter().map(|a| a.values.len().max(1)).collect();
+    // bases: the model axis 2, the others in order
+    let mut bases = vec![0; axes.len()];
+    let mut next = 0;
+    if let Some(m) = axes.iter().position(|a| a.key == config::AxisKey::Model) {
+        bases[m] = PRIMES[0];
+        next = 1;
+    }
+    for b in bases.iter_mut().filter(|b| **b == 0) {
+        *b = PRIMES[next.min(PRIMES.len() - 1)];
+        next += 1;
+    }
+    let mut out: Vec<usize> = vec![];
+    let want = n.min(total);
+    let mut i = 1;
+    while out.len() < want && i <= 64 * total.max(1) {
+        let mut idx = 0;
+        for (j, &s) in sizes.iter().enumerate() {
+            let k = ((halton(i, bases[j]) * s as f64) as usize).min(s - 1);
+            idx = idx * s + k;
+        }
+        if !out.contains(&idx) {
+            out.push(idx);
+        }
+        i += 1;
+    }
+    out
+}
+
+/// A GPU-side parameter skewed by a factor for the test that `check` fails
+/// on a wrong engine (`GEARLUBE_CHECK_SKEW=key:factor`, e.g.
+/// `damping_ratio:1.01`): never set outside tests.
+fn skew(lanes: &mut [Lane]) -> Result<(), Failure> {
+    let Ok(s) = std::env::var("GEARLUBE_CHECK_SKEW") else {
+        return Ok(());
+    };
+    let bad = || {
+        Failure::Run(anyhow::anyhow!(
+            "GEARLUBE_CHECK_SKEW={s}: expected key:factor"
+        ))
+    };
+    let (k, f) = s.split_once(':').ok_or_else(bad)?;
+    let f: f64 = f.parse().map_err(|_| bad())?;
+    let spec = config::param_spec(k).ok_or_else(bad)?;
+    for l in lanes {
+        *(spec.field)(&mut l.phys) *= f;
+    }
+    eprintln!("check: the GPU runs with {k} x {f} (GEARLUBE_CHECK_SKEW)");
+    Ok(())
+}
+
+struct Reference {
+    m: Metrics<f64>,
+    period: u32,
+    exponent: f64,
+}
+
+fn reference(cfg: &Config, lane: &Lane) -> Reference {
+    let p: Params<f64> = Params::new(&lane.phys, &lane.opt);
+    let sp = [Speed::new(
+        lane.speeds[0],
+        lane.phys.teeth_pinion,
+        cfg.sim.dt,
+        1,
+    )];
+    let mut st = Rk45::new(&p, cfg.sim.dt, DEFAULT_RTOL);
+    let diag = Diagnostics {
+        poincare_points: 64,
+        harmonics: vec![],
+        lyapunov: true,
+        lyapunov_offset: None,
+    };
+    let (pts, _) = run_lane_observed(
+        &p,
+        &sp,
+        Window {
+            discard: cfg.sim.discard,
+            average: cfg.sim.average,
+        },
+        &diag,
+        &mut st,
+        Start::default(),
+        None,
+    );
+    let d = lane.phys.derived();
+    let omega_n = (lane.phys.mesh_stiffness / d.m_e).sqrt();
+    // RK45 at rtol 1e-9 steps every cycle differently: a periodic orbit
+    // repeats in its section to ~1e-13 m, above the f64 floor of RK4
+    let (period, _) = poincare::classify(&pts[0].sections, omega_n, 1e-11);
+    Reference {
+        m: pts[0].m,
+        period,
+        exponent: pts[0].lyap.unwrap_or(f64::NAN) / (cfg.sim.average as f64 * cfg.sim.dt),
+    }
+}
+
 pub fn run(path: &Path, samples: usize, adapter: Option<&str>) -> Result<(), Failure> {
     let cfg = config::load(path)?;
     let all = crate::schedule::grid_lanes(&cfg)?;
-    let n = samples.clamp(1, all.len());
-    let lanes: Vec<_> = (0..n).map(|i| all[i * all.len() / n].clone()).collect();
-    let args = crate::cli::BackendArgs {
-        backend: Backend::Gpu,
-        adapter: adapter.map(String::from),
-    };
-    let gpu = crate::cli::open_backend_for(&cfg, &args)?.expect("gpu backend");
-    let out = engine::execute(&lanes, &cfg.sim, Some(&gpu), &|_, _| {}, &|| false)?;
-    let reference: Vec<Metrics<f64>> = lanes
-        .par_iter()
-        .map(|lane| {
-            let p: Params<f64> = Params::new(&lane.phys, &lane.opt);
-            let sp = [Speed::new(
-                lane.speeds[0],
-                lane.phys.teeth_pinion,
-                cfg.sim.dt,
-                1,
-            )];
-            let mut st = Rk45::new(&p, cfg.sim.dt, DEFAULT_RTOL);
-            let (m, _) = run_lane(
-                &p,
-                &sp,
-                Window {
-                    discard: cfg.sim.discard,
-                    average: cfg.sim.average,
-                },
-                &mut st,
-                Start::default(),
-                |_| {},
-            );
-            m[0]
-        })
+    let axes = cfg.grid.as_deref().unwrap_or(&[]);
+    let lanes: Vec<Lane> = stratified(axes, all.len(), samples.max(1))
+        .into_iter()
+        .map(|i| all[i].clone())
         .collect();
+    let gpu = crate::session::open_backend_for(&cfg, Backend::Gpu, adapter)?.expect("gpu backend");
+    let mut gpu_lanes = lanes.clone();
+    skew(&mut gpu_lanes)?;
+    let out = engine::execute(&gpu_lanes, &cfg.sim, Some(&gpu), &|_, _| {}, &|| false)?;
+    let refs: Vec<Reference> = lanes.par_iter().map(|l| reference(&cfg, l)).collect();
     println!(
-        "GPU ({}, {}) against CPU RK45 f64 (rtol {DEFAULT_RTOL:e}); relative differences:",
-        gpu.desc.name, out.info.precision
+        "GPU ({}, {}, {} stepping) against CPU RK45 f64 (rtol {DEFAULT_RTOL:e}); relative differences:",
+        gpu.desc.name,
+        out.info.precision,
+        cfg.sim.stepping.name()
     );
+    let extra = crate::schedule::extra_columns(axes);
     print!("{:>6} {:>9} {:>10}", "model", "rpm", "viscosity");
+    for k in &extra {
+        print!(" {k:>12}");
+    }
     for (name, _) in TOLERANCES {
         print!(" {name:>10}");
     }
-    println!();
-    let mut worst = vec![0.0f64; TOLERANCES.len()];
+    println!("  reference motion");
+    let mut worst = [[0.0f64; 6]; 2];
+    let mut bad_status = false;
+    let mut n_chaotic = 0;
     for (i, lane) in lanes.iter().enumerate() {
         let row = &out.rows[i][0];
+        let r = &refs[i];
         print!(
             "{:>6} {:>9} {:>10}",
             lane.opt.model.name(),
             lane.speeds[0],
             lane.phys.viscosity
         );
-        if row.status != Status::Ok || reference[i].status != crate::observe::moments::STATUS_OK {
+        for k in &extra {
+            let spec = config::param_spec(k).expect("a parameter");
+            print!(" {:>12}", *(spec.field)(&mut lane.phys.clone()));
+        }
+        if row.status != Status::Ok || r.m.status != crate::observe::moments::STATUS_OK {
             println!(
                 "  not comparable: GPU {} / CPU status {}",
                 row.status.name(),
-                reference[i].status
+                r.m.status
             );
-            worst[0] = f64::INFINITY;
+            bad_status = true;
             continue;
         }
+        let class = motion(r.period, Some(r.exponent));
+        let chaotic = class == "chaotic";
+        n_chaotic += chaotic as usize;
         for (j, (name, _)) in TOLERANCES.iter().enumerate() {
-            let (a, b) = (get(&row.m, name), get(&reference[i], name));
+            let (a, b) = (get(&row.m, name), get(&r.m, name));
             let d = (a - b).abs() / b.abs().max(1e-300);
-            worst[j] = worst[j].max(d);
+            worst[chaotic as usize][j] = worst[chaotic as usize][j].max(d);
             print!(" {d:>10.2e}");
         }
-        println!();
+        println!(
+            "  {class} ({:.0} 1/s){}",
+            r.exponent,
+            if chaotic { " *" } else { "" }
+        );
     }
-    print!("{:>27}", "tolerance");
+    let pad = 27 + 13 * extra.len();
+    print!("{:>pad$}", "tolerance");
     for (_, t) in TOLERANCES {
         print!(" {t:>10.1e}");
     }
     println!();
-    let fails: Vec<String> = TOLERANCES
-        .iter()
-        .zip(&worst)
-        .filter(|((_, t), w)| **w > *t)
-        .map(|((n, t), w)| format!("{n} {w:.2e} > {t:.1e}"))
-        .collect();
+    if n_chaotic > 0 {
+        print!("{:>pad$}", "* chaotic: statistics");
+        for (_, t) in CHAOTIC {
+            print!(" {t:>10.1e}");
+        }
+        println!();
+    }
+    let mut fails: Vec<String> = vec![];
+    for (k, table) in [TOLERANCES, CHAOTIC].iter().enumerate() {
+        for (j, (n, t)) in table.iter().enumerate() {
+            if !(worst[k][j] <= *t) {
+                fails.push(format!(
+                    "{n} {:.2e} > {t:.1e}{}",
+                    worst[k][j],
+                    if k == 1 { " (chaotic)" } else { "" }
+                ));
+            }
+        }
+    }
+    if bad_status {
+        fails.push("an instance diverged on one side".into());
+    }
     if fails.is_empty() {
         println!("all within tolerance");
         Ok(())
     } else {
-        Err(Failure::Check(format!(
-            "{} (near jumps or in chaotic regimes trajectories legitimately diverge: check periodic points)",
-            fails.join(", ")
-        )))
+        Err(Failure::Check(fails.join(", ")))
     }
 }

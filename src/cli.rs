@@ -2,15 +2,14 @@
 //! success, 1 when a run fails or a check exceeds its tolerance, 2 for an
 //! invalid config or command line.
 
-use crate::config::{self, ConfigError};
+use crate::config;
 use crate::engine::{self, Backend};
 use crate::report;
+pub use crate::session::{Failure, open_backend_for, progress_bar, stop_flag};
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
-use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 
 #[derive(Parser)]
 #[command(name = "gearlube-gpu", version, about = "Nonlinear dynamics of lubricated spur-gear pairs, thousands of operating points at once on the GPU", long_about = None)]
@@ -142,78 +141,6 @@ pub enum Command {
     Devices,
 }
 
-/// Errors that carry their own exit status.
-pub enum Failure {
-    Config(ConfigError),
-    Run(anyhow::Error),
-    Check(String),
-}
-
-impl Failure {
-    /// The exit status the README promises: 2 for an invalid config, 1 for a
-    /// failed run or check, 130 for an interrupted one.
-    pub fn exit_code(&self) -> i32 {
-        match self {
-            Failure::Config(_) => 2,
-            Failure::Run(e) if e.to_string().starts_with("interrupted") => 130,
-            Failure::Run(_) | Failure::Check(_) => 1,
-        }
-    }
-}
-
-impl From<ConfigError> for Failure {
-    fn from(e: ConfigError) -> Self {
-        Failure::Config(e)
-    }
-}
-impl From<anyhow::Error> for Failure {
-    fn from(e: anyhow::Error) -> Self {
-        Failure::Run(e)
-    }
-}
-
-pub fn progress_bar(total: u64, what: &str) -> ProgressBar {
-    let pb = ProgressBar::new(total);
-    pb.set_style(
-        ProgressStyle::with_template(
-            "{prefix} [{elapsed_precise}] {wide_bar} {percent}% eta {eta}",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    pb.set_prefix(what.to_string());
-    pb
-}
-
-pub fn stop_flag() -> Arc<AtomicBool> {
-    let flag = Arc::new(AtomicBool::new(false));
-    let f = flag.clone();
-    let _ = ctrlc::set_handler(move || {
-        if f.swap(true, Ordering::SeqCst) {
-            std::process::exit(130);
-        }
-        eprintln!("\ninterrupt: stopping after the current chunk (Ctrl-C again to quit at once)");
-    });
-    flag
-}
-
-/// Opens the backend; an adapter without f64 for `precision = "f64"` is a
-/// config error naming the key.
-pub fn open_backend_for(
-    cfg: &config::Config,
-    b: &BackendArgs,
-) -> Result<Option<crate::gpu::Gpu>, Failure> {
-    engine::open_backend(b.backend, b.adapter.as_deref(), cfg.sim.precision).map_err(|e| {
-        match e.downcast_ref::<crate::gpu::context::NoShaderF64>() {
-            Some(n) => Failure::Config(ConfigError {
-                file: cfg.file.display().to_string(),
-                key: "[simulation] precision".into(),
-                message: n.0.clone(),
-            }),
-            None => Failure::Run(e),
-        }
-    })
-}
-
 /// The config's identity for checkpoints and shards (the command, with
 /// what changes a row's content, such as `--poincare`).
 pub fn config_hash(cfg: &config::Config, command: &str) -> u64 {
@@ -274,7 +201,7 @@ pub fn run_job(
             Default::default(),
         )
     };
-    let gpu = open_backend_for(cfg, b)?;
+    let gpu = open_backend_for(cfg, b.backend, b.adapter.as_deref())?;
     let per = cfg.sim.discard as u64 + cfg.sim.average as u64;
     let total: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
     let pb = progress_bar(total, command);

@@ -955,7 +955,37 @@ fn parse_diagnostics(c: &Ctx, root: &Table) -> Result<Diagnostics, ConfigError> 
                 }
                 d.harmonics = hs;
             }
-            _ => return Err(unknown(c, tb, k, &["poincare_points", "harmonics"])),
+            "lyapunov" => {
+                d.lyapunov = v.as_bool().ok_or_else(|| {
+                    c.err(
+                        tb,
+                        k,
+                        format!("expected true or false, found {}", type_name(v)),
+                    )
+                })?;
+            }
+            "lyapunov_offset" => {
+                let x = number(c, tb, k, v)?;
+                // the kernel reads it as an f32: a normal one, and far below
+                // any attractor's size
+                if !(1e-30..=1e-5).contains(&x) {
+                    return Err(c.err(tb, k, format!("{x} is not allowed: an offset d0 in DTE (m) with 1e-30 <= d0 <= 1e-5 (defaults: {:e} in f32, {:e} in f64)", crate::observe::lyapunov::OFFSET_F32, crate::observe::lyapunov::OFFSET_F64)));
+                }
+                d.lyapunov_offset = Some(x);
+            }
+            _ => {
+                return Err(unknown(
+                    c,
+                    tb,
+                    k,
+                    &[
+                        "poincare_points",
+                        "harmonics",
+                        "lyapunov",
+                        "lyapunov_offset",
+                    ],
+                ));
+            }
         }
     }
     Ok(d)

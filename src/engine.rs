@@ -56,6 +56,8 @@ pub struct Diag {
     pub spread: f64,
     /// amp_k per order (m)
     pub amps: Vec<f64>,
+    /// the largest Lyapunov exponent (1/s), with `[diagnostics] lyapunov`
+    pub lyapunov: Option<f64>,
     /// the kept section points, oldest first (deviation e, rate), when the
     /// run keeps them (`Simulation::keep_sections`)
     pub sections: Vec<[f64; 2]>,
@@ -204,6 +206,7 @@ fn to_rows(
             };
             let mut diag = Diag {
                 amps: pt.amps,
+                lyapunov: pt.lyap.map(|s| s / (sim.average as f64 * sim.dt)),
                 ..Diag::default()
             };
             if sim.diag.poincare_points > 0 {
@@ -370,6 +373,7 @@ fn points_of<R: Real>(
                     .iter()
                     .map(|x| x.f64())
                     .collect(),
+                lyap: out.lyap.get(row).map(|x| x.f64()),
             }
         })
         .collect()
@@ -411,6 +415,7 @@ fn run_gpu_typed<R: Real>(
         std::mem::size_of::<Metrics<R>>(),
         2 * rsz * (points + 1),
         rsz * orders.len(),
+        rsz,
     ];
     let spp = sim.discard + sim.average;
     for ((n, _flags), idx) in groups {
@@ -467,6 +472,10 @@ fn run_gpu_typed<R: Real>(
                 stepping: sim.stepping,
                 points: points as u32,
                 orders: &orders,
+                lyapunov: sim
+                    .diag
+                    .lyapunov
+                    .then(|| crate::observe::lyapunov::offset_bits(sim.diag.offset(!R::WIDE))),
             };
             let lanes_in = batch.len() as u64;
             let max_speeds = batch.iter().map(|l| l.speeds.len()).max().unwrap_or(0) as u64;

@@ -18,6 +18,7 @@ pub mod model;
 pub mod observe;
 pub mod report;
 pub mod schedule;
+pub mod session;
 pub mod solver;
 pub mod stepping;
 pub mod trace;

@@ -34,35 +34,20 @@
 //! `separated` or `back`; the force columns are `physics::forces` at the
 //! recorded state.
 
-use crate::cli::Failure;
 use crate::config::{self, AxisKey, AxisValues, Config, ConfigError, validate_instance};
-use crate::model::physics::{CONTACT_APART, CONTACT_BACK, CONTACT_DRIVE, Forces};
+use crate::model::physics::{CONTACT_APART, CONTACT_BACK, CONTACT_DRIVE};
 use crate::model::{Model, Params, Speed};
 use crate::observe::moments::{Metrics, STATUS_DIVERGED};
 use crate::report;
+pub use crate::report::trace_rows::{Branch, Plan, Trace, TraceRow};
 use crate::schedule::substeps::{bound, choose};
+use crate::session::Failure;
 use crate::solver::{Start, Window, run_lane};
 use anyhow::anyhow;
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Branch {
-    Up,
-    Down,
-}
-
-impl Branch {
-    pub fn name(self) -> &'static str {
-        match self {
-            Branch::Up => "up",
-            Branch::Down => "down",
-        }
-    }
-}
 
 pub const COLUMNS: [&str; 13] = [
     "model",
@@ -87,52 +72,6 @@ pub fn contact_name(c: u32) -> &'static str {
         CONTACT_BACK => "back",
         _ => "?",
     }
-}
-
-/// One recorded sample.
-#[derive(Clone, Copy, Debug)]
-pub struct TraceRow {
-    /// time since the end of the discard at the traced speed (s)
-    pub t: f64,
-    /// mesh phase as the u32 fraction of a cycle the stepper carries
-    pub psi_u: u32,
-    /// deviation from static equilibrium, e = DTE − DTE_static (the state)
-    pub e: f64,
-    pub dte: f64,
-    pub dte_rate: f64,
-    /// signed drive-flank gap b − DTE
-    pub film: f64,
-    pub forces: Forces<f64>,
-}
-
-impl TraceRow {
-    pub fn psi(&self) -> f64 {
-        crate::model::physics::phase_real(self.psi_u)
-    }
-}
-
-/// The trace of one model.
-#[derive(Clone, Debug)]
-pub struct Trace {
-    pub model: Model,
-    pub substeps: u32,
-    /// speeds walked before the traced one (empty without --branch)
-    pub path: Vec<f64>,
-    /// metrics of the recorded window (all recorded samples)
-    pub window: Metrics<f64>,
-    pub rows: Vec<TraceRow>,
-}
-
-/// What to trace, resolved from the config and the command line.
-#[derive(Clone, Debug)]
-pub struct Plan {
-    pub models: Vec<Model>,
-    pub speed: f64,
-    pub branch: Option<Branch>,
-    /// speeds walked before `speed`, each with discard + average
-    pub path: Vec<f64>,
-    /// recorded samples at `speed` (after its discard)
-    pub samples: u32,
 }
 
 fn cfg_err(cfg: &Config, key: &str, message: String) -> ConfigError {
@@ -530,7 +469,7 @@ pub fn run(
         * (plan.path.len() as u64 * (sim.discard as u64 + sim.average as u64)
             + sim.discard as u64
             + plan.samples as u64);
-    let pb = crate::cli::progress_bar(total, "trace");
+    let pb = crate::session::progress_bar(total, "trace");
     let progress = |d: u64, _t: u64| pb.set_position(d);
     let t0 = Instant::now();
     let traces = compute(&cfg, &plan, &progress)?;

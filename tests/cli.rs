@@ -79,7 +79,7 @@ fn grid_writes_csv_and_manifest_on_both_backends() {
         let header: Vec<String> = r.headers().unwrap().iter().map(String::from).collect();
         assert_eq!(
             header.join(","),
-            "model,speed_rpm,viscosity,film_width,torque,rdte,odte,dte_mean,dte_std,dte_min,dte_max,separated_fraction,back_contact_fraction,min_film,max_fen,max_fhn,max_torque,period,poincare_spread,amp_0.5,amp_1,amp_2,amp_3,status,diverged_sample"
+            "model,speed_rpm,viscosity,film_width,torque,rdte,odte,dte_mean,dte_std,dte_min,dte_max,separated_fraction,back_contact_fraction,min_film,max_fen,max_fhn,max_torque,period,poincare_spread,motion,amp_0.5,amp_1,amp_2,amp_3,status,diverged_sample"
         );
         let rs = rows(&csv_path);
         assert_eq!(rs.len(), 3 * 2 * 2 * 2, "Cartesian product of the axes");

@@ -17,6 +17,7 @@ fn bin() -> Command {
         std::env::var_os("XDG_RUNTIME_DIR").unwrap(),
     );
     c.env_remove("GEARLUBE_UNSAFE_CHUNK");
+    c.env_remove("GEARLUBE_CHECK_SKEW");
     c
 }
 
@@ -368,6 +369,75 @@ fn check_fails_where_rk4_is_too_coarse() {
     assert!(!text.contains("all within tolerance"), "{text}");
 }
 
+fn paper_toml() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/paper.toml")
+}
+
+#[test]
+fn check_samples_every_model_and_the_range_of_every_axis() {
+    let cfg = gearlube_gpu::config::load(&paper_toml()).unwrap();
+    let axes = cfg.grid.as_deref().unwrap();
+    let all = gearlube_gpu::schedule::grid_lanes(&cfg).unwrap();
+    let pick = gearlube_gpu::check::stratified(axes, all.len(), 8);
+    assert_eq!(pick.len(), 8);
+    let lanes: Vec<_> = pick.iter().map(|&i| &all[i]).collect();
+    let mut models: Vec<&str> = lanes.iter().map(|l| l.opt.model.name()).collect();
+    models.sort();
+    // eight samples of 4 models x 2 viscosities x 8 speeds: each model
+    // twice, both viscosities, eight different speeds
+    assert_eq!(
+        models,
+        ["DNF", "DNF", "DWF", "DWF", "MNF", "MNF", "MWF", "MWF"]
+    );
+    let mut speeds: Vec<f64> = lanes.iter().map(|l| l.speeds[0]).collect();
+    speeds.sort_by(f64::total_cmp);
+    speeds.dedup();
+    assert_eq!(speeds.len(), 8, "{speeds:?}");
+    for v in [0.052, 0.25] {
+        assert!(lanes.iter().any(|l| l.phys.viscosity == v), "{v}");
+    }
+    // more samples than instances: every instance once
+    let mut every = gearlube_gpu::check::stratified(axes, all.len(), 1000);
+    every.sort();
+    assert_eq!(every, (0..all.len()).collect::<Vec<_>>());
+}
+
+#[test]
+fn check_passes_on_the_paper_config_and_fails_on_a_wrong_engine() {
+    let o = run(bin().args(["check"]).arg(paper_toml()));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(0), "{text}{}", stderr(&o));
+    assert!(text.contains("all within tolerance"), "{text}");
+    for m in ["DNF", "DWF", "MNF", "MWF"] {
+        assert!(text.contains(m), "{m}: {text}");
+    }
+    // the GPU with a mesh stiffness 1% off (RDTE 5e-4, ODTE 4e-2 away)
+    let o = run(bin()
+        .args(["check"])
+        .arg(paper_toml())
+        .env("GEARLUBE_CHECK_SKEW", "mesh_stiffness:1.01"));
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("check failed"), "{}", stderr(&o));
+}
+
+#[test]
+fn check_marks_chaotic_references_and_compares_their_statistics() {
+    // MWF at 10 N m from static equilibrium: chaotic at 1551 and 1629 rpm
+    // (RK45 exponent +680 and +1120 1/s), in contact at 6011 rpm
+    let d = tempfile::tempdir().unwrap();
+    let cfg = write(
+        d.path(),
+        "c.toml",
+        "model = \"MWF\"\n[gear]\ntorque = 10.0\n[simulation]\ndiscard = 30000\naverage = 10000\n[grid]\nspeed_rpm = [1551.3282159785158, 1628.8946267774415, 6011.0]\n",
+    );
+    let o = run(bin().args(["check"]).arg(&cfg).args(["--samples", "3"]));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(0), "{text}{}", stderr(&o));
+    assert_eq!(text.matches("chaotic (").count(), 2, "{text}");
+    assert!(text.contains("period-1"), "{text}");
+    assert!(text.contains("* chaotic: statistics"), "{text}");
+}
+
 #[test]
 fn devices_lists_the_software_adapter() {
     let o = ok(bin().arg("devices"));
@@ -459,7 +529,7 @@ fn diagnostics_columns_sections_file_and_period_map() {
     let cfg = write(
         d.path(),
         "g.toml",
-        "model = \"DNF\"\n[simulation]\nstepping = \"mesh-locked\"\ndiscard = 20000\naverage = 2000\n[diagnostics]\npoincare_points = 16\nharmonics = [1, 2.5]\n[grid]\nspeed_rpm = [1217.0, 3011.0, 6011.0]\ntorque = [100.0, 150.0]\n",
+        "model = \"DNF\"\n[simulation]\nstepping = \"mesh-locked\"\ndiscard = 20000\naverage = 2000\n[diagnostics]\npoincare_points = 16\nharmonics = [1, 2.5]\nlyapunov = true\n[grid]\nspeed_rpm = [1217.0, 3011.0, 6011.0]\ntorque = [100.0, 150.0]\n",
     );
     let out = d.path().join("g.csv");
     let o = ok(bin()
@@ -473,14 +543,24 @@ fn diagnostics_columns_sections_file_and_period_map() {
             .position(|x| x == n)
             .unwrap_or_else(|| panic!("no column {n} in {h:?}"))
     };
-    // after max_torque: period, spread, amp_<k> as the config writes k
+    // after max_torque: period, spread, the exponent, the motion's class,
+    // amp_<k> as the config writes k
     assert_eq!(
         h[c("max_torque") + 1..c("status")],
-        ["period", "poincare_spread", "amp_1", "amp_2.5"]
+        [
+            "period",
+            "poincare_spread",
+            "lyapunov",
+            "motion",
+            "amp_1",
+            "amp_2.5"
+        ]
     );
     for r in &rows {
-        // permanent contact, mesh-locked: period 1
+        // permanent contact, mesh-locked: period 1, contracting
         assert_eq!(&r[c("period")], "1", "{r:?}");
+        assert_eq!(&r[c("motion")], "period-1", "{r:?}");
+        assert!(r[c("lyapunov")].parse::<f64>().unwrap() < -1000.0, "{r:?}");
         assert!(r[c("amp_1")].parse::<f64>().unwrap() > 1e-7, "{r:?}");
         // f32 results written as f32: no more than 9 significant digits
         let m = r[c("odte")]
@@ -577,6 +657,15 @@ fn bad_diagnostics_and_stepping_exit_2_and_name_the_key() {
         (
             "[diagnostics]\nlyapunov_points = 3",
             "[diagnostics] lyapunov_points",
+        ),
+        ("[diagnostics]\nlyapunov = 1", "[diagnostics] lyapunov"),
+        (
+            "[diagnostics]\nlyapunov_offset = 0.0",
+            "[diagnostics] lyapunov_offset",
+        ),
+        (
+            "[diagnostics]\nlyapunov_offset = 1e-3",
+            "[diagnostics] lyapunov_offset",
         ),
     ];
     for (i, (body, key)) in cases.iter().enumerate() {

@@ -76,6 +76,7 @@ fn gpu_run_from<R: Real>(
             stepping: Stepping::SampleLocked,
             points: 0,
             orders: &[],
+            lyapunov: None,
         },
         &mut |_| {},
         &|| false,

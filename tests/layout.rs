@@ -149,6 +149,10 @@ fn rust_layouts<R: Real>() -> Vec<RustLayout> {
             e,
             v,
             a,
+            sh_e,
+            sh_v,
+            sh_a,
+            sh_sum,
             acc,
             psi,
             psi_frac,
@@ -165,15 +169,15 @@ fn rust_layouts<R: Real>() -> Vec<RustLayout> {
             sec_count,
             sample,
             speed_k,
-            lane
+            lane,
+            sh_on,
+            _pad
         ),
         rust_layout!(Probe<R>, "Probe", e, v, omega_p, psi, instance),
         rust_layout!(OrderAcc<R>, "OrderAcc", tot, blk),
         rust_layout!(OrderSample<R>, "OrderSample", s, psi, cycles),
     ];
-    // RunUniform's padding is one `[u32; 2]` in Rust and two u32 in WGSL
-    // (`_p1, _p2`): expand the array into its elements before comparing.
-    let mut run = rust_layout!(
+    let run = rust_layout!(
         RunUniform,
         "Run",
         n_discard,
@@ -182,17 +186,9 @@ fn rust_layouts<R: Real>() -> Vec<RustLayout> {
         chunk,
         n_instances,
         n_points,
+        d0_bits,
         _p
     );
-    let (name, off, size) = run.fields.pop().unwrap();
-    assert_eq!(
-        (name.as_str(), size),
-        ("_p", 8),
-        "RunUniform's padding is expected to be [u32; 2]"
-    );
-    for k in 0..2 {
-        run.fields.push((format!("_p{}", k + 1), off + 4 * k, 4));
-    }
     v.push(run);
     v
 }

@@ -17,7 +17,9 @@ pub struct RunUniform {
     pub n_instances: u32,
     /// section slots per row (0: none)
     pub n_points: u32,
-    pub _p: [u32; 2],
+    /// the Lyapunov offset d0 as f32 bits (`lyapunov::offset_bits`)
+    pub d0_bits: u32,
+    pub _p: u32,
 }
 
 pub const LANE_RUNNING: u32 = 0;
@@ -32,6 +34,11 @@ pub struct GpuState<R> {
     pub e: R,
     pub v: R,
     pub a: R,
+    /// the Lyapunov shadow (`observe::lyapunov::Shadow`; `a` always valid)
+    pub sh_e: R,
+    pub sh_v: R,
+    pub sh_a: R,
+    pub sh_sum: R,
     pub acc: Acc<R>,
     pub psi: u32,
     pub psi_frac: u32,
@@ -49,10 +56,13 @@ pub struct GpuState<R> {
     pub sample: u32,
     pub speed_k: u32,
     pub lane: u32,
+    /// the shadow runs (the averaging window of a point has started)
+    pub sh_on: u32,
+    pub _pad: u32,
 }
 
-// SAFETY: repr(C); 3 reals, an Acc (14 reals + 2 u32, size a multiple of 8),
-// 16 u32: no padding for f32 or f64 (layout tests); R sealed to f32/f64.
+// SAFETY: repr(C); 7 reals, an Acc (14 reals + 2 u32, size a multiple of 8),
+// 18 u32: no padding for f32 or f64 (layout tests); R sealed to f32/f64.
 unsafe impl<R: Real> bytemuck::Zeroable for GpuState<R> {}
 unsafe impl<R: Real> bytemuck::Pod for GpuState<R> {}
 

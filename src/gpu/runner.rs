@@ -24,6 +24,7 @@ pub struct Variant {
     pub poincare: bool,
     /// m = 4k of each order
     pub orders: Vec<u32>,
+    pub lyapunov: bool,
 }
 
 /// Compiled pipelines for one precision: `integrate` once per variant,
@@ -52,10 +53,11 @@ fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
 }
 
 /// The bindings of `integrate`: run, params, speeds, states, metrics, then
-/// the observers' (sections, section counts, order sums, amplitudes). All
+/// the observers' (sections, section counts, order sums, amplitudes, the
+/// Lyapunov sums). All
 /// are bound whatever is compiled in (a disabled observer gets a one-element
 /// buffer), so the layout is fixed.
-const INTEGRATE_BINDINGS: [(u32, bool); 9] = [
+const INTEGRATE_BINDINGS: [(u32, bool); 10] = [
     (1, true),
     (2, true),
     (3, false),
@@ -64,6 +66,7 @@ const INTEGRATE_BINDINGS: [(u32, bool); 9] = [
     (8, false),
     (9, false),
     (10, false),
+    (12, false),
     (0, true),
 ];
 
@@ -150,6 +153,7 @@ impl<R: Real> Kernel<R> {
                 },
             ),
             ("POINCARE".into(), v.poincare as u32 as f64),
+            ("LYAPUNOV".into(), v.lyapunov as u32 as f64),
         ];
         constants.extend(order_constants(&v.orders));
         let c: Vec<(&str, f64)> = constants.iter().map(|(k, x)| (k.as_str(), *x)).collect();
@@ -216,16 +220,19 @@ pub struct Batch<'a, R> {
     pub points: u32,
     /// m = 4k of each order
     pub orders: &'a [u32],
+    /// the Lyapunov shadow, its offset d0 as f32 bits
+    pub lyapunov: Option<u32>,
 }
 
 /// What a batch reports per row: the moments, the section ring (`points`
 /// slots a row, then a scratch slot) with the count of points seen, the
-/// order amplitudes.
+/// order amplitudes, the shadow's Σ ln(|δ|/d0) (empty without it).
 pub struct BatchOut<R> {
     pub metrics: Vec<Metrics<R>>,
     pub sections: Vec<[R; 2]>,
     pub section_counts: Vec<u32>,
     pub amps: Vec<R>,
+    pub lyap: Vec<R>,
 }
 
 fn storage<T: bytemuck::Pod>(gpu: &Gpu, label: &str, data: &[T], write: bool) -> wgpu::Buffer {
@@ -330,6 +337,7 @@ pub fn run_batch<R: Real>(
             stepping: b.stepping,
             poincare: b.points > 0,
             orders: b.orders.to_vec(),
+            lyapunov: b.lyapunov.is_some(),
         },
     )?;
     let cap = max_chunk(b.shape, b.discard + b.average);
@@ -364,7 +372,8 @@ pub fn run_batch<R: Real>(
         chunk: b.chunk,
         n_instances: n as u32,
         n_points: b.points,
-        _p: [0; 2],
+        d0_bits: b.lyapunov.unwrap_or(0),
+        _p: 0,
     };
     let oom = gpu.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
     let uniform = gpu
@@ -391,6 +400,8 @@ pub fn run_batch<R: Real>(
     let order_acc =
         zeroed::<OrderAcc<R>>(gpu, "order sums", if no > 0 { n * MAX_ORDERS } else { 0 });
     let amps = zeroed::<R>(gpu, "amplitudes", b.rows * no);
+    let nl = if b.lyapunov.is_some() { b.rows } else { 0 };
+    let lyap = zeroed::<R>(gpu, "lyapunov sums", nl);
     if let Some(e) = pollster::block_on(oom.pop()) {
         bail!("out of GPU memory for {n} instances: {e}");
     }
@@ -407,6 +418,7 @@ pub fn run_batch<R: Real>(
             entry(8, &counts),
             entry(9, &order_acc),
             entry(10, &amps),
+            entry(12, &lyap),
         ],
     });
     let max_speeds = b.params.iter().map(|p| p.speed_count).max().unwrap_or(0) as u64;
@@ -448,6 +460,7 @@ pub fn run_batch<R: Real>(
         sections: read_back::<[R; 2]>(gpu, &sections, if np > 0 { b.rows * (np + 1) } else { 0 })?,
         section_counts: read_back::<u32>(gpu, &counts, if np > 0 { b.rows } else { 0 })?,
         amps: read_back::<R>(gpu, &amps, b.rows * no)?,
+        lyap: read_back::<R>(gpu, &lyap, nl)?,
     })
 }
 

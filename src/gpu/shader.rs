@@ -10,7 +10,7 @@ use crate::stepping::cuts;
 /// The WGSL files, in the order they are concatenated: the physics, then
 /// the stepping pieces, the observers, the kernel's entry points. Each is
 /// the twin of the Rust module of the same name.
-pub const FILES: [(&str, &str); 9] = [
+pub const FILES: [(&str, &str); 10] = [
     ("physics.wgsl", include_str!("../../shaders/physics.wgsl")),
     (
         "stepping/clock.wgsl",
@@ -39,6 +39,10 @@ pub const FILES: [(&str, &str); 9] = [
     (
         "observe/orders.wgsl",
         include_str!("../../shaders/observe/orders.wgsl"),
+    ),
+    (
+        "observe/lyapunov.wgsl",
+        include_str!("../../shaders/observe/lyapunov.wgsl"),
     ),
     (
         "integrate.wgsl",

@@ -5,6 +5,7 @@
 //! kernel when off). Each has reset / add / finish, its own columns and its
 //! own buffer.
 
+pub mod lyapunov;
 pub mod moments;
 pub mod orders;
 pub mod poincare;
@@ -18,6 +19,11 @@ pub struct Diagnostics {
     pub poincare_points: u32,
     /// mesh orders k (4k whole, 0 < k <= 8), as written
     pub harmonics: Vec<f64>,
+    /// the largest Lyapunov exponent by a shadow trajectory
+    pub lyapunov: bool,
+    /// its offset d0 (m); None: the precision's default
+    /// (`lyapunov::OFFSET_F32` / `OFFSET_F64`)
+    pub lyapunov_offset: Option<f64>,
 }
 
 impl Default for Diagnostics {
@@ -25,6 +31,8 @@ impl Default for Diagnostics {
         Diagnostics {
             poincare_points: 64,
             harmonics: vec![0.5, 1.0, 2.0, 3.0],
+            lyapunov: false,
+            lyapunov_offset: None,
         }
     }
 }
@@ -35,6 +43,8 @@ impl Diagnostics {
         Diagnostics {
             poincare_points: 0,
             harmonics: vec![],
+            lyapunov: false,
+            lyapunov_offset: None,
         }
     }
 
@@ -46,13 +56,29 @@ impl Diagnostics {
             .collect()
     }
 
+    /// d0 of a run in f32 or f64 (m).
+    pub fn offset(&self, f32_precision: bool) -> f64 {
+        self.lyapunov_offset.unwrap_or(if f32_precision {
+            lyapunov::OFFSET_F32
+        } else {
+            lyapunov::OFFSET_F64
+        })
+    }
+
     /// The CSV columns after the moments: period and spread with a section,
-    /// then amp_<k> per order, k as written in the config.
+    /// the exponent, the motion's class with a section, then amp_<k> per
+    /// order, k as written in the config.
     pub fn columns(&self) -> Vec<String> {
         let mut c = vec![];
         if self.poincare_points > 0 {
             c.push("period".to_string());
             c.push("poincare_spread".to_string());
+        }
+        if self.lyapunov {
+            c.push("lyapunov".to_string());
+        }
+        if self.poincare_points > 0 {
+            c.push("motion".to_string());
         }
         for k in &self.harmonics {
             c.push(format!("amp_{}", order_name(*k)));

@@ -52,6 +52,7 @@ fn row_json(r: &Row) -> Value {
         "p": d.period,
         "sp": hex(d.spread),
         "a": d.amps.iter().map(|x| hex(*x)).collect::<Vec<_>>(),
+        "l": d.lyapunov.map(hex),
         "x": d.sections.iter().map(|x| [hex(x[0]), hex(x[1])]).collect::<Vec<_>>(),
     })
 }
@@ -70,6 +71,10 @@ fn row_from(v: &Value) -> Option<Row> {
             .iter()
             .map(unhex)
             .collect::<Option<_>>()?,
+        lyapunov: match &v["l"] {
+            Value::Null => None,
+            x => Some(unhex(x)?),
+        },
         sections: v["x"]
             .as_array()?
             .iter()

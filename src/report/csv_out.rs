@@ -86,6 +86,16 @@ pub fn record(lane: &Lane, k: usize, row: &Row, l: &Layout) -> Vec<String> {
         });
         r.push(value(row.diag.spread));
     }
+    if l.diag.lyapunov {
+        r.push(value(row.diag.lyapunov.unwrap_or(f64::NAN)));
+    }
+    if l.diag.poincare_points > 0 {
+        r.push(if ok {
+            crate::observe::lyapunov::motion(row.diag.period, row.diag.lyapunov)
+        } else {
+            String::new()
+        });
+    }
     for j in 0..l.diag.harmonics.len() {
         r.push(value(row.diag.amps.get(j).copied().unwrap_or(f64::NAN)));
     }

@@ -1,7 +1,9 @@
 //! Plots of the motion's diagnostics (plotters, PNG): the bifurcation
 //! diagram (Poincaré DTE against speed, both sweep directions), the order
-//! plot (amp_k against speed, the plot NVH engineers read for whine) and, on
-//! a two-axis grid, the map of the period (categorical).
+//! plot (amp_k against speed, the plot NVH engineers read for whine), the
+//! largest Lyapunov exponent under the ODTE curves and, on a two-axis grid,
+//! the maps of the period (categorical) and of the exponent (diverging
+//! colours centred on 0).
 
 use super::plots::{PALETTE, nice_log_ticks};
 use anyhow::{Result, anyhow};
@@ -24,6 +26,10 @@ pub struct Pair {
     pub down: Vec<(f64, f64)>,
     /// per order: (name, up (speed, amp µm), down)
     pub orders: Vec<(String, Branch, Branch)>,
+    /// (speed, ODTE µm) and (speed, exponent 1/s) of both branches, speed
+    /// ascending (empty without `[diagnostics] lyapunov`)
+    pub odte: (Branch, Branch),
+    pub lyapunov: (Branch, Branch),
 }
 
 const UP: RGBColor = RGBColor(31, 119, 180);
@@ -327,6 +333,211 @@ pub fn period_map(path: &Path, m: &PeriodMap) -> Result<()> {
             ))
             .map_err(e)?;
     }
+    root.present().map_err(e)?;
+    Ok(())
+}
+
+fn line_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    caption: &str,
+    y_desc: &str,
+    series: &(Branch, Branch),
+    zero_line: bool,
+) -> Result<()> {
+    let ((x0, x1), (mut y0, mut y1)) = range(series.0.iter().chain(&series.1).copied());
+    if zero_line {
+        y0 = y0.min(0.0);
+        y1 = y1.max(0.0);
+    }
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(44)
+        .y_label_area_size(86)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc("pinion speed (rpm)")
+        .y_desc(y_desc)
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .y_label_formatter(&|y| super::plots::sig(*y))
+        .label_style(("sans-serif", 15))
+        .axis_desc_style(("sans-serif", 17))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(e)?;
+    if zero_line {
+        chart
+            .draw_series(LineSeries::new(
+                [(x0, 0.0), (x1, 0.0)],
+                BLACK.stroke_width(1),
+            ))
+            .map_err(e)?;
+    }
+    for (pts, c, name) in [
+        (&series.0, UP, "up branch"),
+        (&series.1, DOWN, "down branch"),
+    ] {
+        chart
+            .draw_series(LineSeries::new(pts.iter().copied(), c.stroke_width(2)))
+            .map_err(e)?
+            .label(name)
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], c.stroke_width(3)));
+        chart
+            .draw_series(pts.iter().map(|&p| Circle::new(p, 3, c.filled())))
+            .map_err(e)?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()
+        .map_err(e)?;
+    Ok(())
+}
+
+/// `<stem>_lyapunov.png`: per lane pair, ODTE of both branches above their
+/// largest Lyapunov exponent (positive: chaotic), against speed.
+pub fn exponent(path: &Path, title: &str, pairs: &[Pair]) -> Result<()> {
+    let (w, h, rows, cols) = layout(pairs.len());
+    let root = BitMapBackend::new(path, (w, h + 200 * rows as u32)).into_drawing_area();
+    root.fill(&WHITE).map_err(e)?;
+    let (top, body) = root.split_vertically(60);
+    top.titled(title, ("sans-serif", 26)).map_err(e)?;
+    for (area, p) in body.split_evenly((rows, cols)).iter().zip(pairs) {
+        let (a, b) = area.split_vertically(area.dim_in_pixel().1 * 2 / 5);
+        line_panel(&a, &p.label, "ODTE (µm)", &p.odte, false)?;
+        line_panel(&b, "", "largest Lyapunov exponent (1/s)", &p.lyapunov, true)?;
+    }
+    root.present().map_err(e)?;
+    Ok(())
+}
+
+/// A two-axis map of the largest Lyapunov exponent, like `PeriodMap`.
+pub struct ChaosMap {
+    pub title: String,
+    pub y_label: String,
+    pub speeds: Vec<f64>,
+    pub values: Vec<f64>,
+    pub log_y: bool,
+    /// 1/s, None: not ok
+    pub z: Vec<Vec<Option<f64>>>,
+}
+
+/// Diverging colours centred on 0: blue (contracting) to white to red
+/// (chaotic), each side scaled to its own extreme, since contraction in
+/// contact (~ -2000 1/s) is several times the largest chaotic exponent.
+fn diverging(z: f64, neg: f64, pos: f64) -> RGBColor {
+    let lerp = |a: (f64, f64, f64), t: f64| {
+        RGBColor(
+            (255.0 + (a.0 - 255.0) * t) as u8,
+            (255.0 + (a.1 - 255.0) * t) as u8,
+            (255.0 + (a.2 - 255.0) * t) as u8,
+        )
+    };
+    if z < 0.0 {
+        lerp((33.0, 102.0, 172.0), (z / neg).clamp(0.0, 1.0).sqrt())
+    } else {
+        lerp((178.0, 24.0, 43.0), (z / pos).clamp(0.0, 1.0).sqrt())
+    }
+}
+
+pub fn chaos_map(path: &Path, m: &ChaosMap) -> Result<()> {
+    let root = BitMapBackend::new(path, (1200, 760)).into_drawing_area();
+    root.fill(&WHITE).map_err(e)?;
+    let (main, bar) = root.split_horizontally(1200 - 170);
+    let zs: Vec<f64> =
+        m.z.iter()
+            .flatten()
+            .flatten()
+            .copied()
+            .filter(|z| z.is_finite())
+            .collect();
+    let neg = zs.iter().copied().fold(-1.0f64, f64::min);
+    let pos = zs.iter().copied().fold(1.0f64, f64::max);
+    let xe = super::plots::edges(&m.speeds, false);
+    let ye = super::plots::edges(&m.values, m.log_y);
+    let (x0, x1) = (xe[0], *xe.last().expect("edges"));
+    let (y0, y1) = (ye[0], *ye.last().expect("edges"));
+    let cells: Vec<_> = (0..m.values.len())
+        .flat_map(|j| {
+            let (xe, ye) = (&xe, &ye);
+            (0..m.speeds.len()).map(move |k| {
+                let c = match m.z[j][k] {
+                    Some(z) if z.is_finite() => diverging(z, neg, pos),
+                    _ => RGBColor(200, 200, 200),
+                };
+                Rectangle::new([(xe[k], ye[j]), (xe[k + 1], ye[j + 1])], c.filled())
+            })
+        })
+        .collect();
+    macro_rules! body {
+        ($chart:expr) => {{
+            let mut chart = $chart;
+            chart
+                .configure_mesh()
+                .disable_mesh()
+                .x_desc("pinion speed (rpm)")
+                .y_desc(m.y_label.as_str())
+                .x_label_formatter(&|x| format!("{x:.0}"))
+                .y_label_formatter(&|y| super::plots::sig(*y))
+                .label_style(("sans-serif", 18))
+                .axis_desc_style(("sans-serif", 20))
+                .draw()
+                .map_err(e)?;
+            chart.draw_series(cells).map_err(e)?;
+        }};
+    }
+    let mut b = ChartBuilder::on(&main);
+    b.caption(&m.title, ("sans-serif", 22))
+        .margin(16)
+        .x_label_area_size(56)
+        .y_label_area_size(90);
+    if m.log_y {
+        body!(
+            b.build_cartesian_2d(
+                x0..x1,
+                (y0..y1).log_scale().with_key_points(nice_log_ticks(y0, y1))
+            )
+            .map_err(e)?
+        );
+    } else {
+        body!(b.build_cartesian_2d(x0..x1, y0..y1).map_err(e)?);
+    }
+    // the colour bar: 0 in the middle, each side to its extreme
+    let mut cb = ChartBuilder::on(&bar)
+        .margin_top(60)
+        .margin_bottom(72)
+        .margin_right(10)
+        .y_label_area_size(80)
+        .caption("exponent (1/s)", ("sans-serif", 18))
+        .build_cartesian_2d(0.0..1.0, -1.0..1.0)
+        .map_err(e)?;
+    let label = move |t: &f64| {
+        let z = if *t < 0.0 { -t * neg } else { t * pos };
+        format!("{z:.0}")
+    };
+    cb.configure_mesh()
+        .disable_x_mesh()
+        .disable_x_axis()
+        .disable_y_mesh()
+        .y_labels(9)
+        .y_label_formatter(&label)
+        .label_style(("sans-serif", 16))
+        .draw()
+        .map_err(e)?;
+    let n = 100;
+    cb.draw_series((0..n).map(|i| {
+        let a = -1.0 + 2.0 * i as f64 / n as f64;
+        let b = -1.0 + 2.0 * (i + 1) as f64 / n as f64;
+        let t = 0.5 * (a + b);
+        let z = if t < 0.0 { -t * neg } else { t * pos };
+        Rectangle::new([(0.0, a), (1.0, b)], diverging(z, neg, pos).filled())
+    }))
+    .map_err(e)?;
     root.present().map_err(e)?;
     Ok(())
 }

@@ -1,6 +1,6 @@
 //! `gearlube-gpu merge`: shard outputs joined into the file one run writes.
 
-use crate::cli::Failure;
+use crate::session::Failure;
 use anyhow::{Context, anyhow};
 use serde_json::Value;
 use std::path::{Path, PathBuf};

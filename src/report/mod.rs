@@ -8,6 +8,7 @@ pub mod manifest;
 pub mod merge;
 pub mod plots;
 pub mod trace_plots;
+pub mod trace_rows;
 
 use anyhow::{Context, Result, bail};
 use std::path::{Path, PathBuf};

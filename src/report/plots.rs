@@ -581,7 +581,8 @@ macro_rules! emit {
 }
 
 /// `grid --plot`: on a grid with two axes of more than one value, speed and
-/// a scalar, the map of the period (`<stem>_period.png`).
+/// a scalar, the map of the period (`<stem>_period.png`) and, with the
+/// Lyapunov shadow, the chaos map (`<stem>_lyapunov.png`).
 pub fn grid_plots(
     csv: &Path,
     cfg: &crate::config::Config,
@@ -605,8 +606,11 @@ pub fn grid_plots(
         eprintln!("plot: the period map needs a scalar second axis (not the model); none drawn");
         return Ok(vec![]);
     };
-    if cfg.sim.diag.poincare_points == 0 {
-        eprintln!("plot: [diagnostics] poincare_points = 0: no period to map");
+    let diag = &cfg.sim.diag;
+    if diag.poincare_points == 0 && !diag.lyapunov {
+        eprintln!(
+            "plot: [diagnostics] poincare_points = 0 and no lyapunov: no period or exponent to map"
+        );
         return Ok(vec![]);
     }
     let spec = param_spec(key).expect("a parameter axis");
@@ -618,32 +622,59 @@ pub fn grid_plots(
         v.dedup();
     }
     let mut period = vec![vec![None; speeds.len()]; values.len()];
+    let mut exponent = vec![vec![None; speeds.len()]; values.len()];
     for (l, r) in lanes.iter().zip(rows) {
         let k = speeds
             .iter()
             .position(|&s| s == l.speeds[0])
             .expect("a speed");
         let j = values.iter().position(|&v| v == value(l)).expect("a value");
-        period[j][k] = (r[0].status == Status::Ok).then_some(r[0].diag.period);
+        let ok = r[0].status == Status::Ok;
+        period[j][k] = ok.then_some(r[0].diag.period);
+        exponent[j][k] = if ok { r[0].diag.lyapunov } else { None };
     }
     let log_y = values[0] > 0.0 && values[values.len() - 1] / values[0] > 8.0;
-    let path = csv.with_file_name(format!("{}_period.png", stem(csv)));
-    super::dynamics_plots::period_map(
-        &path,
-        &super::dynamics_plots::PeriodMap {
-            title: format!(
-                "Period of the motion (Poincaré section, {} stepping) — {}",
-                cfg.sim.stepping.name(),
-                describe(&lanes[0], &["model"])
-            ),
-            y_label: format!("{} ({})", spec.help, spec.unit),
-            speeds,
-            values,
-            log_y,
-            period,
-        },
-    )?;
-    Ok(vec![path])
+    let y_label = format!("{} ({})", spec.help, spec.unit);
+    let mut out = vec![];
+    if diag.poincare_points > 0 {
+        let path = csv.with_file_name(format!("{}_period.png", stem(csv)));
+        super::dynamics_plots::period_map(
+            &path,
+            &super::dynamics_plots::PeriodMap {
+                title: format!(
+                    "Period of the motion (Poincaré section, {} stepping) — {}",
+                    cfg.sim.stepping.name(),
+                    describe(&lanes[0], &["model"])
+                ),
+                y_label: y_label.clone(),
+                speeds: speeds.clone(),
+                values: values.clone(),
+                log_y,
+                period,
+            },
+        )?;
+        out.push(path);
+    }
+    if diag.lyapunov {
+        let path = csv.with_file_name(format!("{}_lyapunov.png", stem(csv)));
+        super::dynamics_plots::chaos_map(
+            &path,
+            &super::dynamics_plots::ChaosMap {
+                title: format!(
+                    "Largest Lyapunov exponent ({} stepping; > 0: chaotic) — {}",
+                    cfg.sim.stepping.name(),
+                    describe(&lanes[0], &["model"])
+                ),
+                y_label,
+                speeds,
+                values,
+                log_y,
+                z: exponent,
+            },
+        )?;
+        out.push(path);
+    }
+    Ok(out)
 }
 
 pub fn sweep_plots(
@@ -762,10 +793,26 @@ pub fn sweep_plots(
                 v.sort_by(|a, b| a.0.total_cmp(&b.0));
                 v
             };
+            let line = |li: Option<usize>, f: &dyn Fn(&Row) -> Option<f64>| -> Vec<(f64, f64)> {
+                let Some(li) = li else { return vec![] };
+                let mut v: Vec<(f64, f64)> = lanes[li]
+                    .speeds
+                    .iter()
+                    .zip(&rows[li])
+                    .filter(|(_, r)| r.status == Status::Ok)
+                    .filter_map(|(&sp, r)| f(r).map(|y| (sp, y)))
+                    .collect();
+                v.sort_by(|a, b| a.0.total_cmp(&b.0));
+                v
+            };
+            let odte = |r: &Row| Some(r.m.odte * 1e6);
+            let lyap = |r: &Row| r.diag.lyapunov;
             super::dynamics_plots::Pair {
                 label,
                 up: sections(j.up),
                 down: sections(j.down),
+                odte: (line(j.up, &odte), line(j.down, &odte)),
+                lyapunov: (line(j.up, &lyap), line(j.down, &lyap)),
                 orders: diag
                     .harmonics
                     .iter()
@@ -788,6 +835,18 @@ pub fn sweep_plots(
             &format!(
                 "Bifurcation diagram: DTE at the last {} cycle starts of each speed, {} stepping — {common_text}{fic}{subset}",
                 diag.poincare_points,
+                cfg.sim.stepping.name()
+            ),
+            &pairs,
+        )?;
+        out.push(p);
+    }
+    if diag.lyapunov {
+        let p = dir.join(format!("{st}_lyapunov.png"));
+        super::dynamics_plots::exponent(
+            &p,
+            &format!(
+                "ODTE and the largest Lyapunov exponent (> 0: chaotic), {} stepping — {common_text}{fic}{subset}",
                 cfg.sim.stepping.name()
             ),
             &pairs,
@@ -882,6 +941,47 @@ pub fn sweep_plots(
                     };
                     let p = dir.join(format!("{st}_heatmap_{axis}{gslug}_{dir_name}"));
                     emit!(out, p, svg, draw_heat, &h);
+                }
+                if cfg.sim.diag.lyapunov {
+                    for (dir_name, d) in [("up", Direction::Up), ("down", Direction::Down)] {
+                        // the exponent of each lane at each speed, by speed
+                        let z: Vec<Vec<Option<f64>>> = idx
+                            .iter()
+                            .map(|&i| {
+                                let j = &jumps[i];
+                                let li = if d == Direction::Up { j.up } else { j.down };
+                                speeds
+                                    .iter()
+                                    .map(|&sp| {
+                                        let li = li?;
+                                        let k = lanes[li].speeds.iter().position(|&x| x == sp)?;
+                                        let r = &rows[li][k];
+                                        if r.status == Status::Ok {
+                                            r.diag.lyapunov
+                                        } else {
+                                            None
+                                        }
+                                    })
+                                    .collect()
+                            })
+                            .collect();
+                        let p = dir.join(format!("{st}_lyapunov_{axis}{gslug}_{dir_name}.png"));
+                        super::dynamics_plots::chaos_map(
+                            &p,
+                            &super::dynamics_plots::ChaosMap {
+                                title: format!(
+                                    "Largest Lyapunov exponent, {dir_name} sweep ({} stepping; > 0: chaotic) — {gname}{fic}",
+                                    cfg.sim.stepping.name()
+                                ),
+                                y_label: axis_label.into(),
+                                speeds: speeds.clone(),
+                                values: values.clone(),
+                                log_y: log,
+                                z,
+                            },
+                        )?;
+                        out.push(p);
+                    }
                 }
             }
             let o = Over {

@@ -4,8 +4,8 @@
 //! backlash boundaries ±b are drawn on the DTE and phase-plane plots
 //! wherever they fall inside the plotted range (+b always does).
 
+use super::trace_rows::{Branch, Plan, Trace, TraceRow};
 use crate::model::Model;
-use crate::trace::{Plan, Trace};
 use anyhow::{Result, anyhow};
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -43,7 +43,7 @@ fn subtitle(plan: &Plan) -> String {
             "{} rpm, {} branch ({} of the sweep)",
             plan.speed,
             b.name(),
-            if b == crate::trace::Branch::Down {
+            if b == Branch::Down {
                 "upper branch"
             } else {
                 "lower branch"
@@ -90,7 +90,7 @@ fn time_chart(
     area: &DrawingArea<BitMapBackend<'_>, Shift>,
     traces: &[&Trace],
     (title, y_desc): (&str, &str),
-    y: &dyn Fn(&crate::trace::TraceRow) -> f64,
+    y: &dyn Fn(&TraceRow) -> f64,
     extra_y: &[f64],
     hlines: &[(f64, String)],
     t: (f64, f64),

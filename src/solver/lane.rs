@@ -5,13 +5,13 @@
 
 use crate::model::physics::Forces;
 use crate::model::{Params, Real, Speed};
-use crate::observe::Diagnostics;
 use crate::observe::moments::{
     Acc, Metrics, STATUS_DIVERGED, acc_add_peaks, acc_add_sample, acc_finish, acc_reset,
     acc_start_average, is_sane,
 };
 use crate::observe::orders::{OrderAcc, orders_add, orders_finish, orders_reset};
 use crate::observe::poincare::{chronological, poincare_add};
+use crate::observe::{Diagnostics, lyapunov};
 use crate::stepping::{Clock, Stepper};
 
 /// State of an instance between samples.
@@ -50,6 +50,9 @@ pub struct Point<R> {
     pub m: Metrics<R>,
     pub sections: Vec<[f64; 2]>,
     pub amps: Vec<R>,
+    /// Σ ln(|δ|/d0) of the Lyapunov shadow over the averaging window (the
+    /// exponent times n_average·dt)
+    pub lyap: Option<R>,
 }
 
 /// Runs a lane and returns its moments per speed (no other diagnostics);
@@ -94,6 +97,7 @@ pub fn run_lane_observed<R: Real, S: Stepper<R> + ?Sized>(
     let mut ord = vec![OrderAcc::<R>::default(); m.len()];
     let mut ring = vec![[R::zero(); 2]; diag.poincare_points as usize];
     let total = win.discard + win.average;
+    let d0: R = lyapunov::offset(lyapunov::offset_bits(diag.offset(!R::WIDE)));
     for (k, sp) in speeds.iter().enumerate() {
         stepper.reset();
         acc_reset(&mut acc, e);
@@ -102,6 +106,9 @@ pub fn run_lane_observed<R: Real, S: Stepper<R> + ?Sized>(
         clock.frac = 0;
         for i in 1..=total {
             let averaging = i > win.discard;
+            if diag.lyapunov && i == win.discard + 1 {
+                stepper.shadow_start(p, sp, &clock, e, v, d0);
+            }
             let mut section = |se: R, sv: R| {
                 if averaging {
                     poincare_add(&mut ring, &mut count, se, sv);
@@ -147,6 +154,11 @@ pub fn run_lane_observed<R: Real, S: Stepper<R> + ?Sized>(
             m: acc_finish(&acc, p, win.average),
             sections: chronological(&ring, count),
             amps: orders_finish(&ord, mean_s, win.average),
+            lyap: if diag.lyapunov {
+                stepper.shadow_finish(p, e, v)
+            } else {
+                None
+            },
         };
     }
     (

@@ -25,6 +25,7 @@ use crate::model::physics::{
     forces_in, mesh_at, pair_at,
 };
 use crate::model::{Params, Speed};
+use crate::observe::lyapunov::{Shadow, shadow_finish, shadow_renormalize, shadow_start};
 use crate::stepping::{Clock, StepOut, Stepper, cuts};
 
 pub const DEFAULT_RTOL: f64 = 1e-9;
@@ -84,6 +85,10 @@ pub struct Rk45 {
     pub steps: u64,
     pub rejected: u64,
     pub events: u64,
+    /// the Lyapunov shadow and its own solver (its own steps: an adaptive
+    /// solver's steps follow its trajectory), renormalised at the end of a
+    /// sample in which a cycle started
+    shadow: Option<Box<(Shadow<f64>, Rk45)>>,
 }
 
 impl Rk45 {
@@ -108,6 +113,7 @@ impl Rk45 {
             steps: 0,
             rejected: 0,
             events: 0,
+            shadow: None,
         }
     }
 
@@ -197,6 +203,29 @@ impl Stepper<f64> for Rk45 {
     /// (a reused stepper must not carry the previous lane's).
     fn reset(&mut self) {
         self.mode = None;
+        self.shadow = None;
+    }
+
+    fn shadow_start(
+        &mut self,
+        p: &Params<f64>,
+        _sp: &Speed<f64>,
+        _clock: &Clock,
+        e: f64,
+        v: f64,
+        d0: f64,
+    ) {
+        let solver = Rk45 {
+            breaks: self.breaks.clone(),
+            mode: None,
+            shadow: None,
+            ..*self
+        };
+        self.shadow = Some(Box::new((shadow_start(p, d0, e, v), solver)));
+    }
+
+    fn shadow_finish(&mut self, _p: &Params<f64>, e: f64, v: f64) -> Option<f64> {
+        self.shadow.take().map(|b| shadow_finish(&b.0, e, v))
     }
 
     fn sample(
@@ -211,6 +240,19 @@ impl Stepper<f64> for Rk45 {
     ) -> StepOut<f64> {
         // a table for one substep: inc_sub is then the whole sample's advance
         debug_assert_eq!(sp.inc_rem, 0, "RK45 needs Speed::new(.., 1)");
+        if let Some(mut b) = self.shadow.take() {
+            let (sh, solver) = &mut *b;
+            let mut c = *clock;
+            solver.sample(p, sp, &mut c, &mut sh.e, &mut sh.v, false, &mut |_, _| {});
+            let cycles = clock.cycles;
+            let out = self.sample(p, sp, clock, e, v, false, section);
+            if clock.cycles != cycles {
+                shadow_renormalize(sh, *e, *v);
+                solver.reset();
+            }
+            self.shadow = Some(b);
+            return out;
+        }
         // the continuous phase between the sample's ends, fraction included
         let psi0 = (clock.psi as f64 + clock.frac as f64 * PHASE_SCALE) * PHASE_SCALE;
         let dpsi = (sp.inc_sub as f64 + sp.inc_frac as f64 * PHASE_SCALE) * PHASE_SCALE;

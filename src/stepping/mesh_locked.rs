@@ -26,9 +26,10 @@ use super::cuts::{REGIME_DOUBLE, REGIME_SIGN_NEW_SHIFT, REGIME_SIGN_OLD_SHIFT};
 use super::hermite::hermite;
 use super::{StepOut, Stepper};
 use crate::model::physics::{
-    Forces, PHASE_SCALE, Regime, contact_state, forces_in, mesh_at, phase_real,
+    Forces, Mesh, PHASE_SCALE, Regime, contact_state, forces_in, mesh_at, phase_real,
 };
 use crate::model::{Params, Real, Speed};
+use crate::observe::lyapunov::{Shadow, shadow_finish, shadow_renormalize, shadow_start};
 use crate::observe::moments::Peaks;
 
 /// The regime of segment `flags` at deviation e: zone and friction signs
@@ -75,19 +76,43 @@ pub fn rk4_step_in<R: Real>(
     v: R,
     a: R,
 ) -> (R, R, Forces<R>) {
+    let (m_half, m_end) = step_meshes(p, omega, b, adv);
+    rk4_step_mesh(p, flags, end_flags, &m_half, &m_end, h, e, v, a)
+}
+
+/// The mesh at a step's middle and end (phase-only: an instance and its
+/// Lyapunov shadow share them).
+pub fn step_meshes<R: Real>(p: &Params<R>, omega: R, b: u32, adv: u32) -> (Mesh<R>, Mesh<R>) {
+    (
+        mesh_at(p, phase_real(b.wrapping_add(adv >> 1)), omega),
+        mesh_at(p, phase_real(b.wrapping_add(adv)), omega),
+    )
+}
+
+/// `rk4_step_in` with the step's meshes given.
+#[allow(clippy::too_many_arguments)]
+pub fn rk4_step_mesh<R: Real>(
+    p: &Params<R>,
+    flags: u32,
+    end_flags: u32,
+    m_half: &Mesh<R>,
+    m_end: &Mesh<R>,
+    h: R,
+    e: R,
+    v: R,
+    a: R,
+) -> (R, R, Forces<R>) {
     let half = R::c(0.5) * h;
     let sixth = h / R::c(6.0);
     let two = R::c(2.0);
-    let m_half = mesh_at(p, phase_real(b.wrapping_add(adv >> 1)), omega);
-    let m_end = mesh_at(p, phase_real(b.wrapping_add(adv)), omega);
     let rhs = |m, e: R, v: R| (v, forces_in(p, &segment_regime(p, flags, e), m, e, v).accel);
     let (k1e, k1v) = (v, a);
-    let (k2e, k2v) = rhs(&m_half, e + half * k1e, v + half * k1v);
-    let (k3e, k3v) = rhs(&m_half, e + half * k2e, v + half * k2v);
-    let (k4e, k4v) = rhs(&m_end, e + h * k3e, v + h * k3v);
+    let (k2e, k2v) = rhs(m_half, e + half * k1e, v + half * k1v);
+    let (k3e, k3v) = rhs(m_half, e + half * k2e, v + half * k2v);
+    let (k4e, k4v) = rhs(m_end, e + h * k3e, v + h * k3v);
     let e1 = e + sixth * (k1e + two * k2e + two * k3e + k4e);
     let v1 = v + sixth * (k1v + two * k2v + two * k3v + k4v);
-    let f = forces_in(p, &segment_regime(p, end_flags, e1), &m_end, e1, v1);
+    let f = forces_in(p, &segment_regime(p, end_flags, e1), m_end, e1, v1);
     (e1, v1, f)
 }
 
@@ -180,6 +205,10 @@ pub struct MeshLocked<R> {
     sample_flags: u32,
     /// the lane's state was handed over (false after a reset)
     running: bool,
+    /// the Lyapunov shadow, on the integration's step boundaries
+    shadow: Option<Shadow<R>>,
+    /// its Σ ln at the operating point's last sample
+    shadow_sum: Option<R>,
 }
 
 impl<R: Real> MeshLocked<R> {
@@ -196,6 +225,8 @@ impl<R: Real> MeshLocked<R> {
             pending_peaks: None,
             sample_flags: 0,
             running: false,
+            shadow: None,
+            shadow_sum: None,
         }
     }
 }
@@ -203,6 +234,23 @@ impl<R: Real> MeshLocked<R> {
 impl<R: Real> Stepper<R> for MeshLocked<R> {
     fn reset(&mut self) {
         self.running = false;
+        self.shadow = None;
+        self.shadow_sum = None;
+    }
+
+    /// At the integration's boundary state: ahead of the sample by less than
+    /// a step (or the sample itself before the first step of a speed).
+    fn shadow_start(&mut self, p: &Params<R>, _sp: &Speed<R>, _clock: &Clock, e: R, v: R, d0: R) {
+        let (e, v) = if self.running {
+            (self.e, self.v)
+        } else {
+            (e, v)
+        };
+        self.shadow = Some(shadow_start(p, d0, e, v));
+    }
+
+    fn shadow_finish(&mut self, _p: &Params<R>, _e: R, _v: R) -> Option<R> {
+        self.shadow_sum.take()
     }
 
     fn sample_forces(&self, p: &Params<R>, sp: &Speed<R>, clock: &Clock, e: R, v: R) -> Forces<R> {
@@ -262,9 +310,9 @@ impl<R: Real> Stepper<R> for MeshLocked<R> {
                 flags
             };
             let h = R::c(adv as f64) * sp.h_unit;
-            let (e1, v1, f1) = rk4_step_in(
-                p, flags, end_flags, sp.omega_p, b, adv, h, self.e, self.v, a,
-            );
+            let (m_half, m_end) = step_meshes(p, sp.omega_p, b, adv);
+            let (e1, v1, f1) =
+                rk4_step_mesh(p, flags, end_flags, &m_half, &m_end, h, self.e, self.v, a);
             if holds {
                 let th = (R::c(rel as f64) + R::c(s.frac as f64 * PHASE_SCALE)) / R::c(adv as f64);
                 let (es, vs) = hermite(self.e, self.v, e1, v1, h, th);
@@ -278,6 +326,9 @@ impl<R: Real> Stepper<R> for MeshLocked<R> {
                     forces: None,
                 };
                 if last {
+                    if let Some(sh) = self.shadow.take() {
+                        self.shadow_sum = Some(shadow_finish(&sh, self.e, self.v));
+                    }
                     // the next speed starts at this sample
                     self.u = s.psi;
                     self.cycles = s.cycles;
@@ -291,6 +342,16 @@ impl<R: Real> Stepper<R> for MeshLocked<R> {
             } else {
                 peaks = peaks.max(Peaks::of(&f1));
             }
+            if let Some(sh) = self.shadow.as_mut() {
+                // the shadow takes the instance's step, in the same regime
+                let sa = sh.a.unwrap_or_else(|| {
+                    let fl = sp.seg_regime[segment_of(sp, b)];
+                    forces_locked(p, fl, b, sp.omega_p, sh.e, sh.v).accel
+                });
+                let (se, sv, sf) =
+                    rk4_step_mesh(p, flags, end_flags, &m_half, &m_end, h, sh.e, sh.v, sa);
+                (sh.e, sh.v, sh.a) = (se, sv, Some(sf.accel));
+            }
             self.e = e1;
             self.v = v1;
             a = f1.accel;
@@ -301,6 +362,9 @@ impl<R: Real> Stepper<R> for MeshLocked<R> {
                 self.piece = None;
                 if pc.end == 0 {
                     self.cycles = self.cycles.wrapping_add(1);
+                    if let Some(sh) = self.shadow.as_mut() {
+                        shadow_renormalize(sh, self.e, self.v);
+                    }
                     if holds {
                         self.pending_section = Some((self.e, self.v));
                     } else {

@@ -79,8 +79,15 @@ pub trait Stepper<R: Real> {
         forces(p, clock.psi, sp.omega_p, e, v)
     }
     /// Called when a lane starts or changes speed (or the state was set
-    /// from outside).
+    /// from outside); drops the shadow.
     fn reset(&mut self) {}
+    /// Starts the Lyapunov shadow (`observe::lyapunov`) at the start of the
+    /// averaging window, offset d0 from the state the scheme integrates
+    /// (e, v: the last sample's).
+    fn shadow_start(&mut self, p: &Params<R>, sp: &Speed<R>, clock: &Clock, e: R, v: R, d0: R);
+    /// Σ ln(|δ|/d0) over the window, at its last sample (e, v); None
+    /// without a shadow.
+    fn shadow_finish(&mut self, p: &Params<R>, e: R, v: R) -> Option<R>;
 }
 
 /// The fixed-step stepper of a scheme (the speed table must hold the

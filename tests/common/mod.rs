@@ -147,3 +147,60 @@ pub fn rel(a: f64, b: f64, scale: f64) -> f64 {
         (a - b).abs() / b.abs().max(scale)
     }
 }
+
+/// The lanes through the kernel directly (one batch, a given chunk, 2
+/// substeps; chunk 0: the largest under the loop cap).
+pub fn gpu_batch<R: Real>(
+    gpu: &Gpu,
+    lanes: &[gearlube_gpu::schedule::Lane],
+    s: &gearlube_gpu::config::Simulation,
+    chunk: u32,
+) -> gearlube_gpu::gpu::BatchOut<R> {
+    let kernel = gearlube_gpu::gpu::Kernel::<R>::new(gpu).expect("kernel");
+    let refs: Vec<&gearlube_gpu::schedule::Lane> = lanes.iter().collect();
+    let ns = 2;
+    let (params, speeds, rows) = gearlube_gpu::engine::layout::<R>(&refs, ns, s);
+    let shape = lanes
+        .iter()
+        .map(|l| gearlube_gpu::engine::loop_shape(l, s, ns))
+        .fold(gearlube_gpu::gpu::shader::sample_locked(ns), |a, b| {
+            gearlube_gpu::gpu::shader::LoopShape {
+                substeps: ns,
+                mesh_cuts: match (a.mesh_cuts, b.mesh_cuts) {
+                    (Some(x), Some(y)) => Some(x.max(y)),
+                    (x, y) => x.or(y),
+                },
+            }
+        });
+    let start = vec![(R::zero(), R::zero(), 0u32); lanes.len()];
+    let orders = s.diag.orders_m();
+    gearlube_gpu::gpu::run_batch(
+        gpu,
+        &kernel,
+        &gearlube_gpu::gpu::Batch {
+            params: &params,
+            speeds: &speeds,
+            rows,
+            discard: s.discard,
+            average: s.average,
+            substeps: ns,
+            chunk: if chunk == 0 {
+                gearlube_gpu::gpu::shader::max_chunk(shape, s.discard + s.average)
+            } else {
+                chunk
+            },
+            shape,
+            start: &start,
+            stepping: s.stepping,
+            points: s.diag.poincare_points,
+            orders: &orders,
+            lyapunov: s
+                .diag
+                .lyapunov
+                .then(|| gearlube_gpu::observe::lyapunov::offset_bits(s.diag.offset(!R::WIDE))),
+        },
+        &mut |_| {},
+        &|| false,
+    )
+    .expect("GPU run")
+}
