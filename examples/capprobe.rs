@@ -49,6 +49,7 @@ fn works(gpu: &Gpu, k: &Kernel<f32>, l: &Lane, sim: &Simulation, ns: u32, chunk:
             stepping: sim.stepping,
             points: sim.diag.poincare_points,
             orders: &sim.diag.orders_m(),
+            lyapunov: None,
         },
         &mut |_| {},
         &|| false,
