@@ -21,7 +21,7 @@ faults = [
  ("12-phase-advance-rust", "src/model/params.rs", "        if *carry >= substeps {\n            *carry -= substeps;\n            self.inc_sub + 1\n        } else {\n            self.inc_sub\n        }", "        let adv = if *carry >= substeps {\n            *carry -= substeps;\n            self.inc_sub + 1\n        } else {\n            self.inc_sub\n        };\n        adv + (*carry == self.inc_rem) as u32"),
  ("13-hermite-theta-wgsl", "shaders/integrate.wgsl", "            let th = (real(rel) + real(s.frac) * PHASE_SCALE) / real(ba.y);", "            let th = real(rel) / real(ba.y);"),
  ("14-pitch-cut-dropped", "src/stepping/cuts.rs", "    if p.flags & FLAG_FRICTION != 0 {\n        for psi in reversals(p) {", "    if p.flags & FLAG_FRICTION != 0 && false {\n        for psi in reversals(p) {"),
- ("15-section-interval-wgsl", "shaders/integrate.wgsl", "                        if POINCARE && averaged {", "                        if POINCARE && i > run.n_discard {"),
+ ("15-section-interval-wgsl", "shaders/integrate.wgsl", "                poincare_add(row, &sec, stp.e, stp.v, cycle_start && averaged);", "                poincare_add(row, &sec, stp.e, stp.v, cycle_start && i > run.n_discard);"),
  ("16-orders-mean-kept-wgsl", "shaders/observe/orders.wgsl", "    let re = (a.tot[0] + a.blk[0]) - mean_s * (a.tot[2] + a.blk[2]);", "    let re = (a.tot[0] + a.blk[0]);"),
 ]
 os.makedirs('tests/faults', exist_ok=True)
