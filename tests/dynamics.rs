@@ -36,6 +36,7 @@ fn lane(model: Model, rpm: f64) -> Lane {
         },
         speeds: vec![rpm],
         direction: None,
+        ..Default::default()
     }
 }
 
@@ -372,6 +373,10 @@ fn twin_lanes() -> Vec<Lane> {
     let mut sweep = lane(Model::MWF, 4217.0);
     sweep.speeds = vec![4217.0, 4391.0, 2011.0];
     v.push(sweep);
+    // 2999.9 rpm: the last discarded sample (3000, t = 74.9975 cycles) lies
+    // in the last step of a cycle, so the step that holds it ends on a cycle
+    // start: the case where that cycle start counts as averaged
+    v.push(lane(Model::DNF, 2999.9));
     v
 }
 
@@ -428,17 +433,21 @@ fn gpu_mesh_locked_is_its_cpu_twin() {
                 .zip(&pt.sections)
                 .map(|(x, y)| (x[0] - y[0]).abs())
                 .fold(0.0, f64::max);
+            // relative to 10 nm at least: an order absent from a periodic
+            // orbit (amp_0.5 at 3000 rpm, period 1) is f32 rounding of its
+            // sums, 4e-14 m
             let da = ga
                 .iter()
                 .zip(&pt.amps)
-                .map(|(x, y)| rel(*x as f64, *y as f64, 1e-12))
+                .map(|(x, y)| rel(*x as f64, *y as f64, 1e-8))
                 .fold(0.0, f64::max);
             worst = [worst[0].max(dm), worst[1].max(ds), worst[2].max(da)];
             eprintln!(
-                "{} row {row}: {} (metrics {dm:.1e}, sections {ds:.1e} m, amps {da:.1e}; {} section points)",
+                "{} row {row}: {} (metrics {dm:.1e}, sections {ds:.1e} m, amps {da:.1e}; {} section points, GPU count {})",
                 label(l),
                 if same { "bit-identical" } else { "differs" },
-                pt.sections.len()
+                pt.sections.len(),
+                g.section_counts[row]
             );
             // The twin's operations in the twin's order, but llvmpipe's LLVM
             // contracts some a*b + c into FMAs (as in the probe test): the
@@ -464,6 +473,76 @@ fn gpu_mesh_locked_is_its_cpu_twin() {
         worst[0], worst[1], worst[2]
     );
     assert!(fails.is_empty(), "{}", fails.join("\n"));
+}
+
+/// In f64 llvmpipe contracts nothing that changes a result (measured: every
+/// row bit-identical but for the last bit of a few sums), so the f64 GPU
+/// mesh-locked run is held to the CPU f64 twin far tighter than f32 can be:
+/// a fraction of a phase unit lost in a Hermite weight shows here (2e-12)
+/// where f32 rounds it away.
+#[test]
+fn gpu_f64_mesh_locked_is_the_cpu_f64_twin() {
+    let lanes = twin_lanes();
+    let s = Simulation {
+        precision: Precision::F64,
+        ..batch_sim(Stepping::MeshLocked)
+    };
+    let g = gpu_batch::<f64>(gpu64(), &lanes, &s, 0);
+    let mut row = 0;
+    let mut worst = [0.0f64; 3];
+    for l in &lanes {
+        let p: Params<f64> = Params::new(&l.phys, &l.opt);
+        let speeds = gearlube_gpu::engine::lane_speeds::<f64>(l, &s, 2);
+        let mut st = gearlube_gpu::stepping::fixed::<f64>(s.stepping, s.dt, 2);
+        let (pts, _) = gearlube_gpu::solver::run_lane_observed(
+            &p,
+            &speeds,
+            Window {
+                discard: s.discard,
+                average: s.average,
+            },
+            &s.diag,
+            st.as_mut(),
+            Start::default(),
+            None,
+        );
+        for pt in pts {
+            let np = s.diag.poincare_points as usize;
+            let ring = &g.sections[row * (np + 1)..row * (np + 1) + np];
+            let gs = gearlube_gpu::observe::poincare::chronological(ring, g.section_counts[row]);
+            let dm = g.metrics[row]
+                .reals()
+                .iter()
+                .zip(pt.m.reals())
+                .map(|(x, y)| rel(*x, y, 1e-300))
+                .fold(0.0, f64::max);
+            let ds = gs
+                .iter()
+                .zip(&pt.sections)
+                .map(|(x, y)| (x[0] - y[0]).abs())
+                .fold(0.0, f64::max);
+            let da = g.amps[row * 4..row * 4 + 4]
+                .iter()
+                .zip(&pt.amps)
+                // relative to 1 nm at least (an absent order: 2e-23 m)
+                .map(|(x, y)| rel(*x, *y, 1e-9))
+                .fold(0.0, f64::max);
+            worst = [worst[0].max(dm), worst[1].max(ds), worst[2].max(da)];
+            assert_eq!(gs.len(), pt.sections.len(), "{} row {row}: section count", label(l));
+            // measured: metrics 2.4e-16, sections 0, amps 1.8e-14 (of 1 nm);
+            // ~50-100x
+            assert!(
+                dm <= 1e-14 && ds <= 1e-19 && da <= 1e-13,
+                "{} row {row}: metrics {dm:.1e}, sections {ds:.1e} m, amps {da:.1e}",
+                label(l)
+            );
+            row += 1;
+        }
+    }
+    eprintln!(
+        "GPU f64 mesh-locked against the CPU f64 twin: metrics {:.1e}, sections {:.1e} m, amps {:.1e}",
+        worst[0], worst[1], worst[2]
+    );
 }
 
 #[test]
