@@ -22,6 +22,7 @@ fn lanes(n: usize) -> Vec<Lane> {
             },
             speeds: vec![1000.0 + 6000.0 * i as f64 / n as f64],
             direction: None,
+            ..Default::default()
         })
         .collect()
 }

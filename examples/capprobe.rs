@@ -26,6 +26,7 @@ fn lane(fourier: bool, rpm: f64) -> Lane {
         },
         speeds: vec![rpm],
         direction: None,
+        ..Default::default()
     }
 }
 

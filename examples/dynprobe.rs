@@ -45,6 +45,7 @@ fn main() {
             },
             speeds: vec![1000.0 + 6000.0 * i as f64 / n as f64],
             direction: None,
+            ..Default::default()
         })
         .collect();
     println!(

@@ -33,6 +33,7 @@ fn main() {
                 },
                 speeds: vec![1000.0 + 6000.0 * i as f64 / 16384.0],
                 direction: None,
+                ..Default::default()
             })
             .collect();
         let s = Simulation {

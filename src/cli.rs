@@ -59,7 +59,7 @@ fn parse_shard(s: &str) -> Result<(usize, usize), String> {
 
 #[derive(Subcommand)]
 pub enum Command {
-    /// Run every combination of the [grid] axes, each from static equilibrium; one CSV row per instance
+    /// Run every combination of the [grid] axes, each from static equilibrium (or from every [starts] state: the attractor census); one CSV row per instance (per attractor with [starts])
     Grid {
         /// TOML config (see configs/ and the README's config reference)
         config: PathBuf,
@@ -74,6 +74,9 @@ pub enum Command {
         /// Write PNG plots beside the CSV (a two-axis grid: the period map)
         #[arg(long)]
         plot: bool,
+        /// With [starts]: every instance, not one row per attractor
+        #[arg(long)]
+        all_starts: bool,
         #[command(flatten)]
         job: JobArgs,
     },
@@ -137,6 +140,26 @@ pub enum Command {
         #[arg(long)]
         force: bool,
     },
+    /// The basins of attraction of one operating point: an N x N grid of starts over [starts] dte_range x rate_range, sorted into attractors; CSV of every start and, with --plot, the basin image
+    Basins {
+        config: PathBuf,
+        /// Pinion speed (rpm)
+        #[arg(long)]
+        speed: f64,
+        /// Starts a side (N x N in one pass)
+        #[arg(long, default_value_t = 64)]
+        resolution: u32,
+        #[arg(short, long, default_value = "basins.csv")]
+        output: PathBuf,
+        #[command(flatten)]
+        backend: BackendArgs,
+        /// Write the basin image `<name>.png` beside the CSV
+        #[arg(long)]
+        plot: bool,
+        /// Overwrite existing outputs
+        #[arg(long)]
+        force: bool,
+    },
     /// List the GPU adapters wgpu can see
     Devices,
 }
@@ -149,7 +172,9 @@ pub fn config_hash(cfg: &config::Config, command: &str) -> u64 {
 }
 
 /// Runs lanes with checkpointing and sharding and returns the lanes run
-/// (the shard's slice) with their outcome.
+/// (the shard's slice) with their outcome. `group`: lanes that must stay
+/// together (an operating point's starts).
+#[allow(clippy::too_many_arguments)]
 pub fn run_job(
     cfg: &config::Config,
     lanes: Vec<crate::schedule::Lane>,
@@ -158,6 +183,7 @@ pub fn run_job(
     b: &BackendArgs,
     force: bool,
     job: &JobArgs,
+    group: usize,
 ) -> Result<
     (
         Vec<crate::schedule::Lane>,
@@ -167,10 +193,14 @@ pub fn run_job(
     Failure,
 > {
     let total_lanes = lanes.len();
+    // a group (an operating point's starts) never straddles a shard or a
+    // checkpoint block, so each point's census is whole in one of them
+    let group = group.max(1);
+    let points = total_lanes / group;
     let (first, lanes) = match job.shard {
         None => (0, lanes),
         Some((i, n)) => {
-            let (a, z) = ((i - 1) * total_lanes / n, i * total_lanes / n);
+            let (a, z) = ((i - 1) * points / n * group, i * points / n * group);
             (a, lanes[a..z].to_vec())
         }
     };
@@ -210,7 +240,7 @@ pub fn run_job(
     let mut sink = |i: usize, rows: &[engine::Row]| ck.append(i, rows);
     let res = engine::Resumable {
         done,
-        block: job.block,
+        block: job.block.div_ceil(group) * group,
         sink: &mut sink,
     };
     let out = engine::execute_resumable(
@@ -296,16 +326,28 @@ fn write_rows(
     Ok(())
 }
 
+#[allow(clippy::too_many_arguments)]
 fn grid(
     config: &Path,
     output: &Path,
     b: &BackendArgs,
     force: bool,
     plot: bool,
+    all_starts: bool,
     job: &JobArgs,
 ) -> Result<(), Failure> {
     let mut cfg = config::load(config)?;
     cfg.sim.keep_sections = job.poincare;
+    let k = cfg.starts.count as usize;
+    let census = k > 1;
+    if all_starts && !census {
+        return Err(Failure::Config(config::ConfigError {
+            file: cfg.file.display().to_string(),
+            key: "[starts] count".into(),
+            message: "--all-starts needs more than one start per operating point".into(),
+        }));
+    }
+    cfg.sim.keep_orbit = census;
     let lanes = crate::schedule::grid_lanes(&cfg)?;
     if job.poincare {
         report::check_writable(
@@ -313,14 +355,62 @@ fn grid(
             force || job.resume,
         )?;
     }
-    let (lanes, out, man) = run_job(&cfg, lanes, "grid", output, b, force || job.resume, job)?;
+    let (lanes, out, mut man) =
+        run_job(&cfg, lanes, "grid", output, b, force || job.resume, job, k)?;
     let axes = cfg.grid.as_deref().unwrap_or(&[]);
     let extra = crate::schedule::extra_columns(axes);
-    write_rows(&cfg, output, &lanes, &out, &extra, false, job)?;
+    let mut census_rows = None;
+    if census {
+        let t0 = std::time::Instant::now();
+        let c = report::census::census(&lanes, &out.rows);
+        let classify_s = t0.elapsed().as_secs_f64();
+        let layout = report::csv_out::Layout {
+            extra: &extra,
+            sweep: false,
+            diag: &cfg.sim.diag,
+            f32: out.info.precision == "f32",
+        };
+        let (bytes, rows) = if all_starts {
+            (
+                report::csv_out::render_all_starts(&lanes, &out.rows, &c, &layout)?,
+                lanes.len(),
+            )
+        } else {
+            (
+                report::csv_out::render_census(&lanes, &out.rows, &c, &layout)?,
+                c.iter().map(|p| p.attractors.len()).sum(),
+            )
+        };
+        report::write_atomic(output, &bytes)?;
+        if job.poincare {
+            report::write_atomic(
+                &report::sibling(output, "_poincare.csv"),
+                &report::csv_out::render_sections(&lanes, &out.rows, &layout)?,
+            )?;
+        }
+        man["rows"] = serde_json::json!(rows);
+        man["census"] = serde_json::json!({
+            "starts_per_point": k,
+            "points": c.len(),
+            "attractors": c.iter().map(|p| p.attractors.len()).sum::<usize>(),
+            "classification_s": classify_s,
+            "rows": if all_starts { "every instance (--all-starts)" } else { "one per (point, attractor)" },
+        });
+        census_rows = Some(c);
+    } else {
+        write_rows(&cfg, output, &lanes, &out, &extra, false, job)?;
+    }
     write_manifest(output, &man)?;
     std::fs::remove_file(report::checkpoint::path_for(output)).ok();
     if plot {
-        for f in report::plots::grid_plots(output, &cfg, axes, &lanes, &out.rows)? {
+        for f in report::plots::grid_plots(
+            output,
+            &cfg,
+            axes,
+            &lanes,
+            &out.rows,
+            census_rows.as_deref(),
+        )? {
             eprintln!("plot: {}", f.display());
         }
     }
@@ -330,13 +420,23 @@ fn grid(
         .flatten()
         .filter(|r| r.status != engine::Status::Ok)
         .count();
-    eprintln!(
-        "{} instances {} -> {} ({} not ok)",
-        lanes.len(),
-        out.info.summary(),
-        output.display(),
-        bad
-    );
+    match &census_rows {
+        Some(c) => eprintln!(
+            "{} points x {k} starts {} -> {} ({} attractors, {} instances not ok)",
+            c.len(),
+            out.info.summary(),
+            output.display(),
+            c.iter().map(|p| p.attractors.len()).sum::<usize>(),
+            bad
+        ),
+        None => eprintln!(
+            "{} instances {} -> {} ({} not ok)",
+            lanes.len(),
+            out.info.summary(),
+            output.display(),
+            bad
+        ),
+    }
     Ok(())
 }
 
@@ -363,7 +463,7 @@ fn sweep(
             force || job.resume,
         )?;
     }
-    let (lanes, out, man) = run_job(&cfg, lanes, "sweep", output, b, force || job.resume, job)?;
+    let (lanes, out, man) = run_job(&cfg, lanes, "sweep", output, b, force || job.resume, job, 1)?;
     let extra = crate::schedule::extra_columns(&sw.axes);
     write_rows(&cfg, output, &lanes, &out, &extra, true, job)?;
     let jumps = report::jumps::summarize(&lanes, &out.rows, sw.overlap_tolerance);
@@ -415,8 +515,9 @@ pub fn run(cli: Cli) -> i32 {
             backend,
             force,
             plot,
+            all_starts,
             job,
-        } => grid(config, output, backend, *force, *plot, job),
+        } => grid(config, output, backend, *force, *plot, *all_starts, job),
         Command::Merge {
             shards,
             output,
@@ -445,6 +546,24 @@ pub fn run(cli: Cli) -> i32 {
             plot,
             force,
         } => crate::trace::run(config, *speed, *branch, *cycles, output, *plot, *force),
+        Command::Basins {
+            config,
+            speed,
+            resolution,
+            output,
+            backend,
+            plot,
+            force,
+        } => crate::basins::run(
+            config,
+            *speed,
+            *resolution,
+            output,
+            backend.backend,
+            backend.adapter.as_deref(),
+            *plot,
+            *force,
+        ),
         Command::Devices => devices(),
     };
     match r {

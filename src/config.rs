@@ -234,6 +234,9 @@ pub struct Simulation {
     /// keep every row's section points (`--poincare`), not only its period
     /// and spread
     pub keep_sections: bool,
+    /// keep a periodic row's orbit (its last `period` section points: the
+    /// attractor census compares orbits)
+    pub keep_orbit: bool,
 }
 
 impl Default for Simulation {
@@ -248,6 +251,7 @@ impl Default for Simulation {
             stepping: Stepping::SampleLocked,
             diag: Diagnostics::default(),
             keep_sections: false,
+            keep_orbit: false,
         }
     }
 }
@@ -320,9 +324,41 @@ pub struct Config {
     /// `[grid]` axes in file order, speed first
     pub grid: Option<Vec<Axis>>,
     pub sweep: Option<SweepSpec>,
+    /// `[starts]`: the initial states of every grid point
+    pub starts: Starts,
     /// the file as parsed, for the manifest
     pub raw: Table,
 }
+
+/// `[starts]` (grid only): how many initial states each operating point
+/// runs from, and the box the others fill (start 0 is static equilibrium).
+/// A range left out is the gear's default (`schedule::starts`).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Starts {
+    pub count: u32,
+    /// added to the static DTE (m)
+    pub dte_range: Option<[f64; 2]>,
+    /// m/s
+    pub rate_range: Option<[f64; 2]>,
+    /// mesh phase in cycles, [0, 1]
+    pub phase_range: [f64; 2],
+    pub seed: u64,
+}
+
+impl Default for Starts {
+    fn default() -> Self {
+        Starts {
+            count: 1,
+            dte_range: None,
+            rate_range: None,
+            phase_range: [0.0, 0.0],
+            seed: 0,
+        }
+    }
+}
+
+/// Most starts per operating point.
+pub const MAX_STARTS: u32 = 1 << 20;
 
 struct Ctx<'a> {
     file: &'a str,
@@ -679,6 +715,7 @@ pub fn parse_str(text: &str, file: &str) -> Result<Config, ConfigError> {
         "diagnostics",
         "grid",
         "sweep",
+        "starts",
     ];
     for k in root.keys() {
         if !top.contains(&k.as_str()) {
@@ -809,6 +846,7 @@ pub fn parse_str(text: &str, file: &str) -> Result<Config, ConfigError> {
         }
     }
     sim.diag = parse_diagnostics(&c, &root)?;
+    let starts = parse_starts(&c, &root)?;
     if sim.discard as u64 + sim.average as u64 > u32::MAX as u64 {
         return Err(c.err(
             "simulation",
@@ -897,10 +935,105 @@ pub fn parse_str(text: &str, file: &str) -> Result<Config, ConfigError> {
         sim,
         grid,
         sweep,
+        starts,
         raw: root,
     };
     validate_instance(&cfg, &cfg.phys, None)?;
     Ok(cfg)
+}
+
+fn parse_starts(c: &Ctx, root: &Table) -> Result<Starts, ConfigError> {
+    let mut st = Starts::default();
+    let Some(t) = sub_table(c, root, "starts")? else {
+        return Ok(st);
+    };
+    let tb = "starts";
+    let range = |k: &str, v: &Value| -> Result<[f64; 2], ConfigError> {
+        let a = v
+            .as_array()
+            .filter(|a| a.len() == 2)
+            .ok_or_else(|| c.err(tb, k, format!("expected [lo, hi], found {}", type_name(v))))?;
+        let (lo, hi) = (number(c, tb, k, &a[0])?, number(c, tb, k, &a[1])?);
+        if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+            return Err(c.err(
+                tb,
+                k,
+                format!("[{lo}, {hi}] is not allowed: finite, lo <= hi"),
+            ));
+        }
+        Ok([lo, hi])
+    };
+    for (k, v) in t {
+        match k.as_str() {
+            "count" => {
+                let n = integer(c, tb, k, v, 1)?;
+                if n > MAX_STARTS {
+                    return Err(c.err(
+                        tb,
+                        k,
+                        format!("{n} is not allowed: 1..={MAX_STARTS} starts per operating point"),
+                    ));
+                }
+                st.count = n;
+            }
+            "dte_range" => {
+                let r = range(k, v)?;
+                if r[0].abs().max(r[1].abs()) > 0.1 {
+                    return Err(c.err(tb, k, format!("[{}, {}] is not allowed: a deviation from the static DTE in metres, within ±0.1 m", r[0], r[1])));
+                }
+                st.dte_range = Some(r);
+            }
+            "rate_range" => {
+                let r = range(k, v)?;
+                if r[0].abs().max(r[1].abs()) > 1e3 {
+                    return Err(c.err(
+                        tb,
+                        k,
+                        format!(
+                            "[{}, {}] is not allowed: a DTE rate in m/s, within ±1000",
+                            r[0], r[1]
+                        ),
+                    ));
+                }
+                st.rate_range = Some(r);
+            }
+            "phase_range" => {
+                let r = range(k, v)?;
+                if r[0] < 0.0 || r[1] > 1.0 {
+                    return Err(c.err(
+                        tb,
+                        k,
+                        format!(
+                            "[{}, {}] is not allowed: mesh phases in cycles, within [0, 1]",
+                            r[0], r[1]
+                        ),
+                    ));
+                }
+                st.phase_range = r;
+            }
+            "seed" => {
+                st.seed = match v {
+                    Value::Integer(i) if *i >= 0 => *i as u64,
+                    _ => {
+                        return Err(c.err(
+                            tb,
+                            k,
+                            format!("expected a whole number >= 0, found {v}"),
+                        ));
+                    }
+                };
+            }
+            _ => {
+                return Err(unknown(
+                    c,
+                    tb,
+                    k,
+                    &["count", "dte_range", "rate_range", "phase_range", "seed"],
+                ));
+            }
+        }
+    }
+    Ok(st)
 }
 
 fn parse_diagnostics(c: &Ctx, root: &Table) -> Result<Diagnostics, ConfigError> {

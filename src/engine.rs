@@ -213,6 +213,9 @@ fn to_rows(
                 (diag.period, diag.spread) = poincare::classify(&pt.sections, omega_n, floor);
                 if sim.keep_sections {
                     diag.sections = pt.sections;
+                } else if sim.keep_orbit && diag.period > 0 {
+                    let p = diag.period as usize;
+                    diag.sections = pt.sections[pt.sections.len() - p..].to_vec();
                 }
             }
             Ok(Row { m, status, diag })
@@ -303,7 +306,11 @@ pub fn run_cpu(
                 win,
                 &sim.diag,
                 stepper.as_mut(),
-                Start::default(),
+                Start {
+                    e: lane.init.e,
+                    v: lane.init.v,
+                    psi: lane.init.psi,
+                },
                 None,
             );
             let d = done.fetch_add(lane.speeds.len() as u64 * per, Ordering::Relaxed);
@@ -458,7 +465,10 @@ fn run_gpu_typed<R: Real>(
             }
             let batch: Vec<&Lane> = idx[start..end].iter().map(|&i| &lanes[i]).collect();
             let (params, speeds, rows) = layout::<R>(&batch, n, sim);
-            let starts = vec![(R::zero(), R::zero(), 0u32); batch.len()];
+            let starts: Vec<(R, R, u32)> = batch
+                .iter()
+                .map(|l| (R::c(l.init.e), R::c(l.init.v), l.init.psi))
+                .collect();
             let b = gpu::Batch {
                 params: &params,
                 speeds: &speeds,

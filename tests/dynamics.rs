@@ -528,7 +528,12 @@ fn gpu_f64_mesh_locked_is_the_cpu_f64_twin() {
                 .map(|(x, y)| rel(*x, *y, 1e-9))
                 .fold(0.0, f64::max);
             worst = [worst[0].max(dm), worst[1].max(ds), worst[2].max(da)];
-            assert_eq!(gs.len(), pt.sections.len(), "{} row {row}: section count", label(l));
+            assert_eq!(
+                gs.len(),
+                pt.sections.len(),
+                "{} row {row}: section count",
+                label(l)
+            );
             // measured: metrics 2.4e-16, sections 0, amps 1.8e-14 (of 1 nm);
             // ~50-100x
             assert!(

@@ -50,6 +50,7 @@ fn lane(model: Model, rpm: f64) -> Lane {
         },
         speeds: vec![rpm],
         direction: None,
+        ..Default::default()
     }
 }
 
@@ -289,6 +290,7 @@ fn down_sweep() -> Lane {
         },
         speeds,
         direction: Some(Direction::Down),
+        ..Default::default()
     }
 }
 

@@ -200,6 +200,7 @@ fn continuation_differs_from_static_start_inside_the_overlap() {
             opt: lanes[0].opt,
             speeds: vec![s],
             direction: None,
+            ..Default::default()
         })
         .collect();
     let og = engine::execute(&grid, &cfg.sim, Some(&g), &|_, _| {}, &|| false).unwrap();

@@ -230,6 +230,7 @@ fn down_branch_is_the_sweep_lane() {
                 opt,
                 speeds: down.clone(),
                 direction: None,
+                ..Default::default()
             }
         })
         .collect();

@@ -152,3 +152,92 @@ pub fn render_sections(lanes: &[Lane], rows: &[Vec<Row>], l: &Layout) -> Result<
     }
     Ok(w.into_inner()?)
 }
+
+/// The axis columns (and direction) a record starts with.
+fn axis_len(l: &Layout) -> usize {
+    4 + l.extra.len() + l.sweep as usize
+}
+
+/// The header with `cols` after the axis columns.
+fn header_with(l: &Layout, cols: &[&str]) -> Vec<String> {
+    let mut h = header(l);
+    let at = axis_len(l);
+    for (j, c) in cols.iter().enumerate() {
+        h.insert(at + j, c.to_string());
+    }
+    h
+}
+
+/// A grid with `[starts]`: one row per (operating point, attractor), after
+/// the axes `attractor` (0 = largest basin), `attractors` (how many at this
+/// point), `basin_fraction`, `starts` (how many of them), then the metrics
+/// of the attractor's representative (its lowest start).
+pub fn render_census(
+    lanes: &[Lane],
+    rows: &[Vec<Row>],
+    census: &[super::census::PointCensus],
+    l: &Layout,
+) -> Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(vec![]);
+    w.write_record(header_with(
+        l,
+        &["attractor", "attractors", "basin_fraction", "starts"],
+    ))?;
+    let at = axis_len(l);
+    for pc in census {
+        for (a, members) in pc.attractors.iter().enumerate() {
+            let i = pc.first + members[0];
+            let mut r = record(&lanes[i], 0, &rows[i][0], l);
+            let ins = [
+                a.to_string(),
+                pc.attractors.len().to_string(),
+                format!("{:e}", members.len() as f64 / pc.count as f64),
+                members.len().to_string(),
+            ];
+            for (j, x) in ins.into_iter().enumerate() {
+                r.insert(at + j, x);
+            }
+            w.write_record(&r)?;
+        }
+    }
+    Ok(w.into_inner()?)
+}
+
+/// `--all-starts`: every instance, after the axes `start, dte0` (m, the
+/// starting DTE), `rate0` (m/s), `phase0` (cycles), `attractor` (its
+/// attractor in the census), then its own metrics.
+pub fn render_all_starts(
+    lanes: &[Lane],
+    rows: &[Vec<Row>],
+    census: &[super::census::PointCensus],
+    l: &Layout,
+) -> Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(vec![]);
+    w.write_record(header_with(
+        l,
+        &["start", "dte0", "rate0", "phase0", "attractor"],
+    ))?;
+    let at = axis_len(l);
+    for pc in census {
+        for (s, a) in pc.of_start().into_iter().enumerate() {
+            let i = pc.first + s;
+            let lane = &lanes[i];
+            let mut r = record(lane, 0, &rows[i][0], l);
+            let ins = [
+                lane.start.to_string(),
+                format!("{:e}", lane.phys.derived().dte_static + lane.init.e),
+                format!("{:e}", lane.init.v),
+                format!(
+                    "{:e}",
+                    crate::model::physics::phase_real::<f64>(lane.init.psi)
+                ),
+                a.to_string(),
+            ];
+            for (j, x) in ins.into_iter().enumerate() {
+                r.insert(at + j, x);
+            }
+            w.write_record(&r)?;
+        }
+    }
+    Ok(w.into_inner()?)
+}

@@ -264,77 +264,18 @@ pub struct PeriodMap {
 }
 
 pub fn period_map(path: &Path, m: &PeriodMap) -> Result<()> {
-    let root = BitMapBackend::new(path, (1200, 760)).into_drawing_area();
-    root.fill(&WHITE).map_err(e)?;
-    let (main, legend) = root.split_horizontally(1200 - 170);
-    let xe = super::plots::edges(&m.speeds, false);
-    let ye = super::plots::edges(&m.values, m.log_y);
-    let (x0, x1) = (xe[0], *xe.last().expect("edges"));
-    let (y0, y1) = (ye[0], *ye.last().expect("edges"));
-    let cells: Vec<_> = (0..m.values.len())
-        .flat_map(|j| {
-            let (xe, ye) = (&xe, &ye);
-            (0..m.speeds.len()).map(move |k| {
-                let c = match m.period[j][k] {
-                    Some(p) => PERIOD_CLASSES[period_class(p)].1,
-                    None => WHITE,
-                };
-                Rectangle::new([(xe[k], ye[j]), (xe[k + 1], ye[j + 1])], c.filled())
-            })
-        })
-        .collect();
-    macro_rules! body {
-        ($chart:expr) => {{
-            let mut chart = $chart;
-            chart
-                .configure_mesh()
-                .disable_mesh()
-                .x_desc("pinion speed (rpm)")
-                .y_desc(m.y_label.as_str())
-                .x_label_formatter(&|x| format!("{x:.0}"))
-                .y_label_formatter(&|y| super::plots::sig(*y))
-                .label_style(("sans-serif", 18))
-                .axis_desc_style(("sans-serif", 20))
-                .draw()
-                .map_err(e)?;
-            chart.draw_series(cells).map_err(e)?;
-        }};
-    }
-    let mut b = ChartBuilder::on(&main);
-    b.caption(&m.title, ("sans-serif", 22))
-        .margin(16)
-        .x_label_area_size(56)
-        .y_label_area_size(90);
-    if m.log_y {
-        body!(
-            b.build_cartesian_2d(
-                x0..x1,
-                (y0..y1).log_scale().with_key_points(nice_log_ticks(y0, y1))
-            )
-            .map_err(e)?
-        );
-    } else {
-        body!(b.build_cartesian_2d(x0..x1, y0..y1).map_err(e)?);
-    }
-    // the legend: one swatch per class
-    legend
-        .draw(&Text::new("period", (10, 70), ("sans-serif", 20)))
-        .map_err(e)?;
-    for (i, (name, c)) in PERIOD_CLASSES.iter().enumerate() {
-        let y = 110 + 40 * i as i32;
-        legend
-            .draw(&Rectangle::new([(12, y), (42, y + 26)], c.filled()))
-            .map_err(e)?;
-        legend
-            .draw(&Text::new(
-                name.to_string(),
-                (52, y + 4),
-                ("sans-serif", 18),
-            ))
-            .map_err(e)?;
-    }
-    root.present().map_err(e)?;
-    Ok(())
+    categorical_map(
+        path,
+        &m.title,
+        &m.y_label,
+        &m.speeds,
+        &m.values,
+        m.log_y,
+        &m.period,
+        "period",
+        &PERIOD_CLASSES,
+        &period_class,
+    )
 }
 
 fn line_panel<DB: DrawingBackend>(
@@ -538,6 +479,217 @@ pub fn chaos_map(path: &Path, m: &ChaosMap) -> Result<()> {
         Rectangle::new([(0.0, a), (1.0, b)], diverging(z, neg, pos).filled())
     }))
     .map_err(e)?;
+    root.present().map_err(e)?;
+    Ok(())
+}
+
+/// A two-axis map of how many attractors each point has (the census).
+pub struct CountMap {
+    pub title: String,
+    pub y_label: String,
+    pub speeds: Vec<f64>,
+    pub values: Vec<f64>,
+    pub log_y: bool,
+    /// None: no census at the cell
+    pub count: Vec<Vec<Option<u32>>>,
+}
+
+const COUNT_CLASSES: [(&str, RGBColor); 5] = [
+    ("1", RGBColor(230, 230, 230)),
+    ("2", RGBColor(31, 119, 180)),
+    ("3", RGBColor(255, 127, 14)),
+    ("4", RGBColor(214, 39, 40)),
+    ("5 or more", RGBColor(148, 103, 189)),
+];
+
+/// `<stem>_attractors.png`: the coexistence map, a categorical heatmap like
+/// the period map; where there are two or more, a sweep's hysteresis lives.
+pub fn attractor_map(path: &Path, m: &CountMap) -> Result<()> {
+    let period: Vec<Vec<Option<u32>>> = m
+        .count
+        .iter()
+        .map(|r| r.iter().map(|c| c.map(|n| n.max(1))).collect())
+        .collect();
+    categorical_map(
+        path,
+        &m.title,
+        &m.y_label,
+        &m.speeds,
+        &m.values,
+        m.log_y,
+        &period,
+        "attractors",
+        &COUNT_CLASSES,
+        &|n| (n as usize).clamp(1, 5) - 1,
+    )
+}
+
+#[allow(clippy::too_many_arguments)]
+fn categorical_map(
+    path: &Path,
+    title: &str,
+    y_label: &str,
+    speeds: &[f64],
+    values: &[f64],
+    log_y: bool,
+    cells_of: &[Vec<Option<u32>>],
+    legend_title: &str,
+    classes: &[(&str, RGBColor)],
+    class: &dyn Fn(u32) -> usize,
+) -> Result<()> {
+    let root = BitMapBackend::new(path, (1200, 760)).into_drawing_area();
+    root.fill(&WHITE).map_err(e)?;
+    let (main, legend) = root.split_horizontally(1200 - 170);
+    let xe = super::plots::edges(speeds, false);
+    let ye = super::plots::edges(values, log_y);
+    let (x0, x1) = (xe[0], *xe.last().expect("edges"));
+    let (y0, y1) = (ye[0], *ye.last().expect("edges"));
+    let cells: Vec<_> = (0..values.len())
+        .flat_map(|j| {
+            let (xe, ye) = (&xe, &ye);
+            (0..speeds.len()).map(move |k| {
+                let c = match cells_of[j][k] {
+                    Some(p) => classes[class(p)].1,
+                    None => WHITE,
+                };
+                Rectangle::new([(xe[k], ye[j]), (xe[k + 1], ye[j + 1])], c.filled())
+            })
+        })
+        .collect();
+    macro_rules! body {
+        ($chart:expr) => {{
+            let mut chart = $chart;
+            chart
+                .configure_mesh()
+                .disable_mesh()
+                .x_desc("pinion speed (rpm)")
+                .y_desc(y_label)
+                .x_label_formatter(&|x| format!("{x:.0}"))
+                .y_label_formatter(&|y| super::plots::sig(*y))
+                .label_style(("sans-serif", 18))
+                .axis_desc_style(("sans-serif", 20))
+                .draw()
+                .map_err(e)?;
+            chart.draw_series(cells).map_err(e)?;
+        }};
+    }
+    let mut b = ChartBuilder::on(&main);
+    b.caption(title, ("sans-serif", 22))
+        .margin(16)
+        .x_label_area_size(56)
+        .y_label_area_size(90);
+    if log_y {
+        body!(
+            b.build_cartesian_2d(
+                x0..x1,
+                (y0..y1).log_scale().with_key_points(nice_log_ticks(y0, y1))
+            )
+            .map_err(e)?
+        );
+    } else {
+        body!(b.build_cartesian_2d(x0..x1, y0..y1).map_err(e)?);
+    }
+    legend
+        .draw(&Text::new(
+            legend_title.to_string(),
+            (10, 70),
+            ("sans-serif", 20),
+        ))
+        .map_err(e)?;
+    for (i, (name, c)) in classes.iter().enumerate() {
+        let y = 110 + 40 * i as i32;
+        legend
+            .draw(&Rectangle::new([(12, y), (42, y + 26)], c.filled()))
+            .map_err(e)?;
+        legend
+            .draw(&Text::new(
+                name.to_string(),
+                (52, y + 4),
+                ("sans-serif", 18),
+            ))
+            .map_err(e)?;
+    }
+    root.present().map_err(e)?;
+    Ok(())
+}
+
+/// The basin image of `basins`: N × N starts, DTE along x, rate along y.
+pub struct Basins {
+    pub title: String,
+    pub n: usize,
+    /// the starting DTE range (µm, absolute) and rate range (m/s)
+    pub dte_um: [f64; 2],
+    pub rate: [f64; 2],
+    /// attractor per start, start = row · n + column
+    pub attractor: Vec<usize>,
+    /// one line per attractor
+    pub legend: Vec<String>,
+}
+
+/// `basins --plot`: the cells coloured by attractor (0, the largest basin,
+/// first colour), the legend below the image.
+pub fn basin_image(path: &Path, b: &Basins) -> Result<()> {
+    let shown = b.legend.len().min(12);
+    let legend_h = 30 + 26 * shown as u32;
+    let root = BitMapBackend::new(path, (1000, 900 + legend_h)).into_drawing_area();
+    root.fill(&WHITE).map_err(e)?;
+    let (main, legend) = root.split_vertically(900);
+    let n = b.n as f64;
+    let (x0, x1) = (b.dte_um[0], b.dte_um[1]);
+    let (y0, y1) = (b.rate[0], b.rate[1]);
+    let (dx, dy) = ((x1 - x0) / n, (y1 - y0) / n);
+    let colour = |a: usize| PALETTE[a % PALETTE.len()];
+    let mut chart = ChartBuilder::on(&main)
+        .caption(&b.title, ("sans-serif", 22))
+        .margin(16)
+        .x_label_area_size(56)
+        .y_label_area_size(90)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("DTE at the start (µm)")
+        .y_desc("DTE rate at the start (m/s)")
+        .x_label_formatter(&|x| format!("{x:.1}"))
+        .y_label_formatter(&|y| format!("{:.2}", if y.abs() < 1e-9 { 0.0 } else { *y }))
+        .label_style(("sans-serif", 18))
+        .axis_desc_style(("sans-serif", 20))
+        .draw()
+        .map_err(e)?;
+    chart
+        .draw_series(b.attractor.iter().enumerate().map(|(s, &a)| {
+            let (row, col) = ((s / b.n) as f64, (s % b.n) as f64);
+            Rectangle::new(
+                [
+                    (x0 + col * dx, y0 + row * dy),
+                    (x0 + (col + 1.0) * dx, y0 + (row + 1.0) * dy),
+                ],
+                colour(a).filled(),
+            )
+        }))
+        .map_err(e)?;
+    for (i, line) in b.legend.iter().take(shown).enumerate() {
+        let y = 10 + 26 * i as i32;
+        legend
+            .draw(&Rectangle::new(
+                [(110, y), (134, y + 20)],
+                colour(i).filled(),
+            ))
+            .map_err(e)?;
+        legend
+            .draw(&Text::new(line.clone(), (144, y + 2), ("sans-serif", 18)))
+            .map_err(e)?;
+    }
+    if b.legend.len() > shown {
+        legend
+            .draw(&Text::new(
+                format!("… {} more (see the CSV)", b.legend.len() - shown),
+                (144, 10 + 26 * shown as i32),
+                ("sans-serif", 18),
+            ))
+            .map_err(e)?;
+    }
     root.present().map_err(e)?;
     Ok(())
 }

@@ -198,16 +198,13 @@ pub fn region(
     }
 }
 
-/// Pairs the lanes (same physics, options and speeds; opposite directions)
-/// and summarises each pair. A lane without a partner gets a summary with
-/// one branch only (no overlap, jumps of its own direction).
+/// Pairs the lanes (the same point of the sweep's axes, `Lane::point`;
+/// opposite directions) and summarises each pair. A lane without a partner
+/// gets a summary with one branch only (no overlap, jumps of its own
+/// direction).
 pub fn summarize(lanes: &[Lane], rows: &[Vec<Row>], overlap_tolerance: f64) -> Vec<JumpSummary> {
-    let key = |l: &Lane| {
-        let mut s = l.speeds.clone();
-        s.sort_by(f64::total_cmp);
-        format!("{:?}|{:?}|{:?}", l.phys, l.opt, s)
-    };
-    let mut pairs: Vec<(String, Option<usize>, Option<usize>)> = vec![];
+    let key = |l: &Lane| l.point;
+    let mut pairs: Vec<(usize, Option<usize>, Option<usize>)> = vec![];
     for (i, l) in lanes.iter().enumerate() {
         let k = key(l);
         let slot = match pairs.iter_mut().position(|p| {

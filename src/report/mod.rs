@@ -1,5 +1,6 @@
 //! What is written: CSV rows, the JSON manifest beside them, plots.
 
+pub mod census;
 pub mod checkpoint;
 pub mod csv_out;
 pub mod dynamics_plots;

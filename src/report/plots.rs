@@ -589,6 +589,7 @@ pub fn grid_plots(
     axes: &[crate::config::Axis],
     lanes: &[Lane],
     rows: &[Vec<Row>],
+    census: Option<&[super::census::PointCensus]>,
 ) -> Result<Vec<PathBuf>> {
     use crate::config::{AxisKey, AxisValues};
     let multi: Vec<&crate::config::Axis> = axes.iter().filter(|a| a.values.len() > 1).collect();
@@ -607,7 +608,7 @@ pub fn grid_plots(
         return Ok(vec![]);
     };
     let diag = &cfg.sim.diag;
-    if diag.poincare_points == 0 && !diag.lyapunov {
+    if diag.poincare_points == 0 && !diag.lyapunov && census.is_none() {
         eprintln!(
             "plot: [diagnostics] poincare_points = 0 and no lyapunov: no period or exponent to map"
         );
@@ -623,7 +624,24 @@ pub fn grid_plots(
     }
     let mut period = vec![vec![None; speeds.len()]; values.len()];
     let mut exponent = vec![vec![None; speeds.len()]; values.len()];
-    for (l, r) in lanes.iter().zip(rows) {
+    let mut count = vec![vec![None; speeds.len()]; values.len()];
+    // one row per point: with a census its largest basin's representative
+    let points: Vec<(usize, usize, Option<u32>)> = match census {
+        Some(c) => c
+            .iter()
+            .map(|p| {
+                (
+                    p.first,
+                    p.first + p.attractors[0][0],
+                    Some(p.attractors.len() as u32),
+                )
+            })
+            .collect(),
+        None => (0..lanes.len()).map(|i| (i, i, None)).collect(),
+    };
+    for (li, ri, n) in points {
+        let l = &lanes[li];
+        let r = &rows[ri];
         let k = speeds
             .iter()
             .position(|&s| s == l.speeds[0])
@@ -632,17 +650,43 @@ pub fn grid_plots(
         let ok = r[0].status == Status::Ok;
         period[j][k] = ok.then_some(r[0].diag.period);
         exponent[j][k] = if ok { r[0].diag.lyapunov } else { None };
+        count[j][k] = n;
     }
+    let basin = if census.is_some() {
+        ", largest basin"
+    } else {
+        ""
+    };
     let log_y = values[0] > 0.0 && values[values.len() - 1] / values[0] > 8.0;
     let y_label = format!("{} ({})", spec.help, spec.unit);
     let mut out = vec![];
+    if census.is_some() {
+        let path = csv.with_file_name(format!("{}_attractors.png", stem(csv)));
+        super::dynamics_plots::attractor_map(
+            &path,
+            &super::dynamics_plots::CountMap {
+                title: format!(
+                    "Coexisting attractors ({} starts a point, {} stepping) — {}",
+                    cfg.starts.count,
+                    cfg.sim.stepping.name(),
+                    describe(&lanes[0], &["model"])
+                ),
+                y_label: y_label.clone(),
+                speeds: speeds.clone(),
+                values: values.clone(),
+                log_y,
+                count,
+            },
+        )?;
+        out.push(path);
+    }
     if diag.poincare_points > 0 {
         let path = csv.with_file_name(format!("{}_period.png", stem(csv)));
         super::dynamics_plots::period_map(
             &path,
             &super::dynamics_plots::PeriodMap {
                 title: format!(
-                    "Period of the motion (Poincaré section, {} stepping) — {}",
+                    "Period of the motion (Poincaré section, {} stepping{basin}) — {}",
                     cfg.sim.stepping.name(),
                     describe(&lanes[0], &["model"])
                 ),
@@ -661,7 +705,7 @@ pub fn grid_plots(
             &path,
             &super::dynamics_plots::ChaosMap {
                 title: format!(
-                    "Largest Lyapunov exponent ({} stepping; > 0: chaotic) — {}",
+                    "Largest Lyapunov exponent ({} stepping{basin}; > 0: chaotic) — {}",
                     cfg.sim.stepping.name(),
                     describe(&lanes[0], &["model"])
                 ),

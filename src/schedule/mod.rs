@@ -1,6 +1,7 @@
 //! Which operating points run, in what order, from which state: grids of
 //! independent points and speed sweeps with continuation, both as lanes.
 
+pub mod starts;
 pub mod substeps;
 
 use crate::config::{
@@ -11,24 +12,33 @@ use crate::model::{Options, Physical};
 
 /// One instance walking its speeds in order, carrying its state (a grid point
 /// is a lane of one speed).
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct Lane {
     pub phys: Physical,
     pub opt: Options,
     pub speeds: Vec<f64>,
     pub direction: Option<Direction>,
+    /// the operating point (grid) or lane pair (sweep: both directions
+    /// share it) this lane belongs to: its index in the product of the axes
+    pub point: usize,
+    /// its index on each axis of the product, in the axes' order (a sweep's
+    /// speed axis left out)
+    pub coords: Vec<u32>,
+    /// which of the point's `[starts]` it runs from (0: static equilibrium)
+    pub start: u32,
+    pub init: starts::Initial,
 }
 
+/// One combination of the axes: the instance's parameters, its speed when
+/// the axes have one, and its index on each axis.
+type Combination = (Physical, Options, Option<f64>, Vec<u32>);
+
 /// Every combination of the axes (Cartesian product, first axis slowest).
-fn product(
-    cfg: &Config,
-    axes: &[&Axis],
-    table: &str,
-) -> Result<Vec<(Physical, Options, Option<f64>)>, ConfigError> {
-    let mut out = vec![(cfg.phys.clone(), cfg.opt, None)];
+fn product(cfg: &Config, axes: &[&Axis], table: &str) -> Result<Vec<Combination>, ConfigError> {
+    let mut out = vec![(cfg.phys.clone(), cfg.opt, None, vec![])];
     for axis in axes {
         let mut next = Vec::with_capacity(out.len() * axis.values.len());
-        for (phys, opt, rpm) in &out {
+        for (phys, opt, rpm, coords) in &out {
             for j in 0..axis.values.len() {
                 let (mut p, mut o, mut r) = (phys.clone(), *opt, *rpm);
                 match (&axis.key, &axis.values) {
@@ -39,7 +49,9 @@ fn product(
                     }
                     _ => unreachable!("axis values match their key"),
                 }
-                next.push((p, o, r));
+                let mut c = coords.clone();
+                c.push(j as u32);
+                next.push((p, o, r, c));
             }
         }
         out = next;
@@ -99,16 +111,34 @@ pub fn grid_lanes(cfg: &Config) -> Result<Vec<Lane>, ConfigError> {
         message: "missing: the grid command needs a [grid] table with at least speed_rpm".into(),
     })?;
     let refs: Vec<&Axis> = axes.iter().collect();
-    let mut lanes = vec![];
-    for (phys, opt, rpm) in product(cfg, &refs, "grid")? {
+    let combos = product(cfg, &refs, "grid")?;
+    let k = cfg.starts.count as usize;
+    if combos.len().saturating_mul(k) > 50_000_000 {
+        return Err(ConfigError {
+            file: cfg.file.display().to_string(),
+            key: "[starts] count".into(),
+            message: format!(
+                "{} points x {k} starts is more than 50 million instances; split the run with --shard",
+                combos.len()
+            ),
+        });
+    }
+    let mut lanes = Vec::with_capacity(combos.len() * k);
+    for (point, (phys, opt, rpm, coords)) in combos.into_iter().enumerate() {
         let rpm = rpm.expect("grid has a speed axis");
         validate_instance(cfg, &phys, Some(rpm))?;
-        lanes.push(Lane {
-            phys,
-            opt,
-            speeds: vec![rpm],
-            direction: None,
-        });
+        for (start, init) in starts::initials(&cfg.starts, &phys).into_iter().enumerate() {
+            lanes.push(Lane {
+                phys: phys.clone(),
+                opt,
+                speeds: vec![rpm],
+                direction: None,
+                point,
+                coords: coords.clone(),
+                start: start as u32,
+                init,
+            });
+        }
     }
     validate_chunk(cfg, &lanes)?;
     Ok(lanes)
@@ -124,9 +154,14 @@ pub fn sweep_lanes(cfg: &Config) -> Result<Vec<Lane>, ConfigError> {
             "missing: the sweep command needs a [sweep] table with speed_rpm = { from, to, ratio }"
                 .into(),
     })?;
+    if cfg.starts.count > 1 {
+        eprintln!(
+            "warning: [starts] is for grid and basins; a sweep continues one state per lane from static equilibrium"
+        );
+    }
     let refs: Vec<&Axis> = sw.axes.iter().collect();
     let mut lanes = vec![];
-    for (phys, opt, _) in product(cfg, &refs, "sweep")? {
+    for (point, (phys, opt, _, coords)) in product(cfg, &refs, "sweep")?.into_iter().enumerate() {
         for &rpm in &sw.speeds {
             validate_instance(cfg, &phys, Some(rpm))?;
         }
@@ -140,6 +175,9 @@ pub fn sweep_lanes(cfg: &Config) -> Result<Vec<Lane>, ConfigError> {
                 opt,
                 speeds,
                 direction: Some(d),
+                point,
+                coords: coords.clone(),
+                ..Lane::default()
             });
         }
     }

@@ -1,0 +1,215 @@
+//! `gearlube-gpu basins`: the basins of attraction of one operating point.
+//! A regular N × N grid of starts over `[starts] dte_range` × `rate_range`
+//! (cell centres, the mesh phase at `phase_range`'s low end) runs in one
+//! pass, the census (`report::census`) sorts the starts into attractors,
+//! and the CSV lists every start with its attractor; `--plot` draws the
+//! classic basin image, coloured by attractor.
+//!
+//! The operating point is the config's base values with any single-valued
+//! `[grid]` axis applied, at `--speed`; a `[grid]` axis with more values
+//! than one is an error (pick the point in the config).
+
+use crate::config::{self, AxisKey, AxisValues, Config, ConfigError};
+use crate::engine::{self, Backend};
+use crate::observe::lyapunov::motion;
+use crate::report;
+use crate::schedule::Lane;
+use crate::schedule::starts::{Initial, phase_u32, ranges};
+use crate::session::Failure;
+use std::path::Path;
+use std::sync::atomic::Ordering;
+
+/// Most cells a side (1024² = 1,048,576 instances).
+pub const MAX_RESOLUTION: u32 = 1024;
+
+fn cfg_err(cfg: &Config, key: &str, message: String) -> Failure {
+    Failure::Config(ConfigError {
+        file: cfg.file.display().to_string(),
+        key: key.into(),
+        message,
+    })
+}
+
+/// The point's lane template: the config's base values, single-valued grid
+/// axes applied, at `speed`.
+fn point(cfg: &Config, speed: f64) -> Result<Lane, Failure> {
+    let mut lane = Lane {
+        phys: cfg.phys.clone(),
+        opt: cfg.opt,
+        speeds: vec![speed],
+        ..Lane::default()
+    };
+    for a in cfg.grid.as_deref().unwrap_or(&[]) {
+        if a.key == AxisKey::Speed {
+            continue;
+        }
+        if a.values.len() != 1 {
+            return Err(cfg_err(
+                cfg,
+                &format!("[grid] {}", a.key.name()),
+                format!(
+                    "{} values: basins runs one operating point; give it one value (or none)",
+                    a.values.len()
+                ),
+            ));
+        }
+        match (&a.key, &a.values) {
+            (AxisKey::Model, AxisValues::Models(m)) => lane.opt.model = m[0],
+            (AxisKey::Param(k), AxisValues::Numbers(v)) => {
+                *(config::param_spec(k).expect("known").field)(&mut lane.phys) = v[0]
+            }
+            _ => {}
+        }
+    }
+    config::validate_instance(cfg, &lane.phys, Some(speed))?;
+    Ok(lane)
+}
+
+/// The N × N lanes, start index = row · N + column, DTE along the columns,
+/// the rate along the rows.
+pub fn lanes(cfg: &Config, speed: f64, n: u32) -> Result<Vec<Lane>, Failure> {
+    let base = point(cfg, speed)?;
+    let (de, dv, dp) = ranges(&cfg.starts, &base.phys);
+    let at = |r: [f64; 2], k: u32| r[0] + (k as f64 + 0.5) / n as f64 * (r[1] - r[0]);
+    let psi = phase_u32(dp[0]);
+    let mut out = Vec::with_capacity((n * n) as usize);
+    for row in 0..n {
+        for col in 0..n {
+            out.push(Lane {
+                start: row * n + col,
+                init: Initial {
+                    e: at(de, col),
+                    v: at(dv, row),
+                    psi,
+                },
+                ..base.clone()
+            });
+        }
+    }
+    Ok(out)
+}
+
+#[allow(clippy::too_many_arguments)]
+pub fn run(
+    config: &Path,
+    speed: f64,
+    resolution: u32,
+    output: &Path,
+    backend: Backend,
+    adapter: Option<&str>,
+    plot: bool,
+    force: bool,
+) -> Result<(), Failure> {
+    let mut cfg = config::load(config)?;
+    if !(2..=MAX_RESOLUTION).contains(&resolution) {
+        return Err(Failure::Config(ConfigError {
+            file: config.display().to_string(),
+            key: "--resolution".into(),
+            message: format!("{resolution} is not allowed: 2..={MAX_RESOLUTION} cells a side"),
+        }));
+    }
+    cfg.sim.keep_orbit = true;
+    let lanes = lanes(&cfg, speed, resolution)?;
+    crate::schedule::validate_chunk(&cfg, &lanes)?;
+    report::check_writable(output, force)?;
+    let png = output.with_extension("png");
+    if plot {
+        report::check_writable(&png, force)?;
+    }
+    let gpu = crate::session::open_backend_for(&cfg, backend, adapter)?;
+    let per = cfg.sim.discard as u64 + cfg.sim.average as u64;
+    let pb = crate::session::progress_bar(per * lanes.len() as u64, "basins");
+    let stop = crate::session::stop_flag();
+    let out = engine::execute(
+        &lanes,
+        &cfg.sim,
+        gpu.as_ref(),
+        &|d, _| pb.set_position(d),
+        &|| stop.load(Ordering::SeqCst),
+    );
+    pb.finish_and_clear();
+    let out = out?;
+    let census = report::census::census(&lanes, &out.rows);
+    let layout = report::csv_out::Layout {
+        extra: &[],
+        sweep: false,
+        diag: &cfg.sim.diag,
+        f32: out.info.precision == "f32",
+    };
+    report::write_atomic(
+        output,
+        &report::csv_out::render_all_starts(&lanes, &out.rows, &census, &layout)?,
+    )?;
+    let c = &census[0];
+    let mut man = report::manifest::build(
+        &cfg,
+        "basins",
+        &output.display().to_string(),
+        lanes.len(),
+        lanes.len(),
+        &out.info,
+    );
+    man["basins"] = serde_json::json!({
+        "speed_rpm": speed,
+        "resolution": resolution,
+        "attractors": c.attractors.len(),
+    });
+    report::write_atomic(
+        &report::sibling(output, ".manifest.json"),
+        serde_json::to_string_pretty(&man)
+            .map_err(anyhow::Error::from)?
+            .as_bytes(),
+    )?;
+    let legend: Vec<String> = c
+        .attractors
+        .iter()
+        .enumerate()
+        .map(|(a, m)| {
+            let r = &out.rows[m[0]][0];
+            if r.status != engine::Status::Ok {
+                return format!(
+                    "{a}: diverged, {:.1}% of the starts",
+                    100.0 * m.len() as f64 / c.count as f64
+                );
+            }
+            format!(
+                "{a}: ODTE {:.3} µm, {}, separated {:.0}%, basin {:.1}%",
+                r.m.odte * 1e6,
+                motion(r.diag.period, r.diag.lyapunov),
+                100.0 * r.m.separated_fraction,
+                100.0 * m.len() as f64 / c.count as f64
+            )
+        })
+        .collect();
+    if plot {
+        let (de, dv, _) = ranges(&cfg.starts, &lanes[0].phys);
+        let dte_static = lanes[0].phys.derived().dte_static;
+        report::dynamics_plots::basin_image(
+            &png,
+            &report::dynamics_plots::Basins {
+                title: format!(
+                    "Basins of attraction at {speed} rpm ({} stepping) — {}",
+                    cfg.sim.stepping.name(),
+                    lanes[0].opt.model.name()
+                ),
+                n: resolution as usize,
+                dte_um: [(dte_static + de[0]) * 1e6, (dte_static + de[1]) * 1e6],
+                rate: dv,
+                attractor: c.of_start(),
+                legend: legend.clone(),
+            },
+        )?;
+        eprintln!("plot: {}", png.display());
+    }
+    for l in &legend {
+        eprintln!("  {l}");
+    }
+    eprintln!(
+        "{} starts at {speed} rpm {} -> {} ({} attractors)",
+        lanes.len(),
+        out.info.summary(),
+        output.display(),
+        c.attractors.len()
+    );
+    Ok(())
+}
