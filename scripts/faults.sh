@@ -17,8 +17,9 @@
 # baseline). A fault is never left applied: the patch is reverted on every
 # path out, Ctrl-C and kill included (trap).
 #
-# Takes ~20 minutes on a 2-core dev machine with lavapipe (the baseline and 12
-# faults, each an incremental release build of ~30-60 s plus ~50 s of tests).
+# Takes ~45 minutes on a 2-core dev machine with lavapipe (measured 42 min for
+# the baseline and 16 faults, each an incremental release build plus the
+# suite, 120-200 s a fault; tests/FAULTS.md).
 #
 # Usage: scripts/faults.sh [tests/faults/NN-name.patch ...]   (default: all)
 # Environment: CARGO_TARGET_DIR is respected; FAULTS_LOG_DIR keeps the cargo
