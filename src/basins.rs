@@ -154,12 +154,7 @@ pub fn run(
         "resolution": resolution,
         "attractors": c.attractors.len(),
     });
-    report::write_atomic(
-        &report::sibling(output, ".manifest.json"),
-        serde_json::to_string_pretty(&man)
-            .map_err(anyhow::Error::from)?
-            .as_bytes(),
-    )?;
+    report::write_manifest(output, &man)?;
     let legend: Vec<String> = c
         .attractors
         .iter()
@@ -190,7 +185,7 @@ pub fn run(
                 title: format!(
                     "Basins of attraction at {speed} rpm ({} stepping) — {}",
                     cfg.sim.stepping.name(),
-                    lanes[0].opt.model.name()
+                    report::plots::describe(&lanes[0], &["model", "viscosity", "film_width"])
                 ),
                 n: resolution as usize,
                 dte_um: [(dte_static + de[0]) * 1e6, (dte_static + de[1]) * 1e6],

@@ -167,8 +167,7 @@ fn reference(cfg: &Config, lane: &Lane) -> Reference {
         Start::default(),
         None,
     );
-    let d = lane.phys.derived();
-    let omega_n = (lane.phys.mesh_stiffness / d.m_e).sqrt();
+    let omega_n = lane.phys.derived().omega_n;
     // RK45 at rtol 1e-9 steps every cycle differently: a periodic orbit
     // repeats in its section to ~1e-13 m, above the f64 floor of RK4
     let (period, _) = poincare::classify(&pts[0].sections, omega_n, 1e-11);

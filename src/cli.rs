@@ -290,16 +290,6 @@ pub fn run_job(
     Ok((lanes, out, man))
 }
 
-fn write_manifest(output: &Path, man: &serde_json::Value) -> Result<(), Failure> {
-    report::write_atomic(
-        &report::sibling(output, ".manifest.json"),
-        serde_json::to_string_pretty(man)
-            .map_err(anyhow::Error::from)?
-            .as_bytes(),
-    )?;
-    Ok(())
-}
-
 /// The rows CSV (and with --poincare the section points) of a finished run.
 fn write_rows(
     cfg: &config::Config,
@@ -400,7 +390,7 @@ fn grid(
     } else {
         write_rows(&cfg, output, &lanes, &out, &extra, false, job)?;
     }
-    write_manifest(output, &man)?;
+    report::write_manifest(output, &man)?;
     std::fs::remove_file(report::checkpoint::path_for(output)).ok();
     if plot {
         for f in report::plots::grid_plots(
@@ -468,7 +458,7 @@ fn sweep(
     write_rows(&cfg, output, &lanes, &out, &extra, true, job)?;
     let jumps = report::jumps::summarize(&lanes, &out.rows, sw.overlap_tolerance);
     report::write_atomic(&jumps_path, &report::jumps::render(&jumps, &lanes, &extra)?)?;
-    write_manifest(output, &man)?;
+    report::write_manifest(output, &man)?;
     std::fs::remove_file(report::checkpoint::path_for(output)).ok();
     if plot {
         for f in report::plots::sweep_plots(output, &cfg, &lanes, &out.rows, &jumps, &extra, svg)? {

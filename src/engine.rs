@@ -188,8 +188,7 @@ fn to_rows(
     f32_precision: bool,
 ) -> Result<Vec<Row>> {
     let mut dead = false;
-    let d = lane.phys.derived();
-    let omega_n = (lane.phys.mesh_stiffness / d.m_e).sqrt();
+    let omega_n = lane.phys.derived().omega_n;
     let floor = poincare::period_floor(f32_precision);
     pts.into_iter()
         .map(|pt| {

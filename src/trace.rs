@@ -477,12 +477,7 @@ pub fn run(
     pb.finish_and_clear();
     report::write_atomic(output, &render_csv(&traces)?)?;
     let man = manifest(&cfg, &plan, cycles, output, &traces, wall_s);
-    report::write_atomic(
-        &report::sibling(output, ".manifest.json"),
-        serde_json::to_string_pretty(&man)
-            .map_err(anyhow::Error::from)?
-            .as_bytes(),
-    )?;
+    report::write_manifest(output, &man)?;
     if plot {
         let b = cfg.phys.derived().b;
         for f in report::trace_plots::trace_plots(output, &traces, b, cfg.phys.torque, &plan)? {

@@ -141,6 +141,9 @@ pub struct Derived {
     pub pitch_point: f64,
     /// DTE at static equilibrium, b + T_d/(r_p k_m)
     pub dte_static: f64,
+    /// the linear natural frequency sqrt(k_m / m_e) (rad/s): the scale of
+    /// the DTE rate in the section, the Lyapunov norm and the start box
+    pub omega_n: f64,
 }
 
 impl Physical {
@@ -167,6 +170,7 @@ impl Physical {
                 .pitch_point
                 .unwrap_or(0.5 * self.contact_ratio * base_pitch),
             dte_static: b + static_deflection,
+            omega_n: (self.mesh_stiffness / m_e).sqrt(),
         }
     }
 

@@ -33,7 +33,7 @@ pub fn offset_bits(d0: f64) -> u32 {
     (d0 as f32).to_bits()
 }
 
-pub fn offset<R: Real>(bits: u32) -> R {
+pub fn lyap_offset<R: Real>(bits: u32) -> R {
     R::c(f32::from_bits(bits) as f64)
 }
 

@@ -151,8 +151,7 @@ pub fn census(lanes: &[Lane], rows: &[Vec<Row>]) -> Vec<PointCensus> {
         while j < lanes.len() && lanes[j].point == lanes[i].point {
             j += 1;
         }
-        let d = lanes[i].phys.derived();
-        let inv_wn = (d.m_e / lanes[i].phys.mesh_stiffness).sqrt();
+        let inv_wn = 1.0 / lanes[i].phys.derived().omega_n;
         let pr: Vec<&Row> = (i..j).map(|k| &rows[k][0]).collect();
         out.push(PointCensus {
             first: i,

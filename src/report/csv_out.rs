@@ -158,14 +158,24 @@ fn axis_len(l: &Layout) -> usize {
     4 + l.extra.len() + l.sweep as usize
 }
 
-/// The header with `cols` after the axis columns.
-fn header_with(l: &Layout, cols: &[&str]) -> Vec<String> {
-    let mut h = header(l);
+/// A CSV of `records` (lane, row, the values of `cols`), `cols` inserted
+/// after the axis columns.
+fn render_with<'r>(
+    l: &Layout,
+    cols: &[&str],
+    records: impl Iterator<Item = (&'r Lane, &'r Row, Vec<String>)>,
+) -> Result<Vec<u8>> {
     let at = axis_len(l);
-    for (j, c) in cols.iter().enumerate() {
-        h.insert(at + j, c.to_string());
+    let mut h = header(l);
+    h.splice(at..at, cols.iter().map(|c| c.to_string()));
+    let mut w = csv::Writer::from_writer(vec![]);
+    w.write_record(h)?;
+    for (lane, row, ins) in records {
+        let mut r = record(lane, 0, row, l);
+        r.splice(at..at, ins);
+        w.write_record(&r)?;
     }
-    h
+    Ok(w.into_inner()?)
 }
 
 /// A grid with `[starts]`: one row per (operating point, attractor), after
@@ -178,29 +188,23 @@ pub fn render_census(
     census: &[super::census::PointCensus],
     l: &Layout,
 ) -> Result<Vec<u8>> {
-    let mut w = csv::Writer::from_writer(vec![]);
-    w.write_record(header_with(
-        l,
-        &["attractor", "attractors", "basin_fraction", "starts"],
-    ))?;
-    let at = axis_len(l);
-    for pc in census {
-        for (a, members) in pc.attractors.iter().enumerate() {
+    let records = census.iter().flat_map(|pc| {
+        pc.attractors.iter().enumerate().map(move |(a, members)| {
             let i = pc.first + members[0];
-            let mut r = record(&lanes[i], 0, &rows[i][0], l);
-            let ins = [
+            let ins = vec![
                 a.to_string(),
                 pc.attractors.len().to_string(),
                 format!("{:e}", members.len() as f64 / pc.count as f64),
                 members.len().to_string(),
             ];
-            for (j, x) in ins.into_iter().enumerate() {
-                r.insert(at + j, x);
-            }
-            w.write_record(&r)?;
-        }
-    }
-    Ok(w.into_inner()?)
+            (&lanes[i], &rows[i][0], ins)
+        })
+    });
+    render_with(
+        l,
+        &["attractor", "attractors", "basin_fraction", "starts"],
+        records,
+    )
 }
 
 /// `--all-starts`: every instance, after the axes `start, dte0` (m, the
@@ -212,18 +216,11 @@ pub fn render_all_starts(
     census: &[super::census::PointCensus],
     l: &Layout,
 ) -> Result<Vec<u8>> {
-    let mut w = csv::Writer::from_writer(vec![]);
-    w.write_record(header_with(
-        l,
-        &["start", "dte0", "rate0", "phase0", "attractor"],
-    ))?;
-    let at = axis_len(l);
-    for pc in census {
-        for (s, a) in pc.of_start().into_iter().enumerate() {
+    let records = census.iter().flat_map(|pc| {
+        pc.of_start().into_iter().enumerate().map(move |(s, a)| {
             let i = pc.first + s;
             let lane = &lanes[i];
-            let mut r = record(lane, 0, &rows[i][0], l);
-            let ins = [
+            let ins = vec![
                 lane.start.to_string(),
                 format!("{:e}", lane.phys.derived().dte_static + lane.init.e),
                 format!("{:e}", lane.init.v),
@@ -233,11 +230,12 @@ pub fn render_all_starts(
                 ),
                 a.to_string(),
             ];
-            for (j, x) in ins.into_iter().enumerate() {
-                r.insert(at + j, x);
-            }
-            w.write_record(&r)?;
-        }
-    }
-    Ok(w.into_inner()?)
+            (lane, &rows[i][0], ins)
+        })
+    });
+    render_with(
+        l,
+        &["start", "dte0", "rate0", "phase0", "attractor"],
+        records,
+    )
 }

@@ -32,16 +32,31 @@ pub struct Pair {
     pub lyapunov: (Branch, Branch),
 }
 
+/// The series legend of a panel, boxed, at `$pos`.
+macro_rules! legend {
+    ($chart:expr, $pos:expr, $font:expr) => {
+        $chart
+            .configure_series_labels()
+            .position($pos)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", $font))
+            .draw()
+            .map_err(e)?
+    };
+}
+
 const UP: RGBColor = RGBColor(31, 119, 180);
 const DOWN: RGBColor = RGBColor(255, 127, 14);
 
-/// Figure size and panel grid for n panels, two columns when more than one.
-fn layout(n: usize) -> (u32, u32, usize, usize) {
+/// Figure size and panel grid for n panels of `row_h` pixels, two columns
+/// when more than one.
+fn layout(n: usize, row_h: u32) -> (u32, u32, usize, usize) {
     let cols = if n > 1 { 2 } else { 1 };
     let rows = n.div_ceil(cols).max(1);
     (
         if cols == 1 { 1200 } else { 1800 },
-        80 + 560 * rows as u32,
+        80 + row_h * rows as u32,
         rows,
         cols,
     )
@@ -105,29 +120,33 @@ fn bifurcation_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Pair
             .label(name)
             .legend(move |(x, y)| Circle::new((x + 10, y), 4, c.filled()));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 15))
-        .draw()
-        .map_err(e)?;
+    legend!(chart, SeriesLabelPosition::UpperRight, 15);
     Ok(())
 }
 
-/// `<stem>_bifurcation.png`: one panel per lane pair.
-pub fn bifurcation(path: &Path, title: &str, pairs: &[Pair]) -> Result<()> {
-    let (w, h, rows, cols) = layout(pairs.len());
+/// A figure of one panel per lane pair under a title, `row_h` pixels a row.
+fn panels(
+    path: &Path,
+    title: &str,
+    pairs: &[Pair],
+    row_h: u32,
+    panel: &dyn Fn(&DrawingArea<BitMapBackend, Shift>, &Pair) -> Result<()>,
+) -> Result<()> {
+    let (w, h, rows, cols) = layout(pairs.len(), row_h);
     let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
     root.fill(&WHITE).map_err(e)?;
     let (top, body) = root.split_vertically(60);
     top.titled(title, ("sans-serif", 26)).map_err(e)?;
     for (area, p) in body.split_evenly((rows, cols)).iter().zip(pairs) {
-        bifurcation_panel(area, p)?;
+        panel(area, p)?;
     }
     root.present().map_err(e)?;
     Ok(())
+}
+
+/// `<stem>_bifurcation.png`: one panel per lane pair.
+pub fn bifurcation(path: &Path, title: &str, pairs: &[Pair]) -> Result<()> {
+    panels(path, title, pairs, 560, &|a, p| bifurcation_panel(a, p))
 }
 
 fn orders_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Pair) -> Result<()> {
@@ -205,29 +224,13 @@ fn orders_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Pair) -> 
                 .map_err(e)?;
         }
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 15))
-        .draw()
-        .map_err(e)?;
+    legend!(chart, SeriesLabelPosition::LowerRight, 15);
     Ok(())
 }
 
 /// `<stem>_orders.png`: one panel per lane pair.
 pub fn orders(path: &Path, title: &str, pairs: &[Pair]) -> Result<()> {
-    let (w, h, rows, cols) = layout(pairs.len());
-    let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
-    root.fill(&WHITE).map_err(e)?;
-    let (top, body) = root.split_vertically(60);
-    top.titled(title, ("sans-serif", 26)).map_err(e)?;
-    for (area, p) in body.split_evenly((rows, cols)).iter().zip(pairs) {
-        orders_panel(area, p)?;
-    }
-    root.present().map_err(e)?;
-    Ok(())
+    panels(path, title, pairs, 560, &|a, p| orders_panel(a, p))
 }
 
 /// The period classes of the map and their colours.
@@ -329,32 +332,18 @@ fn line_panel<DB: DrawingBackend>(
             .draw_series(pts.iter().map(|&p| Circle::new(p, 3, c.filled())))
             .map_err(e)?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 14))
-        .draw()
-        .map_err(e)?;
+    legend!(chart, SeriesLabelPosition::UpperRight, 14);
     Ok(())
 }
 
 /// `<stem>_lyapunov.png`: per lane pair, ODTE of both branches above their
 /// largest Lyapunov exponent (positive: chaotic), against speed.
 pub fn exponent(path: &Path, title: &str, pairs: &[Pair]) -> Result<()> {
-    let (w, h, rows, cols) = layout(pairs.len());
-    let root = BitMapBackend::new(path, (w, h + 200 * rows as u32)).into_drawing_area();
-    root.fill(&WHITE).map_err(e)?;
-    let (top, body) = root.split_vertically(60);
-    top.titled(title, ("sans-serif", 26)).map_err(e)?;
-    for (area, p) in body.split_evenly((rows, cols)).iter().zip(pairs) {
+    panels(path, title, pairs, 760, &|area, p| {
         let (a, b) = area.split_vertically(area.dim_in_pixel().1 * 2 / 5);
         line_panel(&a, &p.label, "ODTE (µm)", &p.odte, false)?;
-        line_panel(&b, "", "largest Lyapunov exponent (1/s)", &p.lyapunov, true)?;
-    }
-    root.present().map_err(e)?;
-    Ok(())
+        line_panel(&b, "", "largest Lyapunov exponent (1/s)", &p.lyapunov, true)
+    })
 }
 
 /// A two-axis map of the largest Lyapunov exponent, like `PeriodMap`.
@@ -386,6 +375,31 @@ fn diverging(z: f64, neg: f64, pos: f64) -> RGBColor {
     }
 }
 
+/// Ticks of the diverging colour bar at round exponents: 0 and up to four a
+/// side, 1, 2 or 5 times a power of ten apart, as positions in [-1, 1].
+fn diverging_ticks(neg: f64, pos: f64) -> Vec<f64> {
+    let step = |x: f64| {
+        let raw = x / 4.0;
+        let p = 10f64.powf(raw.log10().floor());
+        [1.0, 2.0, 5.0, 10.0]
+            .into_iter()
+            .map(|m| m * p)
+            .find(|s| *s >= raw)
+            .unwrap_or(10.0 * p)
+    };
+    let mut t = vec![0.0];
+    for (extreme, sign) in [(neg.abs(), -1.0), (pos, 1.0)] {
+        let s = step(extreme);
+        let mut z = s;
+        while z <= extreme * (1.0 + 1e-9) {
+            t.push(sign * z / extreme);
+            z += s;
+        }
+    }
+    t.sort_by(f64::total_cmp);
+    t
+}
+
 pub fn chaos_map(path: &Path, m: &ChaosMap) -> Result<()> {
     let root = BitMapBackend::new(path, (1200, 760)).into_drawing_area();
     root.fill(&WHITE).map_err(e)?;
@@ -399,55 +413,19 @@ pub fn chaos_map(path: &Path, m: &ChaosMap) -> Result<()> {
             .collect();
     let neg = zs.iter().copied().fold(-1.0f64, f64::min);
     let pos = zs.iter().copied().fold(1.0f64, f64::max);
-    let xe = super::plots::edges(&m.speeds, false);
-    let ye = super::plots::edges(&m.values, m.log_y);
-    let (x0, x1) = (xe[0], *xe.last().expect("edges"));
-    let (y0, y1) = (ye[0], *ye.last().expect("edges"));
-    let cells: Vec<_> = (0..m.values.len())
-        .flat_map(|j| {
-            let (xe, ye) = (&xe, &ye);
-            (0..m.speeds.len()).map(move |k| {
-                let c = match m.z[j][k] {
-                    Some(z) if z.is_finite() => diverging(z, neg, pos),
-                    _ => RGBColor(200, 200, 200),
-                };
-                Rectangle::new([(xe[k], ye[j]), (xe[k + 1], ye[j + 1])], c.filled())
-            })
-        })
-        .collect();
-    macro_rules! body {
-        ($chart:expr) => {{
-            let mut chart = $chart;
-            chart
-                .configure_mesh()
-                .disable_mesh()
-                .x_desc("pinion speed (rpm)")
-                .y_desc(m.y_label.as_str())
-                .x_label_formatter(&|x| format!("{x:.0}"))
-                .y_label_formatter(&|y| super::plots::sig(*y))
-                .label_style(("sans-serif", 18))
-                .axis_desc_style(("sans-serif", 20))
-                .draw()
-                .map_err(e)?;
-            chart.draw_series(cells).map_err(e)?;
-        }};
-    }
-    let mut b = ChartBuilder::on(&main);
-    b.caption(&m.title, ("sans-serif", 22))
-        .margin(16)
-        .x_label_area_size(56)
-        .y_label_area_size(90);
-    if m.log_y {
-        body!(
-            b.build_cartesian_2d(
-                x0..x1,
-                (y0..y1).log_scale().with_key_points(nice_log_ticks(y0, y1))
-            )
-            .map_err(e)?
-        );
-    } else {
-        body!(b.build_cartesian_2d(x0..x1, y0..y1).map_err(e)?);
-    }
+    super::plots::cell_map(
+        &main,
+        &m.title,
+        22,
+        &m.y_label,
+        &m.speeds,
+        &m.values,
+        m.log_y,
+        &|j, k| match m.z[j][k] {
+            Some(z) if z.is_finite() => diverging(z, neg, pos),
+            _ => RGBColor(200, 200, 200),
+        },
+    )?;
     // the colour bar: 0 in the middle, each side to its extreme
     let mut cb = ChartBuilder::on(&bar)
         .margin_top(60)
@@ -457,19 +435,29 @@ pub fn chaos_map(path: &Path, m: &ChaosMap) -> Result<()> {
         .caption("exponent (1/s)", ("sans-serif", 18))
         .build_cartesian_2d(0.0..1.0, -1.0..1.0)
         .map_err(e)?;
-    let label = move |t: &f64| {
-        let z = if *t < 0.0 { -t * neg } else { t * pos };
-        format!("{z:.0}")
-    };
     cb.configure_mesh()
         .disable_x_mesh()
         .disable_x_axis()
         .disable_y_mesh()
-        .y_labels(9)
-        .y_label_formatter(&label)
-        .label_style(("sans-serif", 16))
+        .y_labels(0)
         .draw()
         .map_err(e)?;
+    // tick marks and labels at round exponents, placed by hand (the two
+    // sides of the bar have their own scales)
+    let base = bar.get_base_pixel();
+    for t in diverging_ticks(neg, pos) {
+        let z = if t < 0.0 { -t * neg } else { t * pos };
+        let (x, y) = cb.backend_coord(&(0.0, t));
+        let (x, y) = (x - base.0, y - base.1);
+        bar.draw(&PathElement::new([(x - 6, y), (x, y)], BLACK))
+            .map_err(e)?;
+        bar.draw(&Text::new(
+            format!("{:.0}", z.round() + 0.0),
+            (x - 72, y - 8),
+            ("sans-serif", 16),
+        ))
+        .map_err(e)?;
+    }
     let n = 100;
     cb.draw_series((0..n).map(|i| {
         let a = -1.0 + 2.0 * i as f64 / n as f64;
@@ -540,55 +528,19 @@ fn categorical_map(
     let root = BitMapBackend::new(path, (1200, 760)).into_drawing_area();
     root.fill(&WHITE).map_err(e)?;
     let (main, legend) = root.split_horizontally(1200 - 170);
-    let xe = super::plots::edges(speeds, false);
-    let ye = super::plots::edges(values, log_y);
-    let (x0, x1) = (xe[0], *xe.last().expect("edges"));
-    let (y0, y1) = (ye[0], *ye.last().expect("edges"));
-    let cells: Vec<_> = (0..values.len())
-        .flat_map(|j| {
-            let (xe, ye) = (&xe, &ye);
-            (0..speeds.len()).map(move |k| {
-                let c = match cells_of[j][k] {
-                    Some(p) => classes[class(p)].1,
-                    None => WHITE,
-                };
-                Rectangle::new([(xe[k], ye[j]), (xe[k + 1], ye[j + 1])], c.filled())
-            })
-        })
-        .collect();
-    macro_rules! body {
-        ($chart:expr) => {{
-            let mut chart = $chart;
-            chart
-                .configure_mesh()
-                .disable_mesh()
-                .x_desc("pinion speed (rpm)")
-                .y_desc(y_label)
-                .x_label_formatter(&|x| format!("{x:.0}"))
-                .y_label_formatter(&|y| super::plots::sig(*y))
-                .label_style(("sans-serif", 18))
-                .axis_desc_style(("sans-serif", 20))
-                .draw()
-                .map_err(e)?;
-            chart.draw_series(cells).map_err(e)?;
-        }};
-    }
-    let mut b = ChartBuilder::on(&main);
-    b.caption(title, ("sans-serif", 22))
-        .margin(16)
-        .x_label_area_size(56)
-        .y_label_area_size(90);
-    if log_y {
-        body!(
-            b.build_cartesian_2d(
-                x0..x1,
-                (y0..y1).log_scale().with_key_points(nice_log_ticks(y0, y1))
-            )
-            .map_err(e)?
-        );
-    } else {
-        body!(b.build_cartesian_2d(x0..x1, y0..y1).map_err(e)?);
-    }
+    super::plots::cell_map(
+        &main,
+        title,
+        22,
+        y_label,
+        speeds,
+        values,
+        log_y,
+        &|j, k| match cells_of[j][k] {
+            Some(p) => classes[class(p)].1,
+            None => WHITE,
+        },
+    )?;
     legend
         .draw(&Text::new(
             legend_title.to_string(),

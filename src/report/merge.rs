@@ -136,12 +136,7 @@ pub fn run(shards: &[PathBuf], output: &Path, force: bool) -> Result<(), Failure
             .map(|p| p.2["wall_time_s"].as_f64().unwrap_or(0.0))
             .sum::<f64>()
     );
-    super::write_atomic(
-        &super::sibling(output, ".manifest.json"),
-        serde_json::to_string_pretty(&man)
-            .map_err(anyhow::Error::from)?
-            .as_bytes(),
-    )?;
+    super::write_manifest(output, &man)?;
     eprintln!("merged {n} shards, {total} lanes -> {}", output.display());
     Ok(())
 }

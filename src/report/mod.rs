@@ -23,6 +23,14 @@ pub fn sibling(path: &Path, suffix: &str) -> PathBuf {
     path.with_file_name(format!("{stem}{suffix}"))
 }
 
+/// The run manifest beside `output` (`<name>.manifest.json`), atomically.
+pub fn write_manifest(output: &Path, man: &serde_json::Value) -> Result<()> {
+    write_atomic(
+        &sibling(output, ".manifest.json"),
+        serde_json::to_string_pretty(man)?.as_bytes(),
+    )
+}
+
 /// Refuses to overwrite finished work unless asked to.
 pub fn check_writable(path: &Path, force: bool) -> Result<()> {
     if path.exists() && !force {

@@ -76,7 +76,7 @@ impl Metric {
 }
 
 /// The scalar or option values that tell pairs apart.
-fn describe(lane: &Lane, fields: &[&str]) -> String {
+pub(crate) fn describe(lane: &Lane, fields: &[&str]) -> String {
     let mut phys = lane.phys.clone();
     let mut parts = vec![];
     for f in fields {
@@ -310,11 +310,73 @@ pub(super) fn edges(v: &[f64], log: bool) -> Vec<f64> {
     out
 }
 
+/// A map over speed (x) and a swept value (y, logarithmic when `log_y`) on
+/// `area`: one cell per (value j, speed k), coloured `colour(j, k)`, cell
+/// edges halfway between the grid values. Shared by the ODTE heatmaps and
+/// the maps of the motion's diagnostics.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn cell_map<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    title: &str,
+    caption: u32,
+    y_label: &str,
+    speeds: &[f64],
+    values: &[f64],
+    log_y: bool,
+    colour: &dyn Fn(usize, usize) -> RGBColor,
+) -> Result<()> {
+    let xe = edges(speeds, false);
+    let ye = edges(values, log_y);
+    let (x0, x1) = (xe[0], *xe.last().expect("edges"));
+    let (y0, y1) = (ye[0], *ye.last().expect("edges"));
+    let cells = (0..values.len()).flat_map(|j| {
+        let (xe, ye) = (&xe, &ye);
+        (0..speeds.len()).map(move |k| {
+            Rectangle::new(
+                [(xe[k], ye[j]), (xe[k + 1], ye[j + 1])],
+                colour(j, k).filled(),
+            )
+        })
+    });
+    macro_rules! body {
+        ($chart:expr) => {{
+            let mut chart = $chart;
+            chart
+                .configure_mesh()
+                .disable_mesh()
+                .x_desc("pinion speed (rpm)")
+                .y_desc(y_label)
+                .x_label_formatter(&|x| format!("{x:.0}"))
+                .y_label_formatter(&|y| sig(*y))
+                .label_style(("sans-serif", 18))
+                .axis_desc_style(("sans-serif", 20))
+                .draw()
+                .map_err(e)?;
+            chart.draw_series(cells).map_err(e)?;
+        }};
+    }
+    let mut b = ChartBuilder::on(area);
+    b.caption(title, ("sans-serif", caption))
+        .margin(16)
+        .x_label_area_size(56)
+        .y_label_area_size(90);
+    if log_y {
+        body!(
+            b.build_cartesian_2d(
+                x0..x1,
+                (y0..y1).log_scale().with_key_points(nice_log_ticks(y0, y1))
+            )
+            .map_err(e)?
+        );
+    } else {
+        body!(b.build_cartesian_2d(x0..x1, y0..y1).map_err(e)?);
+    }
+    Ok(())
+}
+
 fn draw_heat<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Heat) -> Result<()> {
     root.fill(&WHITE).map_err(e)?;
     let (main, bar) = root.split_horizontally(W - 150);
-    let xe = edges(&d.speeds, false);
-    let ye = edges(&d.values, d.log_y);
     let zs: Vec<f64> =
         d.z.iter()
             .flatten()
@@ -336,55 +398,16 @@ fn draw_heat<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, d: &Heat) -> Res
         let h = ((z.ln() - zmin.ln()) / (zmax.ln() - zmin.ln())).clamp(0.0, 1.0);
         ViridisRGB.get_color(h as f32)
     };
-    let (x0, x1) = (xe[0], *xe.last().expect("edges"));
-    let (y0, y1) = (ye[0], *ye.last().expect("edges"));
-    let cells: Vec<(f64, f64, f64, f64, RGBColor)> = (0..d.values.len())
-        .flat_map(|j| {
-            let ye = &ye;
-            let xe = &xe;
-            (0..d.speeds.len())
-                .map(move |k| (xe[k], ye[j], xe[k + 1], ye[j + 1], colour(d.z[j][k])))
-        })
-        .collect();
-    macro_rules! body {
-        ($chart:expr) => {{
-            let mut chart = $chart;
-            chart
-                .configure_mesh()
-                .disable_mesh()
-                .x_desc("pinion speed (rpm)")
-                .y_desc(d.axis_label.as_str())
-                .x_label_formatter(&|x| format!("{x:.0}"))
-                .y_label_formatter(&|y| sig(*y))
-                .label_style(("sans-serif", 18))
-                .axis_desc_style(("sans-serif", 20))
-                .draw()
-                .map_err(e)?;
-            chart
-                .draw_series(
-                    cells
-                        .iter()
-                        .map(|&(a, b, c, dd, col)| Rectangle::new([(a, b), (c, dd)], col.filled())),
-                )
-                .map_err(e)?;
-        }};
-    }
-    let mut b = ChartBuilder::on(&main);
-    b.caption(&d.title, ("sans-serif", 24))
-        .margin(16)
-        .x_label_area_size(56)
-        .y_label_area_size(90);
-    if d.log_y {
-        body!(
-            b.build_cartesian_2d(
-                x0..x1,
-                (y0..y1).log_scale().with_key_points(nice_log_ticks(y0, y1))
-            )
-            .map_err(e)?
-        );
-    } else {
-        body!(b.build_cartesian_2d(x0..x1, y0..y1).map_err(e)?);
-    }
+    cell_map(
+        &main,
+        &d.title,
+        24,
+        &d.axis_label,
+        &d.speeds,
+        &d.values,
+        d.log_y,
+        &|j, k| colour(d.z[j][k]),
+    )?;
     // colour bar, with ticks at round values even within one decade
     let mut cb = ChartBuilder::on(&bar)
         .margin_top(60)
@@ -825,18 +848,6 @@ pub fn sweep_plots(
                     })
                     .collect()
             };
-            let order = |li: Option<usize>, k: usize| -> Vec<(f64, f64)> {
-                let Some(li) = li else { return vec![] };
-                let mut v: Vec<(f64, f64)> = lanes[li]
-                    .speeds
-                    .iter()
-                    .zip(&rows[li])
-                    .filter(|(_, r)| r.status == Status::Ok)
-                    .map(|(&sp, r)| (sp, r.diag.amps[k] * 1e6))
-                    .collect();
-                v.sort_by(|a, b| a.0.total_cmp(&b.0));
-                v
-            };
             let line = |li: Option<usize>, f: &dyn Fn(&Row) -> Option<f64>| -> Vec<(f64, f64)> {
                 let Some(li) = li else { return vec![] };
                 let mut v: Vec<(f64, f64)> = lanes[li]
@@ -851,6 +862,7 @@ pub fn sweep_plots(
             };
             let odte = |r: &Row| Some(r.m.odte * 1e6);
             let lyap = |r: &Row| r.diag.lyapunov;
+            let order = |li: Option<usize>, k: usize| line(li, &|r| Some(r.diag.amps[k] * 1e6));
             super::dynamics_plots::Pair {
                 label,
                 up: sections(j.up),

@@ -24,8 +24,7 @@ pub struct Initial {
 /// oscillation of that size at the natural frequency, 0.72 m/s, most of it).
 pub fn default_ranges(phys: &Physical) -> ([f64; 2], [f64; 2]) {
     let d = phys.derived();
-    let omega_n = (phys.mesh_stiffness / d.m_e).sqrt();
-    let (de, dv) = (0.15 * d.b, 0.125 * d.b * omega_n);
+    let (de, dv) = (0.15 * d.b, 0.125 * d.b * d.omega_n);
     ([-de, de], [-dv, dv])
 }
 
