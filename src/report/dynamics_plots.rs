@@ -124,14 +124,11 @@ fn bifurcation_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Pair
     Ok(())
 }
 
+/// One panel of a figure: the lane pair drawn into its cell.
+type Panel<'a> = &'a dyn Fn(&DrawingArea<BitMapBackend, Shift>, &Pair) -> Result<()>;
+
 /// A figure of one panel per lane pair under a title, `row_h` pixels a row.
-fn panels(
-    path: &Path,
-    title: &str,
-    pairs: &[Pair],
-    row_h: u32,
-    panel: &dyn Fn(&DrawingArea<BitMapBackend, Shift>, &Pair) -> Result<()>,
-) -> Result<()> {
+fn panels(path: &Path, title: &str, pairs: &[Pair], row_h: u32, panel: Panel) -> Result<()> {
     let (w, h, rows, cols) = layout(pairs.len(), row_h);
     let root = BitMapBackend::new(path, (w, h)).into_drawing_area();
     root.fill(&WHITE).map_err(e)?;
