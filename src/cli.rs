@@ -256,12 +256,13 @@ pub fn run_job(
         Ok(o) => o,
         Err(e) => {
             ck.sync().ok();
-            let interrupted = e.to_string() == "interrupted";
+            let interrupted = e.downcast_ref::<crate::stop::Interrupted>().is_some();
             return Err(Failure::Run(if interrupted {
-                anyhow::anyhow!(
-                    "interrupted; finished lanes are kept in {}: rerun the same command with --resume to continue",
+                // the context keeps the typed error underneath for the exit status
+                e.context(format!(
+                    "finished lanes are kept in {}: rerun the same command with --resume to continue",
                     ck_path.display()
-                )
+                ))
             } else {
                 e.context(format!(
                     "finished lanes are kept in {}; --resume continues after the cause is fixed",
@@ -453,11 +454,26 @@ fn sweep(
             force || job.resume,
         )?;
     }
-    let (lanes, out, man) = run_job(&cfg, lanes, "sweep", output, b, force || job.resume, job, 1)?;
+    // a point's up and down lanes stay in one shard, so its jumps are whole
+    let group = sw.directions.len();
+    let (lanes, out, man) = run_job(
+        &cfg,
+        lanes,
+        "sweep",
+        output,
+        b,
+        force || job.resume,
+        job,
+        group,
+    )?;
     let extra = crate::schedule::extra_columns(&sw.axes);
     write_rows(&cfg, output, &lanes, &out, &extra, true, job)?;
     let jumps = report::jumps::summarize(&lanes, &out.rows, sw.overlap_tolerance);
-    report::write_atomic(&jumps_path, &report::jumps::render(&jumps, &lanes, &extra)?)?;
+    let first_lane = man["shard"]["first_lane"].as_u64().unwrap_or(0) as usize;
+    report::write_atomic(
+        &jumps_path,
+        &report::jumps::render(&jumps, &lanes, &extra, first_lane)?,
+    )?;
     report::write_manifest(output, &man)?;
     std::fs::remove_file(report::checkpoint::path_for(output)).ok();
     if plot {
@@ -563,6 +579,7 @@ pub fn run(cli: Cli) -> i32 {
                 Failure::Config(e) => eprintln!("error: {e}"),
                 Failure::Run(e) => eprintln!("error: {e:#}"),
                 Failure::Check(s) => eprintln!("check failed: {s}"),
+                Failure::Input(s) => eprintln!("error: {s}"),
             }
             f.exit_code()
         }

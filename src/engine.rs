@@ -637,7 +637,7 @@ pub fn execute_resumable(
     let (mut run_samples, mut run_steps) = (0u64, 0u64);
     for block in todo.chunks(res.block.max(1)) {
         if stop() {
-            bail!("interrupted");
+            return Err(crate::stop::Interrupted.into());
         }
         let sub: Vec<Lane> = block.iter().map(|&i| lanes[i].clone()).collect();
         let subs: Vec<u32> = block.iter().map(|&i| substeps[i]).collect();

@@ -22,4 +22,5 @@ pub mod schedule;
 pub mod session;
 pub mod solver;
 pub mod stepping;
+pub mod stop;
 pub mod trace;

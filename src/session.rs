@@ -8,22 +8,28 @@ use crate::config::{self, ConfigError};
 use crate::engine::{self, Backend};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 
 /// Errors that carry their own exit status.
 pub enum Failure {
     Config(ConfigError),
     Run(anyhow::Error),
     Check(String),
+    /// Inputs that do not fit together (e.g. shards of different runs):
+    /// like an invalid config, nothing was computed.
+    Input(String),
 }
 
 impl Failure {
-    /// The exit status the README promises: 2 for an invalid config, 1 for a
-    /// failed run or check, 130 for an interrupted one.
+    /// The exit status the README promises: 2 for an invalid config or
+    /// input, 1 for a failed run or check, 128 + the signal for a run
+    /// stopped by SIGINT (130) or SIGTERM (143).
     pub fn exit_code(&self) -> i32 {
         match self {
-            Failure::Config(_) => 2,
-            Failure::Run(e) if e.to_string().starts_with("interrupted") => 130,
+            Failure::Config(_) | Failure::Input(_) => 2,
+            Failure::Run(e) if e.downcast_ref::<crate::stop::Interrupted>().is_some() => {
+                crate::stop::exit_status()
+            }
             Failure::Run(_) | Failure::Check(_) => 1,
         }
     }
@@ -52,16 +58,9 @@ pub fn progress_bar(total: u64, what: &str) -> ProgressBar {
     pb
 }
 
+/// The flag the engine polls between chunks, set by SIGINT or SIGTERM.
 pub fn stop_flag() -> Arc<AtomicBool> {
-    let flag = Arc::new(AtomicBool::new(false));
-    let f = flag.clone();
-    let _ = ctrlc::set_handler(move || {
-        if f.swap(true, Ordering::SeqCst) {
-            std::process::exit(130);
-        }
-        eprintln!("\ninterrupt: stopping after the current chunk (Ctrl-C again to quit at once)");
-    });
-    flag
+    crate::stop::flag()
 }
 
 /// Opens the backend; an adapter without f64 for `precision = "f64"` is a

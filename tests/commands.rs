@@ -136,6 +136,13 @@ fn sweep_writes_rows_jumps_and_shards_through_the_cli() {
         std::fs::read(&out).unwrap(),
         std::fs::read(&merged).unwrap()
     );
+    // and the jumps: a point's two lanes stay in one shard, named by their
+    // index in the whole run
+    assert_eq!(
+        std::fs::read(d.path().join("s_jumps.csv")).unwrap(),
+        std::fs::read(d.path().join("m_jumps.csv")).unwrap(),
+        "merged jumps differ from one sweep's"
+    );
     // the outputs are protected, and --force overwrites them
     let o = run(bin()
         .args(["sweep"])

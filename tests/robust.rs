@@ -147,11 +147,21 @@ fn killed_run_resumes_to_the_same_csv() {
     );
 }
 
-/// Ctrl-C: the run stops after the current chunk, says so, keeps what it
-/// finished, exits with 130 (the README), and --resume completes it to the
-/// same bytes as a run never interrupted.
+/// Ctrl-C (SIGINT) and SIGTERM (Slurm's preemption, time limit, scancel,
+/// requeue): the run stops after the current chunk, says so, keeps what it
+/// finished, exits with 128 + the signal (130, 143: the README), and
+/// --resume completes it to the same bytes as a run never interrupted.
 #[test]
 fn interrupt_stops_cleanly_and_resumes() {
+    interrupted_by("INT", 130);
+}
+
+#[test]
+fn sigterm_stops_cleanly_and_resumes() {
+    interrupted_by("TERM", 143);
+}
+
+fn interrupted_by(signal: &str, status: i32) {
     let d = tempfile::tempdir().unwrap();
     // ~1 s on the CPU, so that the interrupt lands well inside the run
     let cfg = write(
@@ -187,15 +197,15 @@ fn interrupt_stops_cleanly_and_resumes() {
         std::thread::sleep(Duration::from_millis(10));
     }
     let st = Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
+        .args([&format!("-{signal}"), &child.id().to_string()])
         .status()
         .unwrap();
     assert!(st.success());
     let o = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(130), "{err}");
+    assert_eq!(o.status.code(), Some(status), "{err}");
     assert!(
-        err.contains("interrupt") && err.contains("--resume"),
+        err.contains(&format!("interrupted by SIG{signal}")) && err.contains("--resume"),
         "{err}"
     );
     assert!(
@@ -270,11 +280,16 @@ fn three_shards_merge_into_the_single_run() {
             .output()
             .unwrap();
         let err = String::from_utf8_lossy(&o.stderr).to_string();
-        assert!(!o.status.success(), "merge of {args:?} should fail");
+        // bad input, as a bad config: exit 2 (README), nothing written
+        assert_eq!(o.status.code(), Some(2), "merge of {args:?}: {err}");
         assert!(err.contains(needle), "expected {needle:?} in: {err}");
+        assert!(!out.exists(), "merge of {args:?} wrote {}", out.display());
     };
-    fails(&[shard(1), shard(2)], "missing 3");
-    fails(&[shard(1), shard(2), shard(2)], "twice");
+    fails(&[shard(1), shard(2)], "shard 3 of 3 missing");
+    fails(
+        &[shard(1), shard(2), shard(2)],
+        "s2.csv are both shard 2 of 3",
+    );
     // a shard of another config
     let other = write(
         d.path(),
@@ -289,13 +304,13 @@ fn three_shards_merge_into_the_single_run() {
         .args(["--backend", "cpu", "--shard", "3/3"]));
     fails(
         &[shard(1), shard(2), d.path().join("o3.csv")],
-        "different config",
+        "o3.csv comes from a different config",
     );
     // a truncated shard
     let text = std::fs::read_to_string(shard(2)).unwrap();
     let cut: String = text.lines().take(3).map(|l| format!("{l}\n")).collect();
     std::fs::write(shard(2), cut).unwrap();
-    fails(&[shard(1), shard(2), shard(3)], "incomplete");
+    fails(&[shard(1), shard(2), shard(3)], "s2.csv is incomplete");
 }
 
 #[test]

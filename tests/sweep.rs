@@ -276,7 +276,7 @@ viscosity = [0.05, 0.1, 0.2]
     let sw = cfg.sweep.as_ref().unwrap();
     let js = jumps::summarize(&lanes, &out.rows, sw.overlap_tolerance);
     assert_eq!(js.len(), 3);
-    let csv = jumps::render(&js, &lanes, &[]).unwrap();
+    let csv = jumps::render(&js, &lanes, &[], 0).unwrap();
     let csv = String::from_utf8(csv).unwrap();
     assert_eq!(csv.lines().count(), 4, "a header and one row per lane pair");
     assert!(

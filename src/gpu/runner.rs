@@ -431,7 +431,7 @@ pub fn run_batch<R: Real>(
     let mut done = 0u64;
     while done < dispatches {
         if stop() {
-            bail!("interrupted");
+            return Err(crate::stop::Interrupted.into());
         }
         let k = per_submit.min(dispatches - done);
         let t0 = Instant::now();

@@ -276,7 +276,14 @@ fn opt(x: Option<f64>) -> String {
 
 /// The jumps CSV: one row per lane pair. `extra` are the swept scalar
 /// parameters beyond viscosity and film width (as in the rows CSV).
-pub fn render(s: &[JumpSummary], lanes: &[Lane], extra: &[&str]) -> Result<Vec<u8>> {
+/// `first_lane`: the global index of `lanes[0]` (a shard's first lane), so
+/// `up_lane`/`down_lane` name the same lanes in a shard as in one run.
+pub fn render(
+    s: &[JumpSummary],
+    lanes: &[Lane],
+    extra: &[&str],
+    first_lane: usize,
+) -> Result<Vec<u8>> {
     let mut w = csv::Writer::from_writer(vec![]);
     let mut h: Vec<String> = ["model", "viscosity", "film_width"]
         .iter()
@@ -379,8 +386,8 @@ pub fn render(s: &[JumpSummary], lanes: &[Lane], extra: &[&str]) -> Result<Vec<u
                 .collect::<Vec<_>>()
                 .join(" "),
         );
-        r.push(opt(js.up.map(|x| x as f64)));
-        r.push(opt(js.down.map(|x| x as f64)));
+        r.push(opt(js.up.map(|x| (first_lane + x) as f64)));
+        r.push(opt(js.down.map(|x| (first_lane + x) as f64)));
         w.write_record(&r)?;
     }
     Ok(w.into_inner()?)

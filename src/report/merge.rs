@@ -1,142 +1,252 @@
-//! `gearlube-gpu merge`: shard outputs joined into the file one run writes.
+//! `gearlube-gpu merge`: shard outputs joined into the files one run writes:
+//! the rows CSV and, where the shards have them, a sweep's `_jumps.csv` and
+//! the `_poincare.csv` section points. Shards hold whole operating points (a
+//! sweep's up and down lanes, a census's starts), so every one of these
+//! files is the concatenation of the shards' in shard order.
+//!
+//! Shards that do not make one run (another config or command, a shard
+//! missing or given twice, a file shorter than its manifest says) are
+//! refused with exit status 2, naming the file, before anything is written.
 
 use crate::session::Failure;
-use anyhow::{Context, anyhow};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 
-fn fail(msg: String) -> Failure {
-    Failure::Run(anyhow!(msg))
+fn bad(msg: String) -> Failure {
+    Failure::Input(msg)
 }
 
-pub fn run(shards: &[PathBuf], output: &Path, force: bool) -> Result<(), Failure> {
-    if shards.is_empty() {
-        return Err(fail("merge needs the shard CSVs".into()));
-    }
-    let mut parts: Vec<(usize, PathBuf, Value)> = vec![];
-    for p in shards {
-        let mpath = super::sibling(p, ".manifest.json");
-        let text = std::fs::read_to_string(&mpath).map_err(|e| {
-            fail(format!(
-                "{}: no manifest beside it ({}): {e}; was it written by `--shard`?",
-                p.display(),
-                mpath.display()
-            ))
-        })?;
-        let m: Value = serde_json::from_str(&text)
-            .map_err(|e| fail(format!("{}: unreadable manifest: {e}", mpath.display())))?;
-        let idx = m["shard"]["index"].as_u64().ok_or_else(|| {
-            fail(format!(
-                "{} was not written by a `--shard I/N` run",
-                p.display()
-            ))
-        })?;
-        parts.push((idx as usize, p.clone(), m));
-    }
-    parts.sort_by_key(|p| p.0);
-    let n = parts[0].2["shard"]["count"].as_u64().unwrap_or(0) as usize;
-    let hash = parts[0].2["config_hash"].clone();
-    for (i, p, m) in &parts {
-        if m["config_hash"] != hash || m["command"] != parts[0].2["command"] {
-            return Err(fail(format!(
-                "{} comes from a different config or command than {}",
-                p.display(),
-                parts[0].1.display()
-            )));
-        }
-        if m["shard"]["count"].as_u64() != Some(n as u64) {
-            return Err(fail(format!(
-                "{} is shard {i} of {}, the others of {n}",
-                p.display(),
-                m["shard"]["count"]
-            )));
-        }
-    }
-    let have: Vec<usize> = parts.iter().map(|p| p.0).collect();
-    let want: Vec<usize> = (1..=n).collect();
-    if have != want {
-        let missing: Vec<String> = want
-            .iter()
-            .filter(|i| !have.contains(i))
-            .map(|i| i.to_string())
-            .collect();
-        let dup = have.windows(2).any(|w| w[0] == w[1]);
-        return Err(fail(format!(
-            "incomplete set of {n} shards: {}{}",
-            if missing.is_empty() {
-                String::new()
-            } else {
-                format!("missing {}", missing.join(", "))
-            },
-            if dup { " (a shard given twice)" } else { "" }
+/// A shard: its index, its CSV and its manifest.
+struct Shard {
+    index: usize,
+    path: PathBuf,
+    man: Value,
+}
+
+fn read_shard(p: &Path) -> Result<Shard, Failure> {
+    let mpath = super::sibling(p, ".manifest.json");
+    let text = std::fs::read_to_string(&mpath).map_err(|e| {
+        bad(format!(
+            "{}: no manifest beside it ({}): {e}; was it written by `--shard`?",
+            p.display(),
+            mpath.display()
+        ))
+    })?;
+    let man: Value = serde_json::from_str(&text)
+        .map_err(|e| bad(format!("{}: unreadable manifest: {e}", mpath.display())))?;
+    let index = man["shard"]["index"].as_u64().ok_or_else(|| {
+        bad(format!(
+            "{} was not written by a `--shard I/N` run",
+            p.display()
+        ))
+    })? as usize;
+    Ok(Shard {
+        index,
+        path: p.to_path_buf(),
+        man,
+    })
+}
+
+/// The shards as one complete set, in shard order.
+fn complete_set(shards: &[PathBuf], output: &Path) -> Result<Vec<Shard>, Failure> {
+    let mut parts = shards
+        .iter()
+        .map(|p| read_shard(p))
+        .collect::<Result<Vec<_>, _>>()?;
+    if let Some(p) = parts.iter().find(|s| same_file(&s.path, output)) {
+        return Err(bad(format!(
+            "{} is both a shard and the output",
+            p.path.display()
         )));
     }
-    super::check_writable(output, force)?;
+    parts.sort_by_key(|s| s.index);
+    let first = &parts[0];
+    let n = first.man["shard"]["count"].as_u64().unwrap_or(0) as usize;
+    for s in &parts {
+        if s.man["config_hash"] != first.man["config_hash"]
+            || s.man["command"] != first.man["command"]
+        {
+            return Err(bad(format!(
+                "{} comes from a different config or command ({} {}) than {} ({} {})",
+                s.path.display(),
+                s.man["command"],
+                s.man["config_hash"],
+                first.path.display(),
+                first.man["command"],
+                first.man["config_hash"]
+            )));
+        }
+        if s.man["shard"]["count"].as_u64() != Some(n as u64) {
+            return Err(bad(format!(
+                "{} is shard {} of {}, {} is one of {n}",
+                s.path.display(),
+                s.index,
+                s.man["shard"]["count"],
+                first.path.display()
+            )));
+        }
+    }
+    if let Some(w) = parts.windows(2).find(|w| w[0].index == w[1].index) {
+        return Err(bad(format!(
+            "{} and {} are both shard {} of {n}",
+            w[0].path.display(),
+            w[1].path.display(),
+            w[0].index
+        )));
+    }
+    let missing: Vec<String> = (1..=n)
+        .filter(|i| !parts.iter().any(|s| s.index == *i))
+        .map(|i| i.to_string())
+        .collect();
+    if !missing.is_empty() {
+        return Err(bad(format!(
+            "shard {} of {n} missing: given {}",
+            missing.join(", "),
+            parts
+                .iter()
+                .map(|s| format!("{} ({})", s.path.display(), s.index))
+                .collect::<Vec<_>>()
+                .join(", ")
+        )));
+    }
+    Ok(parts)
+}
+
+fn same_file(a: &Path, b: &Path) -> bool {
+    match (a.canonicalize(), b.canonicalize()) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => a == b,
+    }
+}
+
+/// Header and body lines of one shard's file.
+fn split(path: &Path) -> Result<(String, Vec<String>), Failure> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| bad(format!("cannot read {}: {e}", path.display())))?;
+    let mut lines = text.split_inclusive('\n').map(str::to_string);
+    let head = lines.next().unwrap_or_default();
+    Ok((head, lines.collect()))
+}
+
+/// The shards' files of one kind (`suffix` "" for the rows) joined; `rows`
+/// checks each body against its manifest's count.
+fn join(parts: &[Shard], suffix: &str, rows: bool) -> Result<Vec<u8>, Failure> {
     let mut out: Vec<u8> = vec![];
     let mut header: Option<String> = None;
-    let mut lanes = 0u64;
-    for (i, p, m) in &parts {
-        let text =
-            std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
-        let mut lines = text.split_inclusive('\n');
-        let h = lines.next().unwrap_or("").to_string();
+    for s in parts {
+        let path = if suffix.is_empty() {
+            s.path.clone()
+        } else {
+            super::sibling(&s.path, suffix)
+        };
+        let (h, body) = split(&path)?;
         match &header {
             None => {
                 out.extend_from_slice(h.as_bytes());
                 header = Some(h);
             }
             Some(h0) if *h0 != h => {
-                return Err(fail(format!(
-                    "{} has other columns than shard 1",
-                    p.display()
+                return Err(bad(format!(
+                    "{} has other columns than shard {}'s",
+                    path.display(),
+                    parts[0].index
                 )));
             }
             _ => {}
         }
-        let body: Vec<&str> = lines.collect();
-        let rows = m["rows"].as_u64().unwrap_or(u64::MAX);
-        if body.len() as u64 != rows {
-            return Err(fail(format!(
-                "shard {i} ({}) is incomplete: {} rows, its manifest says {rows}",
-                p.display(),
-                body.len()
-            )));
+        if rows {
+            let want = s.man["rows"].as_u64().unwrap_or(u64::MAX);
+            if body.len() as u64 != want {
+                return Err(bad(format!(
+                    "{} is incomplete: {} rows, its manifest says {want}",
+                    path.display(),
+                    body.len()
+                )));
+            }
         }
         for l in body {
             out.extend_from_slice(l.as_bytes());
         }
-        lanes += m["shard"]["lanes"].as_u64().unwrap_or(0);
     }
-    let total = parts[0].2["shard"]["total_lanes"].as_u64().unwrap_or(0);
+    Ok(out)
+}
+
+pub fn run(shards: &[PathBuf], output: &Path, force: bool) -> Result<(), Failure> {
+    if shards.is_empty() {
+        return Err(bad("merge needs the shard CSVs".into()));
+    }
+    let parts = complete_set(shards, output)?;
+    let n = parts.len();
+    let lanes: u64 = parts
+        .iter()
+        .map(|s| s.man["shard"]["lanes"].as_u64().unwrap_or(0))
+        .sum();
+    let total = parts[0].man["shard"]["total_lanes"].as_u64().unwrap_or(0);
     if lanes != total {
-        return Err(fail(format!(
+        return Err(bad(format!(
             "the shards hold {lanes} lanes, the run has {total}"
         )));
     }
-    super::write_atomic(output, &out)?;
-    let mut man = parts[0].2.clone();
+    // the companion files: a sweep always has its jumps; section points
+    // when the shards were run with --poincare (all or none of them)
+    let mut kinds: Vec<&str> = vec![""];
+    if parts[0].man["command"] == "sweep" {
+        kinds.push("_jumps.csv");
+    }
+    let has = |s: &Shard, k: &str| super::sibling(&s.path, k).exists();
+    if parts.iter().any(|s| has(s, "_poincare.csv")) {
+        if let Some(s) = parts.iter().find(|s| !has(s, "_poincare.csv")) {
+            return Err(bad(format!(
+                "{} has no {} beside it, other shards have section points",
+                s.path.display(),
+                super::sibling(&s.path, "_poincare.csv").display()
+            )));
+        }
+        kinds.push("_poincare.csv");
+    }
+    let mut joined = vec![];
+    for k in &kinds {
+        let target = if k.is_empty() {
+            output.to_path_buf()
+        } else {
+            super::sibling(output, k)
+        };
+        super::check_writable(&target, force)?;
+        joined.push((target, join(&parts, k, k.is_empty())?));
+    }
+    for (target, bytes) in &joined {
+        super::write_atomic(target, bytes)?;
+    }
+    let mut man = parts[0].man.clone();
     man["shard"] = Value::Null;
     man["merged_from"] = Value::Array(
         parts
             .iter()
-            .map(|p| Value::String(p.1.display().to_string()))
+            .map(|s| Value::String(s.path.display().to_string()))
             .collect(),
     );
     man["output"] = Value::String(output.display().to_string());
     man["rows"] = serde_json::json!(
         parts
             .iter()
-            .map(|p| p.2["rows"].as_u64().unwrap_or(0))
+            .map(|s| s.man["rows"].as_u64().unwrap_or(0))
             .sum::<u64>()
     );
     man["instances"] = serde_json::json!(total);
     man["wall_time_s"] = serde_json::json!(
         parts
             .iter()
-            .map(|p| p.2["wall_time_s"].as_f64().unwrap_or(0.0))
+            .map(|s| s.man["wall_time_s"].as_f64().unwrap_or(0.0))
             .sum::<f64>()
     );
     super::write_manifest(output, &man)?;
-    eprintln!("merged {n} shards, {total} lanes -> {}", output.display());
+    eprintln!(
+        "merged {n} shards, {total} lanes -> {}",
+        joined
+            .iter()
+            .map(|(p, _)| p.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
     Ok(())
 }
