@@ -26,4 +26,7 @@ chmod 700 "$XDG_RUNTIME_DIR"
 # under CI a missing adapter fails the run instead of falling back
 if [ "${CI:-}" = "true" ]; then export GEARLUBE_REQUIRE_GPU=1; fi
 
+# as root, tests/slurm.rs also brings up a one-node Slurm cluster
+# (scripts/slurm-local.sh: installs slurm-wlm and munge when missing) and
+# takes it down again
 cargo test --release "$@"

@@ -15,6 +15,7 @@ use crate::stepping::{self, Stepping, cuts};
 use anyhow::{Result, bail};
 use rayon::prelude::*;
 use std::collections::{BTreeMap, HashMap};
+use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
@@ -285,13 +286,39 @@ pub fn run_cpu(
     sim: &Simulation,
     progress: Progress,
 ) -> Result<Vec<Vec<Point<f64>>>> {
+    let out: Vec<Mutex<Vec<Point<f64>>>> = lanes.iter().map(|_| Mutex::default()).collect();
+    run_cpu_each(lanes, substeps, sim, progress, &|| false, &|j, m| {
+        *out[j].lock().expect("no panic holds it") = m;
+        Ok(())
+    })?;
+    Ok(out
+        .into_iter()
+        .map(|m| m.into_inner().expect("no panic holds it"))
+        .collect())
+}
+
+/// The CPU path lane by lane: `each(j, points)` as lane j finishes, so a
+/// checkpoint keeps every finished lane; after `stop()` no further lane
+/// starts (the CPU's chunk is a lane).
+pub fn run_cpu_each(
+    lanes: &[Lane],
+    substeps: &[u32],
+    sim: &Simulation,
+    progress: Progress,
+    stop: &(dyn Fn() -> bool + Sync),
+    each: &(dyn Fn(usize, Vec<Point<f64>>) -> Result<()> + Sync),
+) -> Result<()> {
     let done = AtomicU64::new(0);
     let per = sim.discard as u64 + sim.average as u64;
     let total: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
-    Ok(lanes
+    lanes
         .par_iter()
         .zip(substeps.par_iter())
-        .map(|(lane, &n)| {
+        .enumerate()
+        .try_for_each(|(j, (lane, &n))| {
+            if stop() {
+                return Ok(());
+            }
             let p: Params<f64> = Params::new(&lane.phys, &lane.opt);
             let speeds: Vec<Speed<f64>> = lane_speeds(lane, sim, n);
             let win = Window {
@@ -314,9 +341,8 @@ pub fn run_cpu(
             );
             let d = done.fetch_add(lane.speeds.len() as u64 * per, Ordering::Relaxed);
             progress(d + lane.speeds.len() as u64 * per, total);
-            m
+            each(j, m)
         })
-        .collect())
 }
 
 /// Lays lanes out for the kernel: per-lane Params with their speed-table
@@ -586,7 +612,7 @@ pub fn open_backend(
 pub struct Resumable<'a> {
     pub done: HashMap<usize, Vec<Row>>,
     pub block: usize,
-    pub sink: &'a mut dyn FnMut(usize, &[Row]) -> Result<()>,
+    pub sink: &'a mut (dyn FnMut(usize, &[Row]) -> Result<()> + Send),
 }
 
 /// Runs lanes end to end and reports how.
@@ -643,15 +669,31 @@ pub fn execute_resumable(
         let subs: Vec<u32> = block.iter().map(|&i| substeps[i]).collect();
         let block_samples: u64 = sub.iter().map(|l| l.speeds.len() as u64 * per).sum();
         let prog = |d: u64, _t: u64| progress(base + d.min(block_samples), total);
-        let raw = match (gpu, &kernels) {
-            (Some(g), Some(k)) => run_gpu(g, k, &sub, &subs, sim, &prog, stop, &mut chunks)?,
-            _ => run_cpu(&sub, &subs, sim, &prog)?,
-        };
-        let f32_precision = gpu.is_some() && sim.precision == Precision::F32;
-        for (j, (&i, pts)) in block.iter().zip(raw).enumerate() {
-            let r = to_rows(&sub[j], pts, sim, f32_precision)?;
-            (res.sink)(i, &r)?;
-            rows[i] = Some(r);
+        match (gpu, &kernels) {
+            (Some(g), Some(k)) => {
+                let raw = run_gpu(g, k, &sub, &subs, sim, &prog, stop, &mut chunks)?;
+                let f32_precision = sim.precision == Precision::F32;
+                for (j, (&i, pts)) in block.iter().zip(raw).enumerate() {
+                    let r = to_rows(&sub[j], pts, sim, f32_precision)?;
+                    (res.sink)(i, &r)?;
+                    rows[i] = Some(r);
+                }
+            }
+            _ => {
+                // each finished lane into the checkpoint at once: a kill
+                // mid-block loses only the lanes still running
+                let kept = Mutex::new((&mut *res.sink, &mut rows));
+                run_cpu_each(&sub, &subs, sim, &prog, stop, &|j, pts| {
+                    let r = to_rows(&sub[j], pts, sim, false)?;
+                    let mut k = kept.lock().expect("no panic holds it");
+                    (k.0)(block[j], &r)?;
+                    k.1[block[j]] = Some(r);
+                    Ok(())
+                })?;
+                if block.iter().any(|&i| rows[i].is_none()) {
+                    return Err(crate::stop::Interrupted.into());
+                }
+            }
         }
         let (s, st) = total_steps(&sub, &subs, sim);
         run_samples += s;
