@@ -160,6 +160,30 @@ pub enum Command {
         #[arg(long)]
         force: bool,
     },
+    /// Instance-steps/s per backend and precision on this machine, the
+    /// GPU/CPU ratio in the same run, and the work per step
+    Bench {
+        /// Models to measure (DNF, DWF, MNF, MWF; repeat the flag)
+        #[arg(long = "model", default_values_t = ["DNF".to_string(), "MWF".to_string()])]
+        models: Vec<String>,
+        /// Instances per measurement (repeat the flag)
+        #[arg(long = "instances", default_values_t = [16384usize, 131072])]
+        instances: Vec<usize>,
+        /// Samples per instance (half discarded), the same at every N
+        #[arg(long, default_value_t = 2000)]
+        samples: u32,
+        #[command(flatten)]
+        backend: BackendArgs,
+        /// GPU precision (f32, f64; repeat the flag); f64 where the adapter offers it
+        #[arg(long = "precision", default_values_t = ["f32".to_string(), "f64".to_string()])]
+        precisions: Vec<String>,
+        /// Timed runs per measurement (min and median reported)
+        #[arg(long, default_value_t = 3)]
+        repeat: usize,
+        /// Print the report as JSON on stdout (the fields the README lists), the table on stderr
+        #[arg(long)]
+        json: bool,
+    },
     /// List the GPU adapters wgpu can see
     Devices,
 }
@@ -173,7 +197,9 @@ pub fn config_hash(cfg: &config::Config, command: &str) -> u64 {
 
 /// Runs lanes with checkpointing and sharding and returns the lanes run
 /// (the shard's slice) with their outcome. `group`: lanes that must stay
-/// together (an operating point's starts).
+/// together (an operating point's starts). `stream`: the extra columns of a
+/// rows CSV written to `output` while the run goes (report::stream); the
+/// outcome then holds no rows.
 #[allow(clippy::too_many_arguments)]
 pub fn run_job(
     cfg: &config::Config,
@@ -184,6 +210,7 @@ pub fn run_job(
     force: bool,
     job: &JobArgs,
     group: usize,
+    stream: Option<&[&str]>,
 ) -> Result<
     (
         Vec<crate::schedule::Lane>,
@@ -216,7 +243,7 @@ pub fn run_job(
         ),
     );
     let ck_path = report::checkpoint::path_for(output);
-    let (mut ck, done) = if job.resume {
+    let (mut ck, mut done) = if job.resume {
         report::checkpoint::Checkpoint::resume(output, hash, lanes.len())?
     } else {
         if ck_path.exists() && !force {
@@ -231,18 +258,48 @@ pub fn run_job(
             Default::default(),
         )
     };
+    let t_backend = std::time::Instant::now();
     let gpu = open_backend_for(cfg, b.backend, b.adapter.as_deref())?;
+    let backend_s = t_backend.elapsed().as_secs_f64();
+    let layout = report::csv_out::Layout {
+        extra: stream.unwrap_or(&[]),
+        sweep: false,
+        diag: &cfg.sim.diag,
+        f32: gpu.is_some() && cfg.sim.precision == config::Precision::F32,
+    };
+    // streamed: the kept lanes go to the writer, the engine only learns
+    // which they are
+    let mut rows_out = match stream {
+        Some(_) => {
+            let kept: std::collections::HashMap<usize, Vec<engine::Row>> =
+                std::mem::take(&mut done);
+            done = kept.keys().map(|&i| (i, Vec::new())).collect();
+            Some(report::stream::RowStream::create(
+                output,
+                lanes.len(),
+                layout,
+                kept,
+            )?)
+        }
+        None => None,
+    };
     let per = cfg.sim.discard as u64 + cfg.sim.average as u64;
     let total: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
     let pb = progress_bar(total, command);
     let stop = stop_flag();
     let progress = |d: u64, _t: u64| pb.set_position(d);
-    let mut sink = |i: usize, rows: &[engine::Row]| ck.append(i, rows);
+    let mut sink = Sinks {
+        ck: &mut ck,
+        rows: rows_out.as_mut(),
+        lanes: &lanes,
+    };
     let res = engine::Resumable {
         done,
         block: job.block.div_ceil(group) * group,
         sink: &mut sink,
+        keep_rows: stream.is_none(),
     };
+    let t_run = std::time::Instant::now();
     let out = engine::execute_resumable(
         &lanes,
         &cfg.sim,
@@ -251,6 +308,7 @@ pub fn run_job(
         &|| stop.load(Ordering::SeqCst),
         res,
     );
+    let run_s = t_run.elapsed().as_secs_f64();
     pb.finish_and_clear();
     let out = match out {
         Ok(o) => o,
@@ -271,7 +329,23 @@ pub fn run_job(
             }));
         }
     };
-    let rows: usize = out.rows.iter().map(|r| r.len()).sum();
+    let t_finish = std::time::Instant::now();
+    let (rows, not_ok): (usize, u64) = match rows_out {
+        Some(w) => {
+            let n = (w.rows as usize, w.not_ok);
+            w.finish(&lanes)?;
+            n
+        }
+        None => (
+            out.rows.iter().map(|r| r.len()).sum(),
+            out.rows
+                .iter()
+                .flatten()
+                .filter(|r| r.status != engine::Status::Ok)
+                .count() as u64,
+        ),
+    };
+    let finish_s = t_finish.elapsed().as_secs_f64();
     let mut man = report::manifest::build(
         cfg,
         command,
@@ -282,6 +356,14 @@ pub fn run_job(
     );
     man["config_hash"] = serde_json::json!(format!("{hash:016x}"));
     man["resumed"] = serde_json::json!(job.resume);
+    man["rows_not_ok"] = serde_json::json!(not_ok);
+    // where the wall time went: integration (with the streamed output's
+    // formatting of each block), the rest
+    man["timings_s"] = serde_json::json!({
+        "open_backend": backend_s,
+        "run": run_s,
+        "finish_output": finish_s,
+    });
     man["shard"] = match job.shard {
         None => serde_json::Value::Null,
         Some((i, n)) => {
@@ -289,6 +371,26 @@ pub fn run_job(
         }
     };
     Ok((lanes, out, man))
+}
+
+/// The checkpoint (each lane) and, when streamed, the rows CSV (each block).
+struct Sinks<'c, 'w> {
+    ck: &'c mut report::checkpoint::Checkpoint,
+    rows: Option<&'c mut report::stream::RowStream<'w>>,
+    lanes: &'c [crate::schedule::Lane],
+}
+
+impl engine::LaneSink for Sinks<'_, '_> {
+    fn lane(&mut self, i: usize, rows: &[engine::Row]) -> anyhow::Result<()> {
+        self.ck.append(i, rows)
+    }
+    fn block(&mut self, lanes: &[usize], rows: &[&[engine::Row]]) -> anyhow::Result<()> {
+        self.ck.sync()?;
+        match self.rows.as_mut() {
+            Some(w) => w.block(self.lanes, lanes, rows),
+            None => Ok(()),
+        }
+    }
 }
 
 /// The rows CSV (and with --poincare the section points) of a finished run.
@@ -339,17 +441,32 @@ fn grid(
         }));
     }
     cfg.sim.keep_orbit = census;
+    // rows straight to the file as blocks finish, unless something after
+    // the run needs them all (the census, plots, section points)
+    let streamed = !census && !plot && !job.poincare;
+    let axes = cfg.grid.clone().unwrap_or_default();
+    let extra = crate::schedule::extra_columns(&axes);
+    let t_lanes = std::time::Instant::now();
     let lanes = crate::schedule::grid_lanes(&cfg)?;
+    let lanes_s = t_lanes.elapsed().as_secs_f64();
     if job.poincare {
         report::check_writable(
             &report::sibling(output, "_poincare.csv"),
             force || job.resume,
         )?;
     }
-    let (lanes, out, mut man) =
-        run_job(&cfg, lanes, "grid", output, b, force || job.resume, job, k)?;
-    let axes = cfg.grid.as_deref().unwrap_or(&[]);
-    let extra = crate::schedule::extra_columns(axes);
+    let (lanes, out, mut man) = run_job(
+        &cfg,
+        lanes,
+        "grid",
+        output,
+        b,
+        force || job.resume,
+        job,
+        k,
+        streamed.then_some(&extra[..]),
+    )?;
+    man["timings_s"]["build_lanes"] = serde_json::json!(lanes_s);
     let mut census_rows = None;
     if census {
         let t0 = std::time::Instant::now();
@@ -388,7 +505,7 @@ fn grid(
             "rows": if all_starts { "every instance (--all-starts)" } else { "one per (point, attractor)" },
         });
         census_rows = Some(c);
-    } else {
+    } else if !streamed {
         write_rows(&cfg, output, &lanes, &out, &extra, false, job)?;
     }
     report::write_manifest(output, &man)?;
@@ -397,7 +514,7 @@ fn grid(
         for f in report::plots::grid_plots(
             output,
             &cfg,
-            axes,
+            &axes,
             &lanes,
             &out.rows,
             census_rows.as_deref(),
@@ -405,12 +522,7 @@ fn grid(
             eprintln!("plot: {}", f.display());
         }
     }
-    let bad = out
-        .rows
-        .iter()
-        .flatten()
-        .filter(|r| r.status != engine::Status::Ok)
-        .count();
+    let bad = man["rows_not_ok"].as_u64().unwrap_or(0);
     match &census_rows {
         Some(c) => eprintln!(
             "{} points x {k} starts {} -> {} ({} attractors, {} instances not ok)",
@@ -465,6 +577,7 @@ fn sweep(
         force || job.resume,
         job,
         group,
+        None,
     )?;
     let extra = crate::schedule::extra_columns(&sw.axes);
     write_rows(&cfg, output, &lanes, &out, &extra, true, job)?;
@@ -489,6 +602,75 @@ fn sweep(
         output.display(),
         jumps_path.display()
     );
+    Ok(())
+}
+
+fn usage(key: &str, message: String) -> Failure {
+    Failure::Config(config::ConfigError {
+        file: "command line".into(),
+        key: key.into(),
+        message,
+    })
+}
+
+#[allow(clippy::too_many_arguments)]
+fn bench(
+    models: &[String],
+    instances: &[usize],
+    samples: u32,
+    b: &BackendArgs,
+    precisions: &[String],
+    repeat: usize,
+    json: bool,
+) -> Result<(), Failure> {
+    let models = models
+        .iter()
+        .map(|m| {
+            crate::model::Model::ALL
+                .into_iter()
+                .find(|x| x.name().eq_ignore_ascii_case(m))
+                .ok_or_else(|| usage("--model", format!("{m:?}: one of DNF, DWF, MNF, MWF")))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let precisions = precisions
+        .iter()
+        .map(|p| match p.as_str() {
+            "f32" => Ok(config::Precision::F32),
+            "f64" => Ok(config::Precision::F64),
+            _ => Err(usage("--precision", format!("{p:?}: f32 or f64"))),
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    if let Some(n) = instances.iter().find(|&&n| n == 0) {
+        return Err(usage("--instances", format!("{n}: at least 1")));
+    }
+    if samples < 2 {
+        return Err(usage("--samples", format!("{samples}: at least 2")));
+    }
+    let spec = crate::bench::Spec {
+        models,
+        instances: instances.to_vec(),
+        samples,
+        backend: b.backend,
+        precisions,
+        repeat,
+        adapter: b.adapter.clone(),
+    };
+    let report = crate::bench::run(&spec, &|e| {
+        eprintln!(
+            "bench: {} N={} {} {}: {:.3e} instance-steps/s",
+            e.model, e.instances, e.backend, e.precision, e.steps_per_s
+        )
+    })?;
+    if json {
+        // the JSON on stdout, the table of the same measurements on stderr
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&report).map_err(anyhow::Error::from)?
+        );
+        eprint!("{}", crate::bench::table(&report));
+    } else {
+        print!("{}", crate::bench::table(&report));
+    }
     Ok(())
 }
 
@@ -569,6 +751,17 @@ pub fn run(cli: Cli) -> i32 {
             backend.adapter.as_deref(),
             *plot,
             *force,
+        ),
+        Command::Bench {
+            models,
+            instances,
+            samples,
+            backend,
+            precisions,
+            repeat,
+            json,
+        } => bench(
+            models, instances, *samples, backend, precisions, *repeat, *json,
         ),
         Command::Devices => devices(),
     };

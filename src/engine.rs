@@ -87,7 +87,10 @@ pub struct RunInfo {
     pub precision: String,
     pub substeps: Vec<SubstepGroup>,
     pub warnings: Vec<String>,
+    /// from the compiled pipeline to the last row (the compile excluded)
     pub wall_s: f64,
+    /// building the GPU pipelines (a cache hit after the first run)
+    pub compile_s: f64,
     /// RK4 steps over all instances (samples x substeps)
     pub instance_steps: u64,
     pub instance_steps_per_s: f64,
@@ -129,8 +132,14 @@ pub fn plan_substeps(
     let mut per_lane = Vec::with_capacity(lanes.len());
     let mut groups: BTreeMap<u32, (usize, Bound)> = BTreeMap::new();
     let mut warnings: Vec<String> = vec![];
+    // the bound depends on the instance's parameters, not its speed: one
+    // evaluation per distinct parameter set (a 1024 x 1024 speed-viscosity
+    // map has 1024)
+    let mut cache: HashMap<crate::model::params::PhysKey, Bound> = HashMap::new();
     for lane in lanes {
-        let b = bound(&lane.phys, &lane.opt, sim.dt);
+        let b = *cache
+            .entry(lane.phys.key(&lane.opt))
+            .or_insert_with(|| bound(&lane.phys, &lane.opt, sim.dt));
         let (n, warn) = choose(&b, sim.substeps);
         if let Some(w) = warn
             && !warnings.contains(&w)
@@ -606,13 +615,32 @@ pub fn open_backend(
     }
 }
 
+/// What sees the lanes as they finish: the checkpoint each lane (as soon as
+/// it is done), the streamed output each block (in lane order, once the
+/// block is whole).
+pub trait LaneSink: Send {
+    fn lane(&mut self, i: usize, rows: &[Row]) -> Result<()>;
+    /// A block finished: its lanes (ascending) and their rows.
+    fn block(&mut self, _lanes: &[usize], _rows: &[&[Row]]) -> Result<()> {
+        Ok(())
+    }
+}
+
+impl<F: FnMut(usize, &[Row]) -> Result<()> + Send> LaneSink for F {
+    fn lane(&mut self, i: usize, rows: &[Row]) -> Result<()> {
+        self(i, rows)
+    }
+}
+
 /// Resumable execution: lanes already done (from a checkpoint) are skipped,
 /// the rest run in blocks of `block` lanes, and `sink` sees each finished
-/// lane's rows as soon as its block completes (the checkpoint writer).
+/// lane's rows. Without `keep_rows` the outcome holds no rows (the sink
+/// took them: a streamed million-lane grid holds one block).
 pub struct Resumable<'a> {
     pub done: HashMap<usize, Vec<Row>>,
     pub block: usize,
-    pub sink: &'a mut (dyn FnMut(usize, &[Row]) -> Result<()> + Send),
+    pub sink: &'a mut dyn LaneSink,
+    pub keep_rows: bool,
 }
 
 /// Runs lanes end to end and reports how.
@@ -628,6 +656,7 @@ pub fn execute(
         done: HashMap::new(),
         block: usize::MAX,
         sink: &mut sink,
+        keep_rows: true,
     };
     execute_resumable(lanes, sim, gpu, progress, stop, r)
 }
@@ -644,12 +673,14 @@ pub fn execute_resumable(
     for w in &warnings {
         eprintln!("warning: {w}");
     }
-    let t0 = Instant::now();
-    let mut chunks = vec![];
+    let t_compile = Instant::now();
     let kernels = match gpu {
         Some(g) => Some(Kernels::new(g, sim.precision)?),
         None => None,
     };
+    let compile_s = t_compile.elapsed().as_secs_f64();
+    let t0 = Instant::now();
+    let mut chunks = vec![];
     let per = sim.discard as u64 + sim.average as u64;
     let total: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
     let mut rows: Vec<Option<Vec<Row>>> = (0..lanes.len()).map(|i| res.done.remove(&i)).collect();
@@ -675,7 +706,7 @@ pub fn execute_resumable(
                 let f32_precision = sim.precision == Precision::F32;
                 for (j, (&i, pts)) in block.iter().zip(raw).enumerate() {
                     let r = to_rows(&sub[j], pts, sim, f32_precision)?;
-                    (res.sink)(i, &r)?;
+                    res.sink.lane(i, &r)?;
                     rows[i] = Some(r);
                 }
             }
@@ -686,13 +717,23 @@ pub fn execute_resumable(
                 run_cpu_each(&sub, &subs, sim, &prog, stop, &|j, pts| {
                     let r = to_rows(&sub[j], pts, sim, false)?;
                     let mut k = kept.lock().expect("no panic holds it");
-                    (k.0)(block[j], &r)?;
+                    k.0.lane(block[j], &r)?;
                     k.1[block[j]] = Some(r);
                     Ok(())
                 })?;
                 if block.iter().any(|&i| rows[i].is_none()) {
                     return Err(crate::stop::Interrupted.into());
                 }
+            }
+        }
+        let of_block: Vec<&[Row]> = block
+            .iter()
+            .map(|&i| rows[i].as_deref().expect("the block ran"))
+            .collect();
+        res.sink.block(block, &of_block)?;
+        if !res.keep_rows {
+            for &i in block {
+                rows[i] = Some(Vec::new());
             }
         }
         let (s, st) = total_steps(&sub, &subs, sim);
@@ -723,6 +764,7 @@ pub fn execute_resumable(
             substeps: groups,
             warnings,
             wall_s,
+            compile_s,
             instance_steps: run_steps,
             instance_steps_per_s: run_steps as f64 / wall_s.max(1e-9),
             samples_per_s: run_samples as f64 / wall_s.max(1e-9),

@@ -434,3 +434,47 @@ mod random_values {
         }
     }
 }
+
+/// A plain grid streams its rows block by block (report::stream); with
+/// `--poincare` the rows are collected and written at the end. Both give
+/// the same rows CSV, on both backends, in several blocks and in one, and
+/// the streamed run leaves no temporary file.
+#[test]
+fn streamed_rows_are_the_collected_rows() {
+    let d = tempfile::tempdir().unwrap();
+    let cfg = write(
+        d.path(),
+        "g.toml",
+        &GRID.replace("discard = 20000", "discard = 4000"),
+    );
+    for backend in ["gpu", "cpu"] {
+        for block in ["5", "8192"] {
+            let s = d.path().join(format!("s_{backend}_{block}.csv"));
+            let c = d.path().join(format!("c_{backend}_{block}.csv"));
+            ok(bin().args(["grid"]).arg(&cfg).arg("-o").arg(&s).args([
+                "--backend",
+                backend,
+                "--block",
+                block,
+            ]));
+            ok(bin().args(["grid"]).arg(&cfg).arg("-o").arg(&c).args([
+                "--backend",
+                backend,
+                "--block",
+                block,
+                "--poincare",
+            ]));
+            assert_eq!(
+                std::fs::read(&s).unwrap(),
+                std::fs::read(&c).unwrap(),
+                "{backend}, blocks of {block}: streamed rows differ"
+            );
+            let left: Vec<_> = std::fs::read_dir(d.path())
+                .unwrap()
+                .filter_map(|e| e.ok())
+                .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+                .collect();
+            assert!(left.is_empty(), "temporary files left: {left:?}");
+        }
+    }
+}

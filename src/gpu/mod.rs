@@ -1,6 +1,7 @@
 //! The GPU path: adapter choice, the WGSL kernel, chunked dispatch.
 
 pub mod context;
+pub mod flops;
 pub mod layout;
 pub mod runner;
 pub mod shader;

@@ -38,7 +38,7 @@ impl Model {
     }
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ContactProfile {
     /// s = p_b ψ, the default (MODEL.md §3)
@@ -47,7 +47,7 @@ pub enum ContactProfile {
     Fourier30,
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Films {
     Drive,
@@ -83,6 +83,61 @@ pub struct Physical {
     pub roughness: f64,
 }
 
+/// The identity of a parameter set: every field's bits (a field added to
+/// `Physical` must be added here: the pattern is exhaustive), so lanes that
+/// share their parameters share what is derived from them.
+pub type PhysKey = ([u64; 19], Options);
+
+impl Physical {
+    pub fn key(&self, opt: &Options) -> PhysKey {
+        let Physical {
+            teeth_pinion,
+            teeth_gear,
+            module,
+            pressure_angle_deg,
+            face_width,
+            base_radius_pinion,
+            base_radius_gear,
+            inertia_pinion,
+            inertia_gear,
+            backlash,
+            mesh_stiffness,
+            contact_ratio,
+            damping_ratio,
+            torque,
+            friction,
+            pitch_point,
+            viscosity,
+            film_width,
+            roughness,
+        } = self;
+        (
+            [
+                teeth_pinion.to_bits(),
+                teeth_gear.to_bits(),
+                module.to_bits(),
+                pressure_angle_deg.to_bits(),
+                face_width.to_bits(),
+                base_radius_pinion.to_bits(),
+                base_radius_gear.to_bits(),
+                inertia_pinion.to_bits(),
+                inertia_gear.to_bits(),
+                backlash.to_bits(),
+                mesh_stiffness.to_bits(),
+                contact_ratio.to_bits(),
+                damping_ratio.to_bits(),
+                torque.to_bits(),
+                friction.to_bits(),
+                pitch_point.map_or(u64::MAX, f64::to_bits),
+                viscosity.to_bits(),
+                film_width.to_bits(),
+                roughness.to_bits(),
+            ],
+            *opt,
+        )
+    }
+}
+
 impl Default for Physical {
     fn default() -> Self {
         Physical {
@@ -110,7 +165,7 @@ impl Default for Physical {
 }
 
 /// Model switches that are not physical scalars.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub struct Options {
     pub model: Model,
     pub profile: ContactProfile,
@@ -177,6 +232,28 @@ impl Physical {
     /// The largest λ = a / sqrt(R h) the film can see: h >= h_min, R at its
     /// smallest over the path of contact (with the fourier30 overshoot).
     pub fn max_film_lambda(&self) -> f64 {
+        // 400 radii per call, and every lane's Params asks: remembered per
+        // parameter set (a grid's lanes share a few), per thread, bounded
+        thread_local! {
+            static SEEN: std::cell::RefCell<std::collections::HashMap<[u64; 19], f64>> =
+                Default::default();
+        }
+        let key = self.key(&Options::default()).0;
+        if let Some(x) = SEEN.with(|m| m.borrow().get(&key).copied()) {
+            return x;
+        }
+        let x = self.max_film_lambda_uncached();
+        SEEN.with(|m| {
+            let mut m = m.borrow_mut();
+            if m.len() >= 1 << 16 {
+                m.clear();
+            }
+            m.insert(key, x);
+        });
+        x
+    }
+
+    fn max_film_lambda_uncached(&self) -> f64 {
         let d = self.derived();
         let (r0p, r0g) = self.rho0();
         let mut r_min = f64::INFINITY;

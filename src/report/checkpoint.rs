@@ -1,10 +1,12 @@
 //! Finished lanes, appended as they complete, so an interrupted run (Ctrl-C,
 //! kill, power loss) resumes where it stopped and gives the same CSV.
 //!
-//! A text file beside the output: a header line naming the config (by hash)
-//! and the lane count, then one line per finished lane with its rows, reals
-//! as the bits of their f64 so a resumed CSV is byte-identical. A torn last
-//! line (power loss mid-write) is ignored.
+//! A text file beside the output: a JSON header line naming the format, the
+//! config (by hash) and the lane count, then one line per finished lane with
+//! its rows as tokens, reals as the hex bits of their f64 so a resumed CSV is
+//! byte-identical, and a checksum, so a torn last line (a kill or power loss
+//! mid-write) is found and dropped. Plain tokens, not JSON: a million-lane
+//! grid appends a million lines.
 
 use crate::engine::{Diag, Row, Status};
 use crate::solver::Metrics;
@@ -32,89 +34,189 @@ fn status_code(s: Status) -> u64 {
     }
 }
 
-fn hex(x: f64) -> String {
-    format!("{:016x}", x.to_bits())
-}
+const HEX: &[u8; 16] = b"0123456789abcdef";
 
-fn unhex(v: &Value) -> Option<f64> {
-    Some(f64::from_bits(u64::from_str_radix(v.as_str()?, 16).ok()?))
-}
-
-fn row_json(r: &Row) -> Value {
-    let m = &r.m;
-    let bits: Vec<String> = m.reals().iter().map(|x| hex(*x)).collect();
-    let d = &r.diag;
-    json!({
-        "m": bits,
-        "s": status_code(r.status),
-        "d": m.diverged_sample,
-        "k": m.status,
-        "p": d.period,
-        "sp": hex(d.spread),
-        "a": d.amps.iter().map(|x| hex(*x)).collect::<Vec<_>>(),
-        "l": d.lyapunov.map(hex),
-        "x": d.sections.iter().map(|x| [hex(x[0]), hex(x[1])]).collect::<Vec<_>>(),
-    })
-}
-
-fn row_from(v: &Value) -> Option<Row> {
-    let bits = v["m"].as_array()?;
-    let mut x = [0f64; 12];
-    for (i, b) in bits.iter().enumerate().take(12) {
-        x[i] = unhex(b)?;
+/// The bits of an f64 as 16 hex digits, then a space.
+fn put_hex(out: &mut Vec<u8>, x: f64) {
+    let b = x.to_bits();
+    for i in (0..16).rev() {
+        out.push(HEX[((b >> (4 * i)) & 15) as usize]);
     }
-    let diag = Diag {
-        period: v["p"].as_u64()? as u32,
-        spread: unhex(&v["sp"])?,
-        amps: v["a"]
-            .as_array()?
-            .iter()
-            .map(unhex)
-            .collect::<Option<_>>()?,
-        lyapunov: match &v["l"] {
-            Value::Null => None,
-            x => Some(unhex(x)?),
-        },
-        sections: v["x"]
-            .as_array()?
-            .iter()
-            .map(|p| Some([unhex(&p[0])?, unhex(&p[1])?]))
-            .collect::<Option<_>>()?,
-    };
-    let status = match v["s"].as_u64()? {
+    out.push(b' ');
+}
+
+fn put_int(out: &mut Vec<u8>, x: u64) {
+    let mut buf = itoa_buf(x);
+    out.append(&mut buf);
+    out.push(b' ');
+}
+
+fn itoa_buf(mut x: u64) -> Vec<u8> {
+    let mut d = vec![];
+    loop {
+        d.push(b'0' + (x % 10) as u8);
+        x /= 10;
+        if x == 0 {
+            break;
+        }
+    }
+    d.reverse();
+    d
+}
+
+/// One row as space-separated tokens: the 12 reals, status, diverged
+/// sample, kernel status, period, spread, the amplitudes (count first), the
+/// exponent (`-` for none), the section points (count first).
+fn put_row(out: &mut Vec<u8>, r: &Row) {
+    for x in r.m.reals() {
+        put_hex(out, x);
+    }
+    put_int(out, status_code(r.status));
+    put_int(out, r.m.diverged_sample as u64);
+    put_int(out, r.m.status as u64);
+    let d = &r.diag;
+    put_int(out, d.period as u64);
+    put_hex(out, d.spread);
+    put_int(out, d.amps.len() as u64);
+    for a in &d.amps {
+        put_hex(out, *a);
+    }
+    match d.lyapunov {
+        Some(l) => put_hex(out, l),
+        None => out.extend_from_slice(b"- "),
+    }
+    put_int(out, d.sections.len() as u64);
+    for p in &d.sections {
+        put_hex(out, p[0]);
+        put_hex(out, p[1]);
+    }
+}
+
+struct Tokens<'a>(std::str::SplitAsciiWhitespace<'a>);
+
+impl Tokens<'_> {
+    fn int(&mut self) -> Option<u64> {
+        self.0.next()?.parse().ok()
+    }
+    fn real(&mut self) -> Option<f64> {
+        Some(f64::from_bits(
+            u64::from_str_radix(self.0.next()?, 16).ok()?,
+        ))
+    }
+}
+
+fn row_from(t: &mut Tokens) -> Option<Row> {
+    let mut x = [0f64; 12];
+    for v in &mut x {
+        *v = t.real()?;
+    }
+    let status = match t.int()? {
         0 => Status::Ok,
         1 => Status::Diverged,
         _ => Status::Skipped,
     };
+    let diverged = t.int()? as u32;
+    let kstatus = t.int()? as u32;
+    let period = t.int()? as u32;
+    let spread = t.real()?;
+    let na = t.int()? as usize;
+    let amps = (0..na).map(|_| t.real()).collect::<Option<Vec<_>>>()?;
+    let lyapunov = match t.0.clone().next()? {
+        "-" => {
+            t.0.next();
+            None
+        }
+        _ => Some(t.real()?),
+    };
+    let ns = t.int()? as usize;
+    let sections = (0..ns)
+        .map(|_| Some([t.real()?, t.real()?]))
+        .collect::<Option<Vec<_>>>()?;
     Some(Row {
-        m: Metrics::from_reals(x, v["k"].as_u64()? as u32, v["d"].as_u64()? as u32),
+        m: Metrics::from_reals(x, kstatus, diverged),
         status,
-        diag,
+        diag: Diag {
+            period,
+            spread,
+            amps,
+            lyapunov,
+            sections,
+        },
     })
+}
+
+/// One finished lane as a line: `<lane> <rows> <fnv1a of the rest, hex>
+/// <rows' tokens>`; the checksum finds a line torn by a kill mid-write.
+fn lane_line(out: &mut Vec<u8>, lane: usize, rows: &[Row]) {
+    let mut body = Vec::with_capacity(400 * rows.len());
+    for r in rows {
+        put_row(&mut body, r);
+    }
+    put_int(out, lane as u64);
+    put_int(out, rows.len() as u64);
+    let h = fnv1a(&body);
+    for i in (0..16).rev() {
+        out.push(HEX[((h >> (4 * i)) & 15) as usize]);
+    }
+    out.push(b' ');
+    out.extend_from_slice(&body);
+    out.push(b'\n');
+}
+
+fn parse_line(l: &str) -> Option<(usize, Vec<Row>)> {
+    let mut head = l.splitn(4, ' ');
+    let lane: usize = head.next()?.parse().ok()?;
+    let n: usize = head.next()?.parse().ok()?;
+    let h = u64::from_str_radix(head.next()?, 16).ok()?;
+    let body = head.next()?;
+    // the body as written, its trailing space included
+    if fnv1a(body.as_bytes()) != h {
+        return None;
+    }
+    let mut t = Tokens(body.split_ascii_whitespace());
+    let rows = (0..n)
+        .map(|_| row_from(&mut t))
+        .collect::<Option<Vec<_>>>()?;
+    t.0.next().is_none().then_some((lane, rows))
 }
 
 pub struct Checkpoint {
     pub path: PathBuf,
-    file: std::fs::File,
+    file: std::io::BufWriter<std::fs::File>,
+    line: Vec<u8>,
+    flushed: std::time::Instant,
 }
 
 pub fn path_for(output: &Path) -> PathBuf {
     super::sibling(output, ".checkpoint")
 }
 
+/// What a kill may lose: lanes appended since the last flush, at most this
+/// long ago (a flush per lane would be a write per lane of a 1M-lane grid).
+const FLUSH_EVERY: std::time::Duration = std::time::Duration::from_millis(200);
+
+const VERSION: u64 = 2;
+
 impl Checkpoint {
     /// Starts a new checkpoint (truncating any old one).
     pub fn create(output: &Path, hash: u64, lanes: usize) -> Result<Self> {
         let path = path_for(output);
-        let mut file = std::fs::File::create(&path)
+        let file = std::fs::File::create(&path)
             .with_context(|| format!("cannot create {}", path.display()))?;
+        let mut file = std::io::BufWriter::with_capacity(1 << 20, file);
         writeln!(
             file,
             "{}",
-            json!({"gearlube_checkpoint": 1, "config_hash": format!("{hash:016x}"), "lanes": lanes})
+            json!({"gearlube_checkpoint": VERSION, "config_hash": format!("{hash:016x}"), "lanes": lanes})
         )?;
-        file.sync_data()?;
-        Ok(Checkpoint { path, file })
+        file.flush()?;
+        file.get_ref().sync_data()?;
+        Ok(Checkpoint {
+            path,
+            file,
+            line: Vec::with_capacity(4096),
+            flushed: std::time::Instant::now(),
+        })
     }
 
     /// Reads a checkpoint and reopens it for appending.
@@ -131,6 +233,13 @@ impl Checkpoint {
             .next()
             .and_then(|l| serde_json::from_str(l).ok())
             .unwrap_or(Value::Null);
+        if head["gearlube_checkpoint"] != json!(VERSION) {
+            bail!(
+                "{} was written by another version of gearlube-gpu (checkpoint format {}, this one reads {VERSION}); rerun without --resume (and with --force) to start over",
+                path.display(),
+                head["gearlube_checkpoint"]
+            );
+        }
         if head["config_hash"] != json!(format!("{hash:016x}")) || head["lanes"] != json!(lanes) {
             bail!(
                 "{} was written by a different config or command; rerun without --resume (and with --force) to start over",
@@ -139,15 +248,10 @@ impl Checkpoint {
         }
         let mut done = HashMap::new();
         for l in lines {
-            let Ok(v) = serde_json::from_str::<Value>(l) else {
+            let Some((i, rows)) = parse_line(l) else {
                 break;
             };
-            let (Some(i), Some(rows)) = (v["lane"].as_u64(), v["rows"].as_array()) else {
-                break;
-            };
-            let rows: Option<Vec<Row>> = rows.iter().map(row_from).collect();
-            let Some(rows) = rows else { break };
-            done.insert(i as usize, rows);
+            done.insert(i, rows);
         }
         // rewrite without a torn tail, then append
         let mut ck = Checkpoint::create(output, hash, lanes)?;
@@ -156,19 +260,26 @@ impl Checkpoint {
         for i in keys {
             ck.append(i, &done[&i])?;
         }
+        ck.sync()?;
         Ok((ck, done))
     }
 
     pub fn append(&mut self, lane: usize, rows: &[Row]) -> Result<()> {
-        let v = json!({"lane": lane, "rows": rows.iter().map(row_json).collect::<Vec<_>>()});
-        writeln!(self.file, "{v}")?;
-        self.file.flush()?;
+        self.line.clear();
+        lane_line(&mut self.line, lane, rows);
+        self.file.write_all(&self.line)?;
+        if self.flushed.elapsed() >= FLUSH_EVERY {
+            self.file.flush()?;
+            self.flushed = std::time::Instant::now();
+        }
         Ok(())
     }
 
     /// Makes what was appended durable (once per block, not per lane).
     pub fn sync(&mut self) -> Result<()> {
-        self.file.sync_data()?;
+        self.file.flush()?;
+        self.file.get_ref().sync_data()?;
+        self.flushed = std::time::Instant::now();
         Ok(())
     }
 

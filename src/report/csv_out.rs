@@ -5,6 +5,7 @@
 //! not the 4.62083837890625e3 its widening to f64 would print, digits that
 //! were never computed), a CPU or f64 result as an f64.
 
+use super::fastnum;
 use crate::config::Direction;
 use crate::config::param_spec;
 use crate::engine::{Row, Status};
@@ -44,80 +45,138 @@ pub fn header(l: &Layout) -> Vec<String> {
 
 /// The shortest text that round-trips at the computed precision.
 pub fn num(x: f64, f32: bool) -> String {
+    let mut o = Vec::with_capacity(24);
+    put_num(&mut o, x, f32);
+    String::from_utf8(o).expect("ASCII")
+}
+
+fn put_num(out: &mut Vec<u8>, x: f64, f32: bool) {
     if !x.is_finite() {
-        "NaN".into()
+        out.extend_from_slice(b"NaN");
     } else if f32 {
-        format!("{:e}", x as f32)
+        fastnum::put_f32(out, x as f32);
     } else {
-        format!("{x:e}")
+        fastnum::put_f64(out, x);
     }
 }
 
-pub fn record(lane: &Lane, k: usize, row: &Row, l: &Layout) -> Vec<String> {
-    let mut phys = lane.phys.clone();
-    let mut r = vec![
-        lane.opt.model.name().to_string(),
-        format!("{}", lane.speeds[k]),
-        format!("{}", lane.phys.viscosity),
-        format!("{}", lane.phys.film_width),
-    ];
-    for key in l.extra {
-        r.push(format!(
-            "{}",
-            *(param_spec(key).expect("known").field)(&mut phys)
-        ));
+/// A parameter as the config's value reads (`{}`: 0.05, 1500).
+fn put_param(out: &mut Vec<u8>, x: f64) {
+    use std::io::Write;
+    write!(out, "{x}").expect("a Vec takes it");
+}
+
+/// One CSV line (its newline included) appended to `out`, no allocation
+/// but the `motion` text: no field needs quoting (numbers, model names,
+/// `up`/`down`, `period-3`, `chaotic`, `ok`).
+pub fn put_record(out: &mut Vec<u8>, lane: &Lane, k: usize, row: &Row, l: &Layout) {
+    out.extend_from_slice(lane.opt.model.name().as_bytes());
+    out.push(b',');
+    put_param(out, lane.speeds[k]);
+    out.push(b',');
+    put_param(out, lane.phys.viscosity);
+    out.push(b',');
+    put_param(out, lane.phys.film_width);
+    if !l.extra.is_empty() {
+        let mut phys = lane.phys.clone();
+        for key in l.extra {
+            out.push(b',');
+            put_param(out, *(param_spec(key).expect("known").field)(&mut phys));
+        }
     }
     if l.sweep {
-        r.push(match lane.direction {
-            Some(Direction::Down) => "down".into(),
-            _ => "up".into(),
+        out.extend_from_slice(match lane.direction {
+            Some(Direction::Down) => b",down",
+            _ => b",up",
         });
     }
     let ok = row.status == Status::Ok;
-    let value = |x: f64| if ok { num(x, l.f32) } else { "NaN".into() };
+    let value = |out: &mut Vec<u8>, x: f64| {
+        out.push(b',');
+        if ok {
+            put_num(out, x, l.f32)
+        } else {
+            out.extend_from_slice(b"NaN")
+        }
+    };
     for x in row.m.reals() {
-        r.push(value(x));
+        value(out, x);
     }
     if l.diag.poincare_points > 0 {
-        r.push(if ok {
-            row.diag.period.to_string()
-        } else {
-            String::new()
-        });
-        r.push(value(row.diag.spread));
+        out.push(b',');
+        if ok {
+            fastnum::put_u64(out, row.diag.period as u64);
+        }
+        value(out, row.diag.spread);
     }
     if l.diag.lyapunov {
-        r.push(value(row.diag.lyapunov.unwrap_or(f64::NAN)));
+        value(out, row.diag.lyapunov.unwrap_or(f64::NAN));
     }
     if l.diag.poincare_points > 0 {
-        r.push(if ok {
-            crate::observe::lyapunov::motion(row.diag.period, row.diag.lyapunov)
-        } else {
-            String::new()
-        });
+        out.push(b',');
+        if ok {
+            out.extend_from_slice(
+                crate::observe::lyapunov::motion(row.diag.period, row.diag.lyapunov).as_bytes(),
+            );
+        }
     }
     for j in 0..l.diag.harmonics.len() {
-        r.push(value(row.diag.amps.get(j).copied().unwrap_or(f64::NAN)));
+        value(out, row.diag.amps.get(j).copied().unwrap_or(f64::NAN));
     }
-    r.push(row.status.name().into());
-    r.push(if row.status == Status::Diverged {
-        row.m.diverged_sample.to_string()
-    } else {
-        String::new()
-    });
-    r
+    out.push(b',');
+    out.extend_from_slice(row.status.name().as_bytes());
+    out.push(b',');
+    if row.status == Status::Diverged {
+        fastnum::put_u64(out, row.m.diverged_sample as u64);
+    }
+    out.push(b'\n');
+}
+
+/// The fields of one row (what `put_record` writes, split).
+pub fn record(lane: &Lane, k: usize, row: &Row, l: &Layout) -> Vec<String> {
+    let mut o = Vec::with_capacity(512);
+    put_record(&mut o, lane, k, row, l);
+    o.pop();
+    String::from_utf8(o)
+        .expect("ASCII")
+        .split(',')
+        .map(str::to_string)
+        .collect()
+}
+
+/// The header line, its newline included.
+pub fn header_line(l: &Layout) -> Vec<u8> {
+    let mut h = header(l).join(",").into_bytes();
+    h.push(b'\n');
+    h
+}
+
+/// The lines of `items` (lane, its rows), formatted in parallel in chunks,
+/// in order.
+pub fn lines(lanes: &[Lane], items: &[(usize, &[Row])], l: &Layout) -> Vec<Vec<u8>> {
+    use rayon::prelude::*;
+    items
+        .par_chunks(2048)
+        .map(|chunk| {
+            let mut buf = Vec::with_capacity(chunk.len() * 400);
+            for (i, rows) in chunk {
+                for (k, row) in rows.iter().enumerate() {
+                    put_record(&mut buf, &lanes[*i], k, row, l);
+                }
+            }
+            buf
+        })
+        .collect()
 }
 
 /// The whole CSV as bytes.
 pub fn render(lanes: &[Lane], rows: &[Vec<Row>], l: &Layout) -> Result<Vec<u8>> {
-    let mut w = csv::Writer::from_writer(vec![]);
-    w.write_record(header(l))?;
-    for (lane, lr) in lanes.iter().zip(rows) {
-        for (k, row) in lr.iter().enumerate() {
-            w.write_record(record(lane, k, row, l))?;
-        }
+    let items: Vec<(usize, &[Row])> = rows.iter().map(|r| r.as_slice()).enumerate().collect();
+    let mut out = header_line(l);
+    for part in lines(lanes, &items, l) {
+        out.extend_from_slice(&part);
     }
-    Ok(w.into_inner()?)
+    Ok(out)
 }
 
 /// The kept Poincaré section points of every row: the row's axis columns

@@ -4,10 +4,12 @@ pub mod census;
 pub mod checkpoint;
 pub mod csv_out;
 pub mod dynamics_plots;
+pub mod fastnum;
 pub mod jumps;
 pub mod manifest;
 pub mod merge;
 pub mod plots;
+pub mod stream;
 pub mod trace_plots;
 pub mod trace_rows;
 

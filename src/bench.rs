@@ -1,0 +1,301 @@
+//! `gearlube-gpu bench`: the throughput table on the user's own machine,
+//! the same code as `benches/throughput.rs` and the README's tables.
+//!
+//! Each measurement integrates N instances of one model (η = 0.25 Pa s,
+//! speeds spread over 1000–7000 rpm, one RK4 step per sample, half of S
+//! samples discarded) through the engine, as `grid` does, and is repeated;
+//! the pipelines are compiled by a warm-up run first and the engine's timer
+//! excludes building them (`RunInfo::compile_s`). The CPU path (f64 RK4 on
+//! all cores) runs min(N, 4096) instances: its cost per instance-step does
+//! not depend on N, and a million would take minutes. Every N runs the
+//! same S, so rates at different N compare (the README's old table gave the
+//! larger N fewer samples, and the fixed cost of a run, spread over fewer
+//! steps, looked like a GPU slowing down with N).
+//!
+//! Work per step: the floating-point operations of one RK4 step counted in
+//! naga's IR of the kernel (`gpu::flops`), a range over the two sides of
+//! its branches; GFLOP/s is reported at both ends.
+
+use crate::config::{Precision, Simulation, Substeps};
+use crate::engine::{self, Backend};
+use crate::gpu::{AdapterDesc, Gpu, flops};
+use crate::model::{Model, Options, Physical};
+use crate::schedule::Lane;
+use anyhow::Result;
+use serde::Serialize;
+
+/// What to measure.
+#[derive(Clone, Debug)]
+pub struct Spec {
+    pub models: Vec<Model>,
+    pub instances: Vec<usize>,
+    pub samples: u32,
+    pub backend: Backend,
+    /// GPU precisions (the CPU path is f64)
+    pub precisions: Vec<Precision>,
+    pub repeat: usize,
+    pub adapter: Option<String>,
+}
+
+impl Default for Spec {
+    fn default() -> Self {
+        Spec {
+            models: vec![Model::DNF, Model::MWF],
+            instances: vec![16_384, 131_072],
+            samples: 2000,
+            backend: Backend::Auto,
+            precisions: vec![Precision::F32, Precision::F64],
+            repeat: 3,
+            adapter: None,
+        }
+    }
+}
+
+/// The instances the CPU path runs at most (see the module's comment).
+pub const CPU_INSTANCES: usize = 4096;
+
+/// One measured configuration.
+#[derive(Clone, Debug, Serialize)]
+pub struct Entry {
+    pub model: String,
+    pub instances: usize,
+    pub samples: u32,
+    pub backend: String,
+    pub precision: String,
+    /// instances actually run (the CPU path's are capped)
+    pub instances_run: usize,
+    pub repeats: usize,
+    pub wall_s_min: f64,
+    pub wall_s_median: f64,
+    pub instance_steps: u64,
+    /// instance-steps per second at the fastest repeat
+    pub steps_per_s: f64,
+    pub steps_per_s_median: f64,
+    pub flops_per_step_min: u64,
+    pub flops_per_step_max: u64,
+    pub gflops_min: f64,
+    pub gflops_max: f64,
+    /// steps_per_s against the CPU path's for the same model and N
+    pub vs_cpu: Option<f64>,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Report {
+    pub tool: &'static str,
+    pub version: &'static str,
+    pub adapter: Option<AdapterDesc>,
+    pub cpu_threads: usize,
+    pub cpu_instances_cap: usize,
+    pub flops_method: &'static str,
+    pub entries: Vec<Entry>,
+}
+
+pub const FLOPS_METHOD: &str = "float + - * / per component, fma 2, other float built-ins 1, in naga's IR of one RK4 step of the kernel (rk4_stages, 2 meshes, the forces at the new state); min/max over the sides of its branches";
+
+/// The benchmark's lanes: N instances of `model`, speeds spread evenly.
+pub fn lanes(model: Model, n: usize) -> Vec<Lane> {
+    (0..n)
+        .map(|i| Lane {
+            phys: Physical::default(),
+            opt: Options {
+                model,
+                ..Default::default()
+            },
+            speeds: vec![1000.0 + 6000.0 * i as f64 / n.max(1) as f64],
+            direction: None,
+            ..Default::default()
+        })
+        .collect()
+}
+
+pub fn sim(samples: u32, precision: Precision) -> Simulation {
+    Simulation {
+        discard: samples / 2,
+        average: samples - samples / 2,
+        substeps: Substeps::Fixed(1),
+        precision,
+        ..Default::default()
+    }
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Runs one configuration `repeat` times after a warm-up.
+fn measure(
+    model: Model,
+    n: usize,
+    spec: &Spec,
+    gpu: Option<&Gpu>,
+    precision: Precision,
+    work: flops::Flops,
+) -> Result<Entry> {
+    let run_n = if gpu.is_some() {
+        n
+    } else {
+        n.min(CPU_INSTANCES)
+    };
+    let l = lanes(model, run_n);
+    let s = sim(spec.samples, precision);
+    // the warm-up compiles the pipeline into the driver's cache
+    engine::execute(
+        &l[..l.len().min(64)],
+        &sim(8, precision),
+        gpu,
+        &|_, _| {},
+        &|| false,
+    )?;
+    let mut walls = vec![];
+    let mut steps = 0;
+    for _ in 0..spec.repeat.max(1) {
+        let out = engine::execute(&l, &s, gpu, &|_, _| {}, &|| false)?;
+        walls.push(out.info.wall_s);
+        steps = out.info.instance_steps;
+    }
+    let min = walls.iter().copied().fold(f64::INFINITY, f64::min);
+    let med = median(&mut walls);
+    let rate = steps as f64 / min.max(1e-12);
+    Ok(Entry {
+        model: model.name().to_string(),
+        instances: n,
+        samples: spec.samples,
+        backend: if gpu.is_some() { "gpu" } else { "cpu" }.into(),
+        precision: match (gpu, precision) {
+            (None, _) => "f64",
+            (Some(_), Precision::F32) => "f32",
+            (Some(_), Precision::F64) => "f64",
+        }
+        .into(),
+        instances_run: run_n,
+        repeats: spec.repeat.max(1),
+        wall_s_min: min,
+        wall_s_median: med,
+        instance_steps: steps,
+        steps_per_s: rate,
+        steps_per_s_median: steps as f64 / med.max(1e-12),
+        flops_per_step_min: work.min,
+        flops_per_step_max: work.max,
+        gflops_min: rate * work.min as f64 / 1e9,
+        gflops_max: rate * work.max as f64 / 1e9,
+        vs_cpu: None,
+    })
+}
+
+/// Every measurement of `spec`; `progress` hears each as it finishes.
+pub fn run(spec: &Spec, progress: &dyn Fn(&Entry)) -> Result<Report> {
+    let want_gpu = spec.backend != Backend::Cpu;
+    let want_cpu = spec.backend != Backend::Gpu;
+    let mut gpus: Vec<(Precision, Gpu)> = vec![];
+    if want_gpu {
+        for &p in &spec.precisions {
+            match engine::open_backend(
+                if spec.backend == Backend::Gpu {
+                    Backend::Gpu
+                } else {
+                    Backend::Auto
+                },
+                spec.adapter.as_deref(),
+                p,
+            ) {
+                Ok(Some(g)) => gpus.push((p, g)),
+                Ok(None) => {}
+                // f64 where the adapter has none: measured where offered
+                Err(e) if p == Precision::F64 && spec.precisions.len() > 1 => {
+                    eprintln!("bench: no f64 on the GPU ({e}); f32 only")
+                }
+                Err(e) => return Err(e),
+            }
+        }
+    }
+    let adapter = gpus.first().map(|(_, g)| g.desc.clone());
+    let work32 = flops::rk4_step::<f32>()?;
+    let work64 = flops::rk4_step::<f64>()?;
+    let mut entries = vec![];
+    for &model in &spec.models {
+        for &n in &spec.instances {
+            let mut these = vec![];
+            for (p, g) in &gpus {
+                let w = if *p == Precision::F32 { work32 } else { work64 };
+                let e = measure(model, n, spec, Some(g), *p, w)?;
+                progress(&e);
+                these.push(e);
+            }
+            if want_cpu {
+                let e = measure(model, n, spec, None, Precision::F64, work64)?;
+                progress(&e);
+                let cpu_rate = e.steps_per_s;
+                for g in &mut these {
+                    g.vs_cpu = Some(g.steps_per_s / cpu_rate);
+                }
+                these.push(e);
+            }
+            entries.extend(these);
+        }
+    }
+    Ok(Report {
+        tool: "gearlube-gpu",
+        version: env!("CARGO_PKG_VERSION"),
+        adapter,
+        cpu_threads: rayon::current_num_threads(),
+        cpu_instances_cap: CPU_INSTANCES,
+        flops_method: FLOPS_METHOD,
+        entries,
+    })
+}
+
+/// The report as the table `bench` prints (Markdown, as the README's).
+pub fn table(r: &Report) -> String {
+    let mut t = String::new();
+    t.push_str(&format!(
+        "GPU: {}; CPU: {} threads (the CPU path runs at most {} instances)\n\n",
+        r.adapter
+            .as_ref()
+            .map(|a| format!("{} ({}, {})", a.name, a.backend, a.device_type))
+            .unwrap_or_else(|| "none".into()),
+        r.cpu_threads,
+        r.cpu_instances_cap
+    ));
+    t.push_str("| model | N | samples | backend | precision | wall s (min / median) | instance-steps/s | GFLOP/s (min–max path) | vs CPU |\n");
+    t.push_str("|---|---|---|---|---|---|---|---|---|\n");
+    for e in &r.entries {
+        t.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {:.3} / {:.3} | {:.3e} | {:.1}–{:.1} | {} |\n",
+            e.model,
+            e.instances,
+            e.samples,
+            e.backend,
+            e.precision,
+            e.wall_s_min,
+            e.wall_s_median,
+            e.steps_per_s,
+            e.gflops_min,
+            e.gflops_max,
+            e.vs_cpu
+                .map(|x| format!("{x:.2}x"))
+                .unwrap_or_else(|| "".into())
+        ));
+    }
+    t.push_str(&format!(
+        "\nwork per step: {} (f32) to {} (f64) flops at most, {} at least ({})\n",
+        r.entries
+            .iter()
+            .find(|e| e.precision == "f32")
+            .map(|e| e.flops_per_step_max)
+            .unwrap_or(0),
+        r.entries
+            .iter()
+            .find(|e| e.precision == "f64")
+            .map(|e| e.flops_per_step_max)
+            .unwrap_or(0),
+        r.entries.first().map(|e| e.flops_per_step_min).unwrap_or(0),
+        r.flops_method
+    ));
+    t
+}
