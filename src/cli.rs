@@ -77,6 +77,10 @@ pub enum Command {
         /// With [starts]: every instance, not one row per attractor
         #[arg(long)]
         all_starts: bool,
+        /// The rows' file format: CSV, or Apache Parquet (plain grids: not
+        /// with [starts], --plot or --poincare)
+        #[arg(long, value_enum, default_value_t = report::stream::Format::Csv)]
+        format: report::stream::Format,
         #[command(flatten)]
         job: JobArgs,
     },
@@ -210,7 +214,7 @@ pub fn run_job(
     force: bool,
     job: &JobArgs,
     group: usize,
-    stream: Option<&[&str]>,
+    stream: Option<(&[&str], report::stream::Format)>,
 ) -> Result<
     (
         Vec<crate::schedule::Lane>,
@@ -262,7 +266,7 @@ pub fn run_job(
     let gpu = open_backend_for(cfg, b.backend, b.adapter.as_deref())?;
     let backend_s = t_backend.elapsed().as_secs_f64();
     let layout = report::csv_out::Layout {
-        extra: stream.unwrap_or(&[]),
+        extra: stream.map(|s| s.0).unwrap_or(&[]),
         sweep: false,
         diag: &cfg.sim.diag,
         f32: gpu.is_some() && cfg.sim.precision == config::Precision::F32,
@@ -270,7 +274,7 @@ pub fn run_job(
     // streamed: the kept lanes go to the writer, the engine only learns
     // which they are
     let mut rows_out = match stream {
-        Some(_) => {
+        Some((_, format)) => {
             let kept: std::collections::HashMap<usize, Vec<engine::Row>> =
                 std::mem::take(&mut done);
             done = kept.keys().map(|&i| (i, Vec::new())).collect();
@@ -279,6 +283,7 @@ pub fn run_job(
                 lanes.len(),
                 layout,
                 kept,
+                format,
             )?)
         }
         None => None,
@@ -357,6 +362,7 @@ pub fn run_job(
     man["config_hash"] = serde_json::json!(format!("{hash:016x}"));
     man["resumed"] = serde_json::json!(job.resume);
     man["rows_not_ok"] = serde_json::json!(not_ok);
+    man["format"] = serde_json::json!(stream.map(|s| s.1).unwrap_or(report::stream::Format::Csv));
     // where the wall time went: integration (with the streamed output's
     // formatting of each block), the rest
     man["timings_s"] = serde_json::json!({
@@ -427,6 +433,7 @@ fn grid(
     force: bool,
     plot: bool,
     all_starts: bool,
+    format: report::stream::Format,
     job: &JobArgs,
 ) -> Result<(), Failure> {
     let mut cfg = config::load(config)?;
@@ -444,6 +451,12 @@ fn grid(
     // rows straight to the file as blocks finish, unless something after
     // the run needs them all (the census, plots, section points)
     let streamed = !census && !plot && !job.poincare;
+    if format == report::stream::Format::Parquet && !streamed {
+        return Err(usage(
+            "--format",
+            "parquet holds a plain grid's rows: not with [starts], --plot or --poincare".into(),
+        ));
+    }
     let axes = cfg.grid.clone().unwrap_or_default();
     let extra = crate::schedule::extra_columns(&axes);
     let t_lanes = std::time::Instant::now();
@@ -464,7 +477,7 @@ fn grid(
         force || job.resume,
         job,
         k,
-        streamed.then_some(&extra[..]),
+        streamed.then_some((&extra[..], format)),
     )?;
     man["timings_s"]["build_lanes"] = serde_json::json!(lanes_s);
     let mut census_rows = None;
@@ -704,8 +717,18 @@ pub fn run(cli: Cli) -> i32 {
             force,
             plot,
             all_starts,
+            format,
             job,
-        } => grid(config, output, backend, *force, *plot, *all_starts, job),
+        } => grid(
+            config,
+            output,
+            backend,
+            *force,
+            *plot,
+            *all_starts,
+            *format,
+            job,
+        ),
         Command::Merge {
             shards,
             output,

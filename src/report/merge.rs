@@ -59,6 +59,12 @@ fn complete_set(shards: &[PathBuf], output: &Path) -> Result<Vec<Shard>, Failure
             p.path.display()
         )));
     }
+    if let Some(s) = parts.iter().find(|s| s.man["format"] == "parquet") {
+        return Err(bad(format!(
+            "{} is a Parquet shard: merge joins CSV shards; Parquet shards are one dataset as they are (pyarrow.dataset, polars.scan_parquet over the files)",
+            s.path.display()
+        )));
+    }
     parts.sort_by_key(|s| s.index);
     let first = &parts[0];
     let n = first.man["shard"]["count"].as_u64().unwrap_or(0) as usize;

@@ -8,6 +8,7 @@ pub mod fastnum;
 pub mod jumps;
 pub mod manifest;
 pub mod merge;
+pub mod parquet_out;
 pub mod plots;
 pub mod stream;
 pub mod trace_plots;

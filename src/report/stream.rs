@@ -13,13 +13,26 @@ use std::collections::HashMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+/// The file's format: CSV, or Apache Parquet (report::parquet_out).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Format {
+    Csv,
+    Parquet,
+}
+
+enum Out {
+    Csv(std::io::BufWriter<std::fs::File>),
+    Parquet(super::parquet_out::ParquetRows),
+}
+
 pub struct RowStream<'a> {
     /// how many lanes the run has
     total: usize,
     layout: Layout<'a>,
     path: PathBuf,
     tmp: PathBuf,
-    file: Option<std::io::BufWriter<std::fs::File>>,
+    file: Option<Out>,
     /// the next lane to write
     cursor: usize,
     /// lanes from the checkpoint, written when the cursor reaches them
@@ -34,12 +47,25 @@ impl<'a> RowStream<'a> {
         total: usize,
         layout: Layout<'a>,
         done: HashMap<usize, Vec<Row>>,
+        format: Format,
     ) -> Result<Self> {
-        let tmp = super::sibling(path, ".csv.tmp");
+        let tmp = super::sibling(
+            path,
+            match format {
+                Format::Csv => ".csv.tmp",
+                Format::Parquet => ".parquet.tmp",
+            },
+        );
         let f = std::fs::File::create(&tmp)
             .with_context(|| format!("cannot create {}", tmp.display()))?;
-        let mut file = std::io::BufWriter::with_capacity(1 << 22, f);
-        file.write_all(&csv_out::header_line(&layout))?;
+        let file = match format {
+            Format::Csv => {
+                let mut w = std::io::BufWriter::with_capacity(1 << 22, f);
+                w.write_all(&csv_out::header_line(&layout))?;
+                Out::Csv(w)
+            }
+            Format::Parquet => Out::Parquet(super::parquet_out::ParquetRows::create(f, &layout)?),
+        };
         Ok(RowStream {
             total,
             layout,
@@ -82,9 +108,13 @@ impl<'a> RowStream<'a> {
             self.rows += r.len() as u64;
             self.not_ok += r.iter().filter(|x| x.status != Status::Ok).count() as u64;
         }
-        let file = self.file.as_mut().expect("open until finished");
-        for part in csv_out::lines(lanes, &items, &self.layout) {
-            file.write_all(&part)?;
+        match self.file.as_mut().expect("open until finished") {
+            Out::Csv(file) => {
+                for part in csv_out::lines(lanes, &items, &self.layout) {
+                    file.write_all(&part)?;
+                }
+            }
+            Out::Parquet(p) => p.write(lanes, &items, &self.layout)?,
         }
         for i in self.cursor..end {
             self.done.remove(&i);
@@ -106,10 +136,16 @@ impl<'a> RowStream<'a> {
     pub fn finish(mut self, all: &[Lane]) -> Result<()> {
         debug_assert_eq!(all.len(), self.total);
         self.write_upto(all, self.total, &[], &[])?;
-        let file = self.file.take().expect("open until finished");
-        file.into_inner()
-            .map_err(|e| e.into_error())
-            .with_context(|| format!("cannot write {}", self.tmp.display()))?;
+        match self.file.take().expect("open until finished") {
+            Out::Csv(file) => {
+                file.into_inner()
+                    .map_err(|e| e.into_error())
+                    .with_context(|| format!("cannot write {}", self.tmp.display()))?;
+            }
+            Out::Parquet(p) => p
+                .finish()
+                .with_context(|| format!("cannot write {}", self.tmp.display()))?,
+        }
         std::fs::rename(&self.tmp, &self.path).with_context(|| {
             format!(
                 "cannot move {} to {}",
