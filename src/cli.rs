@@ -264,6 +264,14 @@ pub fn run_job(
     };
     let t_backend = std::time::Instant::now();
     let gpu = open_backend_for(cfg, b.backend, b.adapter.as_deref())?;
+    let (gpu, choice) = match (b.backend, gpu) {
+        (engine::Backend::Auto, Some(g)) => {
+            let steps = engine::estimate_steps(&lanes, &cfg.sim);
+            let (g, why) = engine::auto_by_work(g, lanes.len(), steps, cfg.sim.precision);
+            (g, Some(why))
+        }
+        (_, g) => (g, None),
+    };
     let backend_s = t_backend.elapsed().as_secs_f64();
     let layout = report::csv_out::Layout {
         extra: stream.map(|s| s.0).unwrap_or(&[]),
@@ -314,6 +322,10 @@ pub fn run_job(
         res,
     );
     let run_s = t_run.elapsed().as_secs_f64();
+    let out = out.map(|mut o| {
+        o.info.backend_choice = choice.clone();
+        o
+    });
     pb.finish_and_clear();
     let out = match out {
         Ok(o) => o,
@@ -362,6 +374,7 @@ pub fn run_job(
     man["config_hash"] = serde_json::json!(format!("{hash:016x}"));
     man["resumed"] = serde_json::json!(job.resume);
     man["rows_not_ok"] = serde_json::json!(not_ok);
+    man["backend_choice"] = serde_json::json!(choice);
     man["format"] = serde_json::json!(stream.map(|s| s.1).unwrap_or(report::stream::Format::Csv));
     // where the wall time went: integration (with the streamed output's
     // formatting of each block), the rest

@@ -91,6 +91,8 @@ pub struct RunInfo {
     pub wall_s: f64,
     /// building the GPU pipelines (a cache hit after the first run)
     pub compile_s: f64,
+    /// why `--backend auto` chose this backend
+    pub backend_choice: Option<String>,
     /// RK4 steps over all instances (samples x substeps)
     pub instance_steps: u64,
     pub instance_steps_per_s: f64,
@@ -103,14 +105,18 @@ impl RunInfo {
     /// CLI's closing line.
     pub fn summary(&self) -> String {
         format!(
-            "on {} ({}) in {:.2} s, {:.3e} instance-steps/s",
+            "on {} ({}) in {:.2} s, {:.3e} instance-steps/s{}",
             self.adapter
                 .as_ref()
                 .map(|a| a.name.as_str())
                 .unwrap_or("CPU"),
             self.precision,
             self.wall_s,
-            self.instance_steps_per_s
+            self.instance_steps_per_s,
+            self.backend_choice
+                .as_ref()
+                .map(|w| format!(" [{w}]"))
+                .unwrap_or_default()
         )
     }
 }
@@ -615,6 +621,69 @@ pub fn open_backend(
     }
 }
 
+/// The instance-steps lanes will take, their substeps planned on up to 64
+/// of them evenly spread (the plan of a million lanes is not free).
+pub fn estimate_steps(lanes: &[Lane], sim: &Simulation) -> u64 {
+    if lanes.is_empty() {
+        return 0;
+    }
+    let stride = lanes.len().div_ceil(64);
+    let sample: Vec<Lane> = lanes.iter().step_by(stride).cloned().collect();
+    let (subs, _, _) = plan_substeps(&sample, sim);
+    let mean = subs.iter().map(|&n| n as f64).sum::<f64>() / subs.len() as f64;
+    let per = sim.discard as u64 + sim.average as u64;
+    let samples: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
+    (samples as f64 * mean) as u64
+}
+
+/// `--backend auto` with an adapter: the GPU when it would finish first.
+/// Each side's time is start-up + instance-steps / rate. The rates are what
+/// `gearlube-gpu bench` measured on the development machine for a software
+/// adapter (lavapipe on 2 threads: 3e7 f32 and 2e7 f64 instance-steps/s at
+/// 131k instances, start-up 0.3 s) and the CPU path (9e6 a thread), per
+/// thread for both, since a software adapter runs on the same cores; for a
+/// hardware GPU an assumption until `bench` has run on one (1e9 f32, 1e8
+/// f64, start-up 0.5 s), each scaled down below the instances that fill the
+/// device (4096 software, 65536 hardware) as the square root of the
+/// fraction filled (lavapipe, measured: 3.7e6 at 64 instances, 1/8 of its
+/// full rate).
+/// GEARLUBE_REQUIRE_GPU=1 keeps the GPU. Returns the
+/// choice and the reason the closing line and the manifest give.
+pub fn auto_by_work(
+    gpu: Gpu,
+    instances: usize,
+    steps: u64,
+    precision: Precision,
+) -> (Option<Gpu>, String) {
+    if std::env::var("GEARLUBE_REQUIRE_GPU").is_ok_and(|v| v == "1") {
+        return (Some(gpu), "GPU: GEARLUBE_REQUIRE_GPU=1".into());
+    }
+    let software = gpu.desc.device_type == "Cpu";
+    // a software adapter runs on the same cores as the CPU path
+    let threads = rayon::current_num_threads() as f64;
+    let (rate, start) = match (software, precision) {
+        (true, Precision::F32) => (1.5e7 * threads, 0.3),
+        (true, Precision::F64) => (1e7 * threads, 0.3),
+        (false, Precision::F32) => (1e9, 0.5),
+        (false, Precision::F64) => (1e8, 0.5),
+    };
+    // fewer instances than fill the device run at a fraction of its rate
+    let fill = if software { 4096.0 } else { 65536.0 };
+    let rate = rate * (instances as f64 / fill).min(1.0).sqrt();
+    let cpu_rate = 9e6 * threads;
+    let t_gpu = start + steps as f64 / rate;
+    let t_cpu = steps as f64 / cpu_rate;
+    let why = format!(
+        "{steps:.3e} instance-steps: about {t_gpu:.2} s on {} against {t_cpu:.2} s on the CPU",
+        gpu.desc.name
+    );
+    if t_cpu < t_gpu {
+        (None, format!("CPU (auto): {why}"))
+    } else {
+        (Some(gpu), format!("GPU (auto): {why}"))
+    }
+}
+
 /// What sees the lanes as they finish: the checkpoint each lane (as soon as
 /// it is done), the streamed output each block (in lane order, once the
 /// block is whole).
@@ -765,6 +834,7 @@ pub fn execute_resumable(
             warnings,
             wall_s,
             compile_s,
+            backend_choice: None,
             instance_steps: run_steps,
             instance_steps_per_s: run_steps as f64 / wall_s.max(1e-9),
             samples_per_s: run_samples as f64 / wall_s.max(1e-9),

@@ -398,6 +398,7 @@ fn manifest(
         warnings,
         wall_s,
         compile_s: 0.0,
+        backend_choice: None,
         instance_steps: steps,
         instance_steps_per_s: steps as f64 / wall_s.max(1e-9),
         samples_per_s: samples as f64 / wall_s.max(1e-9),
