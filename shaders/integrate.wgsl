@@ -4,6 +4,9 @@
 // src/solver/lane.rs with the schemes of stepping/ and the observers of
 // observe/.
 
+// invocations per workgroup, set by the host per adapter (gpu/context.rs)
+override WORKGROUP: u32 = 64u;
+
 struct Run {
     n_discard: u32,
     n_average: u32,
@@ -79,7 +82,7 @@ struct State {
 @group(0) @binding(4) var<storage, read_write> metrics: array<Metrics>;
 
 fn instance_index(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
-    return gid.x + gid.y * nwg.x * 64u;
+    return gid.x + gid.y * nwg.x * WORKGROUP;
 }
 
 fn diverged_row() -> Metrics {
@@ -387,7 +390,7 @@ fn mesh_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
     }
 }
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(WORKGROUP)
 fn integrate(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = instance_index(gid, nwg);
     if i >= run.n_instances {
@@ -422,7 +425,7 @@ struct Probe {
 @group(0) @binding(5) var<storage, read> probes: array<Probe>;
 @group(0) @binding(6) var<storage, read_write> probe_out: array<Forces>;
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(WORKGROUP)
 fn probe(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = instance_index(gid, nwg);
     if i >= arrayLength(&probes) {

@@ -54,3 +54,44 @@ fn auto_chooses_by_the_work_and_says_why() {
     assert_eq!(m["backend"], "gpu", "{m}");
     assert!(err.contains("GPU (auto)"), "{err}");
 }
+
+/// The workgroup size is a pipeline override (GEARLUBE_WORKGROUP): the
+/// rows do not depend on it, and a size that is no power of two is refused.
+#[test]
+fn workgroup_size_changes_no_row() {
+    let d = tempfile::tempdir().unwrap();
+    let c = d.path().join("g.toml");
+    // 300 instances: a partial last workgroup at every size
+    std::fs::write(
+        &c,
+        "[simulation]\ndiscard = 2000\naverage = 1000\n[grid]\nspeed_rpm = { from = 1000.0, to = 6000.0, count = 100 }\nviscosity = [0.05, 0.25, 1.0]\n",
+    )
+    .unwrap();
+    let run = |wg: &str| {
+        let out = d.path().join(format!("w{wg}.csv"));
+        let o = Command::new(env!("CARGO_BIN_EXE_gearlube-gpu"))
+            .arg("grid")
+            .arg(&c)
+            .arg("-o")
+            .arg(&out)
+            .args(["--backend", "gpu"])
+            .env("GEARLUBE_WORKGROUP", wg)
+            .output()
+            .unwrap();
+        (o, out)
+    };
+    let (o, base) = run("64");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for wg in ["1", "32", "256"] {
+        let (o, out) = run(wg);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert_eq!(
+            std::fs::read(&base).unwrap(),
+            std::fs::read(&out).unwrap(),
+            "workgroup {wg}"
+        );
+    }
+    let (o, _) = run("48");
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("GEARLUBE_WORKGROUP=48"));
+}

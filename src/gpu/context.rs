@@ -30,6 +30,27 @@ pub struct Gpu {
     pub queue: wgpu::Queue,
     pub desc: AdapterDesc,
     pub limits: wgpu::Limits,
+    /// invocations per workgroup of the integrate kernel (`workgroup_for`)
+    pub workgroup: u32,
+}
+
+/// The integrate kernel's workgroup size on this adapter, a pipeline
+/// override: GEARLUBE_WORKGROUP when set (a power of two, 1-256), else 64.
+/// Measured on lavapipe (a software adapter: 8-wide SIMD on each core, a
+/// workgroup is one job for one core) 32 to 256 run within the machine's
+/// noise of 64 (README, Speed), so 64 for both kinds: it is two NVIDIA
+/// warps or one AMD wavefront, the smallest size that fills a SIMD unit on
+/// both, and a kernel this register-heavy gains nothing from more
+/// invocations a group (none share memory). A card's `bench` with
+/// GEARLUBE_WORKGROUP=32/128/256 is how to check it there.
+pub fn workgroup_for(_desc: &AdapterDesc) -> Result<u32> {
+    match std::env::var("GEARLUBE_WORKGROUP") {
+        Ok(v) => match v.parse::<u32>() {
+            Ok(n) if n.is_power_of_two() && n <= 256 => Ok(n),
+            _ => anyhow::bail!("GEARLUBE_WORKGROUP={v}: a power of two from 1 to 256"),
+        },
+        Err(_) => Ok(64),
+    }
 }
 
 fn instance() -> wgpu::Instance {
@@ -164,11 +185,13 @@ impl Gpu {
                 desc.name, desc.backend
             )
         })?;
+        let workgroup = workgroup_for(&desc)?;
         Ok(Gpu {
             device,
             queue,
             desc,
             limits,
+            workgroup,
         })
     }
 }

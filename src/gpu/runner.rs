@@ -119,7 +119,13 @@ impl<R: Real> Kernel<R> {
                 bind_group_layouts: &[Some(&layout)],
                 immediate_size: 0,
             });
-        let probe = pipeline(gpu, &module, None, "probe", &[]);
+        let probe = pipeline(
+            gpu,
+            &module,
+            None,
+            "probe",
+            &[("WORKGROUP", gpu.workgroup as f64)],
+        );
         if let Some(e) = pollster::block_on(scope.pop()) {
             bail!(
                 "the {} kernel failed to compile on {}: {e}",
@@ -154,6 +160,7 @@ impl<R: Real> Kernel<R> {
             ),
             ("POINCARE".into(), v.poincare as u32 as f64),
             ("LYAPUNOV".into(), v.lyapunov as u32 as f64),
+            ("WORKGROUP".into(), gpu.workgroup as f64),
         ];
         constants.extend(order_constants(&v.orders));
         let c: Vec<(&str, f64)> = constants.iter().map(|(k, x)| (k.as_str(), *x)).collect();
@@ -290,9 +297,9 @@ fn read_back<T: bytemuck::Pod>(gpu: &Gpu, src: &wgpu::Buffer, n: usize) -> Resul
     Ok(out)
 }
 
-/// Workgroups for n invocations of 64: 2-D when one dimension is not enough.
+/// Workgroups for n invocations: 2-D when one dimension is not enough.
 fn workgroups(gpu: &Gpu, n: usize) -> (u32, u32) {
-    let wg = n.div_ceil(64) as u64;
+    let wg = n.div_ceil(gpu.workgroup as usize) as u64;
     let max = gpu.limits.max_compute_workgroups_per_dimension as u64;
     if wg <= max {
         (wg as u32, 1)
