@@ -11,7 +11,7 @@ faults = [
  ("02-odte-first-diff-rust", "src/observe/moments.rs", "    acc.blk_d2 = acc.blk_d2 + d * d;", "    if i != 1 {\n        acc.blk_d2 = acc.blk_d2 + d * d;\n    }"),
  ("03-odte-first-diff-wgsl", "shaders/observe/moments.wgsl", "    (*acc).blk_d2 = (*acc).blk_d2 + d * d;", "    if i != 1u {\n        (*acc).blk_d2 = (*acc).blk_d2 + d * d;\n    }"),
  ("04-resume-recomputes", "src/cli.rs", "        report::checkpoint::Checkpoint::resume(output, hash, lanes.len())?\n", "        let (ck, _done) = report::checkpoint::Checkpoint::resume(output, hash, lanes.len())?;\n        (ck, Default::default())\n"),
- ("05-sweep-direction", "src/report/csv_out.rs", '            Some(Direction::Down) => "down".into(),\n            _ => "up".into(),', '            Some(Direction::Down) => "up".into(),\n            _ => "down".into(),'),
+ ("05-sweep-direction", "src/report/csv_out.rs", '            Some(Direction::Down) => b",down",\n            _ => b",up",', '            Some(Direction::Down) => b",up",\n            _ => b",down",'),
  ("06-merge-drops-row", "src/report/merge.rs", "        for l in body {", "        for l in &body[..body.len().saturating_sub(1)] {"),
  ("07-min-film-zero-rust", "src/observe/moments.rs", "    acc.min_film = acc.min_film.min(film);", "    acc.min_film = R::zero();"),
  ("08-min-film-zero-wgsl", "shaders/observe/moments.wgsl", "    (*acc).min_film = min((*acc).min_film, film);", "    (*acc).min_film = 0.0;"),

@@ -1,0 +1,70 @@
+//! The CPU path: the f64 twin of the kernel, lanes in parallel (rayon),
+//! each lane handed on as it finishes.
+
+use super::*;
+
+/// CPU path: f64 RK4 of the configured scheme with the chosen substeps,
+/// lanes in parallel.
+pub fn run_cpu(
+    lanes: &[Lane],
+    substeps: &[u32],
+    sim: &Simulation,
+    progress: Progress,
+) -> Result<Vec<Vec<Point<f64>>>> {
+    let out: Vec<Mutex<Vec<Point<f64>>>> = lanes.iter().map(|_| Mutex::default()).collect();
+    run_cpu_each(lanes, substeps, sim, progress, &|| false, &|j, m| {
+        *out[j].lock().expect("no panic holds it") = m;
+        Ok(())
+    })?;
+    Ok(out
+        .into_iter()
+        .map(|m| m.into_inner().expect("no panic holds it"))
+        .collect())
+}
+/// The CPU path lane by lane: `each(j, points)` as lane j finishes, so a
+/// checkpoint keeps every finished lane; after `stop()` no further lane
+/// starts (the CPU's chunk is a lane).
+pub fn run_cpu_each(
+    lanes: &[Lane],
+    substeps: &[u32],
+    sim: &Simulation,
+    progress: Progress,
+    stop: &(dyn Fn() -> bool + Sync),
+    each: &(dyn Fn(usize, Vec<Point<f64>>) -> Result<()> + Sync),
+) -> Result<()> {
+    let done = AtomicU64::new(0);
+    let per = sim.discard as u64 + sim.average as u64;
+    let total: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
+    lanes
+        .par_iter()
+        .zip(substeps.par_iter())
+        .enumerate()
+        .try_for_each(|(j, (lane, &n))| {
+            if stop() {
+                return Ok(());
+            }
+            let p: Params<f64> = Params::new(&lane.phys, &lane.opt);
+            let speeds: Vec<Speed<f64>> = lane_speeds(lane, sim, n);
+            let win = Window {
+                discard: sim.discard,
+                average: sim.average,
+            };
+            let mut stepper = stepping::fixed::<f64>(sim.stepping, sim.dt, n);
+            let (m, _) = run_lane_observed(
+                &p,
+                &speeds,
+                win,
+                &sim.diag,
+                stepper.as_mut(),
+                Start {
+                    e: lane.init.e,
+                    v: lane.init.v,
+                    psi: lane.init.psi,
+                },
+                None,
+            );
+            let d = done.fetch_add(lane.speeds.len() as u64 * per, Ordering::Relaxed);
+            progress(d + lane.speeds.len() as u64 * per, total);
+            each(j, m)
+        })
+}

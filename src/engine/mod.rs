@@ -1,0 +1,348 @@
+//! Runs lanes on a backend: groups them by substeps, batches them to the
+//! device's limits, and turns the kernel's (or the CPU twin's) observer
+//! outputs into f64 rows with a status.
+//!
+//! `plan` (substeps, speed tables, shapes), `cpu` (the twin), `gpu_path`
+//! (batches and dispatches), `backend` (auto's choice); this file: the rows
+//! and their status, and the resumable loop over blocks that uses them.
+
+mod backend;
+mod cpu;
+mod gpu_path;
+mod plan;
+
+pub use backend::{auto_by_work, open_backend};
+pub use cpu::{run_cpu, run_cpu_each};
+pub use gpu_path::{Kernels, layout, run_gpu};
+use plan::worst_shape;
+pub use plan::{estimate_steps, lane_cuts, lane_speeds, loop_shape, plan_substeps};
+
+use crate::config::{Precision, Simulation};
+use crate::gpu::shader::LoopShape;
+use crate::gpu::{self, AdapterDesc, Gpu, Kernel};
+use crate::model::{Params, Real, Speed};
+use crate::observe::moments::{Metrics, STATUS_DIVERGED, STATUS_NOT_RUN};
+use crate::observe::poincare;
+use crate::schedule::Lane;
+use crate::schedule::substeps::{Bound, bound, choose};
+use crate::solver::{Point, Start, Window, run_lane_observed};
+use crate::stepping::{self, Stepping, cuts};
+use anyhow::{Result, bail};
+use rayon::prelude::*;
+use std::collections::{BTreeMap, HashMap};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Instant;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Backend {
+    /// the GPU when an adapter exists, else the CPU with a warning
+    Auto,
+    Gpu,
+    Cpu,
+}
+/// Row status as written to the CSV.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Status {
+    Ok,
+    /// diverged at this operating point
+    Diverged,
+    /// not run: the lane diverged at an earlier speed
+    Skipped,
+}
+impl Status {
+    pub fn name(self) -> &'static str {
+        match self {
+            Status::Ok => "ok",
+            Status::Diverged => "diverged",
+            Status::Skipped => "skipped",
+        }
+    }
+}
+/// The diagnostics of one row beyond the moments (`[diagnostics]`).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Diag {
+    /// smallest n with which the kept section points repeat, 0: none
+    pub period: u32,
+    /// max - min of the kept section DTE values (m)
+    pub spread: f64,
+    /// amp_k per order (m)
+    pub amps: Vec<f64>,
+    /// the largest Lyapunov exponent (1/s), with `[diagnostics] lyapunov`
+    pub lyapunov: Option<f64>,
+    /// the kept section points, oldest first (deviation e, rate), when the
+    /// run keeps them (`Simulation::keep_sections`)
+    pub sections: Vec<[f64; 2]>,
+}
+#[derive(Clone, Debug)]
+pub struct Row {
+    pub m: Metrics<f64>,
+    pub status: Status,
+    pub diag: Diag,
+}
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct SubstepGroup {
+    pub substeps: u32,
+    pub lanes: usize,
+    /// dt·|λ| at one substep: worst lane of the group
+    pub bound: (f64, f64),
+    pub reason: String,
+}
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct RunInfo {
+    pub backend: String,
+    pub adapter: Option<AdapterDesc>,
+    pub precision: String,
+    pub substeps: Vec<SubstepGroup>,
+    pub warnings: Vec<String>,
+    /// from the compiled pipeline to the last row (the compile excluded)
+    pub wall_s: f64,
+    /// building the GPU pipelines (a cache hit after the first run)
+    pub compile_s: f64,
+    /// why `--backend auto` chose this backend
+    pub backend_choice: Option<String>,
+    /// RK4 steps over all instances (samples x substeps)
+    pub instance_steps: u64,
+    pub instance_steps_per_s: f64,
+    pub samples_per_s: f64,
+    pub chunk_samples: Vec<u32>,
+}
+impl RunInfo {
+    /// "on <adapter> (<precision>) in <t> s, <r> instance-steps/s", for the
+    /// CLI's closing line.
+    pub fn summary(&self) -> String {
+        format!(
+            "on {} ({}) in {:.2} s, {:.3e} instance-steps/s{}",
+            self.adapter
+                .as_ref()
+                .map(|a| a.name.as_str())
+                .unwrap_or("CPU"),
+            self.precision,
+            self.wall_s,
+            self.instance_steps_per_s,
+            self.backend_choice
+                .as_ref()
+                .map(|w| format!(" [{w}]"))
+                .unwrap_or_default()
+        )
+    }
+}
+pub struct Outcome {
+    /// one row per speed of each lane, lanes in order
+    pub rows: Vec<Vec<Row>>,
+    pub info: RunInfo,
+}
+/// Progress in samples (summed over lanes).
+pub type Progress<'a> = &'a (dyn Fn(u64, u64) + Sync);
+fn total_steps(lanes: &[Lane], substeps: &[u32], sim: &Simulation) -> (u64, u64) {
+    let per = sim.discard as u64 + sim.average as u64;
+    let samples: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
+    let steps: u64 = lanes
+        .iter()
+        .zip(substeps)
+        .map(|(l, &n)| l.speeds.len() as u64 * per * n as u64)
+        .sum();
+    (samples, steps)
+}
+/// One lane's points to rows: rows after a divergence are skipped; a row
+/// left unrun without one means the kernel was cut short. The period and
+/// spread come from the kept section points, the same code for every
+/// backend, with the floor of the precision they were computed in.
+fn to_rows(
+    lane: &Lane,
+    pts: Vec<Point<f64>>,
+    sim: &Simulation,
+    f32_precision: bool,
+) -> Result<Vec<Row>> {
+    let mut dead = false;
+    let omega_n = lane.phys.derived().omega_n;
+    let floor = poincare::period_floor(f32_precision);
+    pts.into_iter()
+        .map(|pt| {
+            let m = pt.m;
+            let status = if dead {
+                Status::Skipped
+            } else if m.status == STATUS_DIVERGED {
+                dead = true;
+                Status::Diverged
+            } else if m.status == STATUS_NOT_RUN {
+                bail!("an instance did not finish its samples: the driver cut the kernel short (loop cap?); this is a bug, please report it")
+            } else {
+                Status::Ok
+            };
+            let mut diag = Diag {
+                amps: pt.amps,
+                lyapunov: pt.lyap.map(|s| s / (sim.average as f64 * sim.dt)),
+                ..Diag::default()
+            };
+            if sim.diag.poincare_points > 0 {
+                (diag.period, diag.spread) = poincare::classify(&pt.sections, omega_n, floor);
+                if sim.keep_sections {
+                    diag.sections = pt.sections;
+                } else if sim.keep_orbit && diag.period > 0 {
+                    let p = diag.period as usize;
+                    diag.sections = pt.sections[pt.sections.len() - p..].to_vec();
+                }
+            }
+            Ok(Row { m, status, diag })
+        })
+        .collect()
+}
+fn widen<R: Real>(m: &Metrics<R>) -> Metrics<f64> {
+    Metrics::from_reals(m.reals().map(|x| x.f64()), m.status, m.diverged_sample)
+}
+/// What sees the lanes as they finish: the checkpoint each lane (as soon as
+/// it is done), the streamed output each block (in lane order, once the
+/// block is whole).
+pub trait LaneSink: Send {
+    fn lane(&mut self, i: usize, rows: &[Row]) -> Result<()>;
+    /// A block finished: its lanes (ascending) and their rows.
+    fn block(&mut self, _lanes: &[usize], _rows: &[&[Row]]) -> Result<()> {
+        Ok(())
+    }
+}
+impl<F: FnMut(usize, &[Row]) -> Result<()> + Send> LaneSink for F {
+    fn lane(&mut self, i: usize, rows: &[Row]) -> Result<()> {
+        self(i, rows)
+    }
+}
+/// Resumable execution: lanes already done (from a checkpoint) are skipped,
+/// the rest run in blocks of `block` lanes, and `sink` sees each finished
+/// lane's rows. Without `keep_rows` the outcome holds no rows (the sink
+/// took them: a streamed million-lane grid holds one block).
+pub struct Resumable<'a> {
+    pub done: HashMap<usize, Vec<Row>>,
+    pub block: usize,
+    pub sink: &'a mut dyn LaneSink,
+    pub keep_rows: bool,
+}
+/// Runs lanes end to end and reports how.
+pub fn execute(
+    lanes: &[Lane],
+    sim: &Simulation,
+    gpu: Option<&Gpu>,
+    progress: Progress,
+    stop: &(dyn Fn() -> bool + Sync),
+) -> Result<Outcome> {
+    let mut sink = |_: usize, _: &[Row]| Ok(());
+    let r = Resumable {
+        done: HashMap::new(),
+        block: usize::MAX,
+        sink: &mut sink,
+        keep_rows: true,
+    };
+    execute_resumable(lanes, sim, gpu, progress, stop, r)
+}
+pub fn execute_resumable(
+    lanes: &[Lane],
+    sim: &Simulation,
+    gpu: Option<&Gpu>,
+    progress: Progress,
+    stop: &(dyn Fn() -> bool + Sync),
+    mut res: Resumable,
+) -> Result<Outcome> {
+    let (substeps, groups, warnings) = plan_substeps(lanes, sim);
+    for w in &warnings {
+        eprintln!("warning: {w}");
+    }
+    let t_compile = Instant::now();
+    let kernels = match gpu {
+        Some(g) => Some(Kernels::new(g, sim.precision)?),
+        None => None,
+    };
+    let compile_s = t_compile.elapsed().as_secs_f64();
+    let t0 = Instant::now();
+    let mut chunks = vec![];
+    let per = sim.discard as u64 + sim.average as u64;
+    let total: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
+    let mut rows: Vec<Option<Vec<Row>>> = (0..lanes.len()).map(|i| res.done.remove(&i)).collect();
+    let mut base: u64 = lanes
+        .iter()
+        .zip(&rows)
+        .filter(|(_, r)| r.is_some())
+        .map(|(l, _)| l.speeds.len() as u64 * per)
+        .sum();
+    let todo: Vec<usize> = (0..lanes.len()).filter(|&i| rows[i].is_none()).collect();
+    let (mut run_samples, mut run_steps) = (0u64, 0u64);
+    for block in todo.chunks(res.block.max(1)) {
+        if stop() {
+            return Err(crate::stop::Interrupted.into());
+        }
+        let sub: Vec<Lane> = block.iter().map(|&i| lanes[i].clone()).collect();
+        let subs: Vec<u32> = block.iter().map(|&i| substeps[i]).collect();
+        let block_samples: u64 = sub.iter().map(|l| l.speeds.len() as u64 * per).sum();
+        let prog = |d: u64, _t: u64| progress(base + d.min(block_samples), total);
+        match (gpu, &kernels) {
+            (Some(g), Some(k)) => {
+                let raw = run_gpu(g, k, &sub, &subs, sim, &prog, stop, &mut chunks)?;
+                let f32_precision = sim.precision == Precision::F32;
+                for (j, (&i, pts)) in block.iter().zip(raw).enumerate() {
+                    let r = to_rows(&sub[j], pts, sim, f32_precision)?;
+                    res.sink.lane(i, &r)?;
+                    rows[i] = Some(r);
+                }
+            }
+            _ => {
+                // each finished lane into the checkpoint at once: a kill
+                // mid-block loses only the lanes still running
+                let kept = Mutex::new((&mut *res.sink, &mut rows));
+                run_cpu_each(&sub, &subs, sim, &prog, stop, &|j, pts| {
+                    let r = to_rows(&sub[j], pts, sim, false)?;
+                    let mut k = kept.lock().expect("no panic holds it");
+                    k.0.lane(block[j], &r)?;
+                    k.1[block[j]] = Some(r);
+                    Ok(())
+                })?;
+                if block.iter().any(|&i| rows[i].is_none()) {
+                    return Err(crate::stop::Interrupted.into());
+                }
+            }
+        }
+        let of_block: Vec<&[Row]> = block
+            .iter()
+            .map(|&i| rows[i].as_deref().expect("the block ran"))
+            .collect();
+        res.sink.block(block, &of_block)?;
+        if !res.keep_rows {
+            for &i in block {
+                rows[i] = Some(Vec::new());
+            }
+        }
+        let (s, st) = total_steps(&sub, &subs, sim);
+        run_samples += s;
+        run_steps += st;
+        base += block_samples;
+        progress(base, total);
+    }
+    let wall_s = t0.elapsed().as_secs_f64();
+    chunks.dedup();
+    Ok(Outcome {
+        rows: rows
+            .into_iter()
+            .map(|r| r.expect("every lane ran"))
+            .collect(),
+        info: RunInfo {
+            backend: if gpu.is_some() {
+                "gpu".into()
+            } else {
+                "cpu".into()
+            },
+            adapter: gpu.map(|g| g.desc.clone()),
+            precision: match (gpu, sim.precision) {
+                (None, _) => "f64 (CPU RK4)".into(),
+                (Some(_), Precision::F32) => "f32".into(),
+                (Some(_), Precision::F64) => "f64".into(),
+            },
+            substeps: groups,
+            warnings,
+            wall_s,
+            compile_s,
+            backend_choice: None,
+            instance_steps: run_steps,
+            instance_steps_per_s: run_steps as f64 / wall_s.max(1e-9),
+            samples_per_s: run_samples as f64 / wall_s.max(1e-9),
+            chunk_samples: chunks,
+        },
+    })
+}
