@@ -50,6 +50,15 @@ step() {
 } >"$out/adapter.txt" 2>&1
 cat "$out/adapter.txt" >&2
 
+# a report without a GPU is no GPU report: under CI (or where a GPU is
+# required) that fails, elsewhere the CPU parts still run
+if grep -q "no GPU adapters found" "$out/adapter.txt"; then
+  if [ "${CI:-}" = true ] || [ "${GEARLUBE_REQUIRE_GPU:-}" = 1 ]; then
+    echo "gpu-report: no GPU adapter found" >&2
+    exit 1
+  fi
+  echo "gpu-report: warning: no GPU adapter; the GPU steps will fail" >&2
+fi
 if grep -q '^\*.*llvmpipe' "$out/adapter.txt"; then
   sizes=(1024 4096 16384)
   samples=400

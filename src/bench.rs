@@ -206,8 +206,13 @@ pub fn run(spec: &Spec, progress: &dyn Fn(&Entry)) -> Result<Report> {
             ) {
                 Ok(Some(g)) => gpus.push((p, g)),
                 Ok(None) => {}
-                // f64 where the adapter has none: measured where offered
-                Err(e) if p == Precision::F64 && spec.precisions.len() > 1 => {
+                // f64 where the adapter has none: measured where offered,
+                // unless a run must use what it asked for (CI)
+                Err(e)
+                    if p == Precision::F64
+                        && spec.precisions.len() > 1
+                        && std::env::var("GEARLUBE_REQUIRE_GPU").as_deref() != Ok("1") =>
+                {
                     eprintln!("bench: no f64 on the GPU ({e}); f32 only")
                 }
                 Err(e) => return Err(e),

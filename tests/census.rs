@@ -20,8 +20,8 @@ use gearlube_gpu::engine::{Row, execute};
 use gearlube_gpu::gpu::Gpu;
 use gearlube_gpu::report::census::{PointCensus, census};
 use gearlube_gpu::schedule::{Lane, grid_lanes};
-use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+
+use std::process::Stdio;
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
@@ -159,36 +159,8 @@ fn chunks_do_not_change_the_census() {
 // 3. the CLI
 // ---------------------------------------------------------------------------
 
-fn bin() -> Command {
-    gearlube_gpu::gpu::context::quiet_loader();
-    let mut c = Command::new(env!("CARGO_BIN_EXE_gearlube-gpu"));
-    c.env(
-        "XDG_RUNTIME_DIR",
-        std::env::var_os("XDG_RUNTIME_DIR").unwrap(),
-    );
-    c
-}
-
-fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p
-}
-
-fn ok(c: &mut Command) -> String {
-    let o = c.output().unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    String::from_utf8_lossy(&o.stderr).to_string()
-}
-
 /// Six points (3 speeds x 2 viscosities), 16 starts each: 96 instances.
 const CLI: &str = "model = \"MWF\"\n[simulation]\ndiscard = 20000\naverage = 5000\nstepping = \"mesh-locked\"\n[starts]\ncount = 16\nseed = 7\n[grid]\nspeed_rpm = [1200.0, 2700.0, 6000.0]\nviscosity = [0.25, 0.3]\n";
-
-fn records(path: &Path) -> (Vec<String>, Vec<csv::StringRecord>) {
-    let mut r = csv::Reader::from_path(path).unwrap();
-    let h = r.headers().unwrap().iter().map(String::from).collect();
-    (h, r.records().map(|x| x.unwrap()).collect())
-}
 
 #[test]
 fn census_rows_all_starts_and_shards_merged() {

@@ -6,27 +6,12 @@
 // NaN must fail, which `x > tol` would let through.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+mod common;
+use common::*;
 use std::path::{Path, PathBuf};
-use std::process::Command;
-
-fn bin() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_gearlube-gpu"));
-    gearlube_gpu::gpu::context::quiet_loader();
-    c.env(
-        "XDG_RUNTIME_DIR",
-        std::env::var_os("XDG_RUNTIME_DIR").unwrap(),
-    );
-    c
-}
 
 fn tmp() -> tempfile::TempDir {
     tempfile::tempdir().unwrap()
-}
-
-fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p
 }
 
 const SMALL: &str = r#"

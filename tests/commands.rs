@@ -5,27 +5,11 @@
 //! (0 success, 1 a failed run or check, 2 an invalid config or command line,
 //! 130 interrupted).
 
+mod common;
+use common::*;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
-
-fn bin() -> Command {
-    gearlube_gpu::gpu::context::quiet_loader();
-    let mut c = Command::new(env!("CARGO_BIN_EXE_gearlube-gpu"));
-    c.env(
-        "XDG_RUNTIME_DIR",
-        std::env::var_os("XDG_RUNTIME_DIR").unwrap(),
-    );
-    c.env_remove("GEARLUBE_UNSAFE_CHUNK");
-    c.env_remove("GEARLUBE_CHECK_SKEW");
-    c
-}
-
-fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p
-}
 
 fn run(c: &mut Command) -> Output {
     c.output().unwrap()
@@ -43,12 +27,6 @@ fn ok(c: &mut Command) -> Output {
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).to_string()
-}
-
-fn records(path: &Path) -> (Vec<String>, Vec<csv::StringRecord>) {
-    let mut r = csv::Reader::from_path(path).unwrap();
-    let h = r.headers().unwrap().iter().map(String::from).collect();
-    (h, r.records().map(|x| x.unwrap()).collect())
 }
 
 /// Three viscosities of MWF over 2000-3200 rpm, both directions: six lanes,

@@ -1,31 +1,11 @@
 //! Nothing lost, every error clear: kill and resume, shards and merge, a
 //! planted unstable instance, and random values for every numeric key.
 
+mod common;
+use common::*;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-
-fn bin() -> Command {
-    gearlube_gpu::gpu::context::quiet_loader();
-    let mut c = Command::new(env!("CARGO_BIN_EXE_gearlube-gpu"));
-    c.env(
-        "XDG_RUNTIME_DIR",
-        std::env::var_os("XDG_RUNTIME_DIR").unwrap(),
-    );
-    c
-}
-
-fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p
-}
-
-fn ok(c: &mut Command) -> String {
-    let o = c.output().unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    String::from_utf8_lossy(&o.stderr).to_string()
-}
 
 const GRID: &str = "[simulation]\ndiscard = 20000\naverage = 5000\n[grid]\nspeed_rpm = { from = 1000.0, to = 7000.0, count = 16 }\nmodel = [\"DNF\", \"MWF\"]\nviscosity = [0.052, 0.25]\n";
 

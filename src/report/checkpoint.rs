@@ -36,32 +36,22 @@ fn status_code(s: Status) -> u64 {
 
 const HEX: &[u8; 16] = b"0123456789abcdef";
 
-/// The bits of an f64 as 16 hex digits, then a space.
-fn put_hex(out: &mut Vec<u8>, x: f64) {
-    let b = x.to_bits();
+/// 64 bits as 16 hex digits, then a space.
+fn put_bits(out: &mut Vec<u8>, b: u64) {
     for i in (0..16).rev() {
         out.push(HEX[((b >> (4 * i)) & 15) as usize]);
     }
     out.push(b' ');
 }
 
-fn put_int(out: &mut Vec<u8>, x: u64) {
-    let mut buf = itoa_buf(x);
-    out.append(&mut buf);
-    out.push(b' ');
+/// The bits of an f64 as 16 hex digits, then a space.
+fn put_hex(out: &mut Vec<u8>, x: f64) {
+    put_bits(out, x.to_bits());
 }
 
-fn itoa_buf(mut x: u64) -> Vec<u8> {
-    let mut d = vec![];
-    loop {
-        d.push(b'0' + (x % 10) as u8);
-        x /= 10;
-        if x == 0 {
-            break;
-        }
-    }
-    d.reverse();
-    d
+fn put_int(out: &mut Vec<u8>, x: u64) {
+    super::fastnum::put_u64(out, x);
+    out.push(b' ');
 }
 
 /// One row as space-separated tokens: the 12 reals, status, diverged
@@ -154,11 +144,7 @@ fn lane_line(out: &mut Vec<u8>, lane: usize, rows: &[Row]) {
     }
     put_int(out, lane as u64);
     put_int(out, rows.len() as u64);
-    let h = fnv1a(&body);
-    for i in (0..16).rev() {
-        out.push(HEX[((h >> (4 * i)) & 15) as usize]);
-    }
-    out.push(b' ');
+    put_bits(out, fnv1a(&body));
     out.extend_from_slice(&body);
     out.push(b'\n');
 }

@@ -204,3 +204,39 @@ pub fn gpu_batch<R: Real>(
     )
     .expect("GPU run")
 }
+
+/// The binary under test, with the runtime dir that scripts/test.sh sets
+/// (it keeps the Vulkan loader quiet) and none of the developer knobs a test
+/// did not ask for (a test sets them after this).
+pub fn bin() -> std::process::Command {
+    quiet_loader();
+    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_gearlube-gpu"));
+    c.env(
+        "XDG_RUNTIME_DIR",
+        std::env::var_os("XDG_RUNTIME_DIR").unwrap(),
+    );
+    c.env_remove("GEARLUBE_UNSAFE_CHUNK");
+    c.env_remove("GEARLUBE_CHECK_SKEW");
+    c
+}
+
+/// Writes `text` to `dir/name` and returns the path.
+pub fn write(dir: &std::path::Path, name: &str, text: &str) -> std::path::PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// Runs a command that must succeed; its stderr.
+pub fn ok(c: &mut std::process::Command) -> String {
+    let o = c.output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8_lossy(&o.stderr).to_string()
+}
+
+/// A CSV's header and records.
+pub fn records(path: &std::path::Path) -> (Vec<String>, Vec<csv::StringRecord>) {
+    let mut r = csv::Reader::from_path(path).unwrap();
+    let h = r.headers().unwrap().iter().map(String::from).collect();
+    (h, r.records().map(|x| x.unwrap()).collect())
+}
