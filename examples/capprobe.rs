@@ -7,7 +7,7 @@ use gearlube_gpu::engine::{layout, loop_shape};
 use gearlube_gpu::gpu::*;
 use gearlube_gpu::model::*;
 use gearlube_gpu::schedule::Lane;
-use gearlube_gpu::stepping::Stepping;
+use gearlube_gpu::stepping::{ContactEvents, Stepping};
 
 fn lane(fourier: bool, rpm: f64) -> Lane {
     Lane {
@@ -48,6 +48,7 @@ fn works(gpu: &Gpu, k: &Kernel<f32>, l: &Lane, sim: &Simulation, ns: u32, chunk:
             shape: loop_shape(l, sim, ns),
             start: &st,
             stepping: sim.stepping,
+            events: sim.contact_events,
             points: sim.diag.poincare_points,
             orders: &sim.diag.orders_m(),
             lyapunov: None,
@@ -73,8 +74,12 @@ fn main() {
             (1, true, 3011.0),
             (1, true, 6000.0),
         ] {
+            // contact events stepped: where nothing crosses (this lane stays
+            // in contact), the located scheme takes the same iterations, and
+            // the runner budgets the worst case of its legs instead
             let sim = Simulation {
                 stepping,
+                contact_events: ContactEvents::Stepped,
                 ..Default::default()
             };
             let l = lane(fourier, rpm);

@@ -27,8 +27,6 @@ struct Run {
 // under a lane mask, so without this DNF paid for the film and fourier30 terms.
 // 0xFFFFFFFF: not specialised, each instance's own flags (mixed batches).
 override FLAGS: u32 = 0xFFFFFFFFu;
-// 0: sample-locked, 1: mesh-locked (src/stepping)
-override STEPPING: u32 = 0u;
 // the section observer compiled in
 override POINCARE: bool = false;
 // the Lyapunov shadow compiled in
@@ -39,13 +37,25 @@ override LYAPUNOV: bool = false;
 struct State {
     e: real,
     v: real,
-    // DTE'' at (e, v), mesh-locked
+    // DTE'' at (e, v) in `region` (mesh-locked; sample-locked: the region)
     a: real,
     // the Lyapunov shadow (observe/lyapunov.wgsl)
     sh_e: real,
     sh_v: real,
     sh_a: real,
     sh_sum: real,
+    // mesh-locked: instance and shadow where both were last known at one
+    // time (the step's start, or the shadow's), for the window's last
+    // partial cycle
+    mk_e: real,
+    mk_v: real,
+    mk_sh_e: real,
+    mk_sh_v: real,
+    // the legs' time into the step, and their redo targets' (Traj)
+    tau: real,
+    tgt_tau: real,
+    sh_tau: real,
+    sh_tgt_tau: real,
     acc: Acc,
     // the integration's phase and cycles (sample-locked: also the clock's)
     psi: u32,
@@ -56,7 +66,7 @@ struct State {
     s_psi: u32,
     s_cycles: u32,
     // mesh-locked: the piece of a segment the integration is in; `planned`
-    // bit 0: the piece is valid, bit 1: `a` is
+    // bit 0: the piece is valid, bit 1: `a` and `region` are
     pc_k: u32,
     pc_u0: u32,
     pc_end: u32,
@@ -72,6 +82,18 @@ struct State {
     lane: u32,
     // the shadow runs
     sh_on: u32,
+    // the instance's and the shadow's legs through their step
+    // (stepping/events.wgsl `Traj`)
+    region: u32,
+    q: u32,
+    tgt: u32,
+    next: u32,
+    n: u32,
+    sh_region: u32,
+    sh_q: u32,
+    sh_tgt: u32,
+    sh_next: u32,
+    sh_n: u32,
     _pad: u32,
 }
 
@@ -80,6 +102,9 @@ struct State {
 @group(0) @binding(2) var<storage, read> speeds: array<Speed>;
 @group(0) @binding(3) var<storage, read_write> states: array<State>;
 @group(0) @binding(4) var<storage, read_write> metrics: array<Metrics>;
+// steps that reached CROSSING_CAP and were finished stepped (one counter
+// for the whole batch: rare, and the manifest reports the total)
+@group(0) @binding(13) var<storage, read_write> capped_steps: array<atomic<u32>>;
 
 fn instance_index(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
     return gid.x + gid.y * nwg.x * WORKGROUP;
@@ -91,9 +116,9 @@ fn diverged_row() -> Metrics {
 
 // The operating point's observers finish into its row; (e, v): where the
 // instance is, beside the shadow.
-fn finish_point(p: Params, row: u32, acc: Acc, ord: OrderSet, sec: u32, sh: Shadow, e: real, v: real) {
+fn finish_point(p: Params, row: u32, acc: Acc, ord: OrderSet, sec: u32, sum: real, she: real, shv: real, e: real, v: real) {
     if LYAPUNOV {
-        lyap_sums[row] = shadow_finish(sh, e, v, inv_omega_n(p));
+        lyap_sums[row] = shadow_finish(sum, she, shv, e, v, inv_omega_n(p));
     }
     metrics[row] = acc_finish(acc, p, run.n_average);
     if ORDER_COUNT > 0u {
@@ -112,14 +137,16 @@ fn finish_point(p: Params, row: u32, acc: Acc, ord: OrderSet, sec: u32, sh: Shad
 fn sample_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
     var sp = speeds[p.speed_first + (*st).speed_k];
     let total = run.n_discard + run.n_average;
-    var e = (*st).e;
-    var v = (*st).v;
+    var base = Traj((*st).e, (*st).v, 0.0, 0.0, 0.0, (*st).region, 0u, 0u, 0u, 0u);
+    var known = ((*st).planned & 2u) != 0u;
     var clock = Clock((*st).psi, (*st).psi_frac, (*st).cycles);
     var acc = (*st).acc;
     var ord = orders_load(inst);
     var sec = (*st).sec_count;
-    var sh = Shadow((*st).sh_e, (*st).sh_v, (*st).sh_a, (*st).sh_sum);
+    var sh = Traj((*st).sh_e, (*st).sh_v, (*st).sh_a, 0.0, 0.0, (*st).sh_region, 0u, 0u, 0u, 0u);
+    var sum = (*st).sh_sum;
     var sh_on = (*st).sh_on != 0u;
+    var capped = 0u;
     let inv_wn = inv_omega_n(p);
     var left = run.chunk;
     var bad = 0u;
@@ -133,34 +160,42 @@ fn sample_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
         // k counts the samples actually done: should a driver cut a loop
         // short, the point stays unfinished and the host reports it
         var k = 1u;
-        // the first stage of a segment's first step; later ones come from
-        // the step before (rk4_sample)
-        var a = forces(p, clock.psi, sp.omega_p, e, v).accel;
+        // the first stage of a segment's first step (in the region the
+        // trajectory is in); later ones come from the step before
+        if !known {
+            base.region = region_of(p, base.e);
+            known = true;
+        }
+        let fr0 = Frame(clock.psi, 0u, 0.0, sp.omega_p, false, 0u, 0u);
+        base.a = forces_region(p, fr0, 0u, clock.psi, mesh_at(p, phase_real(clock.psi), sp.omega_p), base.region, base.e, base.v).accel;
         if in_discard {
             for (; k <= seg; k++) {
-                rk4_sample(p, sp, run.substeps, &clock, &e, &v, &a, false, row, &sec, &sh, false);
-                bad = select(bad, (*st).sample + k, bad == 0u && !is_sane(p, e, v));
+                rk4_sample(p, sp, run.substeps, &clock, &base, false, row, &sec, &sh, false, &capped);
+                bad = select(bad, (*st).sample + k, bad == 0u && !is_sane(p, base.e, base.v));
             }
-            acc_start_average(&acc, e);
+            acc_start_average(&acc, base.e);
         } else {
             if LYAPUNOV && !sh_on {
                 // the averaging window starts here
-                sh = shadow_start(e, v);
+                sh = shadow_start(base.e, base.v);
+                sum = 0.0;
+                sh.region = region_of(p, sh.e);
                 sh.a = forces(p, clock.psi, sp.omega_p, sh.e, sh.v).accel;
                 sh_on = true;
             }
             for (; k <= seg; k++) {
                 let c0 = clock.cycles;
-                let f = rk4_sample(p, sp, run.substeps, &clock, &e, &v, &a, true, row, &sec, &sh, true);
+                let f = rk4_sample(p, sp, run.substeps, &clock, &base, true, row, &sec, &sh, true, &capped);
                 if LYAPUNOV && clock.cycles != c0 {
-                    shadow_renormalize(&sh, e, v, inv_wn);
+                    shadow_renormalize(&sh, &sum, base.e, base.v, inv_wn);
+                    sh.region = region_of(p, sh.e);
                     sh.a = forces(p, clock.psi, sp.omega_p, sh.e, sh.v).accel;
                 }
                 let j = (*st).sample + k;
-                bad = select(bad, j, bad == 0u && !is_sane(p, e, v));
-                acc_add(&acc, p, j - run.n_discard, e, f);
+                bad = select(bad, j, bad == 0u && !is_sane(p, base.e, base.v));
+                acc_add(&acc, p, j - run.n_discard, base.e, f);
                 if ORDER_COUNT > 0u {
-                    orders_add(&ord, j - run.n_discard, e - acc.e_ref, clock.cycles, clock.psi);
+                    orders_add(&ord, j - run.n_discard, base.e - acc.e_ref, clock.cycles, clock.psi);
                 }
             }
         }
@@ -174,8 +209,9 @@ fn sample_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
             break;
         }
         if (*st).sample == total {
-            finish_point(p, row, acc, ord, sec, sh, e, v);
+            finish_point(p, row, acc, ord, sec, sum, sh.e, sh.v, base.e, base.v);
             sh_on = false;
+            known = false;
             (*st).speed_k = (*st).speed_k + 1u;
             (*st).sample = 0u;
             if (*st).speed_k == p.speed_count {
@@ -183,47 +219,63 @@ fn sample_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
                 break;
             }
             sp = speeds[p.speed_first + (*st).speed_k];
-            acc_reset(&acc, e);
+            acc_reset(&acc, base.e);
             ord = orders_clear();
             sec = 0u;
             clock.frac = 0u;
         }
     }
-    (*st).e = e;
-    (*st).v = v;
+    (*st).e = base.e;
+    (*st).v = base.v;
+    (*st).region = base.region;
+    (*st).planned = select(0u, 2u, known);
     (*st).psi = clock.psi;
     (*st).psi_frac = clock.frac;
     (*st).cycles = clock.cycles;
     (*st).acc = acc;
     (*st).sec_count = sec;
-    store_shadow(st, sh, sh_on);
+    store_shadow(st, sh, sum, sh_on);
     if ORDER_COUNT > 0u {
         orders_store(inst, ord);
     }
+    if capped > 0u {
+        atomicAdd(&capped_steps[0], capped);
+    }
 }
 
-fn store_shadow(st: ptr<function, State>, sh: Shadow, on: bool) {
+fn store_shadow(st: ptr<function, State>, sh: Traj, sum: real, on: bool) {
     (*st).sh_e = sh.e;
     (*st).sh_v = sh.v;
     (*st).sh_a = sh.a;
-    (*st).sh_sum = sh.sum;
+    (*st).sh_sum = sum;
+    (*st).sh_region = sh.region;
+    (*st).sh_q = sh.q;
+    (*st).sh_tau = sh.tau;
+    (*st).sh_tgt_tau = sh.tgt_tau;
+    (*st).sh_tgt = sh.tgt;
+    (*st).sh_next = sh.next;
+    (*st).sh_n = sh.n;
     (*st).sh_on = select(0u, 1u, on);
 }
 
 // Segmented like the sample-locked loop (discard, average, the point's
 // end), so finishing a point and changing speed stay out of the hot loop.
-// Inside a segment one iteration is one step: the steps of a sample interval
-// vary from lane to lane (a cut adds one), and a lockstep loop over samples
-// would pay each lane's extra step for all of them. The step that holds a
-// sample reads it off its Hermite interpolant (cheap: the force peaks are
-// taken at the step ends, so a sample needs no force evaluation). The same
-// steps in the same order as the CPU twin.
+// Inside a segment one iteration is one leg (stepping/events.wgsl) of the
+// instance and one of its shadow: a whole step where nothing crosses, a
+// trial or a redo where something does. The legs of a sample interval vary
+// from lane to lane (a cut adds a step, a crossing two legs), and a
+// lockstep loop over samples would pay each lane's extra legs for all of
+// them. The leg that holds a sample reads it off its Hermite interpolant
+// (cheap: the force peaks are taken at the leg ends, so a sample needs no
+// force evaluation). The same legs in the same order as the CPU twin.
 fn mesh_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
     var sp = speeds[p.speed_first + (*st).speed_k];
     let total = run.n_discard + run.n_average;
-    var e = (*st).e;
-    var v = (*st).v;
-    var a = (*st).a;
+    let located = EVENTS == 1u;
+    var base = Traj((*st).e, (*st).v, (*st).a, (*st).tau, (*st).tgt_tau, (*st).region, (*st).q, (*st).tgt, (*st).next, (*st).n);
+    var sh = Traj((*st).sh_e, (*st).sh_v, (*st).sh_a, (*st).sh_tau, (*st).sh_tgt_tau, (*st).sh_region, (*st).sh_q, (*st).sh_tgt, (*st).sh_next, (*st).sh_n);
+    var sum = (*st).sh_sum;
+    var mk = vec4<real>((*st).mk_e, (*st).mk_v, (*st).mk_sh_e, (*st).mk_sh_v);
     var u = (*st).psi;
     var cyc = (*st).cycles;
     var clock = Clock((*st).s_psi, (*st).psi_frac, (*st).s_cycles);
@@ -233,8 +285,8 @@ fn mesh_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
     var acc = (*st).acc;
     var ord = orders_load(inst);
     var sec = (*st).sec_count;
-    var sh = Shadow((*st).sh_e, (*st).sh_v, (*st).sh_a, (*st).sh_sum);
     var sh_on = (*st).sh_on != 0u;
+    var capped = 0u;
     let inv_wn = inv_omega_n(p);
     var left = run.chunk;
     var bad = 0u;
@@ -246,20 +298,28 @@ fn mesh_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
         let seg = min(left, select(total, run.n_discard, in_discard) - (*st).sample);
         let row = p.out_first + (*st).speed_k;
         if !a_valid {
-            a = forces_locked(p, sp.seg_regime[segment_of(sp, u)], u, sp.omega_p, e, v).accel;
+            base.region = region_of(p, base.e);
+            base.a = forces_locked(p, sp.seg_regime[segment_of(sp, u)], u, sp.omega_p, base.e, base.v).accel;
             a_valid = true;
+            mk = vec4<real>(base.e, base.v, sh.e, sh.v);
         }
         if LYAPUNOV && !in_discard && !sh_on {
-            // the averaging window starts here, at the integration's
-            // boundary (ahead of its first sample by less than a step)
+            // the averaging window starts here, at the integration's state
+            // (ahead of its first sample by less than a step, inside a step
+            // a crossing split)
             let b = select(u, piece_step(pc).x, planned);
-            sh = shadow_start(e, v);
-            sh.a = forces_locked(p, sp.seg_regime[segment_of(sp, b)], b, sp.omega_p, sh.e, sh.v).accel;
+            sh = shadow_start(base.e, base.v);
+            sum = 0.0;
+            sh.region = region_of(p, sh.e);
+            sh.q = base.q;
+            sh.tau = base.tau;
+            sh.a = forces_locked(p, sp.seg_regime[segment_of(sp, b)], b + base.q, sp.omega_p, sh.e, sh.v).accel;
             sh_on = true;
+            mk = vec4<real>(base.e, base.v, sh.e, sh.v);
         }
         // the last sample's state (where the next speed starts)
-        var es = e;
-        var vs = v;
+        var es = base.e;
+        var vs = base.v;
         // samples done in this segment, and the next one's clock
         var k = 0u;
         var s = clock;
@@ -275,61 +335,63 @@ fn mesh_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
             }
             let flags = sp.seg_regime[pc.k];
             let ba = piece_step(pc);
-            // the sample is ahead of the boundary by less than a cycle
-            let rel = s.psi - ba.x;
-            let holds = rel < ba.y || (rel == ba.y && s.frac == 0u);
             let end_flags = select(flags, sp.seg_regime[(pc.k + 1u) % sp.n_seg], pc.j + 1u == pc.n);
-            let h = real(ba.y) * sp.h_unit;
-            let ms = step_meshes(p, sp.omega_p, ba.x, ba.y);
-            let stp = rk4_step_mesh(p, flags, end_flags, ms, h, e, v, a);
-            let keep = holds && i == total;
-            if holds {
-                let th = (real(rel) + real(s.frac) * PHASE_SCALE) / real(ba.y);
-                let x = hermite(e, v, stp.e, stp.v, h, th);
-                es = x.x;
-                vs = x.y;
-                bad = select(bad, i, bad == 0u && !is_sane(p, es, vs));
-                if !in_discard {
-                    acc_add_sample(&acc, p, i - run.n_discard, es, contact_state(p, es));
-                    if ORDER_COUNT > 0u {
-                        orders_add(&ord, i - run.n_discard, es - acc.e_ref, s.cycles, s.psi);
+            let fr = Frame(ba.x, ba.y, real(ba.y) * sp.h_unit, sp.omega_p, true, flags, end_flags);
+            // the sample is ahead of the step's start by less than a cycle
+            let rel = s.psi - ba.x;
+            var keep = false;
+            if base.q != ba.y {
+                let lo = leg(p, fr, &base, located);
+                capped = capped + select(0u, 1u, lo.capped);
+                let holds = lo.accepted && leg_holds(lo.q0, lo.q1, rel, s.frac);
+                keep = holds && i == total;
+                if holds {
+                    let th = leg_theta(fr, lo, rel, s.frac);
+                    let x = hermite(lo.e0, lo.v0, base.e, base.v, lo.h, th);
+                    es = x.x;
+                    vs = x.y;
+                    bad = select(bad, i, bad == 0u && !is_sane(p, es, vs));
+                    if !in_discard {
+                        acc_add_sample(&acc, p, i - run.n_discard, es, contact_state(p, es));
+                        if ORDER_COUNT > 0u {
+                            orders_add(&ord, i - run.n_discard, es - acc.e_ref, s.cycles, s.psi);
+                        }
                     }
+                    clock = s;
+                    clock_advance(sp, &s);
+                    k = k + 1u;
                 }
-                clock = s;
-                clock_advance(sp, &s);
-                k = k + 1u;
+                // a leg's end belongs to the interval of the next sample
+                // after it: averaged or not
+                let averaged = select(i > run.n_discard, i >= run.n_discard && i < total, holds);
+                if lo.accepted && !keep && averaged {
+                    acc_add_peaks(&acc, abs(lo.f.f_en), abs(lo.f.f_hn), abs(lo.f.t_mp));
+                }
+                if POINCARE {
+                    let cycle_start = lo.accepted && !keep && lo.q1 == ba.y && pc.j + 1u == pc.n && pc.end == 0u;
+                    poincare_add(row, &sec, base.e, base.v, cycle_start && averaged);
+                }
             }
-            // a step's end belongs to the interval of the next sample after
-            // it: averaged or not
-            let averaged = select(i > run.n_discard, i >= run.n_discard && i < total, holds);
-            let cycle_start = !keep && pc.j + 1u == pc.n && pc.end == 0u;
-            if !keep {
-                if averaged {
-                    acc_add_peaks(&acc, abs(stp.f.f_en), abs(stp.f.f_hn), abs(stp.f.t_mp));
-                }
-                if LYAPUNOV && sh_on {
-                    // the shadow takes the instance's step, in the same regime
-                    let ss = rk4_step_mesh(p, flags, end_flags, ms, h, sh.e, sh.v, sh.a);
-                    sh.e = ss.e;
-                    sh.v = ss.v;
-                    sh.a = ss.f.accel;
-                }
-                e = stp.e;
-                v = stp.v;
-                a = stp.f.accel;
+            if LYAPUNOV && sh_on && !keep && sh.q != ba.y {
+                // the shadow takes the instance's step, its own legs
+                let lo = leg(p, fr, &sh, located);
+                capped = capped + select(0u, 1u, lo.capped);
+            }
+            if !keep && base.q == ba.y && (!(LYAPUNOV && sh_on) || sh.q == ba.y) {
                 pc.j = pc.j + 1u;
+                begin_step(&base);
+                begin_step(&sh);
                 if pc.j == pc.n {
                     u = pc.end;
                     planned = false;
                     cyc = cyc + select(0u, 1u, pc.end == 0u);
                     if LYAPUNOV && sh_on && pc.end == 0u {
-                        shadow_renormalize(&sh, e, v, inv_wn);
+                        shadow_renormalize(&sh, &sum, base.e, base.v, inv_wn);
+                        sh.region = region_of(p, sh.e);
                         sh.a = forces_locked(p, end_flags, 0u, sp.omega_p, sh.e, sh.v).accel;
                     }
                 }
-            }
-            if POINCARE {
-                poincare_add(row, &sec, stp.e, stp.v, cycle_start && averaged);
+                mk = vec4<real>(base.e, base.v, sh.e, sh.v);
             }
         }
         (*st).sample = (*st).sample + k;
@@ -345,11 +407,12 @@ fn mesh_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
             break;
         }
         if (*st).sample == total {
-            finish_point(p, row, acc, ord, sec, sh, e, v);
+            // the window's last partial cycle from where instance and
+            // shadow were last known together
+            finish_point(p, row, acc, ord, sec, sum, mk.z, mk.w, mk.x, mk.y);
             sh_on = false;
             // the next speed starts at this sample
-            e = es;
-            v = vs;
+            base = Traj(es, vs, 0.0, 0.0, 0.0, 0u, 0u, 0u, 0u, 0u);
             u = clock.psi;
             cyc = clock.cycles;
             planned = false;
@@ -361,15 +424,26 @@ fn mesh_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
                 break;
             }
             sp = speeds[p.speed_first + (*st).speed_k];
-            acc_reset(&acc, e);
+            acc_reset(&acc, base.e);
             ord = orders_clear();
             sec = 0u;
             clock.frac = 0u;
         }
     }
-    (*st).e = e;
-    (*st).v = v;
-    (*st).a = a;
+    (*st).e = base.e;
+    (*st).v = base.v;
+    (*st).a = base.a;
+    (*st).region = base.region;
+    (*st).q = base.q;
+    (*st).tau = base.tau;
+    (*st).tgt_tau = base.tgt_tau;
+    (*st).tgt = base.tgt;
+    (*st).next = base.next;
+    (*st).n = base.n;
+    (*st).mk_e = mk.x;
+    (*st).mk_v = mk.y;
+    (*st).mk_sh_e = mk.z;
+    (*st).mk_sh_v = mk.w;
     (*st).psi = u;
     (*st).cycles = cyc;
     (*st).s_psi = clock.psi;
@@ -384,31 +458,53 @@ fn mesh_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
     (*st).planned = select(0u, 1u, planned) | select(0u, 2u, a_valid);
     (*st).acc = acc;
     (*st).sec_count = sec;
-    store_shadow(st, sh, sh_on);
+    store_shadow(st, sh, sum, sh_on);
     if ORDER_COUNT > 0u {
         orders_store(inst, ord);
     }
+    if capped > 0u {
+        atomicAdd(&capped_steps[0], capped);
+    }
 }
 
-@compute @workgroup_size(WORKGROUP)
-fn integrate(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+// One entry point per stepping (src/stepping), so that a pipeline compiles
+// only its own loop: software drivers inline every call of an entry point
+// before they fold the constants that make the other one dead.
+fn lane_start(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
     let i = instance_index(gid, nwg);
-    if i >= run.n_instances {
-        return;
+    if i >= run.n_instances || states[i].lane != LANE_RUNNING {
+        return 0xFFFFFFFFu;
     }
-    var st = states[i];
-    if st.lane != LANE_RUNNING {
-        return;
-    }
+    return i;
+}
+
+fn lane_params(i: u32) -> Params {
     var p = params[i];
     if FLAGS != 0xFFFFFFFFu {
         p.flags = FLAGS;
     }
-    if STEPPING == 0u {
-        sample_locked_run(i, &st, p);
-    } else {
-        mesh_locked_run(i, &st, p);
+    return p;
+}
+
+@compute @workgroup_size(WORKGROUP)
+fn integrate_sample_locked(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = lane_start(gid, nwg);
+    if i == 0xFFFFFFFFu {
+        return;
     }
+    var st = states[i];
+    sample_locked_run(i, &st, lane_params(i));
+    states[i] = st;
+}
+
+@compute @workgroup_size(WORKGROUP)
+fn integrate_mesh_locked(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = lane_start(gid, nwg);
+    if i == 0xFFFFFFFFu {
+        return;
+    }
+    var st = states[i];
+    mesh_locked_run(i, &st, lane_params(i));
     states[i] = st;
 }
 

@@ -128,6 +128,9 @@ struct Regime {
     locked: bool,
     sign_new: real,
     sign_old: real,
+    // the film's saturation: 0 from the gap, or FILM_FORCED with the
+    // saturated flanks' bits
+    film: u32,
 }
 
 struct Forces {
@@ -243,7 +246,7 @@ fn contact_state(p: Params, e: real) -> u32 {
 }
 
 fn regime_at(p: Params, double: bool, e: real) -> Regime {
-    return Regime(contact_state(p, e), double, false, 0.0, 0.0);
+    return Regime(contact_state(p, e), double, false, 0.0, 0.0, 0u);
 }
 
 fn elastic_force(p: Params, contact: u32, k: real, e: real, v: real) -> real {
@@ -307,10 +310,18 @@ fn film_phi_poly(z: real) -> real {
 }
 
 fn gap_at(p: Params, x: real) -> Gap {
-    let h = max(x, p.h_min);
+    return gap_of(max(x, p.h_min));
+}
+
+fn gap_of(h: real) -> Gap {
     let ih = 1.0 / h;
     let ish = sqrt(h) * ih;
     return Gap(ish, ish * ih);
+}
+
+// (branch-free: lanes in both states pay for one square root, not two)
+fn gap_in(p: Params, x: real, film: u32, sat: u32) -> Gap {
+    return gap_of(select(max(x, p.h_min), p.h_min, (film & sat) != 0u));
 }
 
 // (squeeze part, entraining part) of one pair
@@ -359,7 +370,7 @@ fn forces_in(p: Params, reg: Regime, mesh: Mesh, e: real, v: real) -> Forces {
     let in_contact_film = (p.flags & FLAG_FILM_IN_CONTACT) != 0u;
     let apart = reg.contact == CONTACT_APART;
     let x_drive = select(p.h_min, -(e + p.delta_s), apart);
-    let g_drive = gap_at(p, x_drive);
+    let g_drive = gap_in(p, x_drive, reg.film, FILM_SAT_DRIVE);
     if has_film && (apart || (in_contact_film && reg.contact == CONTACT_DRIVE)) {
         let f1 = film_force(p, pair_new, g_drive, -v);
         f_sq = f_sq + f1.x;
@@ -372,7 +383,7 @@ fn forces_in(p: Params, reg: Regime, mesh: Mesh, e: real, v: real) -> Forces {
     }
     let both = (p.flags & FLAG_FILMS_BOTH) != 0u;
     let x_back = select(p.h_min, e + p.delta_s + 2.0 * p.b, apart);
-    let g_back = gap_at(p, x_back);
+    let g_back = gap_in(p, x_back, reg.film, FILM_SAT_BACK);
     if has_film && both && (apart || (in_contact_film && reg.contact == CONTACT_BACK)) {
         let f1 = film_force(p, pair_new, g_back, v);
         f_sq = f_sq - f1.x;

@@ -1,9 +1,10 @@
 //! `gearlube-gpu bench`: the throughput table on the user's own machine,
 //! the same code as `benches/throughput.rs` and the README's tables.
 //!
-//! Each measurement integrates N instances of one model (η = 0.25 Pa s,
-//! speeds spread over 1000–7000 rpm, one RK4 step per sample, half of S
-//! samples discarded) through the engine, as `grid` does, and is repeated;
+//! Each measurement integrates N instances of one model (the `Grid`: by
+//! default η = 0.25 Pa s, speeds spread over 1000–7000 rpm; one RK4 step
+//! per sample, half of S samples discarded) under one stepping scheme
+//! through the engine, as `grid` does, and is repeated;
 //! the pipelines are compiled by a warm-up run first and the engine's timer
 //! excludes building them (`RunInfo::compile_s`). The CPU path (f64 RK4 on
 //! all cores) runs min(N, 4096) instances: its cost per instance-step does
@@ -16,13 +17,40 @@
 //! naga's IR of the kernel (`gpu::flops`), a range over the two sides of
 //! its branches; GFLOP/s is reported at both ends.
 
-use crate::config::{Precision, Simulation, Substeps};
+use crate::config::{Precision, Simulation, Starts, Substeps};
 use crate::engine::{self, Backend};
 use crate::gpu::{AdapterDesc, Gpu, flops};
 use crate::model::{Model, Options, Physical};
-use crate::schedule::Lane;
+use crate::schedule::{Lane, starts};
+use crate::stepping::{ContactEvents, Stepping};
 use anyhow::Result;
 use serde::Serialize;
+
+/// The instances a measurement integrates.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Grid {
+    /// η = 0.25 Pa s, speeds spread over 1000–7000 rpm, from static
+    /// equilibrium (about a third of them separate)
+    Spread,
+    /// the attractor census's: points spread over 1500–7000 rpm and
+    /// 0.02–5.2 Pa s (log), 32 starts each from the default box; the flanks
+    /// impact in most
+    Impacting,
+    /// 3000–3300 rpm near 0.25 Pa s from static equilibrium: the flanks
+    /// never part
+    Contact,
+}
+
+impl Grid {
+    pub fn name(self) -> &'static str {
+        match self {
+            Grid::Spread => "spread",
+            Grid::Impacting => "impacting",
+            Grid::Contact => "contact",
+        }
+    }
+}
 
 /// What to measure.
 #[derive(Clone, Debug)]
@@ -35,6 +63,10 @@ pub struct Spec {
     pub precisions: Vec<Precision>,
     pub repeat: usize,
     pub adapter: Option<String>,
+    pub stepping: Stepping,
+    /// each measured in turn, so their ratio comes from one run
+    pub events: Vec<ContactEvents>,
+    pub grid: Grid,
 }
 
 impl Default for Spec {
@@ -47,6 +79,9 @@ impl Default for Spec {
             precisions: vec![Precision::F32, Precision::F64],
             repeat: 3,
             adapter: None,
+            stepping: Stepping::MeshLocked,
+            events: vec![ContactEvents::Located],
+            grid: Grid::Spread,
         }
     }
 }
@@ -58,6 +93,9 @@ pub const CPU_INSTANCES: usize = 4096;
 #[derive(Clone, Debug, Serialize)]
 pub struct Entry {
     pub model: String,
+    pub stepping: String,
+    pub contact_events: String,
+    pub grid: String,
     pub instances: usize,
     pub samples: u32,
     pub backend: String,
@@ -75,8 +113,11 @@ pub struct Entry {
     pub flops_per_step_max: u64,
     pub gflops_min: f64,
     pub gflops_max: f64,
-    /// steps_per_s against the CPU path's for the same model and N
+    /// steps_per_s against the CPU path's for the same model, N and scheme
     pub vs_cpu: Option<f64>,
+    /// wall time against the same measurement with contact events stepped,
+    /// where both were measured
+    pub vs_stepped: Option<f64>,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -90,30 +131,86 @@ pub struct Report {
     pub entries: Vec<Entry>,
 }
 
-pub const FLOPS_METHOD: &str = "float + - * / per component, fma 2, other float built-ins 1, in naga's IR of one RK4 step of the kernel (rk4_stages, 2 meshes, the forces at the new state); min/max over the sides of its branches";
+pub const FLOPS_METHOD: &str = "float + - * / per component, fma 2, other float built-ins 1, in naga's IR of one RK4 step of the kernel (a leg: rk4_leg, 2 meshes, the forces at the new state, and with contact events located the crossing search); min/max over the sides of its branches";
 
-/// The benchmark's lanes: N instances of `model`, speeds spread evenly.
-pub fn lanes(model: Model, n: usize) -> Vec<Lane> {
-    (0..n)
-        .map(|i| Lane {
-            phys: Physical::default(),
-            opt: Options {
-                model,
-                ..Default::default()
-            },
-            speeds: vec![1000.0 + 6000.0 * i as f64 / n.max(1) as f64],
-            direction: None,
-            ..Default::default()
-        })
-        .collect()
+/// The benchmark's lanes: N instances of `model` on `grid`.
+pub fn lanes(model: Model, n: usize, grid: Grid) -> Vec<Lane> {
+    let opt = Options {
+        model,
+        ..Default::default()
+    };
+    let lane = |phys: Physical, rpm: f64| Lane {
+        phys,
+        opt,
+        speeds: vec![rpm],
+        direction: None,
+        ..Default::default()
+    };
+    let frac = |i: usize, m: usize| i as f64 / m.max(1) as f64;
+    match grid {
+        Grid::Spread => (0..n)
+            .map(|i| lane(Physical::default(), 1000.0 + 6000.0 * frac(i, n)))
+            .collect(),
+        Grid::Contact => (0..n)
+            .map(|i| {
+                let phys = Physical {
+                    viscosity: 0.25 + 0.01 * starts::halton(i as u64 + 1, 3),
+                    ..Physical::default()
+                };
+                lane(phys, 3000.0 + 300.0 * frac(i, n))
+            })
+            .collect(),
+        Grid::Impacting => {
+            let k = 32;
+            let points = n.div_ceil(k);
+            let st = Starts {
+                count: k as u32,
+                seed: 1,
+                ..Starts::default()
+            };
+            let mut out = Vec::with_capacity(points * k);
+            for j in 0..points {
+                let phys = Physical {
+                    viscosity: 0.02 * (5.2f64 / 0.02).powf(starts::halton(j as u64 + 1, 3)),
+                    ..Physical::default()
+                };
+                let rpm = 1500.0 + 5500.0 * starts::halton(j as u64 + 1, 2);
+                for (s, init) in starts::initials(&st, &phys).into_iter().enumerate() {
+                    out.push(Lane {
+                        point: j,
+                        start: s as u32,
+                        init,
+                        ..lane(phys.clone(), rpm)
+                    });
+                }
+            }
+            out.truncate(n);
+            out
+        }
+    }
 }
 
-pub fn sim(samples: u32, precision: Precision) -> Simulation {
+/// The simulation of a measurement: one substep a sample, except on the
+/// impacting grid, whose high viscosities need more (as the census config
+/// chooses them, `auto`).
+pub fn sim(
+    samples: u32,
+    precision: Precision,
+    stepping: Stepping,
+    events: ContactEvents,
+    grid: Grid,
+) -> Simulation {
     Simulation {
         discard: samples / 2,
         average: samples - samples / 2,
-        substeps: Substeps::Fixed(1),
+        substeps: if grid == Grid::Impacting {
+            Substeps::Auto
+        } else {
+            Substeps::Fixed(1)
+        },
         precision,
+        stepping,
+        contact_events: events,
         ..Default::default()
     }
 }
@@ -135,6 +232,7 @@ fn measure(
     spec: &Spec,
     gpu: Option<&Gpu>,
     precision: Precision,
+    events: ContactEvents,
     work: flops::Flops,
 ) -> Result<Entry> {
     let run_n = if gpu.is_some() {
@@ -142,12 +240,12 @@ fn measure(
     } else {
         n.min(CPU_INSTANCES)
     };
-    let l = lanes(model, run_n);
-    let s = sim(spec.samples, precision);
+    let l = lanes(model, run_n, spec.grid);
+    let s = sim(spec.samples, precision, spec.stepping, events, spec.grid);
     // the warm-up compiles the pipeline into the driver's cache
     engine::execute(
         &l[..l.len().min(64)],
-        &sim(8, precision),
+        &sim(8, precision, spec.stepping, events, spec.grid),
         gpu,
         &|_, _| {},
         &|| false,
@@ -164,6 +262,9 @@ fn measure(
     let rate = steps as f64 / min.max(1e-12);
     Ok(Entry {
         model: model.name().to_string(),
+        stepping: spec.stepping.name().into(),
+        contact_events: events.name().into(),
+        grid: spec.grid.name().into(),
         instances: n,
         samples: spec.samples,
         backend: if gpu.is_some() { "gpu" } else { "cpu" }.into(),
@@ -185,6 +286,7 @@ fn measure(
         gflops_min: rate * work.min as f64 / 1e9,
         gflops_max: rate * work.max as f64 / 1e9,
         vs_cpu: None,
+        vs_stepped: None,
     })
 }
 
@@ -220,26 +322,43 @@ pub fn run(spec: &Spec, progress: &dyn Fn(&Entry)) -> Result<Report> {
         }
     }
     let adapter = gpus.first().map(|(_, g)| g.desc.clone());
-    let work32 = flops::rk4_step::<f32>()?;
-    let work64 = flops::rk4_step::<f64>()?;
     let mut entries = vec![];
     for &model in &spec.models {
         for &n in &spec.instances {
-            let mut these = vec![];
-            for (p, g) in &gpus {
-                let w = if *p == Precision::F32 { work32 } else { work64 };
-                let e = measure(model, n, spec, Some(g), *p, w)?;
-                progress(&e);
-                these.push(e);
-            }
-            if want_cpu {
-                let e = measure(model, n, spec, None, Precision::F64, work64)?;
-                progress(&e);
-                let cpu_rate = e.steps_per_s;
-                for g in &mut these {
-                    g.vs_cpu = Some(g.steps_per_s / cpu_rate);
+            let mut these: Vec<Entry> = vec![];
+            for &ev in &spec.events {
+                let located = ev == ContactEvents::Located;
+                let work32 = flops::rk4_step::<f32>(located)?;
+                let work64 = flops::rk4_step::<f64>(located)?;
+                let mut gpu_entries = vec![];
+                for (p, g) in &gpus {
+                    let w = if *p == Precision::F32 { work32 } else { work64 };
+                    let e = measure(model, n, spec, Some(g), *p, ev, w)?;
+                    progress(&e);
+                    gpu_entries.push(e);
                 }
-                these.push(e);
+                if want_cpu {
+                    let e = measure(model, n, spec, None, Precision::F64, ev, work64)?;
+                    progress(&e);
+                    let cpu_rate = e.steps_per_s;
+                    for g in &mut gpu_entries {
+                        g.vs_cpu = Some(g.steps_per_s / cpu_rate);
+                    }
+                    gpu_entries.push(e);
+                }
+                these.extend(gpu_entries);
+            }
+            // located against stepped: the same backend and precision
+            let stepped: Vec<(String, String, f64)> = these
+                .iter()
+                .filter(|e| e.contact_events == "stepped")
+                .map(|e| (e.backend.clone(), e.precision.clone(), e.wall_s_min))
+                .collect();
+            for e in these.iter_mut().filter(|e| e.contact_events != "stepped") {
+                e.vs_stepped = stepped
+                    .iter()
+                    .find(|(b, p, _)| *b == e.backend && *p == e.precision)
+                    .map(|(_, _, w)| e.wall_s_min / w.max(1e-12));
             }
             entries.extend(these);
         }
@@ -267,12 +386,15 @@ pub fn table(r: &Report) -> String {
         r.cpu_threads,
         r.cpu_instances_cap
     ));
-    t.push_str("| model | N | samples | backend | precision | wall s (min / median) | instance-steps/s | GFLOP/s (min–max path) | vs CPU |\n");
-    t.push_str("|---|---|---|---|---|---|---|---|---|\n");
+    t.push_str("| model | grid | scheme | N | samples | backend | precision | wall s (min / median) | instance-steps/s | GFLOP/s (min–max path) | vs CPU | vs stepped |\n");
+    t.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for e in &r.entries {
         t.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {:.3} / {:.3} | {:.3e} | {:.1}–{:.1} | {} |\n",
+            "| {} | {} | {} {} | {} | {} | {} | {} | {:.3} / {:.3} | {:.3e} | {:.1}–{:.1} | {} | {} |\n",
             e.model,
+            e.grid,
+            e.stepping,
+            e.contact_events,
             e.instances,
             e.samples,
             e.backend,
@@ -283,6 +405,9 @@ pub fn table(r: &Report) -> String {
             e.gflops_min,
             e.gflops_max,
             e.vs_cpu
+                .map(|x| format!("{x:.2}x"))
+                .unwrap_or_else(|| "".into()),
+            e.vs_stepped
                 .map(|x| format!("{x:.2}x"))
                 .unwrap_or_else(|| "".into())
         ));

@@ -5,9 +5,12 @@
 //! value at the i-th point of a Halton sequence (the model axis in base 2,
 //! so that the models take turns; the others in bases 3, 5, 7, …), so a few
 //! samples already cover every model and the whole range of every axis.
-//! The reference also runs a Poincaré section and the Lyapunov shadow:
-//! where it is chaotic, trajectories legitimately diverge and only the
-//! statistics can agree, with the looser tolerances of `CHAOTIC`.
+//! Both sides run a Poincaré section and the Lyapunov shadow, whatever
+//! the config's `[diagnostics]`: where the reference is periodic, the GPU
+//! must find its period and its exponent (within `EXPONENT_REL` +
+//! `EXPONENT_ABS`), at impacting points as at contact points; where it is
+//! chaotic, trajectories legitimately diverge and only the statistics can
+//! agree, with the looser tolerances of `CHAOTIC`.
 
 use crate::config::{self, Axis, Config};
 use crate::engine::{self, Backend, Status};
@@ -16,7 +19,7 @@ use crate::observe::lyapunov::motion;
 use crate::observe::{Diagnostics, poincare};
 use crate::schedule::Lane;
 use crate::session::Failure;
-use crate::solver::rk45::{DEFAULT_RTOL, Rk45};
+use crate::solver::rk45::Rk45;
 use crate::solver::{Metrics, Start, Window, run_lane_observed};
 use rayon::prelude::*;
 use std::path::Path;
@@ -61,6 +64,21 @@ pub const CHAOTIC: [(&str, f64); 6] = [
     ("dte_min", 0.3),
     ("dte_max", 2e-2),
 ];
+
+/// The exponent where the reference is periodic: the GPU's within 3% +
+/// 20 1/s of it. Measured on configs/paper.toml and the impacting points
+/// of tests/events.rs (mesh-locked, contact located, GPU f32 against RK45
+/// at `REFERENCE_RTOL`): at most 1.7% + 4 1/s. With contact stepped, a
+/// straddled contact jump moved the instance and its shadow apart by far
+/// more than d0 and the exponent scattered by up to 92% at impacting
+/// points: there `check` reports, and fails on, the stepped map.
+pub const EXPONENT_REL: f64 = 0.03;
+pub const EXPONENT_ABS: f64 = 20.0;
+
+/// The reference's tolerance: RK45 at 1e-9 resolves its shadow's 1e-11 m
+/// offset to ~1e-3 a step, and its exponent scattered by 2% (MWF 3989 rpm
+/// 0.25 Pa s); at 1e-10 by 0.3%, for 1.5x the steps.
+pub const REFERENCE_RTOL: f64 = 1e-10;
 
 /// A metric of the table above by name.
 fn get(m: &Metrics<f64>, name: &str) -> f64 {
@@ -148,7 +166,7 @@ fn reference(cfg: &Config, lane: &Lane) -> Reference {
         cfg.sim.dt,
         1,
     )];
-    let mut st = Rk45::new(&p, cfg.sim.dt, DEFAULT_RTOL);
+    let mut st = Rk45::new(&p, cfg.sim.dt, REFERENCE_RTOL);
     let diag = Diagnostics {
         poincare_points: 64,
         harmonics: vec![],
@@ -189,13 +207,24 @@ pub fn run(path: &Path, samples: usize, adapter: Option<&str>) -> Result<(), Fai
     let gpu = crate::session::open_backend_for(&cfg, Backend::Gpu, adapter)?.expect("gpu backend");
     let mut gpu_lanes = lanes.clone();
     skew(&mut gpu_lanes)?;
-    let out = engine::execute(&gpu_lanes, &cfg.sim, Some(&gpu), &|_, _| {}, &|| false)?;
+    // a section and the exponent on the GPU too, to hold its periods and
+    // exponents to the reference's
+    let sim = crate::config::Simulation {
+        diag: Diagnostics {
+            poincare_points: cfg.sim.diag.poincare_points.max(64),
+            lyapunov: true,
+            ..cfg.sim.diag.clone()
+        },
+        ..cfg.sim.clone()
+    };
+    let out = engine::execute(&gpu_lanes, &sim, Some(&gpu), &|_, _| {}, &|| false)?;
     let refs: Vec<Reference> = lanes.par_iter().map(|l| reference(&cfg, l)).collect();
     println!(
-        "GPU ({}, {}, {} stepping) against CPU RK45 f64 (rtol {DEFAULT_RTOL:e}); relative differences:",
+        "GPU ({}, {}, {} stepping, contact {}) against CPU RK45 f64 (rtol {REFERENCE_RTOL:e}); relative differences:",
         gpu.desc.name,
         out.info.precision,
-        cfg.sim.stepping.name()
+        cfg.sim.stepping.name(),
+        cfg.sim.contact_events.name()
     );
     let extra = crate::schedule::extra_columns(axes);
     print!("{:>6} {:>9} {:>10}", "model", "rpm", "viscosity");
@@ -205,10 +234,11 @@ pub fn run(path: &Path, samples: usize, adapter: Option<&str>) -> Result<(), Fai
     for (name, _) in TOLERANCES {
         print!(" {name:>10}");
     }
-    println!("  reference motion");
+    println!("  GPU motion (1/s) | reference motion (1/s)");
     let mut worst = [[0.0f64; 6]; 2];
     let mut bad_status = false;
     let mut n_chaotic = 0;
+    let mut motion_fails: Vec<String> = vec![];
     for (i, lane) in lanes.iter().enumerate() {
         let row = &out.rows[i][0];
         let r = &refs[i];
@@ -240,8 +270,25 @@ pub fn run(path: &Path, samples: usize, adapter: Option<&str>) -> Result<(), Fai
             worst[chaotic as usize][j] = worst[chaotic as usize][j].max(d);
             print!(" {d:>10.2e}");
         }
+        let gx = row.diag.lyapunov.unwrap_or(f64::NAN);
+        let gclass = motion(row.diag.period, row.diag.lyapunov);
+        // a periodic reference: its period and exponent, as strictly at
+        // impacting points as where the flanks stay in contact
+        let mut mark = "";
+        if r.period > 0
+            && (row.diag.period != r.period
+                || !((gx - r.exponent).abs() <= EXPONENT_REL * r.exponent.abs() + EXPONENT_ABS))
+        {
+            mark = " !";
+            motion_fails.push(format!(
+                "{} {} rpm: {gclass} ({gx:.0} 1/s) where the reference is {class} ({:.0} 1/s)",
+                lane.opt.model.name(),
+                lane.speeds[0],
+                r.exponent
+            ));
+        }
         println!(
-            "  {class} ({:.0} 1/s){}",
+            "  {gclass} ({gx:.0}) | {class} ({:.0}){}{mark}",
             r.exponent,
             if chaotic { " *" } else { "" }
         );
@@ -270,6 +317,17 @@ pub fn run(path: &Path, samples: usize, adapter: Option<&str>) -> Result<(), Fai
                 ));
             }
         }
+    }
+    if !motion_fails.is_empty() {
+        println!(
+            "! periodic reference: period or exponent (tolerance {:.0}% + {EXPONENT_ABS} 1/s) differ",
+            EXPONENT_REL * 100.0
+        );
+        fails.push(format!(
+            "{} periodic points differ in period or exponent: {}",
+            motion_fails.len(),
+            motion_fails.join("; ")
+        ));
     }
     if bad_status {
         fails.push("an instance diverged on one side".into());

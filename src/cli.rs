@@ -187,9 +187,50 @@ pub enum Command {
         /// Print the report as JSON on stdout (the fields the README lists), the table on stderr
         #[arg(long)]
         json: bool,
+        /// Stepping scheme of every measurement
+        #[arg(long, value_enum, default_value_t = SteppingArg::MeshLocked)]
+        stepping: SteppingArg,
+        /// Contact events (stepped, located; repeat the flag: each measured, located against stepped in the same run)
+        #[arg(long = "contact-events", value_enum, default_values_t = [EventsArg::Located])]
+        contact_events: Vec<EventsArg>,
+        /// The instances measured: spread (η 0.25, 1000–7000 rpm), impacting (the census's box of starts over the viscosity–speed map), contact (flanks never part)
+        #[arg(long, value_enum, default_value_t = crate::bench::Grid::Spread)]
+        grid: crate::bench::Grid,
     },
     /// List the GPU adapters wgpu can see
     Devices,
+}
+
+/// `bench --stepping`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum SteppingArg {
+    SampleLocked,
+    MeshLocked,
+}
+
+impl From<SteppingArg> for crate::stepping::Stepping {
+    fn from(s: SteppingArg) -> Self {
+        match s {
+            SteppingArg::SampleLocked => crate::stepping::Stepping::SampleLocked,
+            SteppingArg::MeshLocked => crate::stepping::Stepping::MeshLocked,
+        }
+    }
+}
+
+/// `bench --contact-events`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum EventsArg {
+    Stepped,
+    Located,
+}
+
+impl From<EventsArg> for crate::stepping::ContactEvents {
+    fn from(e: EventsArg) -> Self {
+        match e {
+            EventsArg::Stepped => crate::stepping::ContactEvents::Stepped,
+            EventsArg::Located => crate::stepping::ContactEvents::Located,
+        }
+    }
 }
 
 /// The config's identity for checkpoints and shards (the command, with
@@ -648,6 +689,9 @@ fn bench(
     precisions: &[String],
     repeat: usize,
     json: bool,
+    stepping: crate::stepping::Stepping,
+    events: &[crate::stepping::ContactEvents],
+    grid: crate::bench::Grid,
 ) -> Result<(), Failure> {
     let models = models
         .iter()
@@ -680,11 +724,21 @@ fn bench(
         precisions,
         repeat,
         adapter: b.adapter.clone(),
+        stepping,
+        events: events.to_vec(),
+        grid,
     };
     let report = crate::bench::run(&spec, &|e| {
         eprintln!(
-            "bench: {} N={} {} {}: {:.3e} instance-steps/s",
-            e.model, e.instances, e.backend, e.precision, e.steps_per_s
+            "bench: {} {} {} {} N={} {} {}: {:.3e} instance-steps/s",
+            e.model,
+            e.grid,
+            e.stepping,
+            e.contact_events,
+            e.instances,
+            e.backend,
+            e.precision,
+            e.steps_per_s
         )
     })?;
     if json {
@@ -796,8 +850,20 @@ pub fn run(cli: Cli) -> i32 {
             precisions,
             repeat,
             json,
+            stepping,
+            contact_events,
+            grid,
         } => bench(
-            models, instances, *samples, backend, precisions, *repeat, *json,
+            models,
+            instances,
+            *samples,
+            backend,
+            precisions,
+            *repeat,
+            *json,
+            (*stepping).into(),
+            &contact_events.iter().map(|&e| e.into()).collect::<Vec<_>>(),
+            *grid,
         ),
         Command::Devices => devices(),
     };

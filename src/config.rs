@@ -7,7 +7,7 @@
 
 use crate::model::{ContactProfile, Films, Model, Options, Physical};
 use crate::observe::Diagnostics;
-use crate::stepping::Stepping;
+use crate::stepping::{ContactEvents, Stepping};
 use std::fmt;
 use std::path::{Path, PathBuf};
 use toml::{Table, Value};
@@ -229,6 +229,8 @@ pub struct Simulation {
     /// GPU samples per dispatch; None: the largest the loop cap allows
     pub chunk_samples: Option<u32>,
     pub stepping: Stepping,
+    /// contact entry and exit located inside each step, or stepped across
+    pub contact_events: ContactEvents,
     /// `[diagnostics]`
     pub diag: Diagnostics,
     /// keep every row's section points (`--poincare`), not only its period
@@ -248,7 +250,8 @@ impl Default for Simulation {
             substeps: Substeps::Auto,
             precision: Precision::F32,
             chunk_samples: None,
-            stepping: Stepping::SampleLocked,
+            stepping: Stepping::MeshLocked,
+            contact_events: ContactEvents::Located,
             diag: Diagnostics::default(),
             keep_sections: false,
             keep_orbit: false,
@@ -825,6 +828,14 @@ pub fn parse_str(text: &str, file: &str) -> Result<Config, ConfigError> {
                         Stepping::MeshLocked
                     };
                 }
+                "contact_events" => {
+                    sim.contact_events =
+                        if string(&c, tb, k, v, &["located", "stepped"])? == "located" {
+                            ContactEvents::Located
+                        } else {
+                            ContactEvents::Stepped
+                        };
+                }
                 _ => {
                     return Err(unknown(
                         &c,
@@ -839,6 +850,7 @@ pub fn parse_str(text: &str, file: &str) -> Result<Config, ConfigError> {
                             "precision",
                             "chunk_samples",
                             "stepping",
+                            "contact_events",
                         ],
                     ));
                 }
@@ -1102,7 +1114,7 @@ fn parse_diagnostics(c: &Ctx, root: &Table) -> Result<Diagnostics, ConfigError> 
                 // the kernel reads it as an f32: a normal one, and far below
                 // any attractor's size
                 if !(1e-30..=1e-5).contains(&x) {
-                    return Err(c.err(tb, k, format!("{x} is not allowed: an offset d0 in DTE (m) with 1e-30 <= d0 <= 1e-5 (defaults: {:e} in f32, {:e} in f64)", crate::observe::lyapunov::OFFSET_F32, crate::observe::lyapunov::OFFSET_F64)));
+                    return Err(c.err(tb, k, format!("{x} is not allowed: an offset d0 in DTE (m) with 1e-30 <= d0 <= 1e-5 (defaults: {:e} in f32, {:e} in f32 with contact events located, {:e} in f64)", crate::observe::lyapunov::OFFSET_F32, crate::observe::lyapunov::OFFSET_F32_LOCATED, crate::observe::lyapunov::OFFSET_F64)));
                 }
                 d.lyapunov_offset = Some(x);
             }

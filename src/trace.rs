@@ -226,7 +226,8 @@ pub fn compute(
             opt.model = model;
             let p: Params<f64> = Params::new(&cfg.phys, &opt);
             let (n, _) = choose(&bound(&cfg.phys, &opt, sim.dt), sim.substeps);
-            let mut stepper = crate::stepping::fixed::<f64>(sim.stepping, sim.dt, n);
+            let mut stepper =
+                crate::stepping::fixed::<f64>(sim.stepping, sim.contact_events, sim.dt, n);
             let cuts = (sim.stepping == crate::stepping::Stepping::MeshLocked)
                 .then(|| crate::stepping::cuts::cuts(&p));
             let speed = |r: f64| {
@@ -290,6 +291,7 @@ pub fn compute(
                 path: plan.path.clone(),
                 window: ms[0],
                 rows,
+                capped_steps: stepper.capped_steps(),
             })
         })
         .collect()
@@ -403,6 +405,7 @@ fn manifest(
         instance_steps_per_s: steps as f64 / wall_s.max(1e-9),
         samples_per_s: samples as f64 / wall_s.max(1e-9),
         chunk_samples: vec![],
+        capped_steps: traces.iter().map(|t| t.capped_steps).sum(),
     };
     let rows: usize = traces.iter().map(|t| t.rows.len()).sum();
     let mut man = report::manifest::build(

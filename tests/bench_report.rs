@@ -9,8 +9,11 @@ fn bin() -> Command {
 }
 
 /// The fields the README's "bench" section lists, per entry.
-const FIELDS: [&str; 17] = [
+const FIELDS: [&str; 21] = [
     "model",
+    "stepping",
+    "contact_events",
+    "grid",
     "instances",
     "samples",
     "backend",
@@ -27,6 +30,7 @@ const FIELDS: [&str; 17] = [
     "gflops_min",
     "gflops_max",
     "vs_cpu",
+    "vs_stepped",
 ];
 
 #[test]
@@ -105,8 +109,11 @@ fn bench_json_has_the_documented_fields_and_matches_the_table() {
         }
         // the table on stderr shows the same measurement
         let line = format!(
-            "| {} | {} | {} | {} | {} | {:.3} / {:.3} | {:.3e} |",
+            "| {} | {} | {} {} | {} | {} | {} | {} | {:.3} / {:.3} | {:.3e} |",
             e["model"].as_str().unwrap(),
+            e["grid"].as_str().unwrap(),
+            e["stepping"].as_str().unwrap(),
+            e["contact_events"].as_str().unwrap(),
             e["instances"],
             e["samples"],
             e["backend"].as_str().unwrap(),
@@ -116,6 +123,63 @@ fn bench_json_has_the_documented_fields_and_matches_the_table() {
             rate
         );
         assert!(err.contains(&line), "table lacks {line}:\n{err}");
+    }
+}
+
+/// Both contact-event schemes in one run: each located entry's
+/// `vs_stepped` is its wall time over the stepped entry of the same backend
+/// and precision.
+#[test]
+fn bench_compares_located_with_stepped_in_one_run() {
+    let o = bin()
+        .args([
+            "bench",
+            "--model",
+            "MWF",
+            "--instances",
+            "256",
+            "--samples",
+            "400",
+            "--repeat",
+            "1",
+            "--precision",
+            "f32",
+            "--grid",
+            "impacting",
+            "--contact-events",
+            "stepped",
+            "--contact-events",
+            "located",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).expect("valid JSON");
+    let entries = r["entries"].as_array().unwrap();
+    // (GPU f32, CPU) x (stepped, located)
+    assert_eq!(entries.len(), 4, "{entries:?}");
+    for e in entries {
+        assert_eq!(e["grid"], "impacting");
+        assert_eq!(e["stepping"], "mesh-locked");
+        if e["contact_events"] == "stepped" {
+            assert!(e["vs_stepped"].is_null(), "{e}");
+            continue;
+        }
+        let base = entries
+            .iter()
+            .find(|b| {
+                b["contact_events"] == "stepped"
+                    && b["backend"] == e["backend"]
+                    && b["precision"] == e["precision"]
+            })
+            .expect("the stepped twin");
+        let want = e["wall_s_min"].as_f64().unwrap() / base["wall_s_min"].as_f64().unwrap();
+        let got = e["vs_stepped"]
+            .as_f64()
+            .expect("a located entry has its ratio");
+        assert!((got - want).abs() <= 1e-9 * want, "{got} vs {want}");
     }
 }
 

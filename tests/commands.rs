@@ -418,7 +418,8 @@ fn check_marks_chaotic_references_and_compares_their_statistics() {
     let o = run(bin().args(["check"]).arg(&cfg).args(["--samples", "3"]));
     let text = String::from_utf8_lossy(&o.stdout);
     assert_eq!(o.status.code(), Some(0), "{text}{}", stderr(&o));
-    assert_eq!(text.matches("chaotic (").count(), 2, "{text}");
+    // the reference's motion after the bar, the GPU's before it
+    assert_eq!(text.matches("| chaotic (").count(), 2, "{text}");
     assert!(text.contains("period-1"), "{text}");
     assert!(text.contains("* chaotic: statistics"), "{text}");
 }
@@ -470,12 +471,12 @@ fn command_line_errors_exit_2() {
 #[test]
 fn chunk_samples_beyond_the_loop_cap_is_a_config_error() {
     let d = tempfile::tempdir().unwrap();
-    // at one substep a sample costs 3 loop iterations: 30,000 samples in a
-    // dispatch are 90,000, past lavapipe's 65,535
+    // sample-locked at one substep a sample costs 3 loop iterations: 30,000
+    // samples in a dispatch are 90,000, past lavapipe's 65,535
     let cfg = write(
         d.path(),
         "c.toml",
-        "model = \"DNF\"\n[simulation]\ndiscard = 20000\naverage = 10000\nchunk_samples = 30000\nsubsteps = 1\n[grid]\nspeed_rpm = [1217.0]\n",
+        "model = \"DNF\"\n[simulation]\ndiscard = 20000\naverage = 10000\nchunk_samples = 30000\nsubsteps = 1\nstepping = \"sample-locked\"\ncontact_events = \"stepped\"\n[grid]\nspeed_rpm = [1217.0]\n",
     );
     // refused before anything runs, on either backend
     for backend in ["cpu", "gpu"] {

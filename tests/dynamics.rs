@@ -23,7 +23,7 @@ use gearlube_gpu::model::*;
 use gearlube_gpu::schedule::Lane;
 use gearlube_gpu::solver::rk45::{DEFAULT_RTOL, Rk45};
 use gearlube_gpu::solver::{Start, Window, run_lane};
-use gearlube_gpu::stepping::Stepping;
+use gearlube_gpu::stepping::{ContactEvents, Stepping};
 use rayon::prelude::*;
 use std::sync::OnceLock;
 
@@ -133,7 +133,7 @@ fn mesh_locked_sections_repeat_where_sample_locked_ones_jitter() {
         // repeats to f64 rounding (1e-15 m is the bound; measured
         // <= 1e-20 m, printed); f32 to its own rounding of e (~6e-8 of a few
         // um), under the f32 floor of the period test (1e-10 m)
-        let floor32 = gearlube_gpu::observe::poincare::period_floor(true);
+        let floor32 = gearlube_gpu::observe::poincare::period_floor(true, false);
         for (what, r, bound) in [
             ("CPU f64", m, 1e-15),
             ("GPU f64", a, 1e-15),
@@ -392,8 +392,16 @@ fn batch_sim(stepping: Stepping) -> Simulation {
 
 #[test]
 fn gpu_mesh_locked_is_its_cpu_twin() {
+    mesh_locked_twin(ContactEvents::Stepped);
+    mesh_locked_twin(ContactEvents::Located);
+}
+
+fn mesh_locked_twin(events: ContactEvents) {
     let lanes = twin_lanes();
-    let s = batch_sim(Stepping::MeshLocked);
+    let s = Simulation {
+        contact_events: events,
+        ..batch_sim(Stepping::MeshLocked)
+    };
     let g = gpu_batch::<f32>(gpu32(), &lanes, &s, 0);
     let mut row = 0;
     let mut identical = 0;
@@ -402,7 +410,7 @@ fn gpu_mesh_locked_is_its_cpu_twin() {
     for l in &lanes {
         let p: Params<f32> = Params::new(&l.phys, &l.opt);
         let speeds = gearlube_gpu::engine::lane_speeds::<f32>(l, &s, 2);
-        let mut st = gearlube_gpu::stepping::fixed::<f32>(s.stepping, s.dt, 2);
+        let mut st = gearlube_gpu::stepping::fixed::<f32>(s.stepping, s.contact_events, s.dt, 2);
         let (pts, _) = gearlube_gpu::solver::run_lane_observed(
             &p,
             &speeds,
@@ -455,7 +463,17 @@ fn gpu_mesh_locked_is_its_cpu_twin() {
             // do not have, differ in their last bit [metrics 1.1e-7, i.e.
             // 1-2 ulp of ODTE and std; sections, step boundaries, identical;
             // amps 3.9e-6, the phasor sums of those samples]. ~10x.
-            if !(dm <= 1e-6 && ds <= 1e-13 && da <= 4e-5)
+            // Located, a crossing is found on the step's f32 Hermite, whose
+            // last bits that contraction moves: a crossing one phase unit
+            // off splits a step elsewhere, and the sections of impacting
+            // orbits differ by more than their rounding [7.7e-12 m, MWF
+            // 4217 rpm; metrics 3.9e-7, amps 1.2e-5]; still far below the
+            // f32 period floor (1e-10 m). ~6x.
+            let ds_tol = match events {
+                ContactEvents::Stepped => 1e-13,
+                ContactEvents::Located => 5e-11,
+            };
+            if !(dm <= 1e-6 && ds <= ds_tol && da <= 4e-5)
                 || (g.section_counts[row] as usize).min(np) != pt.sections.len()
             {
                 fails.push(format!(
@@ -469,8 +487,11 @@ fn gpu_mesh_locked_is_its_cpu_twin() {
         }
     }
     eprintln!(
-        "{identical} of {row} rows bit-identical to the CPU f32 twin; worst metrics {:.1e}, sections {:.1e} m, amps {:.1e}",
-        worst[0], worst[1], worst[2]
+        "{}: {identical} of {row} rows bit-identical to the CPU f32 twin; worst metrics {:.1e}, sections {:.1e} m, amps {:.1e}",
+        events.name(),
+        worst[0],
+        worst[1],
+        worst[2]
     );
     assert!(fails.is_empty(), "{}", fails.join("\n"));
 }
@@ -482,9 +503,17 @@ fn gpu_mesh_locked_is_its_cpu_twin() {
 /// where f32 rounds it away.
 #[test]
 fn gpu_f64_mesh_locked_is_the_cpu_f64_twin() {
+    mesh_locked_twin_f64(ContactEvents::Stepped);
+    mesh_locked_twin_f64(ContactEvents::Located);
+}
+
+/// Located, the crossings are found on the same f64 Hermites on both sides:
+/// the same legs, the same bounds.
+fn mesh_locked_twin_f64(events: ContactEvents) {
     let lanes = twin_lanes();
     let s = Simulation {
         precision: Precision::F64,
+        contact_events: events,
         ..batch_sim(Stepping::MeshLocked)
     };
     let g = gpu_batch::<f64>(gpu64(), &lanes, &s, 0);
@@ -493,7 +522,7 @@ fn gpu_f64_mesh_locked_is_the_cpu_f64_twin() {
     for l in &lanes {
         let p: Params<f64> = Params::new(&l.phys, &l.opt);
         let speeds = gearlube_gpu::engine::lane_speeds::<f64>(l, &s, 2);
-        let mut st = gearlube_gpu::stepping::fixed::<f64>(s.stepping, s.dt, 2);
+        let mut st = gearlube_gpu::stepping::fixed::<f64>(s.stepping, s.contact_events, s.dt, 2);
         let (pts, _) = gearlube_gpu::solver::run_lane_observed(
             &p,
             &speeds,
@@ -545,8 +574,11 @@ fn gpu_f64_mesh_locked_is_the_cpu_f64_twin() {
         }
     }
     eprintln!(
-        "GPU f64 mesh-locked against the CPU f64 twin: metrics {:.1e}, sections {:.1e} m, amps {:.1e}",
-        worst[0], worst[1], worst[2]
+        "GPU f64 mesh-locked ({}) against the CPU f64 twin: metrics {:.1e}, sections {:.1e} m, amps {:.1e}",
+        events.name(),
+        worst[0],
+        worst[1],
+        worst[2]
     );
 }
 

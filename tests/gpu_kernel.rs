@@ -25,6 +25,7 @@ use gearlube_gpu::model::physics::{self, CONTACT_APART, CONTACT_BACK, CONTACT_DR
 use gearlube_gpu::model::*;
 use gearlube_gpu::observe::moments::{METRIC_NAMES, STATUS_DIVERGED, STATUS_NOT_RUN, STATUS_OK};
 use gearlube_gpu::solver::{Metrics, Start, Window, run_lane};
+use gearlube_gpu::stepping::ContactEvents;
 use gearlube_gpu::stepping::Stepping;
 use gearlube_gpu::stepping::sample_locked::Rk4;
 use rayon::prelude::*;
@@ -74,6 +75,7 @@ fn gpu_run_from<R: Real>(
             shape: shader::sample_locked(substeps),
             start,
             stepping: Stepping::SampleLocked,
+            events: ContactEvents::Stepped,
             points: 0,
             orders: &[],
             lyapunov: None,
@@ -97,7 +99,7 @@ fn cpu_run<R: Real>(
     for p in params {
         let first = p.speed_first as usize;
         let sp = &speeds[first..first + p.speed_count as usize];
-        let mut rk4 = Rk4::new(DT, substeps);
+        let mut rk4 = Rk4::new(DT, substeps, ContactEvents::Stepped);
         let (m, _) = run_lane(p, sp, win, &mut rk4, Start::default(), |_| {});
         out[p.out_first as usize..p.out_first as usize + m.len()].copy_from_slice(&m);
     }
@@ -708,7 +710,7 @@ fn cpu_cases(cases: &[Case]) -> Vec<Metrics<f64>> {
         .par_iter()
         .map(|c| {
             let (p, s) = lanes::<f64>(&[(c.phys.clone(), c.opt, vec![c.rpm])], c.substeps);
-            let mut rk4 = Rk4::new(DT, c.substeps);
+            let mut rk4 = Rk4::new(DT, c.substeps, ContactEvents::Stepped);
             let start = Start {
                 e: c.start.0,
                 v: c.start.1,

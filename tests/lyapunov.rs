@@ -27,6 +27,8 @@ use gearlube_gpu::observe::Diagnostics;
 use gearlube_gpu::observe::lyapunov::{inv_omega_n, motion};
 use gearlube_gpu::schedule::Lane;
 use gearlube_gpu::solver::{Start, Window};
+use gearlube_gpu::stepping::ContactEvents;
+use gearlube_gpu::stepping::events::{Traj, region_of};
 use gearlube_gpu::stepping::sample_locked::rk4_sample;
 use gearlube_gpu::stepping::{Clock, Stepping};
 use std::sync::OnceLock;
@@ -126,6 +128,38 @@ fn in_permanent_contact_the_exponent_is_minus_c_over_2me() {
     assert!(fails.is_empty(), "{fails:?}");
 }
 
+/// One sample of the paper's stepping (one substep, contact events
+/// stepped) from (e, v) with DTE'' a there.
+fn sample1(
+    p: &Params<f64>,
+    sp: &Speed<f64>,
+    clock: &mut Clock,
+    e: &mut f64,
+    v: &mut f64,
+    a: &mut f64,
+) {
+    let mut t = Traj {
+        e: *e,
+        v: *v,
+        a: *a,
+        region: region_of(p, *e),
+        ..Traj::default()
+    };
+    let none = &mut |_: f64, _: f64| {};
+    rk4_sample(
+        p,
+        sp,
+        1,
+        ContactEvents::Stepped,
+        clock,
+        &mut t,
+        None,
+        none,
+        &mut 0,
+    );
+    (*e, *v, *a) = (t.e, t.v, t.a);
+}
+
 /// Both exponents from two shadows orthonormalised (Gram–Schmidt in the
 /// norm of `observe::lyapunov`) at every cycle start, by hand on the CPU
 /// stepping function: they sum to the trace of the Jacobian in contact,
@@ -141,9 +175,8 @@ fn two_shadows_give_exponents_that_sum_to_minus_c_over_me() {
     let mut clock = Clock::at(0);
     let (mut e, mut v) = (0.0f64, 0.0f64);
     let mut a = forces(&p, 0, sp.omega_p, e, v).accel;
-    let none = &mut |_: f64, _: f64| {};
     for _ in 0..discard {
-        rk4_sample(&p, &sp, 1, &mut clock, &mut e, &mut v, &mut a, None, none);
+        sample1(&p, &sp, &mut clock, &mut e, &mut v, &mut a);
     }
     let w = inv_omega_n(&p);
     let d0 = 1e-11;
@@ -174,10 +207,10 @@ fn two_shadows_give_exponents_that_sum_to_minus_c_over_me() {
         };
     for _ in 0..average {
         let c0 = clock;
-        rk4_sample(&p, &sp, 1, &mut clock, &mut e, &mut v, &mut a, None, none);
+        sample1(&p, &sp, &mut clock, &mut e, &mut v, &mut a);
         for s in sh.iter_mut() {
             let mut c = c0;
-            rk4_sample(&p, &sp, 1, &mut c, &mut s.0, &mut s.1, &mut s.2, None, none);
+            sample1(&p, &sp, &mut c, &mut s.0, &mut s.1, &mut s.2);
         }
         if clock.cycles != c0.cycles {
             orthonormalise(&mut sh, &mut sums, e, v, clock.psi);
@@ -238,9 +271,25 @@ fn gpu_f32_agrees_with_cpu_f64_where_the_flanks_stay_in_contact() {
     let lanes = contact_points();
     let mut fails = vec![];
     let mut worst = 0.0f64;
-    for stepping in [Stepping::SampleLocked, Stepping::MeshLocked] {
-        let c = run(&lanes, &sim(stepping, Precision::F64), None);
-        let g = run(&lanes, &sim(stepping, Precision::F32), Some(gpu32()));
+    // Sample-locked with contact events located is left out: its steps
+    // straddle the mesh's time cuts, and at 1217 rpm, where the orbit passes
+    // within 23 nm of separation, that first-order error dips it 0.4 nm
+    // across each cycle; the located scheme then lets the saturated film
+    // act there (exponent -1870 1/s in f64, -1997 in f32) where RK45 and
+    // mesh-locked stepping find permanent contact (-2172): README, "The kind
+    // of motion".
+    let schemes = [
+        (Stepping::SampleLocked, ContactEvents::Stepped),
+        (Stepping::MeshLocked, ContactEvents::Stepped),
+        (Stepping::MeshLocked, ContactEvents::Located),
+    ];
+    for (stepping, events) in schemes {
+        let with = |precision| Simulation {
+            contact_events: events,
+            ..sim(stepping, precision)
+        };
+        let c = run(&lanes, &with(Precision::F64), None);
+        let g = run(&lanes, &with(Precision::F32), Some(gpu32()));
         for (i, l) in lanes.iter().enumerate() {
             let (x, y) = (exponent(&c[i][0]), exponent(&g[i][0]));
             assert_eq!(c[i][0].m.separated_fraction, 0.0, "in contact");
@@ -250,15 +299,17 @@ fn gpu_f32_agrees_with_cpu_f64_where_the_flanks_stay_in_contact() {
             let d = (x - y).abs() / (0.03 * x.abs() + 20.0);
             worst = worst.max((x - y).abs() / x.abs());
             eprintln!(
-                "{} {} {} rpm: CPU f64 {x:.2}, GPU f32 {y:.2}",
+                "{} {} {} {} rpm: CPU f64 {x:.2}, GPU f32 {y:.2}",
                 stepping.name(),
+                events.name(),
                 l.opt.model.name(),
                 l.speeds[0]
             );
             if !(d <= 1.0) {
                 fails.push(format!(
-                    "{} {} {}: {x} vs {y}",
+                    "{} {} {} {}: {x} vs {y}",
                     stepping.name(),
+                    events.name(),
                     l.opt.model.name(),
                     l.speeds[0]
                 ));
@@ -303,39 +354,72 @@ fn sweep_sim(stepping: Stepping, precision: Precision) -> Simulation {
 }
 
 #[test]
-fn where_the_flanks_separate_gpu_f32_agrees_with_cpu_f64_on_most_periodic_points() {
+fn where_the_flanks_separate_gpu_f32_agrees_with_cpu_f64_at_every_periodic_point() {
     let lanes = vec![down_sweep()];
-    let s = Stepping::MeshLocked;
-    let c = run(&lanes, &sweep_sim(s, Precision::F64), None);
-    let g = run(&lanes, &sweep_sim(s, Precision::F32), Some(gpu32()));
+    // both at f32's default offset: the two precisions compared, not two
+    // offsets (near a graze the exponent depends on d0 even in f64: 1857
+    // rpm converges below 1e-10 only, at -567 1/s, against -554 at 1e-9 and
+    // -523 at 1e-8; f32 at 1e-8 gives -517)
+    let d0 = Diagnostics::default().offset(true, true);
+    let s = Simulation {
+        contact_events: ContactEvents::Located,
+        diag: Diagnostics {
+            lyapunov_offset: Some(d0),
+            ..sweep_sim(Stepping::MeshLocked, Precision::F64).diag
+        },
+        ..sweep_sim(Stepping::MeshLocked, Precision::F64)
+    };
+    let c = run(&lanes, &s, None);
+    let g = run(
+        &lanes,
+        &Simulation {
+            precision: Precision::F32,
+            ..s.clone()
+        },
+        Some(gpu32()),
+    );
     let mut n = 0;
     let mut within = 0;
-    for (a, b) in c[0].iter().zip(&g[0]) {
+    for (k, (a, b)) in c[0].iter().zip(&g[0]).enumerate() {
         // the same periodic orbit on both, the flanks apart part of a cycle
         if a.diag.period == 0 || a.diag.period != b.diag.period || a.m.separated_fraction == 0.0 {
             continue;
         }
         let (x, y) = (exponent(a), exponent(b));
         n += 1;
-        within += ((x - y).abs() <= 0.03 * x.abs() + 20.0) as usize;
+        let ok = (x - y).abs() <= 0.03 * x.abs() + 20.0;
+        if !ok {
+            eprintln!(
+                "  {:.0} rpm: CPU f64 {x:.1} (period {}, ODTE {:e}), GPU f32 {y:.1} (ODTE {:e})",
+                lanes[0].speeds[k], a.diag.period, a.m.odte, b.m.odte
+            );
+        }
+        within += ok as usize;
     }
     eprintln!("{within} of {n} periodic separated points within 3% + 20 1/s");
-    // A fixed step whose stages straddle the contact threshold differently
-    // for the instance and its shadow moves them apart by far more than d0
-    // (a discrete jump where the flow has a saltation): a rare event, at a
-    // rate proportional to d0, which f32 cannot make as small as f64.
-    // Measured: 46 of 48 (f32 d0 = 1e-9; 1e-8: 75%, 3e-10: 91%; f64 at 1e-10
-    // and 1e-12 agree to 1e-2 1/s everywhere).
+    // With contact stepped, a fixed step whose stages straddle the contact
+    // threshold differently for the instance and its shadow moved them
+    // apart by far more than d0 (a discrete jump where the flow has a
+    // saltation), at a rate proportional to d0: 46 of 48 agreed (f32 d0 =
+    // 1e-9; 1e-8: 75%). Located, each finds its own crossings, and every
+    // periodic separated point agrees (measured: 59 of 59).
     assert!(n >= 20, "only {n} periodic separated points");
-    assert!(within as f64 >= 0.85 * n as f64, "{within} of {n}");
+    assert_eq!(within, n, "{within} of {n}");
 }
 
+/// With contact stepped across (the scheme before contact events were
+/// located), the separated branch of the down sweep looks chaotic: what
+/// the stepped map does, not what the gear does (the next test).
 #[test]
-fn the_separated_branch_of_a_down_sweep_is_chaotic_on_both_backends() {
+fn the_separated_branch_of_a_down_sweep_is_chaotic_when_contact_is_stepped() {
     let lanes = vec![down_sweep()];
     for stepping in [Stepping::SampleLocked, Stepping::MeshLocked] {
-        let c = run(&lanes, &sweep_sim(stepping, Precision::F64), None);
-        let g = run(&lanes, &sweep_sim(stepping, Precision::F32), Some(gpu32()));
+        let stepped = |precision| Simulation {
+            contact_events: ContactEvents::Stepped,
+            ..sweep_sim(stepping, precision)
+        };
+        let c = run(&lanes, &stepped(Precision::F64), None);
+        let g = run(&lanes, &stepped(Precision::F32), Some(gpu32()));
         // where a sweep falls off the branch depends on transients (a few
         // grid speeds apart between the backends), and the branch holds
         // periodic windows: the eight neighbouring speeds at which both are
@@ -387,6 +471,104 @@ fn the_separated_branch_of_a_down_sweep_is_chaotic_on_both_backends() {
     }
 }
 
+/// Located in f64, no contraction moves a crossing: the GPU's Σ ln is the
+/// CPU twin's but for the f32 log both take it through (5.5e-8 measured on
+/// tests/data/stepped's grid; ~20x).
+#[test]
+fn the_located_exponent_is_its_cpu_twin_in_f64() {
+    let mut lanes = vec![lane(Model::DNF, 2011.0), lane(Model::MWF, 4517.0)];
+    let mut sweep = lane(Model::MWF, 4217.0);
+    sweep.speeds = vec![4217.0, 4391.0, 2011.0];
+    lanes.push(sweep);
+    for stepping in [Stepping::SampleLocked, Stepping::MeshLocked] {
+        let s = Simulation {
+            discard: 3000,
+            average: 2000,
+            substeps: Substeps::Fixed(2),
+            contact_events: ContactEvents::Located,
+            ..sim(stepping, Precision::F64)
+        };
+        let g = gpu_batch::<f64>(gpu64(), &lanes, &s, 0);
+        let mut row = 0;
+        for l in &lanes {
+            let p: Params<f64> = Params::new(&l.phys, &l.opt);
+            let speeds = gearlube_gpu::engine::lane_speeds::<f64>(l, &s, 2);
+            let mut st = gearlube_gpu::stepping::fixed::<f64>(stepping, s.contact_events, s.dt, 2);
+            let (pts, _) = gearlube_gpu::solver::run_lane_observed(
+                &p,
+                &speeds,
+                Window {
+                    discard: s.discard,
+                    average: s.average,
+                },
+                &s.diag,
+                st.as_mut(),
+                Start::default(),
+                None,
+            );
+            for pt in pts {
+                let (x, y) = (pt.lyap.expect("a sum"), g.lyap[row]);
+                let d = (x - y).abs() / x.abs().max(1.0);
+                eprintln!("{stepping:?} row {row}: CPU f64 {x}, GPU f64 {y}: {d:.1e}");
+                assert!(d <= 1e-6, "{stepping:?} row {row}: {x} vs {y}");
+                row += 1;
+            }
+        }
+    }
+}
+
+/// With contact located, the same branch is periodic and contracting at
+/// every speed where the flanks are apart more than half the time, on both
+/// backends (measured: 60 rows, −400 … −1050 1/s, all period 1 in f64; in
+/// f32 a few low-speed rows, whose orbits contract slowest, show periods of
+/// 2–9 at the f32 floor: all periodic). It also holds down to the sweep's
+/// end (1500 rpm): with contact stepped the sweep falls off it near 1900.
+#[test]
+fn with_contact_located_the_separated_branch_is_periodic_and_contracting() {
+    let lanes = vec![down_sweep()];
+    let located = |precision| Simulation {
+        contact_events: ContactEvents::Located,
+        ..sweep_sim(Stepping::MeshLocked, precision)
+    };
+    for (name, rows) in [
+        ("CPU f64", run(&lanes, &located(Precision::F64), None)),
+        (
+            "GPU f32",
+            run(&lanes, &located(Precision::F32), Some(gpu32())),
+        ),
+    ] {
+        let on: Vec<&Row> = rows[0]
+            .iter()
+            .filter(|r| r.m.separated_fraction > 0.5)
+            .collect();
+        let worst = on
+            .iter()
+            .map(|r| exponent(r))
+            .fold(f64::NEG_INFINITY, f64::max);
+        let lowest = lanes[0]
+            .speeds
+            .iter()
+            .zip(&rows[0])
+            .filter(|(_, r)| r.m.separated_fraction > 0.5)
+            .map(|(s, _)| *s)
+            .fold(f64::INFINITY, f64::min);
+        eprintln!(
+            "{name}: {} rows on the branch down to {lowest:.0} rpm, largest exponent {worst:.0} 1/s",
+            on.len()
+        );
+        assert!(on.len() >= 40, "{name}: {} rows on the branch", on.len());
+        assert!(lowest < 1600.0, "{name}: the branch ends at {lowest} rpm");
+        for r in &on {
+            assert!(
+                r.diag.period > 0 && exponent(r) < -100.0,
+                "{name}: period {}, exponent {}",
+                r.diag.period,
+                exponent(r)
+            );
+        }
+    }
+}
+
 #[test]
 fn the_gpu_is_its_cpu_twin_and_chunks_do_not_change_the_exponent() {
     // sweep lanes (a speed change inside a segment), friction's cuts,
@@ -398,11 +580,18 @@ fn the_gpu_is_its_cpu_twin_and_chunks_do_not_change_the_exponent() {
     let mut sweep = lane(Model::MWF, 4217.0);
     sweep.speeds = vec![4217.0, 4391.0, 2011.0];
     lanes.push(sweep);
-    for stepping in [Stepping::SampleLocked, Stepping::MeshLocked] {
+    let schemes = [
+        (Stepping::SampleLocked, ContactEvents::Stepped),
+        (Stepping::MeshLocked, ContactEvents::Stepped),
+        (Stepping::SampleLocked, ContactEvents::Located),
+        (Stepping::MeshLocked, ContactEvents::Located),
+    ];
+    for (stepping, events) in schemes {
         let s = Simulation {
             discard: 3000,
             average: 2000,
             substeps: Substeps::Fixed(2),
+            contact_events: events,
             ..sim(stepping, Precision::F32)
         };
         let big = gpu_batch::<f32>(gpu32(), &lanes, &s, 0);
@@ -420,7 +609,7 @@ fn the_gpu_is_its_cpu_twin_and_chunks_do_not_change_the_exponent() {
         for l in &lanes {
             let p: Params<f32> = Params::new(&l.phys, &l.opt);
             let speeds = gearlube_gpu::engine::lane_speeds::<f32>(l, &s, 2);
-            let mut st = gearlube_gpu::stepping::fixed::<f32>(stepping, s.dt, 2);
+            let mut st = gearlube_gpu::stepping::fixed::<f32>(stepping, s.contact_events, s.dt, 2);
             let (pts, _) = gearlube_gpu::solver::run_lane_observed(
                 &p,
                 &speeds,
@@ -437,17 +626,38 @@ fn the_gpu_is_its_cpu_twin_and_chunks_do_not_change_the_exponent() {
                 let (x, y) = (pt.lyap.expect("a sum") as f64, big.lyap[row] as f64);
                 let d = (x - y).abs() / x.abs().max(1.0);
                 worst = worst.max(d);
-                eprintln!("{stepping:?} row {row}: CPU f32 twin {x}, GPU {y} (Σ ln)");
+                eprintln!(
+                    "{stepping:?} {} row {row}: CPU f32 twin {x}, GPU {y} (Σ ln)",
+                    events.name()
+                );
                 // the twin's operations, but llvmpipe contracts some a*b + c
                 // into FMAs and its log is not Rust's: measured 1.1e-7
                 // (sample-locked) and 8.8e-8 (mesh-locked) relative, 1 ulp
-                // of the sum; ~10x
-                assert!(d <= 1e-6, "{stepping:?} row {row}: {x} vs {y}");
+                // of the sum; ~10x. Located, those last bits move the
+                // crossings the instance and its shadow find on their f32
+                // Hermites by some phase units now and then, and the sum
+                // sees every such shift of δ (a crossing's time resolved to
+                // ~1e-12 s in f32, δ/v ~ 1e-8 s between the two): measured
+                // 7e-4 at MWF 4517 rpm, 6.5e-3 on the sweep lane's 2011 rpm
+                // (a transient after 4391 rpm: 3000 samples of discard), both
+                // sample-locked; ~3x, inside the 3% the exponent is checked
+                // to against f64 (tests/events.rs). In f64 the two sides
+                // find the same crossings: `..._in_f64` below.
+                let tol = match events {
+                    ContactEvents::Stepped => 1e-6,
+                    ContactEvents::Located => 2e-2,
+                };
+                assert!(
+                    d <= tol,
+                    "{stepping:?} {} row {row}: {x} vs {y}",
+                    events.name()
+                );
                 row += 1;
             }
         }
         eprintln!(
-            "{stepping:?}: chunks 1, 333 and the largest alike; worst twin difference {worst:.1e}"
+            "{stepping:?} {}: chunks 1, 333 and the largest alike; worst twin difference {worst:.1e}",
+            events.name()
         );
     }
 }

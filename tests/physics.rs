@@ -10,6 +10,7 @@ use common::Rng;
 use gearlube_gpu::model::physics::{self, CONTACT_APART, Pair};
 use gearlube_gpu::model::*;
 use gearlube_gpu::solver::*;
+use gearlube_gpu::stepping::ContactEvents;
 use gearlube_gpu::stepping::sample_locked::Rk4;
 
 // ---------------------------------------------------------------------------
@@ -472,7 +473,7 @@ fn quasi_static_mean_at_100rpm() {
         &p,
         &sp,
         REF_WINDOW,
-        &mut Rk4::new(DT, 1),
+        &mut Rk4::new(DT, 1, ContactEvents::Stepped),
         Start::default(),
         |s| {
             let k = if s.psi < p.zone_u {
@@ -529,7 +530,7 @@ fn constant_stiffness_stays_static() {
                     &p,
                     &sp,
                     REF_WINDOW,
-                    &mut Rk4::new(DT, 1),
+                    &mut Rk4::new(DT, 1, ContactEvents::Stepped),
                     Start::default(),
                     |_| {},
                 );
@@ -595,7 +596,7 @@ fn friction_power_never_positive() {
             &p,
             &sp,
             REF_WINDOW,
-            &mut Rk4::new(DT, 1),
+            &mut Rk4::new(DT, 1, ContactEvents::Stepped),
             Start::default(),
             |s| {
                 let f = s.forces;

@@ -6,6 +6,7 @@
 use gearlube_gpu::model::*;
 use gearlube_gpu::observe::moments::STATUS_OK;
 use gearlube_gpu::solver::*;
+use gearlube_gpu::stepping::ContactEvents;
 use gearlube_gpu::stepping::sample_locked::Rk4;
 use rayon::prelude::*;
 use serde_json::Value;
@@ -71,7 +72,7 @@ fn run(pt: &Point) -> Metrics<f64> {
         &p,
         &sp,
         win,
-        &mut Rk4::new(DT, pt.substeps),
+        &mut Rk4::new(DT, pt.substeps, ContactEvents::Stepped),
         Start::default(),
         |_| {},
     );

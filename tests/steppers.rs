@@ -10,6 +10,7 @@ use gearlube_gpu::model::*;
 use gearlube_gpu::observe::moments::STATUS_OK;
 use gearlube_gpu::solver::rk45::{self, Rk45};
 use gearlube_gpu::solver::*;
+use gearlube_gpu::stepping::ContactEvents;
 use gearlube_gpu::stepping::sample_locked::Rk4;
 use rayon::prelude::*;
 
@@ -39,7 +40,7 @@ fn rk4<R: Real>(p: &Params<R>, rpm: f64, substeps: u32) -> Metrics<R> {
         p,
         &sp,
         WINDOW,
-        &mut Rk4::new(DT, substeps),
+        &mut Rk4::new(DT, substeps, ContactEvents::Stepped),
         Start::default(),
         |_| {},
     );
@@ -306,7 +307,7 @@ fn rk45_lands_on_samples() {
                 &p,
                 &[Speed::new(1613.0, 50.0, DT, ns)],
                 win,
-                &mut Rk4::new(DT, ns),
+                &mut Rk4::new(DT, ns, ContactEvents::Stepped),
                 Start::default(),
                 |s| out.push(s.e),
             );
@@ -443,7 +444,7 @@ fn impact_oscillator_matches_its_closed_form() {
                 &p,
                 &[Speed::new(rpm, 50.0, DT, ns)],
                 WINDOW,
-                &mut Rk4::new(DT, ns),
+                &mut Rk4::new(DT, ns, ContactEvents::Stepped),
                 r.start(),
                 |_| {},
             )
@@ -667,7 +668,7 @@ fn reductions_equal_a_direct_computation() {
                 discard: d,
                 average: n,
             },
-            &mut Rk4::new(DT, 2),
+            &mut Rk4::new(DT, 2, ContactEvents::Stepped),
             start,
             |_| {},
         )
@@ -682,7 +683,7 @@ fn reductions_equal_a_direct_computation() {
                 discard: 0,
                 average: d + n,
             },
-            &mut Rk4::new(DT, 2),
+            &mut Rk4::new(DT, 2, ContactEvents::Stepped),
             start,
             |x| s.push((x.e, *x.forces)),
         );

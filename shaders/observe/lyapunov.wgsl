@@ -5,13 +5,8 @@
 
 @group(0) @binding(12) var<storage, read_write> lyap_sums: array<real>;
 
-// the shadow's state, DTE'' there, and Σ ln(|δ|/d0) so far
-struct Shadow {
-    e: real,
-    v: real,
-    a: real,
-    sum: real,
-}
+// The shadow steps as a `Traj` (stepping/events.wgsl: its state, DTE''
+// there and its contact region); its Σ ln(|δ|/d0) so far rides beside it.
 
 // lyapunov::offset: d0, an f32 in the run's uniform
 fn lyap_offset() -> real {
@@ -24,9 +19,10 @@ fn inv_omega_n(p: Params) -> real {
     return 1.0 / sqrt(p.k_pair * eps * p.inv_me);
 }
 
-// (a: the caller evaluates DTE'' at the shadow, in its scheme's regime)
-fn shadow_start(e: real, v: real) -> Shadow {
-    return Shadow(e + lyap_offset(), v, 0.0, 0.0);
+// the shadow of (e, v): offset d0 in DTE (the caller evaluates DTE'' there,
+// in its scheme's regime)
+fn shadow_start(e: real, v: real) -> Traj {
+    return Traj(e + lyap_offset(), v, 0.0, 0.0, 0.0, 0u, 0u, 0u, 0u, 0u);
 }
 
 // through f32 at both precisions (lyapunov.rs)
@@ -35,21 +31,21 @@ fn ln_ratio(x: real) -> real {
 }
 
 // |δ| / d0 and δ
-fn stretch(sh: Shadow, e: real, v: real, inv_wn: real) -> vec3<real> {
-    let de = sh.e - e;
-    let dv = sh.v - v;
+fn stretch(she: real, shv: real, e: real, v: real, inv_wn: real) -> vec3<real> {
+    let de = she - e;
+    let dv = shv - v;
     let dw = dv * inv_wn;
     return vec3<real>(sqrt(de * de + dw * dw) / lyap_offset(), de, dv);
 }
 
-fn shadow_renormalize(sh: ptr<function, Shadow>, e: real, v: real, inv_wn: real) {
-    let r = stretch(*sh, e, v, inv_wn);
-    (*sh).sum = (*sh).sum + ln_ratio(r.x);
+fn shadow_renormalize(sh: ptr<function, Traj>, sum: ptr<function, real>, e: real, v: real, inv_wn: real) {
+    let r = stretch((*sh).e, (*sh).v, e, v, inv_wn);
+    *sum = *sum + ln_ratio(r.x);
     let s = 1.0 / r.x;
     (*sh).e = e + r.y * s;
     (*sh).v = v + r.z * s;
 }
 
-fn shadow_finish(sh: Shadow, e: real, v: real, inv_wn: real) -> real {
-    return sh.sum + ln_ratio(stretch(sh, e, v, inv_wn).x);
+fn shadow_finish(sum: real, she: real, shv: real, e: real, v: real, inv_wn: real) -> real {
+    return sum + ln_ratio(stretch(she, shv, e, v, inv_wn).x);
 }

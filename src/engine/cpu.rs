@@ -23,7 +23,8 @@ pub fn run_cpu(
 }
 /// The CPU path lane by lane: `each(j, points)` as lane j finishes, so a
 /// checkpoint keeps every finished lane; after `stop()` no further lane
-/// starts (the CPU's chunk is a lane).
+/// starts (the CPU's chunk is a lane). Returns the steps that reached the
+/// crossing cap (`stepping::events::CROSSING_CAP`).
 pub fn run_cpu_each(
     lanes: &[Lane],
     substeps: &[u32],
@@ -31,8 +32,9 @@ pub fn run_cpu_each(
     progress: Progress,
     stop: &(dyn Fn() -> bool + Sync),
     each: &(dyn Fn(usize, Vec<Point<f64>>) -> Result<()> + Sync),
-) -> Result<()> {
+) -> Result<u64> {
     let done = AtomicU64::new(0);
+    let capped = AtomicU64::new(0);
     let per = sim.discard as u64 + sim.average as u64;
     let total: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
     lanes
@@ -49,7 +51,7 @@ pub fn run_cpu_each(
                 discard: sim.discard,
                 average: sim.average,
             };
-            let mut stepper = stepping::fixed::<f64>(sim.stepping, sim.dt, n);
+            let mut stepper = stepping::fixed::<f64>(sim.stepping, sim.contact_events, sim.dt, n);
             let (m, _) = run_lane_observed(
                 &p,
                 &speeds,
@@ -63,8 +65,10 @@ pub fn run_cpu_each(
                 },
                 None,
             );
+            capped.fetch_add(stepper.capped_steps(), Ordering::Relaxed);
             let d = done.fetch_add(lane.speeds.len() as u64 * per, Ordering::Relaxed);
             progress(d + lane.speeds.len() as u64 * per, total);
             each(j, m)
-        })
+        })?;
+    Ok(capped.into_inner())
 }

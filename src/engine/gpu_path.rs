@@ -77,7 +77,7 @@ fn run_gpu_typed<R: Real>(
     sim: &Simulation,
     progress: Progress,
     stop: &(dyn Fn() -> bool + Sync),
-    chunks: &mut Vec<u32>,
+    tally: &mut Tally,
 ) -> Result<Vec<Vec<Point<f64>>>> {
     let mut out: Vec<Vec<Point<f64>>> = vec![vec![]; lanes.len()];
     let per = sim.discard as u64 + sim.average as u64;
@@ -126,7 +126,7 @@ fn run_gpu_typed<R: Real>(
                 sim.stepping.name()
             );
         }
-        chunks.push(chunk);
+        tally.chunks.push(chunk);
         // batches that fit one storage binding each
         let mut start = 0;
         while start < idx.len() {
@@ -162,12 +162,15 @@ fn run_gpu_typed<R: Real>(
                 shape,
                 start: &starts,
                 stepping: sim.stepping,
+                events: sim.contact_events,
                 points: points as u32,
                 orders: &orders,
-                lyapunov: sim
-                    .diag
-                    .lyapunov
-                    .then(|| crate::observe::lyapunov::offset_bits(sim.diag.offset(!R::WIDE))),
+                lyapunov: sim.diag.lyapunov.then(|| {
+                    crate::observe::lyapunov::offset_bits(
+                        sim.diag
+                            .offset(!R::WIDE, sim.contact_events == ContactEvents::Located),
+                    )
+                }),
             };
             let lanes_in = batch.len() as u64;
             let max_speeds = batch.iter().map(|l| l.speeds.len()).max().unwrap_or(0) as u64;
@@ -180,6 +183,7 @@ fn run_gpu_typed<R: Real>(
                 stop,
             )?;
             base += batch_total;
+            tally.capped_steps += res.capped_steps;
             for (j, &i) in idx[start..end].iter().enumerate() {
                 let p = &params[j];
                 out[i] = points_of(
@@ -218,14 +222,14 @@ pub fn run_gpu(
     sim: &Simulation,
     progress: Progress,
     stop: &(dyn Fn() -> bool + Sync),
-    chunks: &mut Vec<u32>,
+    tally: &mut Tally,
 ) -> Result<Vec<Vec<Point<f64>>>> {
     match kernels {
         Kernels::F32(k) => {
-            run_gpu_typed::<f32>(gpu, k, lanes, substeps, sim, progress, stop, chunks)
+            run_gpu_typed::<f32>(gpu, k, lanes, substeps, sim, progress, stop, tally)
         }
         Kernels::F64(k) => {
-            run_gpu_typed::<f64>(gpu, k, lanes, substeps, sim, progress, stop, chunks)
+            run_gpu_typed::<f64>(gpu, k, lanes, substeps, sim, progress, stop, tally)
         }
     }
 }

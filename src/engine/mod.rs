@@ -14,8 +14,7 @@ mod plan;
 pub use backend::{auto_by_work, open_backend};
 pub use cpu::{run_cpu, run_cpu_each};
 pub use gpu_path::{Kernels, layout, run_gpu};
-use plan::worst_shape;
-pub use plan::{estimate_steps, lane_cuts, lane_speeds, loop_shape, plan_substeps};
+pub use plan::{estimate_steps, lane_cuts, lane_speeds, loop_shape, plan_substeps, worst_shape};
 
 use crate::config::{Precision, Simulation};
 use crate::gpu::shader::LoopShape;
@@ -26,7 +25,7 @@ use crate::observe::poincare;
 use crate::schedule::Lane;
 use crate::schedule::substeps::{Bound, bound, choose};
 use crate::solver::{Point, Start, Window, run_lane_observed};
-use crate::stepping::{self, Stepping, cuts};
+use crate::stepping::{self, ContactEvents, Stepping, cuts};
 use anyhow::{Result, bail};
 use rayon::prelude::*;
 use std::collections::{BTreeMap, HashMap};
@@ -107,6 +106,10 @@ pub struct RunInfo {
     pub instance_steps_per_s: f64,
     pub samples_per_s: f64,
     pub chunk_samples: Vec<u32>,
+    /// steps (of instances or their shadows) that met more contact
+    /// transitions than `stepping::events::CROSSING_CAP` and were finished
+    /// stepped, over the lanes this run integrated
+    pub capped_steps: u64,
 }
 impl RunInfo {
     /// "on <adapter> (<precision>) in <t> s, <r> instance-steps/s", for the
@@ -157,7 +160,7 @@ fn to_rows(
 ) -> Result<Vec<Row>> {
     let mut dead = false;
     let omega_n = lane.phys.derived().omega_n;
-    let floor = poincare::period_floor(f32_precision);
+    let floor = poincare::period_floor(f32_precision, sim.contact_events == ContactEvents::Located);
     pts.into_iter()
         .map(|pt| {
             let m = pt.m;
@@ -253,7 +256,7 @@ pub fn execute_resumable(
     };
     let compile_s = t_compile.elapsed().as_secs_f64();
     let t0 = Instant::now();
-    let mut chunks = vec![];
+    let mut tally = Tally::default();
     let per = sim.discard as u64 + sim.average as u64;
     let total: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
     let mut rows: Vec<Option<Vec<Row>>> = (0..lanes.len()).map(|i| res.done.remove(&i)).collect();
@@ -275,7 +278,7 @@ pub fn execute_resumable(
         let prog = |d: u64, _t: u64| progress(base + d.min(block_samples), total);
         match (gpu, &kernels) {
             (Some(g), Some(k)) => {
-                let raw = run_gpu(g, k, &sub, &subs, sim, &prog, stop, &mut chunks)?;
+                let raw = run_gpu(g, k, &sub, &subs, sim, &prog, stop, &mut tally)?;
                 let f32_precision = sim.precision == Precision::F32;
                 for (j, (&i, pts)) in block.iter().zip(raw).enumerate() {
                     let r = to_rows(&sub[j], pts, sim, f32_precision)?;
@@ -287,7 +290,7 @@ pub fn execute_resumable(
                 // each finished lane into the checkpoint at once: a kill
                 // mid-block loses only the lanes still running
                 let kept = Mutex::new((&mut *res.sink, &mut rows));
-                run_cpu_each(&sub, &subs, sim, &prog, stop, &|j, pts| {
+                tally.capped_steps += run_cpu_each(&sub, &subs, sim, &prog, stop, &|j, pts| {
                     let r = to_rows(&sub[j], pts, sim, false)?;
                     let mut k = kept.lock().expect("no panic holds it");
                     k.0.lane(block[j], &r)?;
@@ -316,7 +319,16 @@ pub fn execute_resumable(
         progress(base, total);
     }
     let wall_s = t0.elapsed().as_secs_f64();
+    let mut chunks = tally.chunks;
     chunks.dedup();
+    let mut warnings = warnings;
+    if tally.capped_steps > 0 {
+        warnings.push(format!(
+            "{} steps met more than {} contact transitions (chatter) and were finished stepped (contact_events = \"located\"); more substeps make them rarer",
+            tally.capped_steps,
+            crate::stepping::events::CROSSING_CAP
+        ));
+    }
     Ok(Outcome {
         rows: rows
             .into_iter()
@@ -343,6 +355,14 @@ pub fn execute_resumable(
             instance_steps_per_s: run_steps as f64 / wall_s.max(1e-9),
             samples_per_s: run_samples as f64 / wall_s.max(1e-9),
             chunk_samples: chunks,
+            capped_steps: tally.capped_steps,
         },
     })
+}
+/// What the GPU path counts while it runs: the samples per dispatch of each
+/// group, the steps that reached the crossing cap.
+#[derive(Clone, Debug, Default)]
+pub struct Tally {
+    pub chunks: Vec<u32>,
+    pub capped_steps: u64,
 }

@@ -187,14 +187,23 @@ impl Counter {
     }
 }
 
-/// One RK4 step of the sample-locked kernel: its three stages with their
-/// right-hand sides (`rk4_stages`), the two meshes it evaluates, and the
-/// forces at the new state (the next step's first stage).
-pub fn rk4_step<R: crate::model::Real>() -> Result<Flops> {
+/// One RK4 step of the kernel, a leg of `stepping::events`: its three
+/// stages with their right-hand sides (`rk4_leg`), the two meshes it
+/// evaluates, the forces at the new state (the next step's first stage)
+/// and, with contact events located, the search for a crossing on its
+/// Hermite (a step without a crossing is one leg; one with a crossing
+/// three).
+pub fn rk4_step<R: crate::model::Real>(located: bool) -> Result<Flops> {
     let mut c = Counter::new(&super::shader::source::<R>())?;
-    Ok(c.function("rk4_stages")?
+    let search = if located {
+        c.function("crossing")?
+    } else {
+        Flops::default()
+    };
+    Ok(c.function("rk4_leg")?
         + (c.function("phase_real")? + c.function("mesh_at")?) * 2
-        + c.function("forces_at")?)
+        + c.function("forces_region")?
+        + search)
 }
 
 #[cfg(test)]
@@ -207,27 +216,30 @@ mod tests {
     #[test]
     fn counts_by_hand_agree() {
         let mut c = Counter::new(&crate::gpu::shader::source::<f32>()).unwrap();
-        // rk4_stages, its own work: half = 0.5h, sixth = h/6 (2); the three
+        // rk4_leg, its own work: half = 0.5h, sixth = h/6 (2); the three
         // stage arguments e0 + half k.x, v0 + half k.y (2 x 2 each: 12);
         // e0 + sixth (k1 + 2 k2 + 2 k3 + k4), and for v (7 each: 14) = 28
-        assert_eq!(c.own("rk4_stages").unwrap(), Flops { min: 28, max: 28 });
+        assert_eq!(c.own("rk4_leg").unwrap(), Flops { min: 28, max: 28 });
         // hermite: t2, t3 (2); h00 4, h10 3, h01 3, h11 1 (11); d00 3, d10
         // 4, d11 3 (10); the value: 6 products, 3 sums (9); the rate:
         // e0 - e1, d00 times it, / h, two products, two sums (7): 39
         assert_eq!(c.function("hermite").unwrap(), Flops { min: 39, max: 39 });
-        // a call adds the callee: rk4_stages = own + 3 right-hand sides
-        let rhs = c.function("rhs_at").unwrap();
+        // a call adds the callee: rk4_leg = own + 3 right-hand sides
+        let rhs = c.function("forces_region").unwrap();
         assert_eq!(
-            c.function("rk4_stages").unwrap(),
+            c.function("rk4_leg").unwrap(),
             Flops { min: 28, max: 28 } + rhs * 3
         );
         // branches make a range, the step is dearer than its stages
         assert!(rhs.min < rhs.max, "{rhs:?}");
-        let step = rk4_step::<f32>().unwrap();
-        assert!(step.max > c.function("rk4_stages").unwrap().max);
+        let step = rk4_step::<f32>(false).unwrap();
+        assert!(step.max > c.function("rk4_leg").unwrap().max);
+        // the crossing search adds to a located leg
+        let located = rk4_step::<f32>(true).unwrap();
+        assert!(located.min > step.min, "{located:?} {step:?}");
         // f64 uses the wider film polynomial: more work, not less
-        let step64 = rk4_step::<f64>().unwrap();
+        let step64 = rk4_step::<f64>(false).unwrap();
         assert!(step64.max >= step.max, "{step64:?} {step:?}");
-        eprintln!("one RK4 step: f32 {step:?}, f64 {step64:?}; rhs {rhs:?}");
+        eprintln!("one RK4 step: f32 {step:?} ({located:?} located), f64 {step64:?}; rhs {rhs:?}");
     }
 }

@@ -39,6 +39,17 @@ pub struct GpuState<R> {
     pub sh_v: R,
     pub sh_a: R,
     pub sh_sum: R,
+    /// mesh-locked: instance and shadow where both were last known at one
+    /// time (the window's last partial cycle)
+    pub mk_e: R,
+    pub mk_v: R,
+    pub mk_sh_e: R,
+    pub mk_sh_v: R,
+    /// the legs' time into the step and their redo targets'
+    pub tau: R,
+    pub tgt_tau: R,
+    pub sh_tau: R,
+    pub sh_tgt_tau: R,
     pub acc: Acc<R>,
     pub psi: u32,
     pub psi_frac: u32,
@@ -58,11 +69,23 @@ pub struct GpuState<R> {
     pub lane: u32,
     /// the shadow runs (the averaging window of a point has started)
     pub sh_on: u32,
+    /// the instance's and the shadow's legs through their step
+    /// (`stepping::events::Traj`)
+    pub region: u32,
+    pub q: u32,
+    pub tgt: u32,
+    pub next: u32,
+    pub n: u32,
+    pub sh_region: u32,
+    pub sh_q: u32,
+    pub sh_tgt: u32,
+    pub sh_next: u32,
+    pub sh_n: u32,
     pub _pad: u32,
 }
 
-// SAFETY: repr(C); 7 reals, an Acc (14 reals + 2 u32, size a multiple of 8),
-// 18 u32: no padding for f32 or f64 (layout tests); R sealed to f32/f64.
+// SAFETY: repr(C); 15 reals, an Acc (14 reals + 2 u32, size a multiple of
+// 8), 28 u32: no padding for f32 or f64 (layout tests); R sealed to f32/f64.
 unsafe impl<R: Real> bytemuck::Zeroable for GpuState<R> {}
 unsafe impl<R: Real> bytemuck::Pod for GpuState<R> {}
 

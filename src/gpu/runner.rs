@@ -7,7 +7,7 @@ use super::shader::{LoopShape, chunk_cap_bypassed, max_chunk, source};
 use crate::model::{Forces, Params, Real, Speed};
 use crate::observe::moments::{Acc, Metrics, acc_reset};
 use crate::observe::orders::{MAX_ORDERS, OrderAcc};
-use crate::stepping::Stepping;
+use crate::stepping::{ContactEvents, Stepping};
 use anyhow::{Result, anyhow, bail};
 use std::collections::HashMap;
 use std::marker::PhantomData;
@@ -21,6 +21,7 @@ pub struct Variant {
     /// model flags of every instance, or u32::MAX for a mixed batch
     pub flags: u32,
     pub stepping: Stepping,
+    pub events: ContactEvents,
     pub poincare: bool,
     /// m = 4k of each order
     pub orders: Vec<u32>,
@@ -57,7 +58,7 @@ fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
 /// Lyapunov sums). All
 /// are bound whatever is compiled in (a disabled observer gets a one-element
 /// buffer), so the layout is fixed.
-const INTEGRATE_BINDINGS: [(u32, bool); 10] = [
+const INTEGRATE_BINDINGS: [(u32, bool); 11] = [
     (1, true),
     (2, true),
     (3, false),
@@ -67,6 +68,7 @@ const INTEGRATE_BINDINGS: [(u32, bool); 10] = [
     (9, false),
     (10, false),
     (12, false),
+    (13, false),
     (0, true),
 ];
 
@@ -152,10 +154,10 @@ impl<R: Real> Kernel<R> {
         let mut constants: Vec<(String, f64)> = vec![
             ("FLAGS".into(), v.flags as f64),
             (
-                "STEPPING".into(),
-                match v.stepping {
-                    Stepping::SampleLocked => 0.0,
-                    Stepping::MeshLocked => 1.0,
+                "EVENTS".into(),
+                match v.events {
+                    ContactEvents::Stepped => 0.0,
+                    ContactEvents::Located => 1.0,
                 },
             ),
             ("POINCARE".into(), v.poincare as u32 as f64),
@@ -165,13 +167,11 @@ impl<R: Real> Kernel<R> {
         constants.extend(order_constants(&v.orders));
         let c: Vec<(&str, f64)> = constants.iter().map(|(k, x)| (k.as_str(), *x)).collect();
         let scope = gpu.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let p = pipeline(
-            gpu,
-            &self.module,
-            Some(&self.pipeline_layout),
-            "integrate",
-            &c,
-        );
+        let entry = match v.stepping {
+            Stepping::SampleLocked => "integrate_sample_locked",
+            Stepping::MeshLocked => "integrate_mesh_locked",
+        };
+        let p = pipeline(gpu, &self.module, Some(&self.pipeline_layout), entry, &c);
         if let Some(e) = pollster::block_on(scope.pop()) {
             bail!(
                 "the {} kernel failed to compile on {} ({v:?}): {e}",
@@ -223,6 +223,7 @@ pub struct Batch<'a, R> {
     /// starting state per lane
     pub start: &'a [(R, R, u32)],
     pub stepping: Stepping,
+    pub events: ContactEvents,
     /// section points kept per row (0: none)
     pub points: u32,
     /// m = 4k of each order
@@ -240,6 +241,8 @@ pub struct BatchOut<R> {
     pub section_counts: Vec<u32>,
     pub amps: Vec<R>,
     pub lyap: Vec<R>,
+    /// steps that reached the crossing cap, over the batch
+    pub capped_steps: u64,
 }
 
 fn storage<T: bytemuck::Pod>(gpu: &Gpu, label: &str, data: &[T], write: bool) -> wgpu::Buffer {
@@ -342,6 +345,7 @@ pub fn run_batch<R: Real>(
         &Variant {
             flags,
             stepping: b.stepping,
+            events: b.events,
             poincare: b.points > 0,
             orders: b.orders.to_vec(),
             lyapunov: b.lyapunov.is_some(),
@@ -409,6 +413,7 @@ pub fn run_batch<R: Real>(
     let amps = zeroed::<R>(gpu, "amplitudes", b.rows * no);
     let nl = if b.lyapunov.is_some() { b.rows } else { 0 };
     let lyap = zeroed::<R>(gpu, "lyapunov sums", nl);
+    let capped = zeroed::<u32>(gpu, "capped steps", 1);
     if let Some(e) = pollster::block_on(oom.pop()) {
         bail!("out of GPU memory for {n} instances: {e}");
     }
@@ -426,6 +431,7 @@ pub fn run_batch<R: Real>(
             entry(9, &order_acc),
             entry(10, &amps),
             entry(12, &lyap),
+            entry(13, &capped),
         ],
     });
     let max_speeds = b.params.iter().map(|p| p.speed_count).max().unwrap_or(0) as u64;
@@ -468,6 +474,7 @@ pub fn run_batch<R: Real>(
         section_counts: read_back::<u32>(gpu, &counts, if np > 0 { b.rows } else { 0 })?,
         amps: read_back::<R>(gpu, &amps, b.rows * no)?,
         lyap: read_back::<R>(gpu, &lyap, nl)?,
+        capped_steps: read_back::<u32>(gpu, &capped, 1)?[0] as u64,
     })
 }
 

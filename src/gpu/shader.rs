@@ -5,12 +5,12 @@ use crate::model::Real;
 use crate::model::params::MAX_SEG;
 use crate::model::physics as ph;
 use crate::observe::{moments, orders};
-use crate::stepping::cuts;
+use crate::stepping::{cuts, events};
 
 /// The WGSL files, in the order they are concatenated: the physics, then
 /// the stepping pieces, the observers, the kernel's entry points. Each is
 /// the twin of the Rust module of the same name.
-pub const FILES: [(&str, &str); 10] = [
+pub const FILES: [(&str, &str); 11] = [
     ("physics.wgsl", include_str!("../../shaders/physics.wgsl")),
     (
         "stepping/clock.wgsl",
@@ -19,6 +19,10 @@ pub const FILES: [(&str, &str); 10] = [
     (
         "stepping/hermite.wgsl",
         include_str!("../../shaders/stepping/hermite.wgsl"),
+    ),
+    (
+        "stepping/events.wgsl",
+        include_str!("../../shaders/stepping/events.wgsl"),
     ),
     (
         "stepping/sample_locked.wgsl",
@@ -76,6 +80,13 @@ pub fn shared_constants() -> Vec<(&'static str, u32)> {
         ("REGIME_DOUBLE", cuts::REGIME_DOUBLE),
         ("REGIME_SIGN_NEW_SHIFT", cuts::REGIME_SIGN_NEW_SHIFT),
         ("REGIME_SIGN_OLD_SHIFT", cuts::REGIME_SIGN_OLD_SHIFT),
+        ("FILM_FORCED", ph::FILM_FORCED),
+        ("FILM_SAT_DRIVE", ph::FILM_SAT_DRIVE),
+        ("FILM_SAT_BACK", ph::FILM_SAT_BACK),
+        ("REGION_FROM_STATE", events::REGION_FROM_STATE),
+        ("REGION_SAT_DRIVE", events::REGION_SAT_DRIVE),
+        ("REGION_SAT_BACK", events::REGION_SAT_BACK),
+        ("CROSSING_CAP", events::CROSSING_CAP),
     ]
 }
 
@@ -88,10 +99,12 @@ pub fn header<R: Real>() -> String {
         "1.7976931348623157e308"
     };
     let mut h = format!(
-        "alias real = {};\nconst REAL_MAX: real = {max};\nconst WIDE: bool = {};\n// 2^-32: a u32 phase unit in cycles\nconst PHASE_SCALE: real = {:e};\n",
+        "alias real = {};\nconst REAL_MAX: real = {max};\nconst WIDE: bool = {};\n// 2^-32: a u32 phase unit in cycles\nconst PHASE_SCALE: real = {:e};\n// a θ beyond any step: no crossing\nconst NO_CROSSING: real = {:?};\n// a bound that is never crossed\nconst NO_BOUND: real = {:e};\n",
         R::WGSL,
         R::WIDE,
-        ph::PHASE_SCALE
+        ph::PHASE_SCALE,
+        events::NO_CROSSING,
+        events::NO_BOUND
     );
     for (name, value) in shared_constants() {
         h += &format!("const {name}: u32 = {value}u;\n");
@@ -123,12 +136,18 @@ pub fn chunk_cap_bypassed() -> bool {
 }
 
 /// What a dispatch's loop count depends on.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct LoopShape {
     pub substeps: u32,
     /// mesh-locked: the most cuts in any one sample interval of the batch
     /// (`stepping::cuts`), else None (sample-locked)
     pub mesh_cuts: Option<u32>,
+    /// contact events located: a step takes up to `events::LEGS_PER_STEP`
+    /// legs
+    pub located: bool,
+    /// the Lyapunov shadow runs (sample-locked located: its legs are a loop
+    /// of their own)
+    pub shadow: bool,
 }
 
 /// Loop iterations one sample costs in `integrate`, as lavapipe counts them.
@@ -140,11 +159,18 @@ pub struct LoopShape {
 /// per step: a sample interval holds at most substeps + E + 1 steps (E the
 /// cuts in it, one more for a piece cut short by a speed change), plus the
 /// loop's exit test: substeps + E + 2 (measured by capprobe, checked in
-/// tests/gpu_kernel.rs).
+/// tests/gpu_kernel.rs). Contact events located, the worst case: every step
+/// takes `LEGS_PER_STEP` legs, mesh-locked one iteration per leg (instance
+/// and shadow in the same iterations), sample-locked a loop of legs per
+/// substep and trajectory (an iteration per leg and its exit test).
 pub fn loop_iterations_per_sample(shape: LoopShape) -> u64 {
-    match shape.mesh_cuts {
-        None => 2 + shape.substeps as u64,
-        Some(cuts) => shape.substeps as u64 + cuts as u64 + 3,
+    let legs = events::LEGS_PER_STEP as u64;
+    let n = shape.substeps as u64;
+    match (shape.mesh_cuts, shape.located) {
+        (None, false) => 2 + n,
+        (Some(cuts), false) => n + cuts as u64 + 3,
+        (None, true) => 2 + n + n * (legs + 1) * (1 + shape.shadow as u64),
+        (Some(cuts), true) => (n + cuts as u64 + 1) * legs + 2,
     }
 }
 
@@ -167,10 +193,12 @@ pub fn max_chunk(shape: LoopShape, samples_per_point: u32) -> u32 {
     c
 }
 
-/// The sample-locked shape.
+/// The sample-locked shape, contact events stepped.
 pub fn sample_locked(substeps: u32) -> LoopShape {
     LoopShape {
         substeps,
         mesh_cuts: None,
+        located: false,
+        shadow: false,
     }
 }

@@ -22,6 +22,18 @@ pub const CONTACT_DRIVE: u32 = 0;
 pub const CONTACT_APART: u32 = 1;
 pub const CONTACT_BACK: u32 = 2;
 
+/// `Regime::film`: the film's saturation at h_min from the gap (0), or
+/// forced (`FILM_FORCED`, with the saturated flanks' bits): a stepper that
+/// locates the saturation edge (`stepping::events`) holds the saturated
+/// force in every stage of a leg that started saturated, where a stage
+/// strays above h_min. (The other way the film stays as the gap has it: the
+/// unsaturated force continued below h_min grows like h^-3/2, and a stage
+/// that strays there takes a step stiffer than the substeps were chosen
+/// for; the trial leg that holds the kink is redone to the edge anyway.)
+pub const FILM_FORCED: u32 = 1;
+pub const FILM_SAT_DRIVE: u32 = 2;
+pub const FILM_SAT_BACK: u32 = 4;
+
 /// 2^-32: the mesh phase is a u32 fraction of a cycle, so it wraps by itself
 /// and is bit-identical on every backend.
 pub const PHASE_SCALE: f64 = 1.0 / 4294967296.0;
@@ -78,6 +90,8 @@ pub struct Regime<R> {
     pub locked: bool,
     pub sign_new: R,
     pub sign_old: R,
+    /// the film's saturation: from the gap, or forced (`FILM_FORCED`)
+    pub film: u32,
 }
 
 /// Every force of the model at one state, for the stepper and the reductions;
@@ -215,6 +229,7 @@ pub fn regime_at<R: Real>(p: &Params<R>, double: bool, e: R) -> Regime<R> {
         locked: false,
         sign_new: R::zero(),
         sign_old: R::zero(),
+        film: 0,
     }
 }
 
@@ -329,10 +344,26 @@ pub const PHI_F64: [f64; 16] = [
 /// sqrt(h) and 1/h are independent (on the critical path of every stage,
 /// their latencies overlap where 1/sqrt(h) would add them).
 pub fn gap_at<R: Real>(p: &Params<R>, x: R) -> Gap<R> {
-    let h = x.max(p.h_min);
+    gap_of(x.max(p.h_min))
+}
+
+/// The powers of a film thickness h.
+pub fn gap_of<R: Real>(h: R) -> Gap<R> {
     let ih = R::one() / h;
     let ish = h.sqrt() * ih;
     Gap { ish, ih3: ish * ih }
+}
+
+/// One flank's film powers in the regime's saturation (`Regime::film`,
+/// `sat` that flank's bit): held at h_min where forced so, else from the
+/// gap (one thickness, then its powers: on a GPU, lanes on both sides of a
+/// branch would pay for two square roots).
+pub fn gap_in<R: Real>(p: &Params<R>, x: R, film: u32, sat: u32) -> Gap<R> {
+    gap_of(if film & sat != 0 {
+        p.h_min
+    } else {
+        x.max(p.h_min)
+    })
 }
 
 /// Film force of one pair (squeeze part, entraining part), MODEL.md §5:
@@ -394,7 +425,7 @@ pub fn forces_in<R: Real>(p: &Params<R>, reg: &Regime<R>, mesh: &Mesh<R>, e: R, 
     let apart = reg.contact == CONTACT_APART;
     // drive flank: gap b - DTE; held at h_min while touching (film_in_contact)
     let x_drive = if apart { -(e + p.delta_s) } else { p.h_min };
-    let g_drive = gap_at(p, x_drive);
+    let g_drive = gap_in(p, x_drive, reg.film, FILM_SAT_DRIVE);
     if has_film && (apart || (in_contact_film && reg.contact == CONTACT_DRIVE)) {
         let (sq, ent) = film_force(p, pair_new, &g_drive, -v);
         f_sq = f_sq + sq;
@@ -412,7 +443,7 @@ pub fn forces_in<R: Real>(p: &Params<R>, reg: &Regime<R>, mesh: &Mesh<R>, e: R, 
     } else {
         p.h_min
     };
-    let g_back = gap_at(p, x_back);
+    let g_back = gap_in(p, x_back, reg.film, FILM_SAT_BACK);
     if has_film && both && (apart || (in_contact_film && reg.contact == CONTACT_BACK)) {
         let (sq, ent) = film_force(p, pair_new, &g_back, v);
         f_sq = f_sq - sq;

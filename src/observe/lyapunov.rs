@@ -14,17 +14,24 @@ use crate::model::{Params, Real};
 
 /// d0 when `[diagnostics] lyapunov_offset` is not given (m). Two limits:
 /// the rounding of the deviation state (e is the DTE's deviation from
-/// static equilibrium, ~1e-6 m, rounded to ~1e-13 m in f32 and ~2e-22 m in
-/// f64), which the offset must stay far above after a cycle's contraction
-/// (e^-5 per cycle at 1000 rpm in contact), and the jumps of the
-/// right-hand side: a fixed step whose stages straddle the contact
-/// threshold differently for the instance and its shadow moves them apart
-/// by far more than d0, at a rate proportional to d0. Measured on DNF
-/// 700–6011 rpm (README): in f32, 1e-10 is off by up to 8% (rounding),
-/// 1e-8 by up to 92% at impacting points (straddled jumps), 1e-9 within
-/// 0.2% where the flanks stay in contact; f64 agrees between 1e-10 and
-/// 1e-11.
+/// static equilibrium, ~1e-6 to 1e-5 m, rounded to ~1e-13–1e-12 m in f32
+/// and ~2e-22 m in f64), which the offset must stay far above after a
+/// cycle's contraction (e^-5 per cycle at 1000 rpm in contact), and, with
+/// contact stepped across, the jumps of the right-hand side: a fixed step
+/// whose stages straddle the contact threshold differently for the
+/// instance and its shadow moves them apart by far more than d0, at a rate
+/// proportional to d0. Measured with contact stepped on DNF 700–6011 rpm
+/// (README): in f32, 1e-10 is off by up to 8% (rounding), 1e-8 by up to 92%
+/// at impacting points (straddled jumps), 1e-9 within 0.2% where the flanks
+/// stay in contact. With contact located the second limit is gone (each
+/// trajectory crosses where it does) and only rounding is left: at the
+/// impacting orbits of the MWF 0.25 Pa s down sweep (1500–2020 rpm, CPU f32
+/// twin and GPU f32 against f64) 1e-8 is within 3.1% of f64, 1e-9 within
+/// 11% (1500 rpm, the slowest contraction), 1e-10 off by up to 130% (a
+/// leg rounds e to 1e-12 m, 1% of it); f64 agrees from 1e-9 to 1e-12 to
+/// 0.1 1/s.
 pub const OFFSET_F32: f64 = 1e-9;
+pub const OFFSET_F32_LOCATED: f64 = 1e-8;
 pub const OFFSET_F64: f64 = 1e-11;
 
 /// The offset as both backends use it: rounded to f32 (the kernel reads it
@@ -51,6 +58,8 @@ pub struct Shadow<R> {
     pub e: R,
     pub v: R,
     pub a: Option<R>,
+    /// the contact region at (e, v), valid with `a`
+    pub region: u32,
     pub sum: R,
     pub d0: R,
     pub inv_wn: R,
@@ -62,6 +71,7 @@ pub fn shadow_start<R: Real>(p: &Params<R>, d0: R, e: R, v: R) -> Shadow<R> {
         e: e + d0,
         v,
         a: None,
+        region: 0,
         sum: R::zero(),
         d0,
         inv_wn: inv_omega_n(p),

@@ -22,7 +22,7 @@ pub struct Diagnostics {
     /// the largest Lyapunov exponent by a shadow trajectory
     pub lyapunov: bool,
     /// its offset d0 (m); None: the precision's default
-    /// (`lyapunov::OFFSET_F32` / `OFFSET_F64`)
+    /// (`lyapunov::OFFSET_F32`, `OFFSET_F32_LOCATED`, `OFFSET_F64`)
     pub lyapunov_offset: Option<f64>,
 }
 
@@ -56,13 +56,14 @@ impl Diagnostics {
             .collect()
     }
 
-    /// d0 of a run in f32 or f64 (m).
-    pub fn offset(&self, f32_precision: bool) -> f64 {
-        self.lyapunov_offset.unwrap_or(if f32_precision {
-            lyapunov::OFFSET_F32
-        } else {
-            lyapunov::OFFSET_F64
-        })
+    /// d0 of a run in f32 or f64 (m), contact events located or stepped.
+    pub fn offset(&self, f32_precision: bool, located: bool) -> f64 {
+        self.lyapunov_offset
+            .unwrap_or(match (f32_precision, located) {
+                (true, false) => lyapunov::OFFSET_F32,
+                (true, true) => lyapunov::OFFSET_F32_LOCATED,
+                (false, _) => lyapunov::OFFSET_F64,
+            })
     }
 
     /// The CSV columns after the moments: period and spread with a section,

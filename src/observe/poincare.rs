@@ -50,9 +50,19 @@ pub const PERIOD_REL: f64 = 1e-4;
 /// The floor below which two section points are the same whatever the
 /// spread: above each precision's rounding of a periodic orbit's section
 /// (f64: ≤ 1e-18 m under mesh-locked stepping, f32: ≤ 4e-12 m, measured in
-/// tests/dynamics.rs), far below any real difference of orbits.
-pub fn period_floor(f32_precision: bool) -> f64 {
-    if f32_precision { 1e-10 } else { 1e-14 }
+/// tests/dynamics.rs), far below any real difference of orbits. With
+/// contact events located, f32 rounds each crossing's time on its f32
+/// Hermite, and an impacting orbit's section scatters by up to 1.5e-10 m
+/// where it contracts slowly (MWF 0.25 Pa s down sweep, 1500–1900 rpm,
+/// −415 1/s: measured, tests/events.rs): its floor is 1e-9 m, still a
+/// thousandth of the micrometres that part distinct orbits. (f64 located:
+/// ≤ 6e-19 m on the same sweep.)
+pub fn period_floor(f32_precision: bool, located: bool) -> f64 {
+    match (f32_precision, located) {
+        (true, false) => 1e-10,
+        (true, true) => 1e-9,
+        (false, _) => 1e-14,
+    }
 }
 
 /// period (0: none up to P/2) and spread (max − min of the kept DTE

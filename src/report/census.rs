@@ -7,7 +7,12 @@
 //! - both are periodic (the section found a period): the same period and the
 //!   same orbit, its last `period` section points matching up to a cyclic
 //!   shift (a period-n orbit seen from a different cycle is the same orbit)
-//!   within `ORBIT_REL` of the orbit's size or `ORBIT_ABS`;
+//!   within `ORBIT_REL` of the orbit's size or `ORBIT_ABS`. The period is
+//!   read at that tolerance too (`orbit_period`): the section's own test is
+//!   far tighter (1e-14 m in f64), and a period-1 orbit that a start
+//!   reaches slowly, spiralling in with a complex multiplier, still repeats
+//!   only every 7 cycles at 4e-14 m after the census config's discard
+//!   (measured: MWF 2582 rpm 0.12 Pa s, CPU f64, 5 of 32 starts);
 //! - otherwise (one or both without a period): ODTE within `ODTE_REL`, the
 //!   separated fraction within `SEP_ABS`, and, with the Lyapunov exponent,
 //!   not one clearly chaotic (above `CHAOS_THRESHOLD`) and the other clearly
@@ -87,6 +92,22 @@ fn orbit_size(a: &[[f64; 2]], p: usize, inv_wn: f64) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// The smallest divisor d of the period p with which the orbit's last p
+/// points repeat within the census's orbit tolerance.
+fn orbit_period(a: &[[f64; 2]], p: usize, inv_wn: f64) -> usize {
+    let pts = &a[a.len() - p..];
+    let tol = (ORBIT_REL * orbit_size(a, p, inv_wn)).max(ORBIT_ABS);
+    (1..p)
+        .filter(|d| p.is_multiple_of(*d))
+        .find(|&d| {
+            (d..p).all(|i| {
+                let (x, y) = (pts[i], pts[i - d]);
+                (x[0] - y[0]).abs().max((x[1] - y[1]).abs() * inv_wn) <= tol
+            })
+        })
+        .unwrap_or(p)
+}
+
 /// Whether two instances of one point are on the same attractor (above).
 pub fn same_attractor(a: &Row, b: &Row, inv_wn: f64) -> bool {
     let (oa, ob) = (a.status == Status::Ok, b.status == Status::Ok);
@@ -97,10 +118,11 @@ pub fn same_attractor(a: &Row, b: &Row, inv_wn: f64) -> bool {
     let periodic = |r: &Row, p: usize| p > 0 && r.diag.sections.len() >= p;
     match (periodic(a, pa), periodic(b, pb)) {
         (true, true) => {
+            let (sa, sb) = (&a.diag.sections, &b.diag.sections);
+            let (pa, pb) = (orbit_period(sa, pa, inv_wn), orbit_period(sb, pb, inv_wn));
             if pa != pb {
                 return false;
             }
-            let (sa, sb) = (&a.diag.sections, &b.diag.sections);
             let scale = orbit_size(sa, pa, inv_wn).max(orbit_size(sb, pb, inv_wn));
             orbit_distance(sa, sb, pa, inv_wn) <= (ORBIT_REL * scale).max(ORBIT_ABS)
         }

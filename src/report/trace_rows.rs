@@ -54,6 +54,8 @@ pub struct Trace {
     /// metrics of the recorded window (all recorded samples)
     pub window: Metrics<f64>,
     pub rows: Vec<TraceRow>,
+    /// steps that reached the crossing cap on the way and in the window
+    pub capped_steps: u64,
 }
 
 /// What to trace, resolved from the config and the command line.

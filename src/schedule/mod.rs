@@ -85,7 +85,7 @@ pub fn validate_chunk(cfg: &Config, lanes: &[Lane]) -> Result<(), ConfigError> {
             cfg.sim.substeps,
         );
         let shape = crate::engine::loop_shape(lane, &cfg.sim, n);
-        if !seen.insert((shape.substeps, shape.mesh_cuts)) {
+        if !seen.insert(shape) {
             continue;
         }
         let cap = crate::gpu::shader::max_chunk(shape, spp);

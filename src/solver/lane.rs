@@ -97,7 +97,9 @@ pub fn run_lane_observed<R: Real, S: Stepper<R> + ?Sized>(
     let mut ord = vec![OrderAcc::<R>::default(); m.len()];
     let mut ring = vec![[R::zero(); 2]; diag.poincare_points as usize];
     let total = win.discard + win.average;
-    let d0: R = lyapunov::lyap_offset(lyapunov::offset_bits(diag.offset(!R::WIDE)));
+    let d0: R = lyapunov::lyap_offset(lyapunov::offset_bits(
+        diag.offset(!R::WIDE, stepper.locates_contact()),
+    ));
     for (k, sp) in speeds.iter().enumerate() {
         stepper.reset();
         acc_reset(&mut acc, e);

@@ -26,6 +26,7 @@ use crate::model::physics::{
 };
 use crate::model::{Params, Speed};
 use crate::observe::lyapunov::{Shadow, shadow_finish, shadow_renormalize, shadow_start};
+use crate::stepping::events::graze;
 use crate::stepping::{Clock, StepOut, Stepper, cuts};
 
 pub const DEFAULT_RTOL: f64 = 1e-9;
@@ -85,6 +86,8 @@ pub struct Rk45 {
     pub steps: u64,
     pub rejected: u64,
     pub events: u64,
+    /// steps shortened to a graze
+    pub grazes: u64,
     /// the Lyapunov shadow and its own solver (its own steps: an adaptive
     /// solver's steps follow its trajectory), renormalised at the end of a
     /// sample in which a cycle started
@@ -113,6 +116,7 @@ impl Rk45 {
             steps: 0,
             rejected: 0,
             events: 0,
+            grazes: 0,
             shadow: None,
         }
     }
@@ -136,26 +140,32 @@ impl Rk45 {
             locked: true,
             sign_new: sg(pair_at(p, s, omega).u_s),
             sign_old: sg(pair_at(p, s + p.p_b, omega).u_s),
+            film: 0,
         }
     }
 
     /// One Dormand–Prince step of length h from (tau, y) in a fixed regime;
     /// returns the 5th-order solution and the error estimate.
     #[allow(clippy::too_many_arguments)]
+    #[allow(clippy::too_many_arguments)]
     fn try_step(
         p: &Params<f64>,
         reg: &Regime<f64>,
         psi_at: &dyn Fn(f64) -> f64,
+        cycle: f64,
         omega: f64,
         tau: f64,
         y: Y,
         h: f64,
     ) -> (Y, Y) {
+        // the phase within the segment's own cycle (`cycle`: its start's
+        // whole cycles), so a stage at a segment's end on the wrap sees the
+        // pairs of the cycle ending there, not the next one's
         let f = |t: f64, y: Y| {
-            let psi = psi_at(t);
+            let psi = psi_at(t) - cycle;
             Y::new(
                 y[1],
-                forces_in(p, reg, &mesh_at(p, psi - psi.floor(), omega), y[0], y[1]).accel,
+                forces_in(p, reg, &mesh_at(p, psi, omega), y[0], y[1]).accel,
             )
         };
         let mut k = [Y::zeros(); 7];
@@ -224,6 +234,10 @@ impl Stepper<f64> for Rk45 {
         self.shadow = Some(Box::new((shadow_start(p, d0, e, v), solver)));
     }
 
+    fn locates_contact(&self) -> bool {
+        true
+    }
+
     fn shadow_finish(&mut self, _p: &Params<f64>, e: f64, v: f64) -> Option<f64> {
         self.shadow.take().map(|b| shadow_finish(&b.0, e, v))
     }
@@ -275,14 +289,16 @@ impl Stepper<f64> for Rk45 {
         let mut mode = self.mode.unwrap_or_else(|| contact_state(p, *e));
         let mut tau = 0.0;
         let mut events_here = 0;
+        let mut grazes_here = 0;
         for &(end, cycle_start) in &ends {
             while tau < end {
                 let mid = 0.5 * (tau + end);
                 let reg = self.regime(p, psi_at(mid), sp.omega_p, mode);
+                let cycle = psi_at(mid).floor();
                 let h_ctrl = self.h;
                 let h = h_ctrl.min(end - tau);
                 let last = h >= end - tau;
-                let (y1, err) = Self::try_step(p, &reg, &psi_at, sp.omega_p, tau, y, h);
+                let (y1, err) = Self::try_step(p, &reg, &psi_at, cycle, sp.omega_p, tau, y, h);
                 let en = self.norm(&err, &y, &y1);
                 self.steps += 1;
                 if !(en <= 1.0) {
@@ -300,8 +316,19 @@ impl Stepper<f64> for Rk45 {
                     }
                     continue;
                 }
-                // did the contact state change inside the step?
+                // a graze: out of the region and back in within the step,
+                // on the step's Hermite: shorten the step to end at the
+                // Hermite's deepest point, where the crossing is an event
                 let new_mode = contact_state(p, y1[0]);
+                if new_mode == mode
+                    && grazes_here < 16
+                    && let Some(th) = graze(p, mode, y[0], y[1], y1[0], y1[1], h, self.atol[0])
+                {
+                    grazes_here += 1;
+                    self.h = (th * h).max(1e-14 * dt);
+                    self.grazes += 1;
+                    continue;
+                }
                 let (y_acc, h_acc, event) = if new_mode != mode && events_here < 64 {
                     events_here += 1;
                     self.events += 1;
@@ -317,12 +344,16 @@ impl Stepper<f64> for Rk45 {
                     let (mut glo, mut ghi) = (g0, g(&y1));
                     let mut yhi = y1;
                     let mut side = 0;
+                    // where it lands: the bracket's far side, or the point
+                    // found on the boundary itself (either side of it)
+                    let mut land = None;
                     for _ in 0..60 {
                         let mut t = (lo * ghi - hi * glo) / (ghi - glo);
                         if !(t > lo && t < hi) {
                             t = 0.5 * (lo + hi);
                         }
-                        let (yt, _) = Self::try_step(p, &reg, &psi_at, sp.omega_p, tau, y, t);
+                        let (yt, _) =
+                            Self::try_step(p, &reg, &psi_at, cycle, sp.omega_p, tau, y, t);
                         let gt = g(&yt);
                         if (gt < 0.0) == (g0 < 0.0) && gt != 0.0 {
                             lo = t;
@@ -340,12 +371,17 @@ impl Stepper<f64> for Rk45 {
                             }
                             side = 1;
                         }
-                        if hi - lo <= 1e-13 * dt || gt.abs() <= 1e-6 * self.atol[0] {
+                        if gt.abs() <= 1e-6 * self.atol[0] {
+                            land = Some((yt, t));
+                            break;
+                        }
+                        if hi - lo <= 1e-13 * dt {
                             break;
                         }
                     }
                     mode = target;
-                    (yhi, hi, true)
+                    let (yl, tl) = land.unwrap_or((yhi, hi));
+                    (yl, tl, true)
                 } else {
                     mode = new_mode;
                     (y1, h, false)

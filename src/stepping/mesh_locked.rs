@@ -16,18 +16,21 @@
 //! more); a sample's place in its step comes from the phase counters, never
 //! from a floating-point time.
 //!
+//! With contact events located (`events`) a step is taken in legs: a
+//! crossing of the contact boundary inside it is found, the step redone to
+//! it and continued in the region entered; the samples are read off the
+//! Hermite of the leg that holds them.
+//!
 //! At the end of an operating point the integration is set back to its last
 //! sample (the Hermite state at the sample's phase), so that a sweep's next
 //! speed starts at the sample clock; there it finishes the segment it is in
 //! with steps of the new speed.
 
 use super::clock::Clock;
-use super::cuts::{REGIME_DOUBLE, REGIME_SIGN_NEW_SHIFT, REGIME_SIGN_OLD_SHIFT};
+use super::events::{ContactEvents, Frame, Traj, leg, leg_theta, region_of, segment_regime_in};
 use super::hermite::hermite;
 use super::{StepOut, Stepper};
-use crate::model::physics::{
-    Forces, Mesh, PHASE_SCALE, Regime, contact_state, forces_in, mesh_at, phase_real,
-};
+use crate::model::physics::{Forces, Regime, contact_state, forces_in, mesh_at, phase_real};
 use crate::model::{Params, Real, Speed};
 use crate::observe::lyapunov::{Shadow, shadow_finish, shadow_renormalize, shadow_start};
 use crate::observe::moments::Peaks;
@@ -35,14 +38,7 @@ use crate::observe::moments::Peaks;
 /// The regime of segment `flags` at deviation e: zone and friction signs
 /// locked, contact from the state.
 pub fn segment_regime<R: Real>(p: &Params<R>, flags: u32, e: R) -> Regime<R> {
-    let sign = |shift: u32| R::c(((flags >> shift) & 3) as f64 - 1.0);
-    Regime {
-        contact: contact_state(p, e),
-        double: flags & REGIME_DOUBLE != 0,
-        locked: true,
-        sign_new: sign(REGIME_SIGN_NEW_SHIFT),
-        sign_old: sign(REGIME_SIGN_OLD_SHIFT),
-    }
+    segment_regime_in(flags, contact_state(p, e))
 }
 
 /// Forces at a state inside segment `flags`.
@@ -56,64 +52,6 @@ pub fn forces_locked<R: Real>(
 ) -> Forces<R> {
     let reg = segment_regime(p, flags, e);
     forces_in(p, &reg, &mesh_at(p, phase_real(psi), omega), e, v)
-}
-
-/// One RK4 step of `adv` phase units (h seconds) from phase `b` in segment
-/// `flags`; `a` is DTE'' at the start. Returns (e, v) and the forces at the
-/// end in the regime `end_flags`: the segment's own for every stage, the
-/// next segment's at a step that ends on a cut, whose end acceleration is
-/// the next step's first stage (so a cut costs no extra evaluation).
-#[allow(clippy::too_many_arguments)]
-pub fn rk4_step_in<R: Real>(
-    p: &Params<R>,
-    flags: u32,
-    end_flags: u32,
-    omega: R,
-    b: u32,
-    adv: u32,
-    h: R,
-    e: R,
-    v: R,
-    a: R,
-) -> (R, R, Forces<R>) {
-    let (m_half, m_end) = step_meshes(p, omega, b, adv);
-    rk4_step_mesh(p, flags, end_flags, &m_half, &m_end, h, e, v, a)
-}
-
-/// The mesh at a step's middle and end (phase-only: an instance and its
-/// Lyapunov shadow share them).
-pub fn step_meshes<R: Real>(p: &Params<R>, omega: R, b: u32, adv: u32) -> (Mesh<R>, Mesh<R>) {
-    (
-        mesh_at(p, phase_real(b.wrapping_add(adv >> 1)), omega),
-        mesh_at(p, phase_real(b.wrapping_add(adv)), omega),
-    )
-}
-
-/// `rk4_step_in` with the step's meshes given.
-#[allow(clippy::too_many_arguments)]
-pub fn rk4_step_mesh<R: Real>(
-    p: &Params<R>,
-    flags: u32,
-    end_flags: u32,
-    m_half: &Mesh<R>,
-    m_end: &Mesh<R>,
-    h: R,
-    e: R,
-    v: R,
-    a: R,
-) -> (R, R, Forces<R>) {
-    let half = R::c(0.5) * h;
-    let sixth = h / R::c(6.0);
-    let two = R::c(2.0);
-    let rhs = |m, e: R, v: R| (v, forces_in(p, &segment_regime(p, flags, e), m, e, v).accel);
-    let (k1e, k1v) = (v, a);
-    let (k2e, k2v) = rhs(m_half, e + half * k1e, v + half * k1v);
-    let (k3e, k3v) = rhs(m_half, e + half * k2e, v + half * k2v);
-    let (k4e, k4v) = rhs(m_end, e + h * k3e, v + h * k3v);
-    let e1 = e + sixth * (k1e + two * k2e + two * k3e + k4e);
-    let v1 = v + sixth * (k1v + two * k2v + two * k3v + k4v);
-    let f = forces_in(p, &segment_regime(p, end_flags, e1), m_end, e1, v1);
-    (e1, v1, f)
 }
 
 /// The segment phase u lies in.
@@ -184,51 +122,74 @@ impl Piece {
     }
 }
 
-/// The mesh-locked stepper: the integration state sits on a step boundary,
+/// The mesh-locked stepper: the integration state sits on a step boundary
+/// (or, with contact events located, at the crossing a step was redone to),
 /// ahead of the last sample by less than a step and never past the next one.
-/// A sample's interval (t_{i-1}, t_i] owns the cycle starts and the step
-/// ends inside it: the force peaks are taken at the step ends (`Peaks`).
+/// A sample's interval (t_{i-1}, t_i] owns the cycle starts and the leg ends
+/// inside it: the force peaks are taken at the leg ends (`Peaks`).
 pub struct MeshLocked<R> {
     pub substeps: u32,
-    /// integration state: phase, cycles, e, v, and DTE'' there when known
+    pub events: ContactEvents,
+    /// integration state: the phase at the step's start, cycles, and the
+    /// trajectory inside the step (its DTE'' and region when `known`)
     u: u32,
     cycles: u32,
-    e: R,
-    v: R,
-    a: Option<R>,
+    base: Traj<R>,
+    known: bool,
     piece: Option<Piece>,
-    /// the end of the step that held the last sample: a cycle start there,
+    /// the end of the leg that held the last sample: a cycle start there,
     /// the forces there; both in the next sample's interval
     pending_section: Option<(R, R)>,
     pending_peaks: Option<Peaks<R>>,
-    /// the regime of the step that held the last sample
+    /// the regime of the leg that held the last sample
     sample_flags: u32,
     /// the lane's state was handed over (false after a reset)
     running: bool,
-    /// the Lyapunov shadow, on the integration's step boundaries
+    /// the Lyapunov shadow, on the integration's step boundaries, its own
+    /// crossings located
     shadow: Option<Shadow<R>>,
+    sh: Traj<R>,
+    /// instance and shadow where both were last known at one time (the
+    /// step's start, or the shadow's): the window's last partial cycle
+    mark: [R; 4],
     /// its Σ ln at the operating point's last sample
     shadow_sum: Option<R>,
+    /// steps that reached `CROSSING_CAP`
+    capped: u64,
 }
 
 impl<R: Real> MeshLocked<R> {
-    pub fn new(substeps: u32) -> Self {
+    pub fn new(substeps: u32, events: ContactEvents) -> Self {
         MeshLocked {
             substeps,
+            events,
             u: 0,
             cycles: 0,
-            e: R::zero(),
-            v: R::zero(),
-            a: None,
+            base: Traj::default(),
+            known: false,
             piece: None,
             pending_section: None,
             pending_peaks: None,
             sample_flags: 0,
             running: false,
             shadow: None,
+            sh: Traj::default(),
+            mark: [R::zero(); 4],
             shadow_sum: None,
+            capped: 0,
         }
     }
+
+    fn mark(&mut self) {
+        self.mark = [self.base.e, self.base.v, self.sh.e, self.sh.v];
+    }
+}
+
+/// Whether a leg q0..q1 of a step holds the sample `rel` phase units (and
+/// `frac` below one) after the step's start: a sample exactly at a leg's
+/// end belongs to that leg.
+pub fn leg_holds(q0: u32, q1: u32, rel: u32, frac: u32) -> bool {
+    (q0 == 0 || rel > q0 || (rel == q0 && frac > 0)) && (rel < q1 || (rel == q1 && frac == 0))
 }
 
 impl<R: Real> Stepper<R> for MeshLocked<R> {
@@ -238,23 +199,62 @@ impl<R: Real> Stepper<R> for MeshLocked<R> {
         self.shadow_sum = None;
     }
 
-    /// At the integration's boundary state: ahead of the sample by less than
-    /// a step (or the sample itself before the first step of a speed).
-    fn shadow_start(&mut self, p: &Params<R>, _sp: &Speed<R>, _clock: &Clock, e: R, v: R, d0: R) {
+    /// At the integration's state: ahead of the sample by less than a step
+    /// (or the sample itself before the first step of a speed), inside a
+    /// step when a crossing split it.
+    fn shadow_start(&mut self, p: &Params<R>, sp: &Speed<R>, clock: &Clock, e: R, v: R, d0: R) {
         let (e, v) = if self.running {
-            (self.e, self.v)
+            (self.base.e, self.base.v)
         } else {
             (e, v)
         };
-        self.shadow = Some(shadow_start(p, d0, e, v));
+        let sh = shadow_start(p, d0, e, v);
+        let u = if self.running { self.u } else { clock.psi };
+        let b = match self.piece {
+            Some(pc) => pc.step().0,
+            None => u,
+        };
+        let at = b.wrapping_add(if self.running { self.base.q } else { 0 });
+        let fl = sp.seg_regime[segment_of(sp, b)];
+        let region = region_of(p, sh.e);
+        let a = forces_locked(p, fl, at, sp.omega_p, sh.e, sh.v).accel;
+        let (q, tau) = if self.running {
+            (self.base.q, self.base.tau)
+        } else {
+            (0, R::zero())
+        };
+        self.sh = Traj {
+            e: sh.e,
+            v: sh.v,
+            a,
+            region,
+            q,
+            tau,
+            ..Traj::default()
+        };
+        self.shadow = Some(sh);
+        if self.running {
+            self.mark();
+        }
+    }
+
+    fn locates_contact(&self) -> bool {
+        self.events == ContactEvents::Located
     }
 
     fn shadow_finish(&mut self, _p: &Params<R>, _e: R, _v: R) -> Option<R> {
         self.shadow_sum.take()
     }
 
+    /// The model at the sample's state, in its segment's regime (the
+    /// sample is a Hermite value, not a state a leg stopped at: its contact
+    /// is the state's, not the leg's).
     fn sample_forces(&self, p: &Params<R>, sp: &Speed<R>, clock: &Clock, e: R, v: R) -> Forces<R> {
         forces_locked(p, self.sample_flags, clock.psi, sp.omega_p, e, v)
+    }
+
+    fn capped_steps(&self) -> u64 {
+        self.capped
     }
 
     fn sample(
@@ -271,109 +271,142 @@ impl<R: Real> Stepper<R> for MeshLocked<R> {
             sp.n_seg >= 2,
             "a mesh-locked speed needs its schedule (Speed::with_cuts)"
         );
+        let located = self.events == ContactEvents::Located;
         if !self.running {
             self.u = clock.psi;
             self.cycles = clock.cycles;
-            self.e = *e;
-            self.v = *v;
-            self.a = None;
+            self.base = Traj {
+                e: *e,
+                v: *v,
+                ..Traj::default()
+            };
+            self.known = false;
             self.piece = None;
             self.pending_section = None;
             self.pending_peaks = None;
             self.running = true;
+            self.mark();
         }
         if let Some((se, sv)) = self.pending_section.take() {
             section(se, sv);
         }
         let mut peaks = self.pending_peaks.take().unwrap_or_default();
-        let mut a = match self.a {
-            Some(a) => a,
-            None => {
-                let flags = sp.seg_regime[segment_of(sp, self.u)];
-                forces_locked(p, flags, self.u, sp.omega_p, self.e, self.v).accel
-            }
-        };
+        if !self.known {
+            let flags = sp.seg_regime[segment_of(sp, self.u)];
+            self.base.region = region_of(p, self.base.e);
+            self.base.a =
+                forces_locked(p, flags, self.u, sp.omega_p, self.base.e, self.base.v).accel;
+            self.known = true;
+        }
         let mut s = *clock;
         s.advance(sp);
         loop {
             let mut pc = self
                 .piece
                 .unwrap_or_else(|| plan_piece(sp, self.substeps, self.u));
+            self.piece = Some(pc);
             let flags = sp.seg_regime[pc.k as usize];
             let (b, adv) = pc.step();
-            // the sample is ahead of the boundary by less than a cycle
-            let rel = s.psi.wrapping_sub(b);
-            let holds = rel < adv || (rel == adv && s.frac == 0);
             let end_flags = if pc.j + 1 == pc.n {
                 sp.seg_regime[(pc.k as usize + 1) % sp.n_seg as usize]
             } else {
                 flags
             };
-            let h = R::c(adv as f64) * sp.h_unit;
-            let (m_half, m_end) = step_meshes(p, sp.omega_p, b, adv);
-            let (e1, v1, f1) =
-                rk4_step_mesh(p, flags, end_flags, &m_half, &m_end, h, self.e, self.v, a);
-            if holds {
-                let th = (R::c(rel as f64) + R::c(s.frac as f64 * PHASE_SCALE)) / R::c(adv as f64);
-                let (es, vs) = hermite(self.e, self.v, e1, v1, h, th);
-                *clock = s;
-                *e = es;
-                *v = vs;
-                self.sample_flags = flags;
-                let out = StepOut {
-                    contact: contact_state(p, es),
-                    peaks,
-                    forces: None,
-                };
-                if last {
-                    if let Some(sh) = self.shadow.take() {
-                        self.shadow_sum = Some(shadow_finish(&sh, self.e, self.v));
+            let fr = Frame {
+                b,
+                adv,
+                h: R::c(adv as f64) * sp.h_unit,
+                omega: sp.omega_p,
+                mesh_locked: true,
+                flags,
+                end_flags,
+            };
+            // the sample is ahead of the step's start by less than a cycle
+            let rel = s.psi.wrapping_sub(b);
+            let mut holds = false;
+            if !self.base.step_done(adv) {
+                let lo = leg(p, &fr, &mut self.base, located);
+                self.capped += lo.capped as u64;
+                holds = lo.accepted && leg_holds(lo.q0, lo.q1, rel, s.frac);
+                if holds {
+                    let th = leg_theta(&fr, &lo, rel, s.frac);
+                    let (es, vs) = hermite(lo.e0, lo.v0, self.base.e, self.base.v, lo.h, th);
+                    *clock = s;
+                    *e = es;
+                    *v = vs;
+                    self.sample_flags = flags;
+                    let out = StepOut {
+                        contact: contact_state(p, es),
+                        peaks,
+                        forces: None,
+                    };
+                    if last {
+                        if let Some(sh) = self.shadow.take() {
+                            let [me, mv, se, sv] = self.mark;
+                            let at = Shadow { e: se, v: sv, ..sh };
+                            self.shadow_sum = Some(shadow_finish(&at, me, mv));
+                        }
+                        // the next speed starts at this sample
+                        self.u = s.psi;
+                        self.cycles = s.cycles;
+                        self.base = Traj {
+                            e: es,
+                            v: vs,
+                            ..Traj::default()
+                        };
+                        self.known = false;
+                        self.piece = None;
+                        self.mark();
+                        return out;
                     }
-                    // the next speed starts at this sample
-                    self.u = s.psi;
-                    self.cycles = s.cycles;
-                    self.e = es;
-                    self.v = vs;
-                    self.a = None;
-                    self.piece = None;
-                    return out;
                 }
-                self.pending_peaks = Some(Peaks::of(&f1));
-            } else {
-                peaks = peaks.max(Peaks::of(&f1));
-            }
-            if let Some(sh) = self.shadow.as_mut() {
-                // the shadow takes the instance's step, in the same regime
-                let sa = sh.a.unwrap_or_else(|| {
-                    let fl = sp.seg_regime[segment_of(sp, b)];
-                    forces_locked(p, fl, b, sp.omega_p, sh.e, sh.v).accel
-                });
-                let (se, sv, sf) =
-                    rk4_step_mesh(p, flags, end_flags, &m_half, &m_end, h, sh.e, sh.v, sa);
-                (sh.e, sh.v, sh.a) = (se, sv, Some(sf.accel));
-            }
-            self.e = e1;
-            self.v = v1;
-            a = f1.accel;
-            pc.j += 1;
-            self.piece = Some(pc);
-            if pc.j == pc.n {
-                self.u = pc.end;
-                self.piece = None;
-                if pc.end == 0 {
-                    self.cycles = self.cycles.wrapping_add(1);
-                    if let Some(sh) = self.shadow.as_mut() {
-                        shadow_renormalize(sh, self.e, self.v);
-                    }
+                if lo.accepted {
+                    let cycle_start = lo.q1 == adv && pc.j + 1 == pc.n && pc.end == 0;
                     if holds {
-                        self.pending_section = Some((self.e, self.v));
+                        self.pending_peaks = Some(Peaks::of(&lo.f));
                     } else {
-                        section(self.e, self.v);
+                        peaks = peaks.max(Peaks::of(&lo.f));
+                    }
+                    if cycle_start {
+                        if holds {
+                            self.pending_section = Some((self.base.e, self.base.v));
+                        } else {
+                            section(self.base.e, self.base.v);
+                        }
                     }
                 }
             }
+            if self.shadow.is_some() && !self.sh.step_done(adv) {
+                let lo = leg(p, &fr, &mut self.sh, located);
+                self.capped += lo.capped as u64;
+            }
+            let done =
+                self.base.step_done(adv) && (self.shadow.is_none() || self.sh.step_done(adv));
+            if done {
+                pc.j += 1;
+                self.piece = Some(pc);
+                self.base.begin_step();
+                self.sh.begin_step();
+                if pc.j == pc.n {
+                    self.u = pc.end;
+                    self.piece = None;
+                    if pc.end == 0 {
+                        self.cycles = self.cycles.wrapping_add(1);
+                        if let Some(sh) = self.shadow.as_mut() {
+                            sh.e = self.sh.e;
+                            sh.v = self.sh.v;
+                            shadow_renormalize(sh, self.base.e, self.base.v);
+                            self.sh.e = sh.e;
+                            self.sh.v = sh.v;
+                            self.sh.region = region_of(p, sh.e);
+                            self.sh.a =
+                                forces_locked(p, end_flags, 0, sp.omega_p, sh.e, sh.v).accel;
+                        }
+                    }
+                }
+                self.mark();
+            }
             if holds {
-                self.a = Some(a);
                 return StepOut {
                     contact: contact_state(p, *e),
                     peaks,

@@ -5,11 +5,13 @@
 
 pub mod clock;
 pub mod cuts;
+pub mod events;
 pub mod hermite;
 pub mod mesh_locked;
 pub mod sample_locked;
 
 pub use clock::Clock;
+pub use events::ContactEvents;
 
 use crate::model::physics::{Forces, forces};
 use crate::model::{Params, Real, Speed};
@@ -88,13 +90,26 @@ pub trait Stepper<R: Real> {
     /// Σ ln(|δ|/d0) over the window, at its last sample (e, v); None
     /// without a shadow.
     fn shadow_finish(&mut self, p: &Params<R>, e: R, v: R) -> Option<R>;
+    /// Steps (of the instance or its shadow) that reached
+    /// `events::CROSSING_CAP` and were finished stepped, so far.
+    fn capped_steps(&self) -> u64 {
+        0
+    }
+    /// Whether the scheme locates contact entry and exit (the default
+    /// Lyapunov offset depends on it).
+    fn locates_contact(&self) -> bool;
 }
 
 /// The fixed-step stepper of a scheme (the speed table must hold the
 /// mesh-locked schedule for `MeshLocked`: `Speed::with_cuts`).
-pub fn fixed<R: Real>(s: Stepping, dt: f64, substeps: u32) -> Box<dyn Stepper<R>> {
+pub fn fixed<R: Real>(
+    s: Stepping,
+    events: ContactEvents,
+    dt: f64,
+    substeps: u32,
+) -> Box<dyn Stepper<R>> {
     match s {
-        Stepping::SampleLocked => Box::new(sample_locked::Rk4::new(dt, substeps)),
-        Stepping::MeshLocked => Box::new(mesh_locked::MeshLocked::new(substeps)),
+        Stepping::SampleLocked => Box::new(sample_locked::Rk4::new(dt, substeps, events)),
+        Stepping::MeshLocked => Box::new(mesh_locked::MeshLocked::new(substeps, events)),
     }
 }

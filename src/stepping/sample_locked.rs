@@ -1,11 +1,14 @@
 //! The paper's stepping (MODEL.md §8): fixed-step RK4 with `substeps` equal
 //! steps per sample interval, wherever the mesh's jumps fall. CPU twin of
-//! shaders/stepping/sample_locked.wgsl.
+//! shaders/stepping/sample_locked.wgsl. With contact events located
+//! (`events`) each substep is taken in legs, a crossing of the contact
+//! boundary inside it stepped to.
 
 use super::clock::Clock;
+use super::events::{ContactEvents, Frame, Traj, leg, leg_theta, region_of};
 use super::hermite::hermite;
 use super::{StepOut, Stepper};
-use crate::model::physics::{Forces, Mesh, forces, forces_at, mesh_at, phase_real, rhs_at};
+use crate::model::physics::{Forces, forces};
 use crate::model::{Params, Real, Speed};
 use crate::observe::lyapunov::{Shadow, shadow_finish, shadow_renormalize, shadow_start};
 
@@ -15,28 +18,29 @@ use crate::observe::lyapunov::{Shadow, shadow_finish, shadow_renormalize, shadow
 /// below one unit in the clock: exact, wrapped by overflow, identical on CPU
 /// and GPU.
 ///
-/// `a` is DTE'' at the current state, the first stage: the forces at a step's
-/// end are needed anyway (reductions) and are the next step's first stage, so
-/// a step costs four force evaluations, not five. The pairs depend only on
-/// the phase, and a step meets two phases (the middle, shared by stages 2
-/// and 3, and the end, shared by stage 4 and the end forces).
+/// `base.a` is DTE'' at the current state, the first stage: the forces at a
+/// step's end are needed anyway (reductions) and are the next step's first
+/// stage, so a step costs four force evaluations, not five. The pairs depend
+/// only on the phase, and a step meets two phases (the middle, shared by
+/// stages 2 and 3, and the end, shared by stage 4 and the end forces).
 ///
 /// A step in which the phase wraps holds a cycle start: its state there,
-/// the Hermite interpolant at the wrap, goes to `section`. A Lyapunov
-/// `shadow` takes the same steps, sharing their meshes.
+/// the Hermite interpolant of the leg that holds the wrap, goes to
+/// `section`. A Lyapunov `shadow` takes the same steps, locating its own
+/// crossings. `capped` counts the steps that reached the crossing cap.
 #[allow(clippy::too_many_arguments)]
 pub fn rk4_sample<R: Real>(
     p: &Params<R>,
     sp: &Speed<R>,
     substeps: u32,
+    events: ContactEvents,
     clock: &mut Clock,
-    e: &mut R,
-    v: &mut R,
-    a: &mut R,
-    mut shadow: Option<&mut Shadow<R>>,
+    base: &mut Traj<R>,
+    mut shadow: Option<&mut Traj<R>>,
     section: &mut dyn FnMut(R, R),
+    capped: &mut u64,
 ) -> Forces<R> {
-    let h = sp.h;
+    let located = events == ContactEvents::Located;
     let mut f = Forces::default();
     let mut carry = 0;
     let mut extra = sp.sample_carry(&mut clock.frac);
@@ -44,57 +48,71 @@ pub fn rk4_sample<R: Real>(
         let inc = sp.substep_advance(substeps, &mut carry) + extra;
         extra = 0;
         let psi = clock.psi;
-        let pm = psi.wrapping_add(inc >> 1);
         let pe = psi.wrapping_add(inc);
-        let m_half = mesh_at(p, phase_real(pm), sp.omega_p);
-        let m_end = mesh_at(p, phase_real(pe), sp.omega_p);
-        let (e0, v0) = (*e, *v);
-        (*e, *v) = rk4_stages(p, pm, pe, &m_half, &m_end, h, e0, v0, *a);
+        let fr = Frame {
+            b: psi,
+            adv: inc,
+            h: sp.h,
+            omega: sp.omega_p,
+            mesh_locked: false,
+            flags: 0,
+            end_flags: 0,
+        };
+        // the wrap is 2^32 - psi units into the step
+        let wrapped = pe < psi;
+        let w = 0u32.wrapping_sub(psi);
+        base.begin_step();
+        loop {
+            let lo = leg(p, &fr, base, located);
+            *capped += lo.capped as u64;
+            if lo.accepted {
+                f = lo.f;
+                if wrapped && w > lo.q0 && w <= lo.q1 {
+                    let th = leg_theta(&fr, &lo, w, 0);
+                    let (es, vs) = hermite(lo.e0, lo.v0, base.e, base.v, lo.h, th);
+                    section(es, vs);
+                }
+            }
+            if base.step_done(inc) {
+                break;
+            }
+        }
         if let Some(sh) = shadow.as_deref_mut() {
-            let sa =
-                sh.a.unwrap_or_else(|| forces(p, psi, sp.omega_p, sh.e, sh.v).accel);
-            (sh.e, sh.v) = rk4_stages(p, pm, pe, &m_half, &m_end, h, sh.e, sh.v, sa);
-            sh.a = Some(forces_at(p, pe, &m_end, sh.e, sh.v).accel);
+            sh.begin_step();
+            loop {
+                *capped += leg(p, &fr, sh, located).capped as u64;
+                if sh.step_done(inc) {
+                    break;
+                }
+            }
         }
         clock.psi = pe;
-        f = forces_at(p, pe, &m_end, *e, *v);
-        *a = f.accel;
-        if pe < psi {
+        if wrapped {
             clock.cycles = clock.cycles.wrapping_add(1);
-            // the wrap is at 2^32 - psi of the step's inc units
-            let th = R::c(0u32.wrapping_sub(psi) as f64) / R::c(inc as f64);
-            let (es, vs) = hermite(e0, v0, *e, *v, h, th);
-            section(es, vs);
         }
     }
     f
 }
 
-/// One RK4 step from (e0, v0) with DTE'' a0 there, its middle and end at
-/// phases pm and pe.
-#[allow(clippy::too_many_arguments)]
-pub fn rk4_stages<R: Real>(
+/// A trajectory where the lane hands it over: its DTE'' and region from
+/// the state, unless a stepper carries them.
+pub fn traj_at<R: Real>(
     p: &Params<R>,
-    pm: u32,
-    pe: u32,
-    m_half: &Mesh<R>,
-    m_end: &Mesh<R>,
-    h: R,
-    e0: R,
-    v0: R,
-    a0: R,
-) -> (R, R) {
-    let half = R::c(0.5) * h;
-    let sixth = h / R::c(6.0);
-    let two = R::c(2.0);
-    let (k1e, k1v) = (v0, a0);
-    let (k2e, k2v) = rhs_at(p, pm, m_half, e0 + half * k1e, v0 + half * k1v);
-    let (k3e, k3v) = rhs_at(p, pm, m_half, e0 + half * k2e, v0 + half * k2v);
-    let (k4e, k4v) = rhs_at(p, pe, m_end, e0 + h * k3e, v0 + h * k3v);
-    (
-        e0 + sixth * (k1e + two * k2e + two * k3e + k4e),
-        v0 + sixth * (k1v + two * k2v + two * k3v + k4v),
-    )
+    sp: &Speed<R>,
+    psi: u32,
+    e: R,
+    v: R,
+    known: Option<(R, u32)>,
+) -> Traj<R> {
+    let (a, region) =
+        known.unwrap_or_else(|| (forces(p, psi, sp.omega_p, e, v).accel, region_of(p, e)));
+    Traj {
+        e,
+        v,
+        a,
+        region,
+        ..Traj::default()
+    }
 }
 
 /// RK4 as a sample stepper for the lane driver. The speed table must have
@@ -102,27 +120,32 @@ pub fn rk4_stages<R: Real>(
 pub struct Rk4<R> {
     pub dt: f64,
     pub substeps: u32,
-    /// DTE'' at the current state, once known (cleared with the speed)
-    accel: Option<R>,
+    pub events: ContactEvents,
+    /// DTE'' at the current state and its region, once known (cleared with
+    /// the speed)
+    known: Option<(R, u32)>,
     /// the Lyapunov shadow, renormalised at the end of a sample in which a
     /// cycle started
     shadow: Option<Shadow<R>>,
+    capped: u64,
 }
 
 impl<R> Rk4<R> {
-    pub fn new(dt: f64, substeps: u32) -> Self {
+    pub fn new(dt: f64, substeps: u32, events: ContactEvents) -> Self {
         Rk4 {
             dt,
             substeps,
-            accel: None,
+            events,
+            known: None,
             shadow: None,
+            capped: 0,
         }
     }
 }
 
 impl<R: Real> Stepper<R> for Rk4<R> {
     fn reset(&mut self) {
-        self.accel = None;
+        self.known = None;
         self.shadow = None;
     }
 
@@ -130,8 +153,16 @@ impl<R: Real> Stepper<R> for Rk4<R> {
         self.shadow = Some(shadow_start(p, d0, e, v));
     }
 
+    fn locates_contact(&self) -> bool {
+        self.events == ContactEvents::Located
+    }
+
     fn shadow_finish(&mut self, _p: &Params<R>, e: R, v: R) -> Option<R> {
         self.shadow.take().map(|sh| shadow_finish(&sh, e, v))
+    }
+
+    fn capped_steps(&self) -> u64 {
+        self.capped
     }
 
     fn sample(
@@ -144,26 +175,29 @@ impl<R: Real> Stepper<R> for Rk4<R> {
         _last: bool,
         section: &mut dyn FnMut(R, R),
     ) -> StepOut<R> {
-        let mut a = self
-            .accel
-            .unwrap_or_else(|| forces(p, clock.psi, sp.omega_p, *e, *v).accel);
+        let mut base = traj_at(p, sp, clock.psi, *e, *v, self.known);
+        let mut sh = self
+            .shadow
+            .map(|s| traj_at(p, sp, clock.psi, s.e, s.v, s.a.map(|a| (a, s.region))));
         let cycles = clock.cycles;
         let f = rk4_sample(
             p,
             sp,
             self.substeps,
+            self.events,
             clock,
-            e,
-            v,
-            &mut a,
-            self.shadow.as_mut(),
+            &mut base,
+            sh.as_mut(),
             section,
+            &mut self.capped,
         );
-        self.accel = Some(a);
-        if clock.cycles != cycles
-            && let Some(sh) = self.shadow.as_mut()
-        {
-            shadow_renormalize(sh, *e, *v);
+        (*e, *v) = (base.e, base.v);
+        self.known = Some((base.a, base.region));
+        if let (Some(s), Some(t)) = (self.shadow.as_mut(), sh) {
+            (s.e, s.v, s.a, s.region) = (t.e, t.v, Some(t.a), t.region);
+            if clock.cycles != cycles {
+                shadow_renormalize(s, *e, *v);
+            }
         }
         StepOut::at(f)
     }

@@ -163,15 +163,10 @@ pub fn gpu_batch<R: Real>(
     let shape = lanes
         .iter()
         .map(|l| gearlube_gpu::engine::loop_shape(l, s, ns))
-        .fold(gearlube_gpu::gpu::shader::sample_locked(ns), |a, b| {
-            gearlube_gpu::gpu::shader::LoopShape {
-                substeps: ns,
-                mesh_cuts: match (a.mesh_cuts, b.mesh_cuts) {
-                    (Some(x), Some(y)) => Some(x.max(y)),
-                    (x, y) => x.or(y),
-                },
-            }
-        });
+        .fold(
+            gearlube_gpu::gpu::shader::sample_locked(ns),
+            gearlube_gpu::engine::worst_shape,
+        );
     let start = vec![(R::zero(), R::zero(), 0u32); lanes.len()];
     let orders = s.diag.orders_m();
     gearlube_gpu::gpu::run_batch(
@@ -192,12 +187,15 @@ pub fn gpu_batch<R: Real>(
             shape,
             start: &start,
             stepping: s.stepping,
+            events: s.contact_events,
             points: s.diag.poincare_points,
             orders: &orders,
-            lyapunov: s
-                .diag
-                .lyapunov
-                .then(|| gearlube_gpu::observe::lyapunov::offset_bits(s.diag.offset(!R::WIDE))),
+            lyapunov: s.diag.lyapunov.then(|| {
+                gearlube_gpu::observe::lyapunov::offset_bits(s.diag.offset(
+                    !R::WIDE,
+                    s.contact_events == gearlube_gpu::stepping::ContactEvents::Located,
+                ))
+            }),
         },
         &mut |_| {},
         &|| false,

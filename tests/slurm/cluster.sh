@@ -86,13 +86,17 @@ wait_done() {
 
 # --- 1. a 3-task array, one task on the software GPU adapter, and merge ---
 mkdir -p "$work/a"
-# f64 metrics, so that the GPU task (lavapipe's f64, bit-identical to the
-# CPU twin: tests/gpu_kernel.rs) and the CPU tasks give one run's bytes; the
-# diagnostics' sums differ in the last bit between the two, so none here
+# f64 metrics under the paper's scheme, so that the GPU task (lavapipe's
+# f64, bit-identical to the CPU twin there: tests/gpu_kernel.rs) and the CPU
+# tasks give one run's bytes; the diagnostics' sums, and mesh-locked
+# stepping's Hermite samples, differ in the last bit between the two, so
+# none here
 cat >"$work/a.toml" <<'EOF'
 model = "MWF"
 [simulation]
 precision = "f64"
+stepping = "sample-locked"
+contact_events = "stepped"
 discard = 20000
 average = 5000
 [grid]
@@ -116,12 +120,15 @@ say "merged array output byte-identical to one run (task 2 on the GPU adapter)"
 
 # --- 2. preemption: requeue (SIGTERM) and SIGKILL + requeue ---------------
 mkdir -p "$work/p"
-# ~8 s a task on one core, 20 lanes each: long enough to be caught running,
-# a lane (~0.4 s) the unit a stopped run keeps
+# ~8 s a task on one core, 20 lanes each (the paper's scheme, as measured):
+# long enough to be caught running, a lane (~0.4 s) the unit a stopped run
+# keeps
 cat >"$work/p.toml" <<'EOF'
 model = "MWF"
 [simulation]
 precision = "f64"
+stepping = "sample-locked"
+contact_events = "stepped"
 discard = 4000000
 average = 100000
 [grid]
