@@ -56,6 +56,7 @@ pub fn build(
         "substeps": info.substeps,
         "warnings": info.warnings,
         "chunk_samples": info.chunk_samples,
+        "capped_steps": info.capped_steps,
         "wall_time_s": info.wall_s,
         "instance_steps": info.instance_steps,
         "instance_steps_per_s": info.instance_steps_per_s,

@@ -239,6 +239,12 @@ pub fn run(shards: &[PathBuf], output: &Path, force: bool) -> Result<(), Failure
             .sum::<u64>()
     );
     man["instances"] = serde_json::json!(total);
+    man["capped_steps"] = serde_json::json!(
+        parts
+            .iter()
+            .map(|s| s.man["capped_steps"].as_u64().unwrap_or(0))
+            .sum::<u64>()
+    );
     man["wall_time_s"] = serde_json::json!(
         parts
             .iter()
