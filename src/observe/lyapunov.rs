@@ -112,12 +112,14 @@ pub fn shadow_finish<R: Real>(sh: &Shadow<R>, e: R, v: R) -> R {
 }
 
 /// Above this exponent (1/s) a motion without a period is `chaotic`.
-/// Measured on the MWF η = 0.25 Pa s sweeps (both directions, 1500–7000
-/// rpm, 4000-sample windows, CPU f64): instances with a period reach at most
-/// +65 1/s (orbits close to a bifurcation, whose multiplier is near 1); those
-/// without one either contract (in contact: about −c/(2 m_e) = −2173 1/s)
-/// or, on the separated branch, spread +149 … +756 1/s, with a gap between
-/// +60 and +149.
+/// Measured with contact located on the chaos map
+/// (configs/chaos_viscosity_speed.toml, 12,600 rows, CPU f64): periodic
+/// rows reach at most +21 1/s (orbits near a bifurcation, a multiplier
+/// near 1); of the 466 without a period, 37 contract (long periods, slow
+/// settling), 15 lie in 0 … 100 and 392 above 200 (up to +1900), with the
+/// thinnest stretch between +50 and +150 (12 rows). With contact stepped
+/// the same map had its periodic rows below +65 and a gap from +60 to
+/// +149, which this threshold was first set in.
 pub const CHAOS_THRESHOLD: f64 = 100.0;
 
 /// The `motion` column: `period-N` where the section found a period, else

@@ -19,10 +19,12 @@ faults = [
  ("10-coulomb-sign-wgsl", "shaders/physics.wgsl", "            var sg_new = sign_of(pair_new.u_s);\n            var sg_old = sign_of(pair_old.u_s);", "            var sg_new = -sign_of(pair_new.u_s);\n            var sg_old = -sign_of(pair_old.u_s);"),
  ("11-phase-advance-wgsl", "shaders/stepping/clock.wgsl", "    return select(sp.inc_sub, sp.inc_sub + 1u, over);", "    let off = select(0u, 1u, *carry == sp.inc_rem);\n    return select(sp.inc_sub, sp.inc_sub + 1u, over) + off;"),
  ("12-phase-advance-rust", "src/model/params.rs", "        if *carry >= substeps {\n            *carry -= substeps;\n            self.inc_sub + 1\n        } else {\n            self.inc_sub\n        }", "        let adv = if *carry >= substeps {\n            *carry -= substeps;\n            self.inc_sub + 1\n        } else {\n            self.inc_sub\n        };\n        adv + (*carry == self.inc_rem) as u32"),
- ("13-hermite-theta-wgsl", "shaders/integrate.wgsl", "            let th = (real(rel) + real(s.frac) * PHASE_SCALE) / real(ba.y);", "            let th = real(rel) / real(ba.y);"),
+ ("13-hermite-theta-wgsl", "shaders/stepping/events.wgsl", "    let units = real(rel) + real(frac) * PHASE_SCALE;", "    let units = real(rel);"),
  ("14-pitch-cut-dropped", "src/stepping/cuts.rs", "    if p.flags & FLAG_FRICTION != 0 {\n        for psi in reversals(p) {", "    if p.flags & FLAG_FRICTION != 0 && false {\n        for psi in reversals(p) {"),
- ("15-section-interval-wgsl", "shaders/integrate.wgsl", "                poincare_add(row, &sec, stp.e, stp.v, cycle_start && averaged);", "                poincare_add(row, &sec, stp.e, stp.v, cycle_start && i > run.n_discard);"),
+ ("15-section-interval-wgsl", "shaders/integrate.wgsl", "                    poincare_add(row, &sec, base.e, base.v, cycle_start && averaged);", "                    poincare_add(row, &sec, base.e, base.v, cycle_start && i > run.n_discard);"),
  ("16-orders-mean-kept-wgsl", "shaders/observe/orders.wgsl", "    let re = (a.tot[0] + a.blk[0]) - mean_s * (a.tot[2] + a.blk[2]);", "    let re = (a.tot[0] + a.blk[0]);"),
+ ("17-crossing-at-start-wgsl", "shaders/stepping/events.wgsl", "                (*t).tgt_tau = tau0 + c.x * h;", "                (*t).tgt_tau = tau0;"),
+ ("18-crossing-region-rust", "src/stepping/events.rs", "    let entered = if below { lower.1 } else { upper.1 };", "    let entered = if below { upper.1 } else { lower.1 };"),
 ]
 os.makedirs('tests/faults', exist_ok=True)
 for f in os.listdir('tests/faults'):
