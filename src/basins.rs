@@ -117,7 +117,7 @@ pub fn run(
         report::check_writable(&png, force)?;
     }
     let gpu = crate::session::open_backend_for(&cfg, backend, adapter)?;
-    let per = cfg.sim.discard as u64 + cfg.sim.average as u64;
+    let per = cfg.sim.samples_per_point();
     let pb = crate::session::progress_bar(per * lanes.len() as u64, "basins");
     let stop = crate::session::stop_flag();
     let out = engine::execute(

@@ -337,7 +337,7 @@ pub fn run_job(
         }
         None => None,
     };
-    let per = cfg.sim.discard as u64 + cfg.sim.average as u64;
+    let per = cfg.sim.samples_per_point();
     let total: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
     let pb = progress_bar(total, command);
     let stop = stop_flag();
@@ -870,12 +870,7 @@ pub fn run(cli: Cli) -> i32 {
     match r {
         Ok(()) => 0,
         Err(f) => {
-            match &f {
-                Failure::Config(e) => eprintln!("error: {e}"),
-                Failure::Run(e) => eprintln!("error: {e:#}"),
-                Failure::Check(s) => eprintln!("check failed: {s}"),
-                Failure::Input(s) => eprintln!("error: {s}"),
-            }
+            eprintln!("{}", f.line());
             f.exit_code()
         }
     }

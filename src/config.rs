@@ -241,6 +241,14 @@ pub struct Simulation {
     pub keep_orbit: bool,
 }
 
+impl Simulation {
+    /// Samples a speed takes: the discarded ones and the averaged ones (a
+    /// valid config keeps the sum within 32 bits).
+    pub fn samples_per_point(&self) -> u64 {
+        self.discard as u64 + self.average as u64
+    }
+}
+
 impl Default for Simulation {
     fn default() -> Self {
         Simulation {

@@ -10,17 +10,32 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
-/// Errors that carry their own exit status.
+/// Errors that carry their own exit status. Displayed as the CLI prints
+/// them after its "error: " (a failed check says so itself); a run's error
+/// with its chain of causes.
+#[derive(Debug, thiserror::Error)]
 pub enum Failure {
-    Config(ConfigError),
+    #[error("{0}")]
+    Config(#[source] ConfigError),
+    #[error("{0:#}")]
     Run(anyhow::Error),
+    #[error("check failed: {0}")]
     Check(String),
     /// Inputs that do not fit together (e.g. shards of different runs):
     /// like an invalid config, nothing was computed.
+    #[error("{0}")]
     Input(String),
 }
 
 impl Failure {
+    /// "error: " before what it says, except for a failed check.
+    pub fn line(&self) -> String {
+        match self {
+            Failure::Check(_) => self.to_string(),
+            _ => format!("error: {self}"),
+        }
+    }
+
     /// The exit status the README promises: 2 for an invalid config or
     /// input, 1 for a failed run or check, 128 + the signal for a run
     /// stopped by SIGINT (130) or SIGTERM (143).

@@ -215,7 +215,7 @@ pub fn compute(
     progress: &(dyn Fn(u64, u64) + Sync),
 ) -> anyhow::Result<Vec<Trace>> {
     let sim = &cfg.sim;
-    let per = sim.discard as u64 + sim.average as u64;
+    let per = sim.samples_per_point();
     let total = plan.models.len() as u64
         * (plan.path.len() as u64 * per + sim.discard as u64 + plan.samples as u64);
     let done = AtomicU64::new(0);
@@ -354,7 +354,7 @@ fn manifest(
     let steps: u64 = traces
         .iter()
         .map(|t| {
-            (t.path.len() as u64 * (sim.discard as u64 + sim.average as u64)
+            (t.path.len() as u64 * sim.samples_per_point()
                 + sim.discard as u64
                 + plan.samples as u64)
                 * t.substeps as u64
@@ -363,9 +363,7 @@ fn manifest(
     let samples: u64 = traces
         .iter()
         .map(|t| {
-            t.path.len() as u64 * (sim.discard as u64 + sim.average as u64)
-                + sim.discard as u64
-                + plan.samples as u64
+            t.path.len() as u64 * sim.samples_per_point() + sim.discard as u64 + plan.samples as u64
         })
         .sum();
     let mut groups: Vec<crate::engine::SubstepGroup> = vec![];
@@ -384,7 +382,7 @@ fn manifest(
             ),
         });
     }
-    let warnings: Vec<String> = traces
+    let warned: Vec<_> = traces
         .iter()
         .filter_map(|t| {
             let mut opt = cfg.opt;
@@ -392,6 +390,7 @@ fn manifest(
             choose(&bound(&cfg.phys, &opt, sim.dt), sim.substeps).1
         })
         .collect();
+    let warnings = crate::schedule::substeps::summarize(&warned, traces.len());
     let info = crate::engine::RunInfo {
         backend: "cpu".into(),
         adapter: None,
@@ -471,7 +470,7 @@ pub fn run(
     }
     let sim = &cfg.sim;
     let total = plan.models.len() as u64
-        * (plan.path.len() as u64 * (sim.discard as u64 + sim.average as u64)
+        * (plan.path.len() as u64 * sim.samples_per_point()
             + sim.discard as u64
             + plan.samples as u64);
     let pb = crate::session::progress_bar(total, "trace");

@@ -495,3 +495,53 @@ fn auto_falls_back_to_the_cpu_unless_a_gpu_is_required() {
     assert!(err.contains("GEARLUBE_REQUIRE_GPU"), "{err}");
     assert!(!d.path().join("auto-true.csv").exists());
 }
+
+/// An explicit `substeps` that breaks the bound of many parameter sets is
+/// one warning line with the count and the range, on stderr and in the
+/// manifest, not one line per set.
+#[test]
+fn substep_warnings_are_summarised() {
+    let d = tmp();
+    let cfg = write(
+        d.path(),
+        "w.toml",
+        "model = \"MWF\"\n[simulation]\ndiscard = 200\naverage = 100\nsubsteps = 1\n\
+         [grid]\nspeed_rpm = [3000.0, 4000.0]\nviscosity = { from = 0.5, to = 4.0, count = 16 }\n",
+    );
+    let out = d.path().join("w.csv");
+    let err = ok(bin()
+        .arg("grid")
+        .arg(&cfg)
+        .arg("-o")
+        .arg(&out)
+        .args(["--backend", "cpu"]));
+    let lines: Vec<&str> = err
+        .lines()
+        .filter(|l| l.starts_with("warning: substeps"))
+        .collect();
+    assert_eq!(lines.len(), 1, "{err}");
+    assert!(
+        lines[0].contains("substeps = 1 leaves dt_sub·|λ| = 1.04–1.47 above 1")
+            && lines[0].contains("in 6 of 16 parameter sets")
+            && lines[0].contains("\"auto\" would choose 2"),
+        "{err}"
+    );
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.path().join("w.manifest.json")).unwrap())
+            .unwrap();
+    // (stderr and the manifest may also count chattering steps at 4000
+    // rpm, which are not a substeps warning)
+    let sub: Vec<&str> = m["warnings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|w| w.as_str())
+        .filter(|w| w.starts_with("substeps"))
+        .collect();
+    assert_eq!(
+        sub,
+        [lines[0].trim_start_matches("warning: ")],
+        "{}",
+        m["warnings"]
+    );
+}

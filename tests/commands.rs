@@ -8,8 +8,7 @@
 mod common;
 use common::*;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::process::{Command, Output};
 
 fn run(c: &mut Command) -> Output {
     c.output().unwrap()
@@ -143,71 +142,29 @@ fn sweep_interrupted_resumes_to_the_same_files() {
         )
         .replace("discard = 4000", "discard = 20000");
     let cfg = write(d.path(), "s.toml", &text);
-    let full = d.path().join("full.csv");
-    ok(bin().args(["sweep"]).arg(&cfg).arg("-o").arg(&full).args([
-        "--backend",
-        "cpu",
-        "--block",
-        "2",
-    ]));
-    let out = d.path().join("part.csv");
-    let ck = d.path().join("part.checkpoint");
-    let child = bin()
-        .args(["sweep"])
-        .arg(&cfg)
-        .arg("-o")
-        .arg(&out)
-        .args(["--backend", "cpu", "--block", "2"])
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let t0 = Instant::now();
-    while std::fs::read_to_string(&ck)
-        .map(|t| t.lines().count())
-        .unwrap_or(0)
-        < 1 + 2
-    {
-        assert!(t0.elapsed() < Duration::from_secs(120), "no progress");
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    assert!(
-        Command::new("kill")
-            .args(["-INT", &child.id().to_string()])
-            .status()
-            .unwrap()
-            .success()
+    let r = interrupt_and_resume(d.path(), "sweep", &cfg, 2, "INT", |o, kept| {
+        assert_eq!(o.status.code(), Some(130), "{}", stderr(o));
+        assert!(!d.path().join("part.csv").exists() && !d.path().join("part_jumps.csv").exists());
+        assert!(
+            kept < 48,
+            "{kept} of 48 lanes were done before the interrupt"
+        );
+    });
+    assert_eq!(
+        std::fs::read(&r.full).unwrap(),
+        std::fs::read(&r.part).unwrap()
     );
-    let o = child.wait_with_output().unwrap();
-    assert_eq!(o.status.code(), Some(130), "{}", stderr(&o));
-    assert!(!out.exists() && !d.path().join("part_jumps.csv").exists());
-    let kept = std::fs::read_to_string(&ck).unwrap().lines().count() - 1;
-    assert!(
-        kept < 48,
-        "{kept} of 48 lanes were done before the interrupt"
-    );
-    ok(bin().args(["sweep"]).arg(&cfg).arg("-o").arg(&out).args([
-        "--backend",
-        "cpu",
-        "--block",
-        "2",
-        "--resume",
-    ]));
-    assert_eq!(std::fs::read(&full).unwrap(), std::fs::read(&out).unwrap());
     assert_eq!(
         std::fs::read(d.path().join("full_jumps.csv")).unwrap(),
         std::fs::read(d.path().join("part_jumps.csv")).unwrap()
     );
     // the kept lanes were reused, not recomputed
-    let steps = |name: &str| -> u64 {
-        let m: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(d.path().join(name)).unwrap()).unwrap();
-        m["instance_steps"].as_u64().unwrap()
-    };
-    let (whole, resumed) = (steps("full.manifest.json"), steps("part.manifest.json"));
     assert_eq!(
-        resumed,
-        whole - kept as u64 * (whole / 48),
-        "{resumed} of {whole} steps redone"
+        r.resumed_steps,
+        r.whole_steps - r.kept as u64 * (r.whole_steps / 48),
+        "{} of {} steps redone",
+        r.resumed_steps,
+        r.whole_steps
     );
 }
 

@@ -4,7 +4,7 @@
 mod common;
 use common::*;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 const GRID: &str = "[simulation]\ndiscard = 20000\naverage = 5000\n[grid]\nspeed_rpm = { from = 1000.0, to = 7000.0, count = 16 }\nmodel = [\"DNF\", \"MWF\"]\nviscosity = [0.052, 0.25]\n";
@@ -149,70 +149,30 @@ fn interrupted_by(signal: &str, status: i32) {
         "g.toml",
         &GRID.replace("discard = 20000", "discard = 100000"),
     );
-    let full = d.path().join("full.csv");
-    ok(bin().args(["grid"]).arg(&cfg).arg("-o").arg(&full).args([
-        "--backend",
-        "cpu",
-        "--block",
-        "4",
-    ]));
-    let out = d.path().join("part.csv");
-    let ck = d.path().join("part.checkpoint");
-    let child = bin()
-        .args(["grid"])
-        .arg(&cfg)
-        .arg("-o")
-        .arg(&out)
-        .args(["--backend", "cpu", "--block", "4"])
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let t0 = Instant::now();
-    while std::fs::read_to_string(&ck)
-        .map(|t| t.lines().count())
-        .unwrap_or(0)
-        < 1 + 4
-    {
-        assert!(t0.elapsed() < Duration::from_secs(120), "no progress");
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    let st = Command::new("kill")
-        .args([&format!("-{signal}"), &child.id().to_string()])
-        .status()
-        .unwrap();
-    assert!(st.success());
-    let o = child.wait_with_output().unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(status), "{err}");
-    assert!(
-        err.contains(&format!("interrupted by SIG{signal}")) && err.contains("--resume"),
-        "{err}"
-    );
-    assert!(
-        !out.exists(),
-        "no result under the final name after an interrupt"
-    );
-    let kept = std::fs::read_to_string(&ck).unwrap().lines().count() - 1;
-    assert!((4..64).contains(&kept), "{kept} lanes kept");
-    ok(bin().args(["grid"]).arg(&cfg).arg("-o").arg(&out).args([
-        "--backend",
-        "cpu",
-        "--block",
-        "4",
-        "--resume",
-    ]));
-    assert_eq!(std::fs::read(&full).unwrap(), std::fs::read(&out).unwrap());
-    // and the kept lanes were reused: the resumed run integrated the rest only
-    let steps = |name: &str| -> u64 {
-        let m: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(d.path().join(name)).unwrap()).unwrap();
-        m["instance_steps"].as_u64().unwrap()
-    };
-    let (whole, resumed) = (steps("full.manifest.json"), steps("part.manifest.json"));
+    let r = interrupt_and_resume(d.path(), "grid", &cfg, 4, signal, |o, kept| {
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(status), "{err}");
+        assert!(
+            err.contains(&format!("interrupted by SIG{signal}")) && err.contains("--resume"),
+            "{err}"
+        );
+        assert!(
+            !d.path().join("part.csv").exists(),
+            "no result under the final name after an interrupt"
+        );
+        assert!((4..64).contains(&kept), "{kept} lanes kept");
+    });
     assert_eq!(
-        resumed,
-        whole - kept as u64 * (whole / 64),
-        "{resumed} of {whole} steps redone"
+        std::fs::read(&r.full).unwrap(),
+        std::fs::read(&r.part).unwrap()
+    );
+    // and the kept lanes were reused: the resumed run integrated the rest only
+    assert_eq!(
+        r.resumed_steps,
+        r.whole_steps - r.kept as u64 * (r.whole_steps / 64),
+        "{} of {} steps redone",
+        r.resumed_steps,
+        r.whole_steps
     );
 }
 

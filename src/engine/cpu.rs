@@ -35,7 +35,7 @@ pub fn run_cpu_each(
 ) -> Result<u64> {
     let done = AtomicU64::new(0);
     let capped = AtomicU64::new(0);
-    let per = sim.discard as u64 + sim.average as u64;
+    let per = sim.samples_per_point();
     let total: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
     lanes
         .par_iter()

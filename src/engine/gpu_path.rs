@@ -80,7 +80,7 @@ fn run_gpu_typed<R: Real>(
     tally: &mut Tally,
 ) -> Result<Vec<Vec<Point<f64>>>> {
     let mut out: Vec<Vec<Point<f64>>> = vec![vec![]; lanes.len()];
-    let per = sim.discard as u64 + sim.average as u64;
+    let per = sim.samples_per_point();
     let total: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
     let mut base = 0u64;
     // batches share substeps and model flags (a pipeline constant)
@@ -106,7 +106,7 @@ fn run_gpu_typed<R: Real>(
         rsz * orders.len(),
         rsz,
     ];
-    let spp = sim.discard + sim.average;
+    let spp = sim.samples_per_point() as u32;
     for ((n, _flags), idx) in groups {
         let shape = idx
             .iter()

@@ -139,7 +139,7 @@ pub struct Outcome {
 /// Progress in samples (summed over lanes).
 pub type Progress<'a> = &'a (dyn Fn(u64, u64) + Sync);
 fn total_steps(lanes: &[Lane], substeps: &[u32], sim: &Simulation) -> (u64, u64) {
-    let per = sim.discard as u64 + sim.average as u64;
+    let per = sim.samples_per_point();
     let samples: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
     let steps: u64 = lanes
         .iter()
@@ -257,7 +257,7 @@ pub fn execute_resumable(
     let compile_s = t_compile.elapsed().as_secs_f64();
     let t0 = Instant::now();
     let mut tally = Tally::default();
-    let per = sim.discard as u64 + sim.average as u64;
+    let per = sim.samples_per_point();
     let total: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
     let mut rows: Vec<Option<Vec<Row>>> = (0..lanes.len()).map(|i| res.done.remove(&i)).collect();
     let mut base: u64 = lanes
@@ -323,11 +323,14 @@ pub fn execute_resumable(
     chunks.dedup();
     let mut warnings = warnings;
     if tally.capped_steps > 0 {
-        warnings.push(format!(
+        let w = format!(
             "{} steps met more than {} contact transitions (chatter) and were finished stepped (contact_events = \"located\"); more substeps make them rarer",
             tally.capped_steps,
             crate::stepping::events::CROSSING_CAP
-        ));
+        );
+        // said where the run is watched, not only in the manifest
+        eprintln!("warning: {w}");
+        warnings.push(w);
     }
     Ok(Outcome {
         rows: rows

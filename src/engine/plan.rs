@@ -11,21 +11,23 @@ pub fn plan_substeps(
 ) -> (Vec<u32>, Vec<SubstepGroup>, Vec<String>) {
     let mut per_lane = Vec::with_capacity(lanes.len());
     let mut groups: BTreeMap<u32, (usize, Bound)> = BTreeMap::new();
-    let mut warnings: Vec<String> = vec![];
+    let mut warned: Vec<crate::schedule::substeps::SubstepWarning> = vec![];
     // the bound depends on the instance's parameters, not its speed: one
     // evaluation per distinct parameter set (a 1024 x 1024 speed-viscosity
     // map has 1024)
     let mut cache: HashMap<crate::model::params::PhysKey, Bound> = HashMap::new();
     for lane in lanes {
+        let key = lane.phys.key(&lane.opt);
+        let fresh = !cache.contains_key(&key);
         let b = *cache
-            .entry(lane.phys.key(&lane.opt))
+            .entry(key)
             .or_insert_with(|| bound(&lane.phys, &lane.opt, sim.dt));
         let (n, warn) = choose(&b, sim.substeps);
+        // one per parameter set, however many speeds and starts share it
         if let Some(w) = warn
-            && !warnings.contains(&w)
-            && warnings.len() < 20
+            && fresh
         {
-            warnings.push(w);
+            warned.push(w);
         }
         per_lane.push(n);
         let g = groups.entry(n).or_insert((0, b));
@@ -53,6 +55,7 @@ pub fn plan_substeps(
             ),
         })
         .collect();
+    let warnings = crate::schedule::substeps::summarize(&warned, cache.len());
     (per_lane, groups, warnings)
 }
 /// The speed table of a lane for a scheme: with the mesh-locked schedule of
@@ -116,7 +119,7 @@ pub fn estimate_steps(lanes: &[Lane], sim: &Simulation) -> u64 {
     let sample: Vec<Lane> = lanes.iter().step_by(stride).cloned().collect();
     let (subs, _, _) = plan_substeps(&sample, sim);
     let mean = subs.iter().map(|&n| n as f64).sum::<f64>() / subs.len() as f64;
-    let per = sim.discard as u64 + sim.average as u64;
+    let per = sim.samples_per_point();
     let samples: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
     (samples as f64 * mean) as u64
 }

@@ -252,16 +252,23 @@ pub fn period_class(p: u32) -> usize {
     }
 }
 
-/// A two-axis map of the period: speed along x, the other axis along y;
-/// `period[j][k]` for value j and speed k (None: not ok).
-pub struct PeriodMap {
+/// A two-axis map: speed along x, the other axis along y; `cells[j][k]`
+/// for value j and speed k (None: not ok, or no census at the cell).
+pub struct CellMap<T> {
     pub title: String,
     pub y_label: String,
     pub speeds: Vec<f64>,
     pub values: Vec<f64>,
     pub log_y: bool,
-    pub period: Vec<Vec<Option<u32>>>,
+    pub cells: Vec<Vec<Option<T>>>,
 }
+
+/// The period of the motion.
+pub type PeriodMap = CellMap<u32>;
+/// The largest Lyapunov exponent, 1/s.
+pub type ChaosMap = CellMap<f64>;
+/// How many attractors each point has (the census).
+pub type CountMap = CellMap<u32>;
 
 pub fn period_map(path: &Path, m: &PeriodMap) -> Result<()> {
     categorical_map(
@@ -271,7 +278,7 @@ pub fn period_map(path: &Path, m: &PeriodMap) -> Result<()> {
         &m.speeds,
         &m.values,
         m.log_y,
-        &m.period,
+        &m.cells,
         "period",
         &PERIOD_CLASSES,
         &period_class,
@@ -343,17 +350,6 @@ pub fn exponent(path: &Path, title: &str, pairs: &[Pair]) -> Result<()> {
     })
 }
 
-/// A two-axis map of the largest Lyapunov exponent, like `PeriodMap`.
-pub struct ChaosMap {
-    pub title: String,
-    pub y_label: String,
-    pub speeds: Vec<f64>,
-    pub values: Vec<f64>,
-    pub log_y: bool,
-    /// 1/s, None: not ok
-    pub z: Vec<Vec<Option<f64>>>,
-}
-
 /// Diverging colours centred on 0: blue (contracting) to white to red
 /// (chaotic), each side scaled to its own extreme, since contraction in
 /// contact (~ -2000 1/s) is several times the largest chaotic exponent.
@@ -401,13 +397,14 @@ pub fn chaos_map(path: &Path, m: &ChaosMap) -> Result<()> {
     let root = BitMapBackend::new(path, (1200, 760)).into_drawing_area();
     root.fill(&WHITE).map_err(e)?;
     let (main, bar) = root.split_horizontally(1200 - 170);
-    let zs: Vec<f64> =
-        m.z.iter()
-            .flatten()
-            .flatten()
-            .copied()
-            .filter(|z| z.is_finite())
-            .collect();
+    let zs: Vec<f64> = m
+        .cells
+        .iter()
+        .flatten()
+        .flatten()
+        .copied()
+        .filter(|z| z.is_finite())
+        .collect();
     let neg = zs.iter().copied().fold(-1.0f64, f64::min);
     let pos = zs.iter().copied().fold(1.0f64, f64::max);
     super::plots::cell_map(
@@ -418,7 +415,7 @@ pub fn chaos_map(path: &Path, m: &ChaosMap) -> Result<()> {
         &m.speeds,
         &m.values,
         m.log_y,
-        &|j, k| match m.z[j][k] {
+        &|j, k| match m.cells[j][k] {
             Some(z) if z.is_finite() => diverging(z, neg, pos),
             _ => RGBColor(200, 200, 200),
         },
@@ -468,17 +465,6 @@ pub fn chaos_map(path: &Path, m: &ChaosMap) -> Result<()> {
     Ok(())
 }
 
-/// A two-axis map of how many attractors each point has (the census).
-pub struct CountMap {
-    pub title: String,
-    pub y_label: String,
-    pub speeds: Vec<f64>,
-    pub values: Vec<f64>,
-    pub log_y: bool,
-    /// None: no census at the cell
-    pub count: Vec<Vec<Option<u32>>>,
-}
-
 const COUNT_CLASSES: [(&str, RGBColor); 5] = [
     ("1", RGBColor(230, 230, 230)),
     ("2", RGBColor(31, 119, 180)),
@@ -491,7 +477,7 @@ const COUNT_CLASSES: [(&str, RGBColor); 5] = [
 /// the period map; where there are two or more, a sweep's hysteresis lives.
 pub fn attractor_map(path: &Path, m: &CountMap) -> Result<()> {
     let period: Vec<Vec<Option<u32>>> = m
-        .count
+        .cells
         .iter()
         .map(|r| r.iter().map(|c| c.map(|n| n.max(1))).collect())
         .collect();

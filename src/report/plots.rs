@@ -698,7 +698,7 @@ pub fn grid_plots(
                 speeds: speeds.clone(),
                 values: values.clone(),
                 log_y,
-                count,
+                cells: count,
             },
         )?;
         out.push(path);
@@ -717,7 +717,7 @@ pub fn grid_plots(
                 speeds: speeds.clone(),
                 values: values.clone(),
                 log_y,
-                period,
+                cells: period,
             },
         )?;
         out.push(path);
@@ -736,7 +736,7 @@ pub fn grid_plots(
                 speeds,
                 values,
                 log_y,
-                z: exponent,
+                cells: exponent,
             },
         )?;
         out.push(path);
@@ -1033,7 +1033,7 @@ pub fn sweep_plots(
                                 speeds: speeds.clone(),
                                 values: values.clone(),
                                 log_y: log,
-                                z,
+                                cells: z,
                             },
                         )?;
                         out.push(p);

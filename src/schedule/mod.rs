@@ -76,7 +76,7 @@ pub fn validate_chunk(cfg: &Config, lanes: &[Lane]) -> Result<(), ConfigError> {
     if crate::gpu::shader::chunk_cap_bypassed() {
         return Ok(());
     }
-    let spp = cfg.sim.discard + cfg.sim.average;
+    let spp = cfg.sim.samples_per_point() as u32;
     let chunk = chunk.min(spp.max(1));
     let mut seen = std::collections::HashSet::new();
     for lane in lanes {

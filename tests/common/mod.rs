@@ -238,3 +238,80 @@ pub fn records(path: &std::path::Path) -> (Vec<String>, Vec<csv::StringRecord>) 
     let h = r.headers().unwrap().iter().map(String::from).collect();
     (h, r.records().map(|x| x.unwrap()).collect())
 }
+
+/// An interrupted run resumed (`interrupt_and_resume`).
+pub struct Resumed {
+    /// the run never interrupted, and the interrupted-then-resumed one
+    pub full: std::path::PathBuf,
+    pub part: std::path::PathBuf,
+    /// lanes the checkpoint held when the run stopped, of `lanes`
+    pub kept: usize,
+    /// instance-steps of the whole run and of the resumed one (manifests)
+    pub whole_steps: u64,
+    pub resumed_steps: u64,
+}
+
+/// The kill-and-resume harness of the CLI tests: runs `command config`
+/// (CPU, `--block block`) whole to `full.csv`; runs it again to `part.csv`,
+/// sends `signal` once the checkpoint holds `block` lanes, hands the
+/// stopped run's output and the lanes kept to `stopped` (what must hold
+/// before the resume), then resumes it with `--resume`. The CSVs and the
+/// steps redone are the caller's to compare.
+pub fn interrupt_and_resume(
+    dir: &std::path::Path,
+    command: &str,
+    config: &std::path::Path,
+    block: usize,
+    signal: &str,
+    stopped: impl FnOnce(&std::process::Output, usize),
+) -> Resumed {
+    use std::time::{Duration, Instant};
+    let args = |out: &std::path::Path| {
+        let mut c = bin();
+        c.arg(command).arg(config).arg("-o").arg(out).args([
+            "--backend",
+            "cpu",
+            "--block",
+            &block.to_string(),
+        ]);
+        c
+    };
+    let full = dir.join("full.csv");
+    ok(&mut args(&full));
+    let part = dir.join("part.csv");
+    let ck = dir.join("part.checkpoint");
+    let child = args(&part)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while std::fs::read_to_string(&ck)
+        .map(|t| t.lines().count())
+        .unwrap_or(0)
+        < 1 + block
+    {
+        assert!(t0.elapsed() < Duration::from_secs(120), "no progress");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let st = std::process::Command::new("kill")
+        .args([&format!("-{signal}"), &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let o = child.wait_with_output().unwrap();
+    let kept = std::fs::read_to_string(&ck).unwrap().lines().count() - 1;
+    stopped(&o, kept);
+    ok(args(&part).arg("--resume"));
+    let steps = |name: &str| -> u64 {
+        let m: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join(name)).unwrap()).unwrap();
+        m["instance_steps"].as_u64().unwrap()
+    };
+    Resumed {
+        full,
+        part,
+        kept,
+        whole_steps: steps("full.manifest.json"),
+        resumed_steps: steps("part.manifest.json"),
+    }
+}
