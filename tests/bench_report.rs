@@ -33,30 +33,31 @@ const FIELDS: [&str; 21] = [
     "vs_stepped",
 ];
 
+/// `bench ARGS --json`, which must succeed: the report and the stderr.
+fn bench_json(args: &[&str]) -> (serde_json::Value, String) {
+    let o = bin().args(args).arg("--json").output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(o.status.success(), "{err}");
+    (serde_json::from_slice(&o.stdout).expect("valid JSON"), err)
+}
+
 #[test]
 fn bench_json_has_the_documented_fields_and_matches_the_table() {
-    let o = bin()
-        .args([
-            "bench",
-            "--model",
-            "DNF",
-            "--model",
-            "MWF",
-            "--instances",
-            "256",
-            "--instances",
-            "1024",
-            "--samples",
-            "200",
-            "--repeat",
-            "2",
-            "--json",
-        ])
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.success(), "{err}");
-    let r: serde_json::Value = serde_json::from_slice(&o.stdout).expect("valid JSON");
+    let (r, err) = bench_json(&[
+        "bench",
+        "--model",
+        "DNF",
+        "--model",
+        "MWF",
+        "--instances",
+        "256",
+        "--instances",
+        "1024",
+        "--samples",
+        "200",
+        "--repeat",
+        "2",
+    ]);
     let readme =
         std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
     for top in [
@@ -131,32 +132,25 @@ fn bench_json_has_the_documented_fields_and_matches_the_table() {
 /// and precision.
 #[test]
 fn bench_compares_located_with_stepped_in_one_run() {
-    let o = bin()
-        .args([
-            "bench",
-            "--model",
-            "MWF",
-            "--instances",
-            "256",
-            "--samples",
-            "400",
-            "--repeat",
-            "1",
-            "--precision",
-            "f32",
-            "--grid",
-            "impacting",
-            "--contact-events",
-            "stepped",
-            "--contact-events",
-            "located",
-            "--json",
-        ])
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.success(), "{err}");
-    let r: serde_json::Value = serde_json::from_slice(&o.stdout).expect("valid JSON");
+    let (r, _) = bench_json(&[
+        "bench",
+        "--model",
+        "MWF",
+        "--instances",
+        "256",
+        "--samples",
+        "400",
+        "--repeat",
+        "1",
+        "--precision",
+        "f32",
+        "--grid",
+        "impacting",
+        "--contact-events",
+        "stepped",
+        "--contact-events",
+        "located",
+    ]);
     let entries = r["entries"].as_array().unwrap();
     // (GPU f32, CPU) x (stepped, located)
     assert_eq!(entries.len(), 4, "{entries:?}");

@@ -408,21 +408,7 @@ fn mesh_locked_twin(events: ContactEvents) {
     let mut fails = vec![];
     let mut worst = [0.0f64; 3];
     for l in &lanes {
-        let p: Params<f32> = Params::new(&l.phys, &l.opt);
-        let speeds = gearlube_gpu::engine::lane_speeds::<f32>(l, &s, 2);
-        let mut st = gearlube_gpu::stepping::fixed::<f32>(s.stepping, s.contact_events, s.dt, 2);
-        let (pts, _) = gearlube_gpu::solver::run_lane_observed(
-            &p,
-            &speeds,
-            Window {
-                discard: s.discard,
-                average: s.average,
-            },
-            &s.diag,
-            st.as_mut(),
-            Start::default(),
-            None,
-        );
+        let pts = cpu_twin::<f32>(l, &s, 2);
         for pt in pts {
             let np = s.diag.poincare_points as usize;
             let ring = &g.sections[row * (np + 1)..row * (np + 1) + np];
@@ -520,21 +506,7 @@ fn mesh_locked_twin_f64(events: ContactEvents) {
     let mut row = 0;
     let mut worst = [0.0f64; 3];
     for l in &lanes {
-        let p: Params<f64> = Params::new(&l.phys, &l.opt);
-        let speeds = gearlube_gpu::engine::lane_speeds::<f64>(l, &s, 2);
-        let mut st = gearlube_gpu::stepping::fixed::<f64>(s.stepping, s.contact_events, s.dt, 2);
-        let (pts, _) = gearlube_gpu::solver::run_lane_observed(
-            &p,
-            &speeds,
-            Window {
-                discard: s.discard,
-                average: s.average,
-            },
-            &s.diag,
-            st.as_mut(),
-            Start::default(),
-            None,
-        );
+        let pts = cpu_twin::<f64>(l, &s, 2);
         for pt in pts {
             let np = s.diag.poincare_points as usize;
             let ring = &g.sections[row * (np + 1)..row * (np + 1) + np];

@@ -36,18 +36,11 @@ use gearlube_gpu::solver::{Point, Start, Window, run_lane_observed};
 use gearlube_gpu::stepping::ContactEvents;
 use gearlube_gpu::stepping::Stepping;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::sync::OnceLock;
 
 fn gpu32() -> &'static Gpu {
     static G: OnceLock<Gpu> = OnceLock::new();
     G.get_or_init(|| open_gpu(false))
-}
-
-fn bin() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_gearlube-gpu"));
-    c.env_remove("GEARLUBE_UNSAFE_CHUNK");
-    c
 }
 
 // ---------------------------------------------------------------------------

@@ -26,7 +26,6 @@ use gearlube_gpu::model::*;
 use gearlube_gpu::observe::Diagnostics;
 use gearlube_gpu::observe::lyapunov::{inv_omega_n, motion};
 use gearlube_gpu::schedule::Lane;
-use gearlube_gpu::solver::{Start, Window};
 use gearlube_gpu::stepping::ContactEvents;
 use gearlube_gpu::stepping::events::{Traj, region_of};
 use gearlube_gpu::stepping::sample_locked::rk4_sample;
@@ -491,21 +490,7 @@ fn the_located_exponent_is_its_cpu_twin_in_f64() {
         let g = gpu_batch::<f64>(gpu64(), &lanes, &s, 0);
         let mut row = 0;
         for l in &lanes {
-            let p: Params<f64> = Params::new(&l.phys, &l.opt);
-            let speeds = gearlube_gpu::engine::lane_speeds::<f64>(l, &s, 2);
-            let mut st = gearlube_gpu::stepping::fixed::<f64>(stepping, s.contact_events, s.dt, 2);
-            let (pts, _) = gearlube_gpu::solver::run_lane_observed(
-                &p,
-                &speeds,
-                Window {
-                    discard: s.discard,
-                    average: s.average,
-                },
-                &s.diag,
-                st.as_mut(),
-                Start::default(),
-                None,
-            );
+            let pts = cpu_twin::<f64>(l, &s, 2);
             for pt in pts {
                 let (x, y) = (pt.lyap.expect("a sum"), g.lyap[row]);
                 let d = (x - y).abs() / x.abs().max(1.0);
@@ -607,21 +592,7 @@ fn the_gpu_is_its_cpu_twin_and_chunks_do_not_change_the_exponent() {
         let mut row = 0;
         let mut worst = 0.0f64;
         for l in &lanes {
-            let p: Params<f32> = Params::new(&l.phys, &l.opt);
-            let speeds = gearlube_gpu::engine::lane_speeds::<f32>(l, &s, 2);
-            let mut st = gearlube_gpu::stepping::fixed::<f32>(stepping, s.contact_events, s.dt, 2);
-            let (pts, _) = gearlube_gpu::solver::run_lane_observed(
-                &p,
-                &speeds,
-                Window {
-                    discard: s.discard,
-                    average: s.average,
-                },
-                &s.diag,
-                st.as_mut(),
-                Start::default(),
-                None,
-            );
+            let pts = cpu_twin::<f32>(l, &s, 2);
             for pt in pts {
                 let (x, y) = (pt.lyap.expect("a sum") as f64, big.lyap[row] as f64);
                 let d = (x - y).abs() / x.abs().max(1.0);

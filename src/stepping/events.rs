@@ -175,28 +175,27 @@ pub fn first_exit<R: Real>(lo: R, up: R, e0: R, c1: R, c2: R, c3: R) -> (Guard<R
 /// The first root of a guard with a bracket (`hi` ≤ 1): Newton from the
 /// regula-falsi point of [0, hi], kept inside the bracket by bisection.
 pub fn exit_refine<R: Real>(g: &Guard<R>) -> R {
-    let zero = R::zero();
-    let half = R::c(0.5);
-    let mut lo = zero;
-    let mut hi = g.hi;
-    let g_hi = guard_at(g, hi).0;
+    let g_hi = guard_at(g, g.hi).0;
     // G(0) = g0 >= 0 > G(hi)
-    let mut th = hi * g.g0 / (g.g0 - g_hi);
+    let mut x = (g.hi * g.g0 / (g.g0 - g_hi), R::zero(), g.hi);
     for _ in 0..CROSSING_ITERATIONS[R::WIDE as usize] {
-        let (v, dv) = guard_at(g, th);
-        if v >= zero {
-            lo = th;
-        } else {
-            hi = th;
-        }
-        let n = if v == zero { th } else { th - v / dv };
-        th = if n >= lo && n <= hi {
-            n
-        } else {
-            half * (lo + hi)
-        };
+        x = newton_step(x, g);
     }
-    th
+    x.0
+}
+
+/// One safeguarded Newton iteration on (θ, lo, hi): the bracket shrinks to
+/// θ's side, and a Newton point outside it is replaced by the bisection.
+fn newton_step<R: Real>((th, lo, hi): (R, R, R), g: &Guard<R>) -> (R, R, R) {
+    let (v, dv) = guard_at(g, th);
+    let (lo, hi) = if v >= R::zero() { (th, hi) } else { (lo, th) };
+    let n = if v == R::zero() { th } else { th - v / dv };
+    let th = if n >= lo && n <= hi {
+        n
+    } else {
+        R::c(0.5) * (lo + hi)
+    };
+    (th, lo, hi)
 }
 
 /// The first θ in [0, 1] at which the cubic goes past the boundary e = eb

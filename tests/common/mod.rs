@@ -215,6 +215,12 @@ pub fn bin() -> std::process::Command {
     );
     c.env_remove("GEARLUBE_UNSAFE_CHUNK");
     c.env_remove("GEARLUBE_CHECK_SKEW");
+    // under CI a missing adapter fails a test whatever runs it (scripts/
+    // test.sh sets this too; `CI=true cargo test` alone must not let
+    // `--backend auto` fall back to the CPU and pass)
+    if std::env::var("CI").as_deref() == Ok("true") {
+        c.env("GEARLUBE_REQUIRE_GPU", "1");
+    }
     c
 }
 
@@ -314,4 +320,32 @@ pub fn interrupt_and_resume(
         whole_steps: steps("full.manifest.json"),
         resumed_steps: steps("part.manifest.json"),
     }
+}
+
+/// The CPU twin of one lane of a GPU batch: the lane's speeds under `s`'s
+/// stepping, contact events, window and diagnostics, `substeps` fixed, from
+/// static equilibrium, in R. The twin tests compare the GPU's rows with
+/// these points one by one.
+pub fn cpu_twin<R: Real>(
+    l: &gearlube_gpu::schedule::Lane,
+    s: &gearlube_gpu::config::Simulation,
+    substeps: u32,
+) -> Vec<gearlube_gpu::solver::Point<R>> {
+    use gearlube_gpu::solver::{Start, Window, run_lane_observed};
+    let p: Params<R> = Params::new(&l.phys, &l.opt);
+    let speeds = gearlube_gpu::engine::lane_speeds::<R>(l, s, substeps);
+    let mut st = gearlube_gpu::stepping::fixed::<R>(s.stepping, s.contact_events, s.dt, substeps);
+    run_lane_observed(
+        &p,
+        &speeds,
+        Window {
+            discard: s.discard,
+            average: s.average,
+        },
+        &s.diag,
+        st.as_mut(),
+        Start::default(),
+        None,
+    )
+    .0
 }
