@@ -32,7 +32,7 @@ fn lane(fourier: bool, rpm: f64) -> Lane {
 
 fn works(gpu: &Gpu, k: &Kernel<f32>, l: &Lane, sim: &Simulation, ns: u32, chunk: u32) -> bool {
     let (params, speeds, rows) = layout::<f32>(&[l], ns, sim);
-    let st = [(0.0f32, 0.0f32, 0u32)];
+    let st = [gearlube_gpu::solver::Start::<f32>::default()];
     // total samples = 2 chunks exactly
     let r = run_batch(
         gpu,
@@ -47,6 +47,7 @@ fn works(gpu: &Gpu, k: &Kernel<f32>, l: &Lane, sim: &Simulation, ns: u32, chunk:
             chunk,
             shape: loop_shape(l, sim, ns),
             start: &st,
+            ends: false,
             stepping: sim.stepping,
             events: sim.contact_events,
             points: sim.diag.poincare_points,

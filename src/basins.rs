@@ -81,6 +81,7 @@ pub fn lanes(cfg: &Config, speed: f64, n: u32) -> Result<Vec<Lane>, Failure> {
                     e: at(de, col),
                     v: at(dv, row),
                     psi,
+                    ..Initial::default()
                 },
                 ..base.clone()
             });

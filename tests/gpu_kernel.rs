@@ -61,6 +61,15 @@ fn gpu_run_from<R: Real>(
     chunk: u32,
     start: &[(R, R, u32)],
 ) -> Vec<Metrics<R>> {
+    let start: Vec<Start<R>> = start
+        .iter()
+        .map(|&(e, v, psi)| Start {
+            e,
+            v,
+            psi,
+            ..Start::default()
+        })
+        .collect();
     run_batch(
         gpu,
         kernel,
@@ -73,7 +82,8 @@ fn gpu_run_from<R: Real>(
             substeps,
             chunk,
             shape: shader::sample_locked(substeps),
-            start,
+            start: &start,
+            ends: false,
             stepping: Stepping::SampleLocked,
             events: ContactEvents::Stepped,
             points: 0,
@@ -715,6 +725,7 @@ fn cpu_cases(cases: &[Case]) -> Vec<Metrics<f64>> {
                 e: c.start.0,
                 v: c.start.1,
                 psi: c.start.2,
+                ..Start::default()
             };
             run_lane(&p[0], &s, REF_WIN, &mut rk4, start, |_| {}).0[0]
         })

@@ -385,7 +385,7 @@ impl Rattle {
         Start {
             e: -2.0 * self.b() - self.a,
             v: 0.0,
-            psi: 0,
+            ..Start::default()
         }
     }
     fn period(&self) -> f64 {

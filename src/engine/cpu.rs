@@ -12,8 +12,8 @@ pub fn run_cpu(
     progress: Progress,
 ) -> Result<Vec<Vec<Point<f64>>>> {
     let out: Vec<Mutex<Vec<Point<f64>>>> = lanes.iter().map(|_| Mutex::default()).collect();
-    run_cpu_each(lanes, substeps, sim, progress, &|| false, &|j, m| {
-        *out[j].lock().expect("no panic holds it") = m;
+    run_cpu_each(lanes, substeps, sim, progress, &|| false, &|j, t| {
+        *out[j].lock().expect("no panic holds it") = t.points;
         Ok(())
     })?;
     Ok(out
@@ -21,7 +21,7 @@ pub fn run_cpu(
         .map(|m| m.into_inner().expect("no panic holds it"))
         .collect())
 }
-/// The CPU path lane by lane: `each(j, points)` as lane j finishes, so a
+/// The CPU path lane by lane: `each(j, out)` as lane j finishes, so a
 /// checkpoint keeps every finished lane; after `stop()` no further lane
 /// starts (the CPU's chunk is a lane). Returns the steps that reached the
 /// crossing cap (`stepping::events::CROSSING_CAP`).
@@ -31,7 +31,7 @@ pub fn run_cpu_each(
     sim: &Simulation,
     progress: Progress,
     stop: &(dyn Fn() -> bool + Sync),
-    each: &(dyn Fn(usize, Vec<Point<f64>>) -> Result<()> + Sync),
+    each: &(dyn Fn(usize, TaskOut) -> Result<()> + Sync),
 ) -> Result<u64> {
     let done = AtomicU64::new(0);
     let capped = AtomicU64::new(0);
@@ -52,23 +52,27 @@ pub fn run_cpu_each(
                 average: sim.average,
             };
             let mut stepper = stepping::fixed::<f64>(sim.stepping, sim.contact_events, sim.dt, n);
-            let (m, _) = run_lane_observed(
+            let (points, end) = run_lane_observed(
                 &p,
                 &speeds,
                 win,
                 &sim.diag,
                 stepper.as_mut(),
-                Start {
-                    e: lane.init.e,
-                    v: lane.init.v,
-                    psi: lane.init.psi,
-                },
+                lane.init,
                 None,
             );
             capped.fetch_add(stepper.capped_steps(), Ordering::Relaxed);
             let d = done.fetch_add(lane.speeds.len() as u64 * per, Ordering::Relaxed);
             progress(d + lane.speeds.len() as u64 * per, total);
-            each(j, m)
+            // the state a diverged lane stopped at is not a state to go on from
+            let diverged = points.iter().any(|x| x.m.status == STATUS_DIVERGED);
+            each(
+                j,
+                TaskOut {
+                    points,
+                    end: (!diverged).then_some(end),
+                },
+            )
         })?;
     Ok(capped.into_inner())
 }

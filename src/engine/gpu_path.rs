@@ -78,8 +78,9 @@ fn run_gpu_typed<R: Real>(
     progress: Progress,
     stop: &(dyn Fn() -> bool + Sync),
     tally: &mut Tally,
-) -> Result<Vec<Vec<Point<f64>>>> {
-    let mut out: Vec<Vec<Point<f64>>> = vec![vec![]; lanes.len()];
+    ends: bool,
+) -> Result<Vec<TaskOut>> {
+    let mut out: Vec<TaskOut> = vec![TaskOut::default(); lanes.len()];
     let per = sim.samples_per_point();
     let total: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
     let mut base = 0u64;
@@ -147,10 +148,7 @@ fn run_gpu_typed<R: Real>(
             }
             let batch: Vec<&Lane> = idx[start..end].iter().map(|&i| &lanes[i]).collect();
             let (params, speeds, rows) = layout::<R>(&batch, n, sim);
-            let starts: Vec<(R, R, u32)> = batch
-                .iter()
-                .map(|l| (R::c(l.init.e), R::c(l.init.v), l.init.psi))
-                .collect();
+            let starts: Vec<Start<R>> = batch.iter().map(|l| l.init.map(R::c)).collect();
             let b = gpu::Batch {
                 params: &params,
                 speeds: &speeds,
@@ -161,6 +159,7 @@ fn run_gpu_typed<R: Real>(
                 chunk,
                 shape,
                 start: &starts,
+                ends,
                 stepping: sim.stepping,
                 events: sim.contact_events,
                 points: points as u32,
@@ -186,13 +185,21 @@ fn run_gpu_typed<R: Real>(
             tally.capped_steps += res.capped_steps;
             for (j, &i) in idx[start..end].iter().enumerate() {
                 let p = &params[j];
-                out[i] = points_of(
-                    &res,
-                    p.out_first as usize,
-                    p.speed_count as usize,
-                    points,
-                    orders.len(),
-                );
+                out[i] = TaskOut {
+                    points: points_of(
+                        &res,
+                        p.out_first as usize,
+                        p.speed_count as usize,
+                        points,
+                        orders.len(),
+                    ),
+                    end: res
+                        .ends
+                        .get(j)
+                        .copied()
+                        .flatten()
+                        .map(|s| s.map(|x| x.f64())),
+                };
             }
             start = end;
         }
@@ -212,7 +219,8 @@ impl Kernels {
         })
     }
 }
-/// GPU path in the configured precision.
+/// GPU path in the configured precision; `ends`: read each lane's end
+/// state back too.
 #[allow(clippy::too_many_arguments)]
 pub fn run_gpu(
     gpu: &Gpu,
@@ -223,13 +231,14 @@ pub fn run_gpu(
     progress: Progress,
     stop: &(dyn Fn() -> bool + Sync),
     tally: &mut Tally,
-) -> Result<Vec<Vec<Point<f64>>>> {
+    ends: bool,
+) -> Result<Vec<TaskOut>> {
     match kernels {
         Kernels::F32(k) => {
-            run_gpu_typed::<f32>(gpu, k, lanes, substeps, sim, progress, stop, tally)
+            run_gpu_typed::<f32>(gpu, k, lanes, substeps, sim, progress, stop, tally, ends)
         }
         Kernels::F64(k) => {
-            run_gpu_typed::<f64>(gpu, k, lanes, substeps, sim, progress, stop, tally)
+            run_gpu_typed::<f64>(gpu, k, lanes, substeps, sim, progress, stop, tally, ends)
         }
     }
 }

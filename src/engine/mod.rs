@@ -10,11 +10,13 @@ mod backend;
 mod cpu;
 mod gpu_path;
 mod plan;
+mod task;
 
 pub use backend::{auto_by_work, open_backend};
 pub use cpu::{run_cpu, run_cpu_each};
 pub use gpu_path::{Kernels, layout, run_gpu};
 pub use plan::{estimate_steps, lane_cuts, lane_speeds, loop_shape, plan_substeps, worst_shape};
+pub use task::{Integrated, TaskOut, integrate};
 
 use crate::config::{Precision, Simulation};
 use crate::gpu::shader::LoopShape;
@@ -278,10 +280,10 @@ pub fn execute_resumable(
         let prog = |d: u64, _t: u64| progress(base + d.min(block_samples), total);
         match (gpu, &kernels) {
             (Some(g), Some(k)) => {
-                let raw = run_gpu(g, k, &sub, &subs, sim, &prog, stop, &mut tally)?;
+                let raw = run_gpu(g, k, &sub, &subs, sim, &prog, stop, &mut tally, false)?;
                 let f32_precision = sim.precision == Precision::F32;
-                for (j, (&i, pts)) in block.iter().zip(raw).enumerate() {
-                    let r = to_rows(&sub[j], pts, sim, f32_precision)?;
+                for (j, (&i, t)) in block.iter().zip(raw).enumerate() {
+                    let r = to_rows(&sub[j], t.points, sim, f32_precision)?;
                     res.sink.lane(i, &r)?;
                     rows[i] = Some(r);
                 }
@@ -290,8 +292,8 @@ pub fn execute_resumable(
                 // each finished lane into the checkpoint at once: a kill
                 // mid-block loses only the lanes still running
                 let kept = Mutex::new((&mut *res.sink, &mut rows));
-                tally.capped_steps += run_cpu_each(&sub, &subs, sim, &prog, stop, &|j, pts| {
-                    let r = to_rows(&sub[j], pts, sim, false)?;
+                tally.capped_steps += run_cpu_each(&sub, &subs, sim, &prog, stop, &|j, t| {
+                    let r = to_rows(&sub[j], t.points, sim, false)?;
                     let mut k = kept.lock().expect("no panic holds it");
                     k.0.lane(block[j], &r)?;
                     k.1[block[j]] = Some(r);

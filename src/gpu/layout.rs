@@ -4,6 +4,8 @@
 
 use crate::model::Real;
 use crate::observe::moments::Acc;
+use crate::solver::Start;
+use crate::stepping::Stepping;
 
 /// Uniform of `integrate`.
 #[repr(C)]
@@ -82,6 +84,30 @@ pub struct GpuState<R> {
     pub sh_next: u32,
     pub sh_n: u32,
     pub _pad: u32,
+}
+
+impl<R: Real> GpuState<R> {
+    /// Where a finished lane is, as `solver::run_lane_observed` hands it
+    /// back: the last sample's state and the sample clock (mesh-locked
+    /// keeps that clock apart from the integration's; the kernel sets the
+    /// state to the sample when a point ends). None: the lane diverged (or
+    /// did not finish).
+    pub fn end(&self, stepping: Stepping) -> Option<Start<R>> {
+        if self.lane != LANE_DONE {
+            return None;
+        }
+        let (psi, cycles) = match stepping {
+            Stepping::SampleLocked => (self.psi, self.cycles),
+            Stepping::MeshLocked => (self.s_psi, self.s_cycles),
+        };
+        Some(Start {
+            e: self.e,
+            v: self.v,
+            psi,
+            frac: self.psi_frac,
+            cycles,
+        })
+    }
 }
 
 // SAFETY: repr(C); 15 reals, an Acc (14 reals + 2 u32, size a multiple of

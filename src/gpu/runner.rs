@@ -7,6 +7,7 @@ use super::shader::{LoopShape, chunk_cap_bypassed, max_chunk, source};
 use crate::model::{Forces, Params, Real, Speed};
 use crate::observe::moments::{Acc, Metrics, acc_reset};
 use crate::observe::orders::{MAX_ORDERS, OrderAcc};
+use crate::solver::Start;
 use crate::stepping::{ContactEvents, Stepping};
 use anyhow::{Result, anyhow, bail};
 use std::collections::HashMap;
@@ -221,7 +222,9 @@ pub struct Batch<'a, R> {
     pub chunk: u32,
     pub shape: LoopShape,
     /// starting state per lane
-    pub start: &'a [(R, R, u32)],
+    pub start: &'a [Start<R>],
+    /// read each lane's end state back (`BatchOut::ends`)
+    pub ends: bool,
     pub stepping: Stepping,
     pub events: ContactEvents,
     /// section points kept per row (0: none)
@@ -243,6 +246,8 @@ pub struct BatchOut<R> {
     pub lyap: Vec<R>,
     /// steps that reached the crossing cap, over the batch
     pub capped_steps: u64,
+    /// per lane, where it ended (None: it diverged), when the batch asked
+    pub ends: Vec<Option<Start<R>>>,
 }
 
 fn storage<T: bytemuck::Pod>(gpu: &Gpu, label: &str, data: &[T], write: bool) -> wgpu::Buffer {
@@ -362,15 +367,18 @@ pub fn run_batch<R: Real>(
     let states: Vec<GpuState<R>> = b
         .start
         .iter()
-        .map(|&(e, v, psi)| {
+        .map(|s| {
             let mut acc = Acc::default();
-            acc_reset(&mut acc, e);
+            acc_reset(&mut acc, s.e);
             GpuState {
-                e,
-                v,
+                e: s.e,
+                v: s.v,
                 acc,
-                psi,
-                s_psi: psi,
+                psi: s.psi,
+                s_psi: s.psi,
+                psi_frac: s.frac,
+                cycles: s.cycles,
+                s_cycles: s.cycles,
                 lane: LANE_RUNNING,
                 ..GpuState::default()
             }
@@ -475,6 +483,14 @@ pub fn run_batch<R: Real>(
         amps: read_back::<R>(gpu, &amps, b.rows * no)?,
         lyap: read_back::<R>(gpu, &lyap, nl)?,
         capped_steps: read_back::<u32>(gpu, &capped, 1)?[0] as u64,
+        ends: if b.ends {
+            read_back::<GpuState<R>>(gpu, &state_buf, n)?
+                .iter()
+                .map(|st| st.end(b.stepping))
+                .collect()
+        } else {
+            vec![]
+        },
     })
 }
 

@@ -9,13 +9,10 @@ use crate::config::Starts;
 use crate::model::Physical;
 
 /// A lane's initial state: deviation from static equilibrium, its rate, the
-/// mesh phase (u32 fraction of a cycle).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct Initial {
-    pub e: f64,
-    pub v: f64,
-    pub psi: u32,
-}
+/// mesh phase (u32 fraction of a cycle), the clock's fraction and cycles
+/// (zero for a config's starts; an end state handed back by
+/// `engine::integrate` carries them on).
+pub type Initial = crate::solver::Start<f64>;
 
 /// The default box of a gear: DTE within ±0.15 b of static (±30 µm for the
 /// reference gear, b = 200 µm: the size of the separated motion near the
@@ -90,6 +87,7 @@ pub fn initials(st: &Starts, phys: &Physical) -> Vec<Initial> {
                 e: lerp(de, u[0]),
                 v: lerp(dv, u[1]),
                 psi: phase_u32(lerp(dp, u[2])),
+                ..Initial::default()
             }
         })
         .collect()

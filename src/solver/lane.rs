@@ -14,12 +14,43 @@ use crate::observe::poincare::{chronological, poincare_add};
 use crate::observe::{Diagnostics, lyapunov};
 use crate::stepping::{Clock, Stepper};
 
-/// State of an instance between samples.
+/// State of an instance at a sample: deviation from static equilibrium,
+/// its rate, and the sample clock (`stepping::Clock`: phase, the fraction
+/// below one phase unit, whole cycles). A lane starts from one and hands
+/// back where it ended (`engine::integrate`); a task started from another's
+/// end continues its clock, so the two integrate as one (sample-locked).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Start<R> {
     pub e: R,
     pub v: R,
     pub psi: u32,
+    pub frac: u32,
+    pub cycles: u32,
+}
+
+impl<R: Copy> Start<R> {
+    /// The same state in another precision (the clock is exact in both).
+    pub fn map<S>(&self, f: impl Fn(R) -> S) -> Start<S> {
+        Start {
+            e: f(self.e),
+            v: f(self.v),
+            psi: self.psi,
+            frac: self.frac,
+            cycles: self.cycles,
+        }
+    }
+}
+
+impl<R: Real> Start<R> {
+    fn at(e: R, v: R, clock: &Clock) -> Self {
+        Start {
+            e,
+            v,
+            psi: clock.psi,
+            frac: clock.frac,
+            cycles: clock.cycles,
+        }
+    }
 }
 
 /// Samples of one operating point: `discard` thrown away, then `average` reduced.
@@ -89,8 +120,12 @@ pub fn run_lane_observed<R: Real, S: Stepper<R> + ?Sized>(
     start: Start<R>,
     mut observe: Option<Observer<R>>,
 ) -> (Vec<Point<R>>, Start<R>) {
-    let Start { mut e, mut v, psi } = start;
-    let mut clock = Clock::at(psi);
+    let Start { mut e, mut v, .. } = start;
+    let mut clock = Clock {
+        psi: start.psi,
+        frac: start.frac,
+        cycles: start.cycles,
+    };
     let m = diag.orders_m();
     let mut out = vec![Point::default(); speeds.len()];
     let mut acc = Acc::default();
@@ -105,7 +140,11 @@ pub fn run_lane_observed<R: Real, S: Stepper<R> + ?Sized>(
         acc_reset(&mut acc, e);
         orders_reset(&mut ord);
         let mut count = 0u32;
-        clock.frac = 0;
+        // a new speed clears the clock's fraction (the kernel's rule); the
+        // first keeps the start's
+        if k > 0 {
+            clock.frac = 0;
+        }
         for i in 1..=total {
             let averaging = i > win.discard;
             if diag.lyapunov && i == win.discard + 1 {
@@ -120,14 +159,7 @@ pub fn run_lane_observed<R: Real, S: Stepper<R> + ?Sized>(
             if !is_sane(p, e, v) {
                 out[k].m.status = STATUS_DIVERGED;
                 out[k].m.diverged_sample = i;
-                return (
-                    out,
-                    Start {
-                        e,
-                        v,
-                        psi: clock.psi,
-                    },
-                );
+                return (out, Start::at(e, v, &clock));
             }
             if !averaging {
                 acc_start_average(&mut acc, e);
@@ -163,12 +195,5 @@ pub fn run_lane_observed<R: Real, S: Stepper<R> + ?Sized>(
             },
         };
     }
-    (
-        out,
-        Start {
-            e,
-            v,
-            psi: clock.psi,
-        },
-    )
+    (out, Start::at(e, v, &clock))
 }

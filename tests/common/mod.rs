@@ -167,7 +167,7 @@ pub fn gpu_batch<R: Real>(
             gearlube_gpu::gpu::shader::sample_locked(ns),
             gearlube_gpu::engine::worst_shape,
         );
-    let start = vec![(R::zero(), R::zero(), 0u32); lanes.len()];
+    let start = vec![gearlube_gpu::solver::Start::<R>::default(); lanes.len()];
     let orders = s.diag.orders_m();
     gearlube_gpu::gpu::run_batch(
         gpu,
@@ -186,6 +186,7 @@ pub fn gpu_batch<R: Real>(
             },
             shape,
             start: &start,
+            ends: false,
             stepping: s.stepping,
             events: s.contact_events,
             points: s.diag.poincare_points,

@@ -1,0 +1,71 @@
+//! The seam under the commands: integrate given lanes from given states for
+//! the run's window and hand back, for each, its points and where it ended,
+//! on either backend. A multi-round driver (shooting, continuation, a
+//! second window from where the first ended) calls this once per round with
+//! the kernels compiled once.
+
+use super::*;
+
+/// What one task (a lane) hands back: a point per speed and where it ended,
+/// the last sample's state and clock (None when it diverged).
+///
+/// A task started from `end` goes on where this one stopped. Sample-locked,
+/// a step ends on every sample, so two tasks are bit for bit the one task of
+/// the whole window. Mesh-locked, the integration runs up to a step ahead of
+/// its samples and `end` is the sample read off the step's Hermite, so a
+/// task started from it goes on as a sweep's next speed does (from the last
+/// sample), not as the step past it would have.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct TaskOut {
+    pub points: Vec<Point<f64>>,
+    pub end: Option<Start<f64>>,
+}
+
+/// A round integrated: the outputs in task order, the substeps warnings for
+/// the caller to show (nothing here prints), the steps that met the
+/// crossing cap.
+#[derive(Clone, Debug, Default)]
+pub struct Integrated {
+    pub tasks: Vec<TaskOut>,
+    pub warnings: Vec<String>,
+    pub capped_steps: u64,
+}
+
+/// Integrates `tasks` under `sim` (window, stepping, diagnostics) on the
+/// GPU when `gpu` holds it and its compiled kernels, else on the CPU path;
+/// the end states are read back on both. `stop()` true ends the round with
+/// `stop::Interrupted`.
+pub fn integrate(
+    tasks: &[Lane],
+    sim: &Simulation,
+    gpu: Option<(&Gpu, &Kernels)>,
+    progress: Progress,
+    stop: &(dyn Fn() -> bool + Sync),
+) -> Result<Integrated> {
+    let (substeps, _, warnings) = plan_substeps(tasks, sim);
+    let mut tally = Tally::default();
+    let out = match gpu {
+        Some((g, k)) => run_gpu(
+            g, k, tasks, &substeps, sim, progress, stop, &mut tally, true,
+        )?,
+        None => {
+            let kept: Vec<Mutex<Option<TaskOut>>> =
+                tasks.iter().map(|_| Mutex::default()).collect();
+            tally.capped_steps += run_cpu_each(tasks, &substeps, sim, progress, stop, &|j, t| {
+                *kept[j].lock().expect("no panic holds it") = Some(t);
+                Ok(())
+            })?;
+            let out: Option<Vec<TaskOut>> = kept
+                .into_iter()
+                .map(|m| m.into_inner().expect("no panic holds it"))
+                .collect();
+            // a stop leaves lanes unstarted
+            out.ok_or(crate::stop::Interrupted)?
+        }
+    };
+    Ok(Integrated {
+        tasks: out,
+        warnings,
+        capped_steps: tally.capped_steps,
+    })
+}
