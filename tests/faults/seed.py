@@ -25,6 +25,8 @@ faults = [
  ("16-orders-mean-kept-wgsl", "shaders/observe/orders.wgsl", "    let re = (a.tot[0] + a.blk[0]) - mean_s * (a.tot[2] + a.blk[2]);", "    let re = (a.tot[0] + a.blk[0]);"),
  ("17-crossing-at-start-wgsl", "shaders/stepping/events.wgsl", "                (*t).tgt_tau = tau0 + c.x * h;", "                (*t).tgt_tau = tau0;"),
  ("18-crossing-region-rust", "src/stepping/events.rs", "    let entered = if below { lower.1 } else { upper.1 };", "    let entered = if below { upper.1 } else { lower.1 };"),
+ ("19-end-state-wrong-lane", "src/engine/gpu_path.rs", "                        .get(j)\n", "                        .get((j + 1) % (end - start))\n"),
+ ("20-end-clock-fraction-dropped-rust", "src/solver/lane.rs", "        if k > 0 {\n            clock.frac = 0;", "        if k < usize::MAX {\n            clock.frac = 0;"),
 ]
 os.makedirs('tests/faults', exist_ok=True)
 for f in os.listdir('tests/faults'):
