@@ -7,7 +7,10 @@
 
 fn main() {
     gearlube_gpu::gpu::context::quiet_loader();
-    let mut spec = gearlube_gpu::bench::Spec::default();
+    let mut spec = gearlube_gpu::bench::Spec {
+        knobs: gearlube_gpu::knobs::Knobs::from_env(),
+        ..Default::default()
+    };
     if let Ok(n) = std::env::var("BENCH_INSTANCES") {
         spec.instances = n.split(',').filter_map(|x| x.trim().parse().ok()).collect();
     }

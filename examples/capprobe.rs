@@ -64,7 +64,9 @@ fn works(gpu: &Gpu, k: &Kernel<f32>, l: &Lane, sim: &Simulation, ns: u32, chunk:
 }
 
 fn main() {
-    let gpu = Gpu::open(None, false).unwrap();
+    gearlube_gpu::gpu::context::quiet_loader();
+    // the point of this probe: chunks past the budget (GEARLUBE_UNSAFE_CHUNK)
+    let gpu = Gpu::open_with(None, false, &gearlube_gpu::knobs::Knobs::from_env()).unwrap();
     let k = Kernel::<f32>::new(&gpu).unwrap();
     for stepping in [Stepping::SampleLocked, Stepping::MeshLocked] {
         // 6000 rpm: f_m dt = 0.05, the most cuts per sample of these

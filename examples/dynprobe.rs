@@ -11,8 +11,9 @@
 //! variant on one side, so that a process-level timer can pair two variants
 //! run in turn: on a shared machine the pairing, not the minimum, is what
 //! holds a 10% difference.
-use gearlube_gpu::config::{Precision, Simulation, Substeps};
-use gearlube_gpu::engine::{Backend, execute, open_backend};
+use gearlube_gpu::config::{Simulation, Substeps};
+use gearlube_gpu::engine::execute;
+use gearlube_gpu::gpu::Gpu;
 use gearlube_gpu::model::{Model, Options, Physical};
 use gearlube_gpu::observe::Diagnostics;
 use gearlube_gpu::schedule::Lane;
@@ -27,9 +28,7 @@ fn env(k: &str, d: usize) -> usize {
 
 fn main() {
     gearlube_gpu::gpu::context::quiet_loader();
-    let gpu = open_backend(Backend::Gpu, None, Precision::F32)
-        .expect("a GPU adapter (lavapipe will do)")
-        .expect("gpu");
+    let gpu = Gpu::open(None, false).expect("a GPU adapter (lavapipe will do)");
     let (n, samples, repeat) = (
         env("N", 16384),
         env("SAMPLES", 4000) as u32,

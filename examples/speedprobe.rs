@@ -7,14 +7,13 @@
 //! not a compile. `GPU_ONLY=1` skips
 //! the CPU run.
 use gearlube_gpu::config::{Precision, Simulation, Substeps};
-use gearlube_gpu::engine::{Backend, execute, open_backend};
+use gearlube_gpu::engine::execute;
+use gearlube_gpu::gpu::Gpu;
 use gearlube_gpu::model::{Model, Options, Physical};
 use gearlube_gpu::schedule::Lane;
 fn main() {
     gearlube_gpu::gpu::context::quiet_loader();
-    let gpu = open_backend(Backend::Gpu, None, Precision::F32)
-        .unwrap()
-        .unwrap();
+    let gpu = Gpu::open(None, false).unwrap();
     let samples: u32 = std::env::var("SAMPLES")
         .ok()
         .and_then(|s| s.parse().ok())

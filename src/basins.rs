@@ -98,6 +98,7 @@ pub fn run(
     output: &Path,
     backend: Backend,
     adapter: Option<&str>,
+    knobs: &crate::knobs::Knobs,
     plot: bool,
     force: bool,
 ) -> Result<(), Failure> {
@@ -111,22 +112,25 @@ pub fn run(
     }
     cfg.sim.keep_orbit = true;
     let lanes = lanes(&cfg, speed, resolution)?;
-    crate::schedule::validate_chunk(&cfg, &lanes)?;
+    if !knobs.unsafe_chunk {
+        crate::schedule::validate_chunk(&cfg, &lanes)?;
+    }
     report::check_writable(output, force)?;
     let png = output.with_extension("png");
     if plot {
         report::check_writable(&png, force)?;
     }
-    let gpu = crate::session::open_backend_for(&cfg, backend, adapter)?;
+    let gpu = crate::session::open_backend_for(&cfg, backend, adapter, knobs)?;
     let per = cfg.sim.samples_per_point();
     let pb = crate::session::progress_bar(per * lanes.len() as u64, "basins");
     let stop = crate::session::stop_flag();
-    let out = engine::execute(
+    let out = engine::execute_warned(
         &lanes,
         &cfg.sim,
         gpu.as_ref(),
         &|d, _| pb.set_position(d),
         &|| stop.load(Ordering::SeqCst),
+        &|w| eprintln!("warning: {w}"),
     );
     pb.finish_and_clear();
     let out = out?;

@@ -67,6 +67,8 @@ pub struct Spec {
     /// each measured in turn, so their ratio comes from one run
     pub events: Vec<ContactEvents>,
     pub grid: Grid,
+    /// the workgroup size and whether a missing f64 is an error
+    pub knobs: crate::knobs::Knobs,
 }
 
 impl Default for Spec {
@@ -82,6 +84,7 @@ impl Default for Spec {
             stepping: Stepping::MeshLocked,
             events: vec![ContactEvents::Located],
             grid: Grid::Spread,
+            knobs: crate::knobs::Knobs::default(),
         }
     }
 }
@@ -243,17 +246,19 @@ fn measure(
     let l = lanes(model, run_n, spec.grid);
     let s = sim(spec.samples, precision, spec.stepping, events, spec.grid);
     // the warm-up compiles the pipeline into the driver's cache
-    engine::execute(
+    let warn = |w: &str| eprintln!("warning: {w}");
+    engine::execute_warned(
         &l[..l.len().min(64)],
         &sim(8, precision, spec.stepping, events, spec.grid),
         gpu,
         &|_, _| {},
         &|| false,
+        &warn,
     )?;
     let mut walls = vec![];
     let mut steps = 0;
     for _ in 0..spec.repeat.max(1) {
-        let out = engine::execute(&l, &s, gpu, &|_, _| {}, &|| false)?;
+        let out = engine::execute_warned(&l, &s, gpu, &|_, _| {}, &|| false, &warn)?;
         walls.push(out.info.wall_s);
         steps = out.info.instance_steps;
     }
@@ -305,15 +310,20 @@ pub fn run(spec: &Spec, progress: &dyn Fn(&Entry)) -> Result<Report> {
                 },
                 spec.adapter.as_deref(),
                 p,
+                &spec.knobs,
             ) {
-                Ok(Some(g)) => gpus.push((p, g)),
-                Ok(None) => {}
+                Ok((Some(g), _)) => gpus.push((p, g)),
+                Ok((None, w)) => {
+                    if let Some(w) = w {
+                        eprintln!("warning: {w}");
+                    }
+                }
                 // f64 where the adapter has none: measured where offered,
                 // unless a run must use what it asked for (CI)
                 Err(e)
                     if p == Precision::F64
                         && spec.precisions.len() > 1
-                        && std::env::var("GEARLUBE_REQUIRE_GPU").as_deref() != Ok("1") =>
+                        && !spec.knobs.require_gpu =>
                 {
                     eprintln!("bench: no f64 on the GPU ({e}); f32 only")
                 }

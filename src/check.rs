@@ -14,6 +14,7 @@
 
 use crate::config::{self, Axis, Config};
 use crate::engine::{self, Backend, Status};
+use crate::knobs::Knobs;
 use crate::model::{Params, Speed};
 use crate::observe::lyapunov::motion;
 use crate::observe::{Diagnostics, poincare};
@@ -132,9 +133,9 @@ pub fn stratified(axes: &[Axis], total: usize, n: usize) -> Vec<usize> {
 
 /// A GPU-side parameter skewed by a factor for the test that `check` fails
 /// on a wrong engine (`GEARLUBE_CHECK_SKEW=key:factor`, e.g.
-/// `damping_ratio:1.01`): never set outside tests.
-fn skew(lanes: &mut [Lane]) -> Result<(), Failure> {
-    let Ok(s) = std::env::var("GEARLUBE_CHECK_SKEW") else {
+/// `damping_ratio:1.01`, `Knobs::check_skew`): never set outside tests.
+fn skew(lanes: &mut [Lane], knobs: &Knobs) -> Result<(), Failure> {
+    let Some(s) = knobs.check_skew.as_deref() else {
         return Ok(());
     };
     let bad = || {
@@ -196,17 +197,26 @@ fn reference(cfg: &Config, lane: &Lane) -> Reference {
     }
 }
 
-pub fn run(path: &Path, samples: usize, adapter: Option<&str>) -> Result<(), Failure> {
+pub fn run(
+    path: &Path,
+    samples: usize,
+    adapter: Option<&str>,
+    knobs: &Knobs,
+) -> Result<(), Failure> {
     let cfg = config::load(path)?;
     let all = crate::schedule::grid_lanes(&cfg)?;
+    if !knobs.unsafe_chunk {
+        crate::schedule::validate_chunk(&cfg, &all)?;
+    }
     let axes = cfg.grid.as_deref().unwrap_or(&[]);
     let lanes: Vec<Lane> = stratified(axes, all.len(), samples.max(1))
         .into_iter()
         .map(|i| all[i].clone())
         .collect();
-    let gpu = crate::session::open_backend_for(&cfg, Backend::Gpu, adapter)?.expect("gpu backend");
+    let gpu =
+        crate::session::open_backend_for(&cfg, Backend::Gpu, adapter, knobs)?.expect("gpu backend");
     let mut gpu_lanes = lanes.clone();
-    skew(&mut gpu_lanes)?;
+    skew(&mut gpu_lanes, knobs)?;
     // a section and the exponent on the GPU too, to hold its periods and
     // exponents to the reference's
     let sim = crate::config::Simulation {
@@ -217,7 +227,9 @@ pub fn run(path: &Path, samples: usize, adapter: Option<&str>) -> Result<(), Fai
         },
         ..cfg.sim.clone()
     };
-    let out = engine::execute(&gpu_lanes, &sim, Some(&gpu), &|_, _| {}, &|| false)?;
+    let out = engine::execute_warned(&gpu_lanes, &sim, Some(&gpu), &|_, _| {}, &|| false, &|w| {
+        eprintln!("warning: {w}")
+    })?;
     let refs: Vec<Reference> = lanes.par_iter().map(|l| reference(&cfg, l)).collect();
     println!(
         "GPU ({}, {}, {} stepping, contact {}) against CPU RK45 f64 (rtol {REFERENCE_RTOL:e}); relative differences:",

@@ -4,6 +4,7 @@
 
 use crate::config;
 use crate::engine::{self, Backend};
+use crate::knobs::Knobs;
 use crate::report;
 pub use crate::session::{Failure, open_backend_for, progress_bar, stop_flag};
 use anyhow::Result;
@@ -26,6 +27,10 @@ pub struct BackendArgs {
     /// Use the adapter whose name contains this text (see `gearlube-gpu devices`)
     #[arg(long)]
     pub adapter: Option<String>,
+    /// what the environment says (read here, at parsing: nothing below the
+    /// CLI reads it)
+    #[arg(skip = Knobs::from_env())]
+    pub knobs: Knobs,
 }
 
 #[derive(Args, Clone)]
@@ -304,11 +309,17 @@ pub fn run_job(
         )
     };
     let t_backend = std::time::Instant::now();
-    let gpu = open_backend_for(cfg, b.backend, b.adapter.as_deref())?;
+    let gpu = open_backend_for(cfg, b.backend, b.adapter.as_deref(), &b.knobs)?;
     let (gpu, choice) = match (b.backend, gpu) {
         (engine::Backend::Auto, Some(g)) => {
             let steps = engine::estimate_steps(&lanes, &cfg.sim);
-            let (g, why) = engine::auto_by_work(g, lanes.len(), steps, cfg.sim.precision);
+            let (g, why) = engine::auto_by_work(
+                g,
+                lanes.len(),
+                steps,
+                cfg.sim.precision,
+                b.knobs.require_gpu,
+            );
             (g, Some(why))
         }
         (_, g) => (g, None),
@@ -352,6 +363,7 @@ pub fn run_job(
         block: job.block.div_ceil(group) * group,
         sink: &mut sink,
         keep_rows: stream.is_none(),
+        warn: &|w| eprintln!("warning: {w}"),
     };
     let t_run = std::time::Instant::now();
     let out = engine::execute_resumable(
@@ -515,6 +527,9 @@ fn grid(
     let extra = crate::schedule::extra_columns(&axes);
     let t_lanes = std::time::Instant::now();
     let lanes = crate::schedule::grid_lanes(&cfg)?;
+    if !b.knobs.unsafe_chunk {
+        crate::schedule::validate_chunk(&cfg, &lanes)?;
+    }
     let lanes_s = t_lanes.elapsed().as_secs_f64();
     if job.poincare {
         report::check_writable(
@@ -623,7 +638,15 @@ fn sweep(
     let mut cfg = config::load(config)?;
     // the bifurcation diagram is drawn from the section points
     cfg.sim.keep_sections = job.poincare || (plot && cfg.sim.diag.poincare_points > 0);
+    if cfg.sweep.is_some() && cfg.starts.count > 1 {
+        eprintln!(
+            "warning: [starts] is for grid and basins; a sweep continues one state per lane from static equilibrium"
+        );
+    }
     let lanes = crate::schedule::sweep_lanes(&cfg)?;
+    if !b.knobs.unsafe_chunk {
+        crate::schedule::validate_chunk(&cfg, &lanes)?;
+    }
     let sw = cfg.sweep.as_ref().expect("sweep_lanes checked it");
     let jumps_path = report::sibling(output, "_jumps.csv");
     report::check_writable(&jumps_path, force || job.resume)?;
@@ -727,6 +750,7 @@ fn bench(
         stepping,
         events: events.to_vec(),
         grid,
+        knobs: b.knobs.clone(),
     };
     let report = crate::bench::run(&spec, &|e| {
         eprintln!(
@@ -805,7 +829,7 @@ pub fn run(cli: Cli) -> i32 {
             config,
             samples,
             adapter,
-        } => crate::check::run(config, *samples, adapter.as_deref()),
+        } => crate::check::run(config, *samples, adapter.as_deref(), &Knobs::from_env()),
         Command::Sweep {
             config,
             output,
@@ -839,6 +863,7 @@ pub fn run(cli: Cli) -> i32 {
             output,
             backend.backend,
             backend.adapter.as_deref(),
+            &backend.knobs,
             *plot,
             *force,
         ),

@@ -84,15 +84,21 @@ pub fn open_backend_for(
     cfg: &config::Config,
     backend: Backend,
     adapter: Option<&str>,
+    knobs: &crate::knobs::Knobs,
 ) -> Result<Option<crate::gpu::Gpu>, Failure> {
-    engine::open_backend(backend, adapter, cfg.sim.precision).map_err(|e| {
-        match e.downcast_ref::<crate::gpu::context::NoShaderF64>() {
-            Some(n) => Failure::Config(ConfigError {
-                file: cfg.file.display().to_string(),
-                key: "[simulation] precision".into(),
-                message: n.0.clone(),
-            }),
-            None => Failure::Run(e),
-        }
-    })
+    let (gpu, warning) =
+        engine::open_backend(backend, adapter, cfg.sim.precision, knobs).map_err(|e| {
+            match e.downcast_ref::<crate::gpu::context::NoShaderF64>() {
+                Some(n) => Failure::Config(ConfigError {
+                    file: cfg.file.display().to_string(),
+                    key: "[simulation] precision".into(),
+                    message: n.0.clone(),
+                }),
+                None => Failure::Run(e),
+            }
+        })?;
+    if let Some(w) = warning {
+        eprintln!("warning: {w}");
+    }
+    Ok(gpu)
 }

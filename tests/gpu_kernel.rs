@@ -1151,11 +1151,10 @@ fn runs_beyond_the_loop_cap() {
 /// has no cap, and under CI=true anything else is an error.
 #[test]
 fn the_cap_is_where_the_runner_counts_it() {
-    let gpu = open_gpu(false);
+    let mut gpu = open_gpu(false);
     let sw = software(&gpu);
-    // SAFETY: set before this test starts a run; only the chunk checks read
-    // it, and every other test stays below the cap anyway
-    unsafe { std::env::set_var("GEARLUBE_UNSAFE_CHUNK", "1") };
+    // chunks past the budget let through (GEARLUBE_UNSAFE_CHUNK in the CLI)
+    gpu.unsafe_chunk = true;
     let kernel = Kernel::<f32>::new(&gpu).expect("f32 kernel compiles");
     let mut failures = vec![];
     // (a real GPU has no cap to find: nothing to measure there)

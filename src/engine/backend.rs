@@ -2,32 +2,38 @@
 //! choice by the amount of work.
 
 use super::*;
+use crate::knobs::Knobs;
 
-/// Opens the GPU for a backend choice: Some(gpu), or None for the CPU path.
+/// Opens the GPU for a backend choice: Some(gpu), or None for the CPU path,
+/// with the warning to show when `auto` fell back to the CPU.
 pub fn open_backend(
     backend: Backend,
     adapter: Option<&str>,
     precision: Precision,
-) -> Result<Option<Gpu>> {
+    knobs: &Knobs,
+) -> Result<(Option<Gpu>, Option<String>)> {
     let f64 = precision == Precision::F64;
     match backend {
-        Backend::Cpu => Ok(None),
-        Backend::Gpu => Ok(Some(Gpu::open(adapter, f64)?)),
+        Backend::Cpu => Ok((None, None)),
+        Backend::Gpu => Ok((Some(Gpu::open_with(adapter, f64, knobs)?), None)),
         Backend::Auto => {
             if gpu::context::list().is_empty() {
                 // what scripts/test.sh sets under CI=true: a machine that
                 // must have an adapter fails rather than falls back
-                if std::env::var("GEARLUBE_REQUIRE_GPU").is_ok_and(|v| v == "1") {
+                if knobs.require_gpu {
                     anyhow::bail!(
                         "no GPU adapter found and GEARLUBE_REQUIRE_GPU=1: not falling back to the CPU"
                     );
                 }
-                eprintln!(
-                    "warning: no GPU adapter found; running on the CPU (f64 RK4). Use --backend gpu to require one."
-                );
-                Ok(None)
+                Ok((
+                    None,
+                    Some(
+                        "no GPU adapter found; running on the CPU (f64 RK4). Use --backend gpu to require one."
+                            .into(),
+                    ),
+                ))
             } else {
-                Ok(Some(Gpu::open(adapter, f64)?))
+                Ok((Some(Gpu::open_with(adapter, f64, knobs)?), None))
             }
         }
     }
@@ -43,15 +49,16 @@ pub fn open_backend(
 /// device (4096 software, 65536 hardware) as the square root of the
 /// fraction filled (lavapipe, measured: 3.7e6 at 64 instances, 1/8 of its
 /// full rate).
-/// GEARLUBE_REQUIRE_GPU=1 keeps the GPU. Returns the
+/// `require_gpu` (GEARLUBE_REQUIRE_GPU=1) keeps the GPU. Returns the
 /// choice and the reason the closing line and the manifest give.
 pub fn auto_by_work(
     gpu: Gpu,
     instances: usize,
     steps: u64,
     precision: Precision,
+    require_gpu: bool,
 ) -> (Option<Gpu>, String) {
-    if std::env::var("GEARLUBE_REQUIRE_GPU").is_ok_and(|v| v == "1") {
+    if require_gpu {
         return (Some(gpu), "GPU: GEARLUBE_REQUIRE_GPU=1".into());
     }
     let software = gpu.desc.device_type == "Cpu";

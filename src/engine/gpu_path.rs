@@ -121,7 +121,7 @@ fn run_gpu_typed<R: Real>(
             );
         }
         let chunk = sim.chunk_samples.unwrap_or(cap).min(spp.max(1));
-        if chunk > cap && !gpu::shader::chunk_cap_bypassed() {
+        if chunk > cap && !gpu.unsafe_chunk {
             bail!(
                 "chunk_samples = {chunk} exceeds {cap}, the most that stays under the software driver's loop cap with {n} substeps ({})",
                 sim.stepping.name()

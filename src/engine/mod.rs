@@ -215,14 +215,19 @@ impl<F: FnMut(usize, &[Row]) -> Result<()> + Send> LaneSink for F {
 /// Resumable execution: lanes already done (from a checkpoint) are skipped,
 /// the rest run in blocks of `block` lanes, and `sink` sees each finished
 /// lane's rows. Without `keep_rows` the outcome holds no rows (the sink
-/// took them: a streamed million-lane grid holds one block).
+/// took them: a streamed million-lane grid holds one block). `warn` hears
+/// each warning when it arises (the substeps' before the run, the
+/// crossing cap's after it), for the caller to show where the run is
+/// watched; they are in `RunInfo::warnings` too.
 pub struct Resumable<'a> {
     pub done: HashMap<usize, Vec<Row>>,
     pub block: usize,
     pub sink: &'a mut dyn LaneSink,
     pub keep_rows: bool,
+    pub warn: &'a dyn Fn(&str),
 }
-/// Runs lanes end to end and reports how.
+/// Runs lanes end to end and reports how; the warnings only in the
+/// outcome's `RunInfo`.
 pub fn execute(
     lanes: &[Lane],
     sim: &Simulation,
@@ -230,12 +235,24 @@ pub fn execute(
     progress: Progress,
     stop: &(dyn Fn() -> bool + Sync),
 ) -> Result<Outcome> {
+    execute_warned(lanes, sim, gpu, progress, stop, &|_| {})
+}
+/// `execute`, telling `warn` each warning as it arises.
+pub fn execute_warned(
+    lanes: &[Lane],
+    sim: &Simulation,
+    gpu: Option<&Gpu>,
+    progress: Progress,
+    stop: &(dyn Fn() -> bool + Sync),
+    warn: &dyn Fn(&str),
+) -> Result<Outcome> {
     let mut sink = |_: usize, _: &[Row]| Ok(());
     let r = Resumable {
         done: HashMap::new(),
         block: usize::MAX,
         sink: &mut sink,
         keep_rows: true,
+        warn,
     };
     execute_resumable(lanes, sim, gpu, progress, stop, r)
 }
@@ -249,7 +266,7 @@ pub fn execute_resumable(
 ) -> Result<Outcome> {
     let (substeps, groups, warnings) = plan_substeps(lanes, sim);
     for w in &warnings {
-        eprintln!("warning: {w}");
+        (res.warn)(w);
     }
     let t_compile = Instant::now();
     let kernels = match gpu {
@@ -331,7 +348,7 @@ pub fn execute_resumable(
             crate::stepping::events::CROSSING_CAP
         );
         // said where the run is watched, not only in the manifest
-        eprintln!("warning: {w}");
+        (res.warn)(&w);
         warnings.push(w);
     }
     Ok(Outcome {

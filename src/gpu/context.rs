@@ -1,5 +1,6 @@
 //! Instance, adapter and device (wgpu 30).
 
+use crate::knobs::Knobs;
 use anyhow::{Context as _, Result, anyhow, bail};
 
 /// One adapter as `gearlube-gpu devices` lists it.
@@ -32,10 +33,13 @@ pub struct Gpu {
     pub limits: wgpu::Limits,
     /// invocations per workgroup of the integrate kernel (`workgroup_for`)
     pub workgroup: u32,
+    /// chunks past the loop budget let through (`Knobs::unsafe_chunk`)
+    pub unsafe_chunk: bool,
 }
 
 /// The integrate kernel's workgroup size on this adapter, a pipeline
-/// override: GEARLUBE_WORKGROUP when set (a power of two, 1-256), else 64.
+/// override: `asked` (GEARLUBE_WORKGROUP, `Knobs::workgroup`) when given (a
+/// power of two, 1-256), else 64.
 /// Measured on lavapipe (a software adapter: 8-wide SIMD on each core, a
 /// workgroup is one job for one core) 32 to 256 run within the machine's
 /// noise of 64 (README, Speed), so 64 for both kinds: it is two NVIDIA
@@ -43,13 +47,13 @@ pub struct Gpu {
 /// both, and a kernel this register-heavy gains nothing from more
 /// invocations a group (none share memory). A card's `bench` with
 /// GEARLUBE_WORKGROUP=32/128/256 is how to check it there.
-pub fn workgroup_for(_desc: &AdapterDesc) -> Result<u32> {
-    match std::env::var("GEARLUBE_WORKGROUP") {
-        Ok(v) => match v.parse::<u32>() {
+pub fn workgroup_for(_desc: &AdapterDesc, asked: Option<&str>) -> Result<u32> {
+    match asked {
+        Some(v) => match v.parse::<u32>() {
             Ok(n) if n.is_power_of_two() && n <= 256 => Ok(n),
             _ => anyhow::bail!("GEARLUBE_WORKGROUP={v}: a power of two from 1 to 256"),
         },
-        Err(_) => Ok(64),
+        None => Ok(64),
     }
 }
 
@@ -105,7 +109,9 @@ pub fn list() -> Vec<AdapterDesc> {
 }
 
 /// Set a private XDG_RUNTIME_DIR when none is set: without it the Vulkan
-/// loader prints two harmless but alarming error lines.
+/// loader prints two harmless but alarming error lines. It changes the
+/// process's environment, so the program calls it at start-up, before any
+/// thread (the CLI, the tests' set-up); the library never does.
 pub fn quiet_loader() {
     if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
         let dir = std::env::temp_dir().join(format!("gearlube-xdg-{}", std::process::id()));
@@ -124,9 +130,14 @@ pub fn quiet_loader() {
 
 impl Gpu {
     /// Opens the best adapter, or the first whose name contains `name`
-    /// (case-insensitive). `need_f64` asks for SHADER_F64.
+    /// (case-insensitive). `need_f64` asks for SHADER_F64. The default
+    /// knobs: workgroup 64, the loop budget kept.
     pub fn open(name: Option<&str>, need_f64: bool) -> Result<Gpu> {
-        quiet_loader();
+        Gpu::open_with(name, need_f64, &Knobs::default())
+    }
+
+    /// `open` with the workgroup size and the chunk guard of `knobs`.
+    pub fn open_with(name: Option<&str>, need_f64: bool, knobs: &Knobs) -> Result<Gpu> {
         let mut all: Vec<(AdapterDesc, wgpu::Adapter)> =
             adapters().into_iter().map(|a| (describe(&a), a)).collect();
         if all.is_empty() {
@@ -185,13 +196,14 @@ impl Gpu {
                 desc.name, desc.backend
             )
         })?;
-        let workgroup = workgroup_for(&desc)?;
+        let workgroup = workgroup_for(&desc, knobs.workgroup.as_deref())?;
         Ok(Gpu {
             device,
             queue,
             desc,
             limits,
             workgroup,
+            unsafe_chunk: knobs.unsafe_chunk,
         })
     }
 }

@@ -3,7 +3,7 @@
 
 use super::context::Gpu;
 use super::layout::{GpuState, LANE_RUNNING, OrderSample, Probe, RunUniform};
-use super::shader::{LoopShape, chunk_cap_bypassed, max_chunk, source};
+use super::shader::{LoopShape, max_chunk, source};
 use crate::model::{Forces, Params, Real, Speed};
 use crate::observe::moments::{Acc, Metrics, acc_reset};
 use crate::observe::orders::{MAX_ORDERS, OrderAcc};
@@ -357,7 +357,7 @@ pub fn run_batch<R: Real>(
         },
     )?;
     let cap = max_chunk(b.shape, b.discard + b.average);
-    if b.chunk == 0 || (b.chunk > cap && !chunk_cap_bypassed()) {
+    if b.chunk == 0 || (b.chunk > cap && !gpu.unsafe_chunk) {
         bail!(
             "chunk of {} samples per dispatch is outside 1..={cap} for {:?} (loop cap)",
             b.chunk,

@@ -128,13 +128,6 @@ pub fn source<R: Real>() -> String {
 pub const LOOP_CAP: u64 = 65_535;
 pub const LOOP_BUDGET: u64 = 60_000;
 
-/// GEARLUBE_UNSAFE_CHUNK set: chunks past the budget are let through, for
-/// examples/capprobe.rs (which measures the cap) and the test of the guard
-/// that turns an instance the driver stopped short into an error.
-pub fn chunk_cap_bypassed() -> bool {
-    std::env::var_os("GEARLUBE_UNSAFE_CHUNK").is_some()
-}
-
 /// What a dispatch's loop count depends on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub struct LoopShape {

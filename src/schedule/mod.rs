@@ -68,14 +68,12 @@ fn product(cfg: &Config, axes: &[&Axis], table: &str) -> Result<Vec<Combination>
 
 /// `[simulation] chunk_samples` against the loop cap of the substeps each
 /// lane will run with: a config error before anything runs, not a failure
-/// once the GPU is open (`chunk_cap_bypassed` lets it through on purpose).
+/// once the GPU is open. The commands call it on their lanes unless
+/// `Knobs::unsafe_chunk` lets such a chunk through on purpose.
 pub fn validate_chunk(cfg: &Config, lanes: &[Lane]) -> Result<(), ConfigError> {
     let Some(chunk) = cfg.sim.chunk_samples else {
         return Ok(());
     };
-    if crate::gpu::shader::chunk_cap_bypassed() {
-        return Ok(());
-    }
     let spp = cfg.sim.samples_per_point() as u32;
     let chunk = chunk.min(spp.max(1));
     let mut seen = std::collections::HashSet::new();
@@ -140,7 +138,6 @@ pub fn grid_lanes(cfg: &Config) -> Result<Vec<Lane>, ConfigError> {
             });
         }
     }
-    validate_chunk(cfg, &lanes)?;
     Ok(lanes)
 }
 
@@ -154,11 +151,6 @@ pub fn sweep_lanes(cfg: &Config) -> Result<Vec<Lane>, ConfigError> {
             "missing: the sweep command needs a [sweep] table with speed_rpm = { from, to, ratio }"
                 .into(),
     })?;
-    if cfg.starts.count > 1 {
-        eprintln!(
-            "warning: [starts] is for grid and basins; a sweep continues one state per lane from static equilibrium"
-        );
-    }
     let refs: Vec<&Axis> = sw.axes.iter().collect();
     let mut lanes = vec![];
     for (point, (phys, opt, _, coords)) in product(cfg, &refs, "sweep")?.into_iter().enumerate() {
@@ -181,7 +173,6 @@ pub fn sweep_lanes(cfg: &Config) -> Result<Vec<Lane>, ConfigError> {
             });
         }
     }
-    validate_chunk(cfg, &lanes)?;
     Ok(lanes)
 }
 
