@@ -479,13 +479,17 @@ fn string<'v>(
             table,
             key,
             format!(
-                "{} is not allowed: expected one of {}",
+                "{} is not allowed: expected one of {}{}",
                 show(v),
                 allowed
                     .iter()
                     .map(|a| format!("\"{a}\""))
                     .collect::<Vec<_>>()
-                    .join(", ")
+                    .join(", "),
+                v.as_str()
+                    .and_then(|s| did_you_mean(s, allowed))
+                    .map(|a| format!(" (did you mean \"{a}\"?)"))
+                    .unwrap_or_default()
             ),
         )),
     }
@@ -507,8 +511,53 @@ fn unknown(c: &Ctx, table: &str, key: &str, allowed: &[&str]) -> ConfigError {
     c.err(
         table,
         key,
-        format!("unknown key; allowed here: {}", allowed.join(", ")),
+        format!(
+            "unknown key;{} allowed here: {}",
+            did_you_mean(key, allowed)
+                .map(|s| format!(" did you mean {s}?"))
+                .unwrap_or_default(),
+            allowed.join(", ")
+        ),
     )
+}
+
+/// Edits (insertions, deletions, substitutions, case ignored) from a to b.
+fn edit_distance(a: &str, b: &str) -> usize {
+    let a: Vec<char> = a.to_lowercase().chars().collect();
+    let b: Vec<char> = b.to_lowercase().chars().collect();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.iter().enumerate() {
+        let mut diag = row[0];
+        row[0] = i + 1;
+        for (j, cb) in b.iter().enumerate() {
+            let up = row[j + 1];
+            row[j + 1] = (diag + (ca != cb) as usize).min(up + 1).min(row[j] + 1);
+            diag = up;
+        }
+    }
+    row[b.len()]
+}
+
+/// The allowed word a misspelt one most likely meant: the nearest by edits,
+/// when it is within a third of the word's length (at least one edit), or
+/// the one the word is a part of (`visc` for `viscosity`); None when nothing
+/// is that close, so a suggestion is never a guess.
+fn did_you_mean<'a>(word: &str, allowed: &[&'a str]) -> Option<&'a str> {
+    let w = word.to_lowercase();
+    let (best, d) = allowed
+        .iter()
+        .map(|a| (*a, edit_distance(word, a)))
+        .min_by_key(|&(_, d)| d)?;
+    if d <= (w.chars().count() / 3).max(1) {
+        return Some(best);
+    }
+    let mut part = allowed
+        .iter()
+        .filter(|a| w.len() >= 3 && a.to_lowercase().contains(&w));
+    match (part.next(), part.next()) {
+        (Some(a), None) => Some(a),
+        _ => None,
+    }
 }
 
 const MODEL_NAMES: [&str; 4] = ["DNF", "DWF", "MNF", "MWF"];
@@ -534,7 +583,7 @@ fn numeric_axis(c: &Ctx, table: &str, key: &str, v: &Value) -> Result<Vec<f64>, 
             let allowed = ["from", "to", "count", "ratio"];
             for k in t.keys() {
                 if !allowed.contains(&k.as_str()) {
-                    return Err(c.err(table, &format!("{key}.{k}"), "unknown key; an axis table has from, to and count (linear) or ratio (geometric)"));
+                    return Err(c.err(table, &format!("{key}.{k}"), format!("unknown key;{} an axis table has from, to and count (linear) or ratio (geometric)", did_you_mean(k, &allowed).map(|s| format!(" did you mean {s}?")).unwrap_or_default())));
                 }
             }
             let get = |k: &str| -> Result<f64, ConfigError> {
@@ -1183,4 +1232,80 @@ pub fn validate_instance(cfg: &Config, p: &Physical, rpm: Option<f64>) -> Result
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn edit_distance_counts_edits() {
+        assert_eq!(edit_distance("viscosity", "viscosity"), 0);
+        assert_eq!(edit_distance("viscosty", "viscosity"), 1);
+        assert_eq!(edit_distance("Backlash", "backlash"), 0);
+        assert_eq!(edit_distance("", "abc"), 3);
+        assert_eq!(edit_distance("kitten", "sitting"), 3);
+    }
+
+    #[test]
+    fn a_suggestion_is_near_or_nothing() {
+        let allowed = ["dt", "discard", "average", "substeps", "stepping"];
+        assert_eq!(did_you_mean("substep", &allowed), Some("substeps"));
+        assert_eq!(did_you_mean("averge", &allowed), Some("average"));
+        assert_eq!(did_you_mean("dT", &allowed), Some("dt"));
+        assert_eq!(did_you_mean("disc", &allowed), Some("discard"));
+        // far from everything, or a part of two: no guess
+        assert_eq!(did_you_mean("torque", &allowed), None);
+        assert_eq!(did_you_mean("step", &allowed), None);
+    }
+
+    /// Each kind of misspelling through the parser: the key or value it
+    /// meant, in the message that is otherwise the one without a guess.
+    #[test]
+    fn config_errors_say_what_was_meant() {
+        let cases = [
+            (
+                "[lubricant]\nviscosty = 0.1\n",
+                "[lubricant] viscosty",
+                Some("did you mean viscosity?"),
+            ),
+            (
+                "[simulaton]\ndt = 1e-5\n",
+                "simulaton",
+                Some("did you mean simulation?"),
+            ),
+            (
+                "[simulation]\nstepping = \"meshlocked\"\n",
+                "[simulation] stepping",
+                Some("(did you mean \"mesh-locked\"?)"),
+            ),
+            (
+                "[grid]\nspeed_rmp = [1000.0]\n",
+                "[grid] speed_rmp",
+                Some("did you mean speed_rpm?"),
+            ),
+            (
+                "[grid]\nspeed_rpm = { from = 1000.0, too = 2000.0, count = 3 }\n",
+                "[grid] speed_rpm.too",
+                Some("did you mean to?"),
+            ),
+            ("[gear]\nzzzz = 1.0\n", "[gear] zzzz", None),
+        ];
+        for (text, key, hint) in cases {
+            let e = parse_str(text, "t.toml").expect_err(text);
+            let shown = e.to_string();
+            assert!(shown.contains(key), "{shown}");
+            match hint {
+                Some(h) => assert!(shown.contains(h), "{shown}"),
+                None => assert!(!shown.contains("did you mean"), "{shown}"),
+            }
+        }
+        // without a guess the message is what it was
+        let e = parse_str("[gear]\nzzzz = 1.0\n", "t.toml").unwrap_err();
+        assert!(
+            e.message.starts_with("unknown key; allowed here: "),
+            "{}",
+            e.message
+        );
+    }
 }
