@@ -113,7 +113,7 @@ pub fn run(
     cfg.sim.keep_orbit = true;
     let lanes = lanes(&cfg, speed, resolution)?;
     if !knobs.unsafe_chunk {
-        crate::schedule::validate_chunk(&cfg, &lanes)?;
+        crate::engine::validate_chunk(&cfg, &lanes)?;
     }
     report::check_writable(output, force)?;
     let png = output.with_extension("png");

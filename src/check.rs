@@ -206,7 +206,7 @@ pub fn run(
     let cfg = config::load(path)?;
     let all = crate::schedule::grid_lanes(&cfg)?;
     if !knobs.unsafe_chunk {
-        crate::schedule::validate_chunk(&cfg, &all)?;
+        crate::engine::validate_chunk(&cfg, &all)?;
     }
     let axes = cfg.grid.as_deref().unwrap_or(&[]);
     let lanes: Vec<Lane> = stratified(axes, all.len(), samples.max(1))

@@ -528,7 +528,7 @@ fn grid(
     let t_lanes = std::time::Instant::now();
     let lanes = crate::schedule::grid_lanes(&cfg)?;
     if !b.knobs.unsafe_chunk {
-        crate::schedule::validate_chunk(&cfg, &lanes)?;
+        crate::engine::validate_chunk(&cfg, &lanes)?;
     }
     let lanes_s = t_lanes.elapsed().as_secs_f64();
     if job.poincare {
@@ -645,7 +645,7 @@ fn sweep(
     }
     let lanes = crate::schedule::sweep_lanes(&cfg)?;
     if !b.knobs.unsafe_chunk {
-        crate::schedule::validate_chunk(&cfg, &lanes)?;
+        crate::engine::validate_chunk(&cfg, &lanes)?;
     }
     let sw = cfg.sweep.as_ref().expect("sweep_lanes checked it");
     let jumps_path = report::sibling(output, "_jumps.csv");

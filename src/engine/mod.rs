@@ -15,7 +15,9 @@ mod task;
 pub use backend::{auto_by_work, open_backend};
 pub use cpu::{run_cpu, run_cpu_each};
 pub use gpu_path::{Kernels, layout, run_gpu};
-pub use plan::{estimate_steps, lane_cuts, lane_speeds, loop_shape, plan_substeps, worst_shape};
+pub use plan::{
+    estimate_steps, lane_cuts, lane_speeds, loop_shape, plan_substeps, validate_chunk, worst_shape,
+};
 pub use task::{Integrated, TaskOut, integrate};
 
 use crate::config::{Precision, Simulation};

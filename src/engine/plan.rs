@@ -3,6 +3,7 @@
 //! loop shapes, and the instance-steps a run will take.
 
 use super::*;
+use crate::config::{Config, ConfigError};
 
 /// Chooses substeps per lane and groups lanes by them.
 pub fn plan_substeps(
@@ -122,4 +123,39 @@ pub fn estimate_steps(lanes: &[Lane], sim: &Simulation) -> u64 {
     let per = sim.samples_per_point();
     let samples: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
     (samples as f64 * mean) as u64
+}
+
+/// `[simulation] chunk_samples` against the loop cap of the substeps each
+/// lane will run with: a config error before anything runs, not a failure
+/// once the GPU is open. The commands call it on their lanes unless
+/// `Knobs::unsafe_chunk` lets such a chunk through on purpose.
+pub fn validate_chunk(cfg: &Config, lanes: &[Lane]) -> Result<(), ConfigError> {
+    let Some(chunk) = cfg.sim.chunk_samples else {
+        return Ok(());
+    };
+    let spp = cfg.sim.samples_per_point() as u32;
+    let chunk = chunk.min(spp.max(1));
+    let mut seen = std::collections::HashSet::new();
+    for lane in lanes {
+        let (n, _) = crate::schedule::substeps::choose(
+            &crate::schedule::substeps::bound(&lane.phys, &lane.opt, cfg.sim.dt),
+            cfg.sim.substeps,
+        );
+        let shape = loop_shape(lane, &cfg.sim, n);
+        if !seen.insert(shape) {
+            continue;
+        }
+        let cap = crate::gpu::shader::max_chunk(shape, spp);
+        if chunk > cap {
+            return Err(ConfigError {
+                file: cfg.file.display().to_string(),
+                key: "[simulation] chunk_samples".into(),
+                message: format!(
+                    "{chunk} is not allowed: at most {cap} samples per dispatch stay under the software driver's loop cap with {n} substeps ({} stepping; leave the key out for the largest)",
+                    cfg.sim.stepping.name()
+                ),
+            });
+        }
+    }
+    Ok(())
 }

@@ -1,12 +1,25 @@
 //! From the physical description of a gear pair to the per-instance constants
 //! the physics reads (`Params`, one GPU buffer element per instance).
 
-use super::physics::{
-    FLAG_FILM, FLAG_FILM_IN_CONTACT, FLAG_FILMS_BOTH, FLAG_FOURIER, FLAG_FRICTION, FLAG_PHI_SERIES,
-    PHI_SERIES_BELOW,
-};
 use super::real::Real;
 use serde::{Deserialize, Serialize};
+
+// The model switches of `Params::flags` (a pipeline constant on the GPU).
+pub const FLAG_FILM: u32 = 1;
+pub const FLAG_FRICTION: u32 = 2;
+pub const FLAG_FOURIER: u32 = 4;
+pub const FLAG_FILMS_BOTH: u32 = 8;
+pub const FLAG_FILM_IN_CONTACT: u32 = 16;
+/// every λ this instance can reach is below PHI_SERIES_BELOW (set by the
+/// host from the geometry): Φ needs only its series
+pub const FLAG_PHI_SERIES: u32 = 32;
+
+/// Φ(λ) of MODEL.md §5. Below λ = 0.5 a polynomial, above it the closed
+/// form, which loses eps/λ² to cancellation for small λ (6e-6 in f32 at the
+/// spec's 0.1). The switch is that high so that the reference geometry
+/// (λ <= 0.46) never leaves the polynomial: on a GPU, lanes on both sides of
+/// a branch pay for both.
+pub const PHI_SERIES_BELOW: f64 = 0.5;
 
 /// The four models of the paper (Section 3).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -467,32 +480,6 @@ impl<R: Real> Speed<R> {
             seg_regime: [0; MAX_SEG],
             _pad: 0,
         }
-    }
-
-    /// The mesh-locked schedule for these cuts: segment k of phase length
-    /// L_k gets n_k = ceil(L_k / ℓ) equal steps, ℓ = I / substeps the
-    /// sample-locked substep's advance, so no step is longer than one
-    /// (integer arithmetic: the same n_k in every precision).
-    pub fn with_cuts(mut self, cuts: &crate::stepping::cuts::Cuts, substeps: u32) -> Self {
-        let n = cuts.start.len();
-        assert!(
-            (2..=MAX_SEG).contains(&n),
-            "{n} cuts per mesh cycle (2..={MAX_SEG} supported)"
-        );
-        let ell = self.inc_whole.max(1) as u64;
-        self.n_seg = n as u32;
-        for k in 0..n {
-            let end = if k + 1 < n {
-                cuts.start[k + 1] as u64
-            } else {
-                1u64 << 32
-            };
-            let len = end - cuts.start[k] as u64;
-            self.seg_start[k] = cuts.start[k];
-            self.seg_steps[k] = (len * substeps as u64).div_ceil(ell).max(1) as u32;
-            self.seg_regime[k] = cuts.regime[k];
-        }
-        self
     }
 
     /// Advances the phase's fraction by one sample; 1 when it wraps (the

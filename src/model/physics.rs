@@ -9,14 +9,12 @@ use super::math::{atan_pos, sincos_2pi};
 use super::params::Params;
 use super::real::Real;
 
-pub const FLAG_FILM: u32 = 1;
-pub const FLAG_FRICTION: u32 = 2;
-pub const FLAG_FOURIER: u32 = 4;
-pub const FLAG_FILMS_BOTH: u32 = 8;
-pub const FLAG_FILM_IN_CONTACT: u32 = 16;
-/// every λ this instance can reach is below PHI_SERIES_BELOW (set by the
-/// host from the geometry): Φ needs only its series
-pub const FLAG_PHI_SERIES: u32 = 32;
+// the model switches and Φ's switch point live with the Params that carry
+// them (the host sets them from the description); the physics reads them
+pub use super::params::{
+    FLAG_FILM, FLAG_FILM_IN_CONTACT, FLAG_FILMS_BOTH, FLAG_FOURIER, FLAG_FRICTION, FLAG_PHI_SERIES,
+    PHI_SERIES_BELOW,
+};
 
 pub const CONTACT_DRIVE: u32 = 0;
 pub const CONTACT_APART: u32 = 1;
@@ -243,13 +241,6 @@ pub fn elastic_force<R: Real>(p: &Params<R>, contact: u32, k: R, e: R, v: R) -> 
         R::zero()
     }
 }
-
-/// Φ(λ) of MODEL.md §5. Below λ = 0.5 a polynomial, above it the closed
-/// form, which loses eps/λ² to cancellation for small λ (6e-6 in f32 at the
-/// spec's 0.1). The switch is that high so that the reference geometry
-/// (λ <= 0.46) never leaves the polynomial: on a GPU, lanes on both sides of
-/// a branch pay for both.
-pub const PHI_SERIES_BELOW: f64 = 0.5;
 
 pub fn film_phi<R: Real>(lam: R) -> R {
     if lam < R::c(PHI_SERIES_BELOW) {

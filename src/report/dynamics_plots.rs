@@ -5,7 +5,7 @@
 //! the maps of the period (categorical) and of the exponent (diverging
 //! colours centred on 0).
 
-use super::plots::{PALETTE, nice_log_ticks};
+use super::chart::{PALETTE, nice_log_ticks};
 use anyhow::{Result, anyhow};
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -178,7 +178,7 @@ fn orders_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Pair) -> 
         .x_desc("pinion speed (rpm)")
         .y_desc("order amplitude amp_k (µm)")
         .x_label_formatter(&|x| format!("{x:.0}"))
-        .y_label_formatter(&|v| super::plots::sig(*v))
+        .y_label_formatter(&|v| super::chart::sig(*v))
         .label_style(("sans-serif", 16))
         .axis_desc_style(("sans-serif", 18))
         .light_line_style(RGBColor(235, 235, 235))
@@ -309,7 +309,7 @@ fn line_panel<DB: DrawingBackend>(
         .x_desc("pinion speed (rpm)")
         .y_desc(y_desc)
         .x_label_formatter(&|x| format!("{x:.0}"))
-        .y_label_formatter(&|y| super::plots::sig(*y))
+        .y_label_formatter(&|y| super::chart::sig(*y))
         .label_style(("sans-serif", 15))
         .axis_desc_style(("sans-serif", 17))
         .light_line_style(RGBColor(235, 235, 235))
@@ -407,7 +407,7 @@ pub fn chaos_map(path: &Path, m: &ChaosMap) -> Result<()> {
         .collect();
     let neg = zs.iter().copied().fold(-1.0f64, f64::min);
     let pos = zs.iter().copied().fold(1.0f64, f64::max);
-    super::plots::cell_map(
+    super::chart::cell_map(
         &main,
         &m.title,
         22,
@@ -511,7 +511,7 @@ fn categorical_map(
     let root = BitMapBackend::new(path, (1200, 760)).into_drawing_area();
     root.fill(&WHITE).map_err(e)?;
     let (main, legend) = root.split_horizontally(1200 - 170);
-    super::plots::cell_map(
+    super::chart::cell_map(
         &main,
         title,
         22,

@@ -1,6 +1,7 @@
 //! What is written: CSV rows, the JSON manifest beside them, plots.
 
 pub mod census;
+mod chart;
 pub mod checkpoint;
 pub mod csv_out;
 pub mod dynamics_plots;

@@ -66,41 +66,6 @@ fn product(cfg: &Config, axes: &[&Axis], table: &str) -> Result<Vec<Combination>
     Ok(out)
 }
 
-/// `[simulation] chunk_samples` against the loop cap of the substeps each
-/// lane will run with: a config error before anything runs, not a failure
-/// once the GPU is open. The commands call it on their lanes unless
-/// `Knobs::unsafe_chunk` lets such a chunk through on purpose.
-pub fn validate_chunk(cfg: &Config, lanes: &[Lane]) -> Result<(), ConfigError> {
-    let Some(chunk) = cfg.sim.chunk_samples else {
-        return Ok(());
-    };
-    let spp = cfg.sim.samples_per_point() as u32;
-    let chunk = chunk.min(spp.max(1));
-    let mut seen = std::collections::HashSet::new();
-    for lane in lanes {
-        let (n, _) = substeps::choose(
-            &substeps::bound(&lane.phys, &lane.opt, cfg.sim.dt),
-            cfg.sim.substeps,
-        );
-        let shape = crate::engine::loop_shape(lane, &cfg.sim, n);
-        if !seen.insert(shape) {
-            continue;
-        }
-        let cap = crate::gpu::shader::max_chunk(shape, spp);
-        if chunk > cap {
-            return Err(ConfigError {
-                file: cfg.file.display().to_string(),
-                key: "[simulation] chunk_samples".into(),
-                message: format!(
-                    "{chunk} is not allowed: at most {cap} samples per dispatch stay under the software driver's loop cap with {n} substeps ({} stepping; leave the key out for the largest)",
-                    cfg.sim.stepping.name()
-                ),
-            });
-        }
-    }
-    Ok(())
-}
-
 /// The lanes of `[grid]`: one per combination of its axes.
 pub fn grid_lanes(cfg: &Config) -> Result<Vec<Lane>, ConfigError> {
     let axes = cfg.grid.as_ref().ok_or_else(|| ConfigError {

@@ -11,9 +11,9 @@
 //! carries them as its regime, so the mesh-locked stepper evaluates every
 //! stage of a step that ends on a cut on the segment's own side of the jump.
 
-use crate::model::Params;
 use crate::model::params::MAX_SEG;
 use crate::model::physics::{FLAG_FOURIER, FLAG_FRICTION, PHASE_SCALE, contact_point, pair_at};
+use crate::model::{Params, Real, Speed};
 
 /// Cut phases (u32 fractions of a cycle, ascending, the first 0) and the
 /// regime of the segment that starts at each.
@@ -161,4 +161,34 @@ pub fn cuts(p: &Params<f64>) -> Cuts {
         })
         .collect();
     Cuts { start, regime }
+}
+
+// Here rather than in model::params, which then needs nothing of stepping:
+// the schedule is the cuts', the Speed only carries it.
+impl<R: Real> Speed<R> {
+    /// The mesh-locked schedule for these cuts: segment k of phase length
+    /// L_k gets n_k = ceil(L_k / ℓ) equal steps, ℓ = I / substeps the
+    /// sample-locked substep's advance, so no step is longer than one
+    /// (integer arithmetic: the same n_k in every precision).
+    pub fn with_cuts(mut self, cuts: &Cuts, substeps: u32) -> Self {
+        let n = cuts.start.len();
+        assert!(
+            (2..=MAX_SEG).contains(&n),
+            "{n} cuts per mesh cycle (2..={MAX_SEG} supported)"
+        );
+        let ell = self.inc_whole.max(1) as u64;
+        self.n_seg = n as u32;
+        for k in 0..n {
+            let end = if k + 1 < n {
+                cuts.start[k + 1] as u64
+            } else {
+                1u64 << 32
+            };
+            let len = end - cuts.start[k] as u64;
+            self.seg_start[k] = cuts.start[k];
+            self.seg_steps[k] = (len * substeps as u64).div_ceil(ell).max(1) as u32;
+            self.seg_regime[k] = cuts.regime[k];
+        }
+        self
+    }
 }
