@@ -260,7 +260,7 @@ pub fn run_job(
     force: bool,
     job: &JobArgs,
     group: usize,
-    stream: Option<(&[&str], report::stream::Format)>,
+    stream: Option<(&[&'static str], report::stream::Format)>,
 ) -> Result<
     (
         Vec<crate::schedule::Lane>,
@@ -325,12 +325,12 @@ pub fn run_job(
         (_, g) => (g, None),
     };
     let backend_s = t_backend.elapsed().as_secs_f64();
-    let layout = report::csv_out::Layout {
-        extra: stream.map(|s| s.0).unwrap_or(&[]),
-        sweep: false,
-        diag: &cfg.sim.diag,
-        f32: gpu.is_some() && cfg.sim.precision == config::Precision::F32,
-    };
+    let layout = report::csv_out::Layout::new(
+        stream.map(|s| s.0).unwrap_or(&[]),
+        false,
+        &cfg.sim.diag,
+        gpu.is_some() && cfg.sim.precision == config::Precision::F32,
+    );
     // streamed: the kept lanes go to the writer, the engine only learns
     // which they are
     let mut rows_out = match stream {
@@ -471,16 +471,12 @@ fn write_rows(
     output: &Path,
     lanes: &[crate::schedule::Lane],
     out: &engine::Outcome,
-    extra: &[&str],
+    extra: &[&'static str],
     sweep: bool,
     job: &JobArgs,
 ) -> Result<(), Failure> {
-    let layout = report::csv_out::Layout {
-        extra,
-        sweep,
-        diag: &cfg.sim.diag,
-        f32: out.info.precision == "f32",
-    };
+    let layout =
+        report::csv_out::Layout::new(extra, sweep, &cfg.sim.diag, out.info.precision == "f32");
     report::write_atomic(output, &report::csv_out::render(lanes, &out.rows, &layout)?)?;
     if job.poincare {
         report::write_atomic(
@@ -554,12 +550,8 @@ fn grid(
         let t0 = std::time::Instant::now();
         let c = report::census::census(&lanes, &out.rows);
         let classify_s = t0.elapsed().as_secs_f64();
-        let layout = report::csv_out::Layout {
-            extra: &extra,
-            sweep: false,
-            diag: &cfg.sim.diag,
-            f32: out.info.precision == "f32",
-        };
+        let layout =
+            report::csv_out::Layout::new(&extra, false, &cfg.sim.diag, out.info.precision == "f32");
         let (bytes, rows) = if all_starts {
             (
                 report::csv_out::render_all_starts(&lanes, &out.rows, &c, &layout)?,

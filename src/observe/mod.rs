@@ -65,27 +65,6 @@ impl Diagnostics {
                 (false, _) => lyapunov::OFFSET_F64,
             })
     }
-
-    /// The CSV columns after the moments: period and spread with a section,
-    /// the exponent, the motion's class with a section, then amp_<k> per
-    /// order, k as written in the config.
-    pub fn columns(&self) -> Vec<String> {
-        let mut c = vec![];
-        if self.poincare_points > 0 {
-            c.push("period".to_string());
-            c.push("poincare_spread".to_string());
-        }
-        if self.lyapunov {
-            c.push("lyapunov".to_string());
-        }
-        if self.poincare_points > 0 {
-            c.push("motion".to_string());
-        }
-        for k in &self.harmonics {
-            c.push(format!("amp_{}", order_name(*k)));
-        }
-        c
-    }
 }
 
 /// An order as the config writes it: 0.5, 1, 2.25.

@@ -5,42 +5,41 @@
 //! not the 4.62083837890625e3 its widening to f64 would print, digits that
 //! were never computed), a CPU or f64 result as an f64.
 
+use super::columns::{Cell, Column, Source, cell, columns};
 use super::fastnum;
-use crate::config::Direction;
-use crate::config::param_spec;
 use crate::engine::{Row, Status};
 use crate::observe::Diagnostics;
 use crate::schedule::Lane;
 use anyhow::Result;
 
-pub use crate::observe::moments::METRIC_NAMES as METRIC_COLUMNS;
-
-/// How the results are written.
+/// How the results are written: the columns (`report::columns`) and the
+/// precision the reals were computed in.
 #[derive(Clone, Debug)]
 pub struct Layout<'a> {
     /// swept scalar parameters beyond viscosity and film width
-    pub extra: &'a [&'a str],
+    pub extra: &'a [&'static str],
     /// a sweep: the direction column
     pub sweep: bool,
     pub diag: &'a Diagnostics,
     /// the metrics were computed in f32
     pub f32: bool,
+    pub columns: Vec<Column>,
+}
+
+impl<'a> Layout<'a> {
+    pub fn new(extra: &'a [&'static str], sweep: bool, diag: &'a Diagnostics, f32: bool) -> Self {
+        Layout {
+            extra,
+            sweep,
+            diag,
+            f32,
+            columns: columns(extra, sweep, diag),
+        }
+    }
 }
 
 pub fn header(l: &Layout) -> Vec<String> {
-    let mut h: Vec<String> = ["model", "speed_rpm", "viscosity", "film_width"]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-    h.extend(l.extra.iter().map(|s| s.to_string()));
-    if l.sweep {
-        h.push("direction".into());
-    }
-    h.extend(METRIC_COLUMNS.iter().map(|s| s.to_string()));
-    h.extend(l.diag.columns());
-    h.push("status".into());
-    h.push("diverged_sample".into());
-    h
+    l.columns.iter().map(|c| c.name.clone()).collect()
 }
 
 /// The shortest text that round-trips at the computed precision.
@@ -70,64 +69,25 @@ fn put_param(out: &mut Vec<u8>, x: f64) {
 /// but the `motion` text: no field needs quoting (numbers, model names,
 /// `up`/`down`, `period-3`, `chaotic`, `ok`).
 pub fn put_record(out: &mut Vec<u8>, lane: &Lane, k: usize, row: &Row, l: &Layout) {
-    out.extend_from_slice(lane.opt.model.name().as_bytes());
-    out.push(b',');
-    put_param(out, lane.speeds[k]);
-    out.push(b',');
-    put_param(out, lane.phys.viscosity);
-    out.push(b',');
-    put_param(out, lane.phys.film_width);
-    if !l.extra.is_empty() {
-        let mut phys = lane.phys.clone();
-        for key in l.extra {
-            out.push(b',');
-            put_param(out, *(param_spec(key).expect("known").field)(&mut phys));
-        }
-    }
-    if l.sweep {
-        out.extend_from_slice(match lane.direction {
-            Some(Direction::Down) => b",down",
-            _ => b",up",
-        });
-    }
     let ok = row.status == Status::Ok;
-    let value = |out: &mut Vec<u8>, x: f64| {
-        out.push(b',');
-        if ok {
-            put_num(out, x, l.f32)
-        } else {
-            out.extend_from_slice(b"NaN")
+    let reals = row.m.reals();
+    for (j, c) in l.columns.iter().enumerate() {
+        if j > 0 {
+            out.push(b',');
         }
-    };
-    for x in row.m.reals() {
-        value(out, x);
-    }
-    if l.diag.poincare_points > 0 {
-        out.push(b',');
-        if ok {
-            fastnum::put_u64(out, row.diag.period as u64);
+        let v = match c.source {
+            // the moments read once a row
+            Source::Metric(i) => Cell::Real(if ok { reals[i] } else { f64::NAN }),
+            s => cell(s, lane, k, row),
+        };
+        match v {
+            Cell::Text(t) => out.extend_from_slice(t.as_bytes()),
+            Cell::Owned(t) => out.extend_from_slice(t.as_bytes()),
+            Cell::Param(x) => put_param(out, x),
+            Cell::Real(x) => put_num(out, x, l.f32),
+            Cell::Int(n) => fastnum::put_u64(out, n),
+            Cell::Empty => {}
         }
-        value(out, row.diag.spread);
-    }
-    if l.diag.lyapunov {
-        value(out, row.diag.lyapunov.unwrap_or(f64::NAN));
-    }
-    if l.diag.poincare_points > 0 {
-        out.push(b',');
-        if ok {
-            out.extend_from_slice(
-                crate::observe::lyapunov::motion(row.diag.period, row.diag.lyapunov).as_bytes(),
-            );
-        }
-    }
-    for j in 0..l.diag.harmonics.len() {
-        value(out, row.diag.amps.get(j).copied().unwrap_or(f64::NAN));
-    }
-    out.push(b',');
-    out.extend_from_slice(row.status.name().as_bytes());
-    out.push(b',');
-    if row.status == Status::Diverged {
-        fastnum::put_u64(out, row.m.diverged_sample as u64);
     }
     out.push(b'\n');
 }
@@ -184,10 +144,7 @@ pub fn render(lanes: &[Lane], rows: &[Vec<Row>], l: &Layout) -> Result<Vec<u8>> 
 /// `dte_rate` (m/s) at the cycle's start ψ = 0.
 pub fn render_sections(lanes: &[Lane], rows: &[Vec<Row>], l: &Layout) -> Result<Vec<u8>> {
     let mut w = csv::Writer::from_writer(vec![]);
-    let mut h: Vec<String> = header(l)
-        .into_iter()
-        .take(4 + l.extra.len() + l.sweep as usize)
-        .collect();
+    let mut h: Vec<String> = header(l).into_iter().take(axis_len(l)).collect();
     h.extend(["cycle", "dte", "dte_rate"].map(String::from));
     w.write_record(&h)?;
     for (lane, lr) in lanes.iter().zip(rows) {
@@ -214,7 +171,10 @@ pub fn render_sections(lanes: &[Lane], rows: &[Vec<Row>], l: &Layout) -> Result<
 
 /// The axis columns (and direction) a record starts with.
 fn axis_len(l: &Layout) -> usize {
-    4 + l.extra.len() + l.sweep as usize
+    l.columns
+        .iter()
+        .take_while(|c| super::columns::is_axis(c.source))
+        .count()
 }
 
 /// A CSV of `records` (lane, row, the values of `cols`), `cols` inserted

@@ -3,6 +3,7 @@
 pub mod census;
 mod chart;
 pub mod checkpoint;
+pub mod columns;
 pub mod csv_out;
 pub mod dynamics_plots;
 pub mod fastnum;

@@ -7,9 +7,9 @@
 //! crate's own column writers (no Arrow: the rows are already columns of
 //! plain numbers).
 
-use super::csv_out::{Layout, header};
-use crate::config::param_spec;
-use crate::engine::{Row, Status};
+use super::columns::{Cell, Kind, cell};
+use super::csv_out::Layout;
+use crate::engine::Row;
 use crate::schedule::Lane;
 use anyhow::{Context, Result};
 use parquet::basic::Compression;
@@ -19,49 +19,19 @@ use parquet::file::properties::WriterProperties;
 use parquet::file::writer::SerializedFileWriter;
 use std::sync::Arc;
 
-/// How a column is stored.
-#[derive(Clone, Copy, PartialEq)]
-enum Kind {
-    Text,
-    OptText,
-    Param,
-    Real,
-    OptInt32,
-    OptInt64,
-}
-
 pub struct ParquetRows {
     writer: Option<SerializedFileWriter<std::fs::File>>,
-    kinds: Vec<Kind>,
     f32: bool,
-}
-
-fn kinds(l: &Layout) -> Vec<(String, Kind)> {
-    let h = header(l);
-    let n_param = 3 + l.extra.len();
-    h.into_iter()
-        .enumerate()
-        .map(|(i, name)| {
-            let k = match name.as_str() {
-                "model" | "status" => Kind::Text,
-                "motion" => Kind::OptText,
-                "period" => Kind::OptInt32,
-                "diverged_sample" => Kind::OptInt64,
-                _ if (1..=n_param).contains(&i) => Kind::Param,
-                _ => Kind::Real,
-            };
-            (name, k)
-        })
-        .collect()
 }
 
 impl ParquetRows {
     pub fn create(file: std::fs::File, l: &Layout) -> Result<Self> {
         assert!(!l.sweep, "parquet output is for grid rows");
-        let cols = kinds(l);
         let real = if l.f32 { "FLOAT" } else { "DOUBLE" };
-        let fields: Vec<String> = cols
+        let fields: Vec<String> = l
+            .columns
             .iter()
+            .map(|c| (&c.name, c.kind))
             .map(|(name, k)| {
                 // column names as the CSV's; `amp_0.5` is a legal name
                 match k {
@@ -85,7 +55,6 @@ impl ParquetRows {
         let writer = SerializedFileWriter::new(file, Arc::new(schema), Arc::new(props))?;
         Ok(ParquetRows {
             writer: Some(writer),
-            kinds: cols.into_iter().map(|c| c.1).collect(),
             f32: l.f32,
         })
     }
@@ -102,103 +71,64 @@ impl ParquetRows {
         let w = self.writer.as_mut().expect("open until finished");
         let mut rg = w.next_row_group()?;
         let mut c = 0usize;
-        let n_param = 3 + l.extra.len();
         while let Some(mut col) = rg.next_column()? {
-            let kind = self.kinds[c];
-            // the value of column c in one row, as f64 (reals, params)
-            let real = |lane: &Lane, k: usize, r: &Row| -> f64 {
-                let ok = r.status == Status::Ok;
-                if c <= n_param {
-                    let mut phys = lane.phys.clone();
-                    return match c {
-                        1 => lane.speeds[k],
-                        2 => lane.phys.viscosity,
-                        3 => lane.phys.film_width,
-                        _ => *(param_spec(l.extra[c - 4]).expect("known").field)(&mut phys),
-                    };
-                }
-                if !ok {
-                    return f64::NAN;
-                }
-                let m = c - n_param - 1;
-                let reals = r.m.reals();
-                if m < reals.len() {
-                    return reals[m];
-                }
-                // the diagnostics' real columns, in Diagnostics::columns order
-                let mut j = reals.len();
-                if l.diag.poincare_points > 0 {
-                    // period (an int) at j, spread at j + 1
-                    if m == j + 1 {
-                        return r.diag.spread;
-                    }
-                    j += 2;
-                }
-                if l.diag.lyapunov {
-                    if m == j {
-                        return r.diag.lyapunov.unwrap_or(f64::NAN);
-                    }
-                    j += 1;
-                }
-                if l.diag.poincare_points > 0 {
-                    j += 1; // motion
-                }
-                r.diag.amps.get(m - j).copied().unwrap_or(f64::NAN)
+            let column = &l.columns[c];
+            let kind = column.kind;
+            let cells: Vec<Cell> = rows
+                .iter()
+                .map(|(lane, k, r)| cell(column.source, lane, *k, r))
+                .collect();
+            let real = |x: &Cell| match x {
+                Cell::Param(v) | Cell::Real(v) => *v,
+                _ => f64::NAN,
             };
+            // absent values are nulls: a definition level of 0
+            let defs: Vec<i16> = cells.iter().map(|x| (*x != Cell::Empty) as i16).collect();
+            let optional = matches!(kind, Kind::OptText | Kind::OptInt32 | Kind::OptInt64);
+            let d = optional.then_some(&defs[..]);
             match (kind, col.untyped()) {
                 (Kind::Text | Kind::OptText, ColumnWriter::ByteArrayColumnWriter(w)) => {
-                    let mut vals = vec![];
-                    let mut defs = vec![];
-                    for (lane, _, r) in &rows {
-                        let v: Option<String> = match (c, kind) {
-                            (0, _) => Some(lane.opt.model.name().to_string()),
-                            (_, Kind::OptText) => (r.status == Status::Ok).then(|| {
-                                crate::observe::lyapunov::motion(r.diag.period, r.diag.lyapunov)
-                            }),
-                            _ => Some(r.status.name().to_string()),
-                        };
-                        defs.push(v.is_some() as i16);
-                        if let Some(v) = v {
-                            vals.push(ByteArray::from(v.into_bytes()));
-                        }
-                    }
-                    let d = (kind == Kind::OptText).then_some(&defs[..]);
+                    let vals: Vec<ByteArray> = cells
+                        .into_iter()
+                        .filter_map(|x| match x {
+                            Cell::Text(t) => Some(ByteArray::from(t)),
+                            Cell::Owned(t) => Some(ByteArray::from(t.into_bytes())),
+                            _ => None,
+                        })
+                        .collect();
                     w.write_batch(&vals, d, None)?;
                 }
                 (Kind::Param, ColumnWriter::DoubleColumnWriter(w)) => {
-                    let vals: Vec<f64> = rows.iter().map(|(a, k, r)| real(a, *k, r)).collect();
+                    let vals: Vec<f64> = cells.iter().map(real).collect();
                     w.write_batch(&vals, None, None)?;
                 }
                 (Kind::Real, ColumnWriter::FloatColumnWriter(w)) if self.f32 => {
-                    let vals: Vec<f32> =
-                        rows.iter().map(|(a, k, r)| real(a, *k, r) as f32).collect();
+                    let vals: Vec<f32> = cells.iter().map(|x| real(x) as f32).collect();
                     w.write_batch(&vals, None, None)?;
                 }
                 (Kind::Real, ColumnWriter::DoubleColumnWriter(w)) => {
-                    let vals: Vec<f64> = rows.iter().map(|(a, k, r)| real(a, *k, r)).collect();
+                    let vals: Vec<f64> = cells.iter().map(real).collect();
                     w.write_batch(&vals, None, None)?;
                 }
                 (Kind::OptInt32, ColumnWriter::Int32ColumnWriter(w)) => {
-                    let defs: Vec<i16> = rows
+                    let vals: Vec<i32> = cells
                         .iter()
-                        .map(|(_, _, r)| (r.status == Status::Ok) as i16)
+                        .filter_map(|x| match x {
+                            Cell::Int(n) => Some(*n as i32),
+                            _ => None,
+                        })
                         .collect();
-                    let vals: Vec<i32> = rows
-                        .iter()
-                        .filter(|(_, _, r)| r.status == Status::Ok)
-                        .map(|(_, _, r)| r.diag.period as i32)
-                        .collect();
-                    w.write_batch(&vals, Some(&defs), None)?;
+                    w.write_batch(&vals, d, None)?;
                 }
                 (Kind::OptInt64, ColumnWriter::Int64ColumnWriter(w)) => {
-                    let diverged = |r: &Row| r.status == Status::Diverged;
-                    let defs: Vec<i16> = rows.iter().map(|(_, _, r)| diverged(r) as i16).collect();
-                    let vals: Vec<i64> = rows
+                    let vals: Vec<i64> = cells
                         .iter()
-                        .filter(|(_, _, r)| diverged(r))
-                        .map(|(_, _, r)| r.m.diverged_sample as i64)
+                        .filter_map(|x| match x {
+                            Cell::Int(n) => Some(*n as i64),
+                            _ => None,
+                        })
                         .collect();
-                    w.write_batch(&vals, Some(&defs), None)?;
+                    w.write_batch(&vals, d, None)?;
                 }
                 _ => anyhow::bail!("parquet column {c}: writer of another type than its schema"),
             }
