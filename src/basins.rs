@@ -150,11 +150,14 @@ pub fn run(
         lanes.len(),
         &out.info,
     );
-    man["basins"] = serde_json::json!({
-        "speed_rpm": speed,
-        "resolution": resolution,
-        "attractors": c.attractors.len(),
-    });
+    man.rest.insert(
+        "basins".into(),
+        serde_json::json!({
+            "speed_rpm": speed,
+            "resolution": resolution,
+            "attractors": c.attractors.len(),
+        }),
+    );
     report::write_manifest(output, &man)?;
     let legend: Vec<String> = c
         .attractors

@@ -265,7 +265,7 @@ pub fn run_job(
     (
         Vec<crate::schedule::Lane>,
         engine::Outcome,
-        serde_json::Value,
+        report::manifest::Manifest,
     ),
     Failure,
 > {
@@ -424,24 +424,24 @@ pub fn run_job(
         rows,
         &out.info,
     );
-    man["config_hash"] = serde_json::json!(format!("{hash:016x}"));
-    man["resumed"] = serde_json::json!(job.resume);
-    man["rows_not_ok"] = serde_json::json!(not_ok);
-    man["backend_choice"] = serde_json::json!(choice);
-    man["format"] = serde_json::json!(stream.map(|s| s.1).unwrap_or(report::stream::Format::Csv));
-    // where the wall time went: integration (with the streamed output's
-    // formatting of each block), the rest
-    man["timings_s"] = serde_json::json!({
-        "open_backend": backend_s,
-        "run": run_s,
-        "finish_output": finish_s,
+    man.config_hash = Some(format!("{hash:016x}"));
+    man.resumed = Some(job.resume);
+    man.rows_not_ok = Some(not_ok);
+    man.backend_choice = Some(choice);
+    man.format = Some(stream.map(|s| s.1).unwrap_or(report::stream::Format::Csv));
+    man.timings_s = Some(report::manifest::Timings {
+        open_backend: backend_s,
+        run: run_s,
+        finish_output: finish_s,
+        build_lanes: None,
     });
-    man["shard"] = match job.shard {
-        None => serde_json::Value::Null,
-        Some((i, n)) => {
-            serde_json::json!({"index": i, "count": n, "first_lane": first, "lanes": lanes.len(), "total_lanes": total_lanes})
-        }
-    };
+    man.shard = Some(job.shard.map(|(i, n)| report::manifest::Shard {
+        index: i as u64,
+        count: n as u64,
+        first_lane: first as u64,
+        lanes: lanes.len() as u64,
+        total_lanes: total_lanes as u64,
+    }));
     Ok((lanes, out, man))
 }
 
@@ -544,7 +544,9 @@ fn grid(
         k,
         streamed.then_some((&extra[..], format)),
     )?;
-    man["timings_s"]["build_lanes"] = serde_json::json!(lanes_s);
+    if let Some(t) = man.timings_s.as_mut() {
+        t.build_lanes = Some(lanes_s);
+    }
     let mut census_rows = None;
     if census {
         let t0 = std::time::Instant::now();
@@ -570,14 +572,14 @@ fn grid(
                 &report::csv_out::render_sections(&lanes, &out.rows, &layout)?,
             )?;
         }
-        man["rows"] = serde_json::json!(rows);
-        man["census"] = serde_json::json!({
+        man.rows = rows as u64;
+        man.rest.insert("census".into(), serde_json::json!({
             "starts_per_point": k,
             "points": c.len(),
             "attractors": c.iter().map(|p| p.attractors.len()).sum::<usize>(),
             "classification_s": classify_s,
             "rows": if all_starts { "every instance (--all-starts)" } else { "one per (point, attractor)" },
-        });
+        }));
         census_rows = Some(c);
     } else if !streamed {
         write_rows(&cfg, output, &lanes, &out, &extra, false, job)?;
@@ -596,7 +598,7 @@ fn grid(
             eprintln!("plot: {}", f.display());
         }
     }
-    let bad = man["rows_not_ok"].as_u64().unwrap_or(0);
+    let bad = man.rows_not_ok.unwrap_or(0);
     match &census_rows {
         Some(c) => eprintln!(
             "{} points x {k} starts {} -> {} ({} attractors, {} instances not ok)",
@@ -664,7 +666,7 @@ fn sweep(
     let extra = crate::schedule::extra_columns(&sw.axes);
     write_rows(&cfg, output, &lanes, &out, &extra, true, job)?;
     let jumps = report::jumps::summarize(&lanes, &out.rows, sw.overlap_tolerance);
-    let first_lane = man["shard"]["first_lane"].as_u64().unwrap_or(0) as usize;
+    let first_lane = man.shard().map(|s| s.first_lane).unwrap_or(0) as usize;
     report::write_atomic(
         &jumps_path,
         &report::jumps::render(&jumps, &lanes, &extra, first_lane)?,

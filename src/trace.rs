@@ -349,7 +349,7 @@ fn manifest(
     output: &Path,
     traces: &[Trace],
     wall_s: f64,
-) -> serde_json::Value {
+) -> report::manifest::Manifest {
     let sim = &cfg.sim;
     let steps: u64 = traces
         .iter()
@@ -432,24 +432,22 @@ fn manifest(
             })
         })
         .collect();
-    if let Some(o) = man.as_object_mut() {
-        o.insert(
-            "trace".into(),
-            serde_json::json!({
-                "speed_rpm": plan.speed,
-                "branch": plan.branch.map(|b| b.name()),
-                "path_speeds_rpm": plan.path,
-                "cycles": cycles,
-                "samples_recorded": plan.samples,
-                "discard": sim.discard,
-                "average_per_path_speed": sim.average,
-                "start": "static equilibrium, psi = 0",
-                "t": "time since the end of the discard at speed_rpm; first sample at t = dt",
-                "film": "signed drive-flank gap b - DTE (negative while the drive flank touches)",
-                "models": per_model,
-            }),
-        );
-    }
+    man.rest.insert(
+        "trace".into(),
+        serde_json::json!({
+            "speed_rpm": plan.speed,
+            "branch": plan.branch.map(|b| b.name()),
+            "path_speeds_rpm": plan.path,
+            "cycles": cycles,
+            "samples_recorded": plan.samples,
+            "discard": sim.discard,
+            "average_per_path_speed": sim.average,
+            "start": "static equilibrium, psi = 0",
+            "t": "time since the end of the discard at speed_rpm; first sample at t = dt",
+            "film": "signed drive-flank gap b - DTE (negative while the drive flank touches)",
+            "models": per_model,
+        }),
+    );
     man
 }
 

@@ -84,7 +84,7 @@ pub struct Row {
     pub status: Status,
     pub diag: Diag,
 }
-#[derive(Clone, Debug, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SubstepGroup {
     pub substeps: u32,
     pub lanes: usize,

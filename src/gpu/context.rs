@@ -4,7 +4,7 @@ use crate::knobs::Knobs;
 use anyhow::{Context as _, Result, anyhow, bail};
 
 /// One adapter as `gearlube-gpu devices` lists it.
-#[derive(Clone, Debug, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct AdapterDesc {
     pub name: String,
     pub backend: String,

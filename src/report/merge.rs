@@ -8,6 +8,7 @@
 //! missing or given twice, a file shorter than its manifest says) are
 //! refused with exit status 2, naming the file, before anything is written.
 
+use super::manifest::Manifest;
 use crate::session::Failure;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -20,7 +21,13 @@ fn bad(msg: String) -> Failure {
 struct Shard {
     index: usize,
     path: PathBuf,
-    man: Value,
+    man: Manifest,
+}
+
+impl Shard {
+    fn of(&self) -> &super::manifest::Shard {
+        self.man.shard().expect("read_shard checked it")
+    }
 }
 
 fn read_shard(p: &Path) -> Result<Shard, Failure> {
@@ -40,6 +47,14 @@ fn read_shard(p: &Path) -> Result<Shard, Failure> {
             p.display()
         ))
     })? as usize;
+    let man: Manifest = serde_json::from_value(man)
+        .map_err(|e| bad(format!("{}: unreadable manifest: {e}", mpath.display())))?;
+    if man.shard().is_none() {
+        return Err(bad(format!(
+            "{} was not written by a `--shard I/N` run",
+            p.display()
+        )));
+    }
     Ok(Shard {
         index,
         path: p.to_path_buf(),
@@ -59,7 +74,10 @@ fn complete_set(shards: &[PathBuf], output: &Path) -> Result<Vec<Shard>, Failure
             p.path.display()
         )));
     }
-    if let Some(s) = parts.iter().find(|s| s.man["format"] == "parquet") {
+    if let Some(s) = parts
+        .iter()
+        .find(|s| s.man.format == Some(super::stream::Format::Parquet))
+    {
         return Err(bad(format!(
             "{} is a Parquet shard: merge joins CSV shards; Parquet shards are one dataset as they are (pyarrow.dataset, polars.scan_parquet over the files)",
             s.path.display()
@@ -67,27 +85,29 @@ fn complete_set(shards: &[PathBuf], output: &Path) -> Result<Vec<Shard>, Failure
     }
     parts.sort_by_key(|s| s.index);
     let first = &parts[0];
-    let n = first.man["shard"]["count"].as_u64().unwrap_or(0) as usize;
+    let n = first.of().count as usize;
+    // as JSON values in the messages ("grid", null), as they always read
+    let shown = |s: &Shard| {
+        (
+            serde_json::json!(s.man.command),
+            serde_json::json!(s.man.config_hash),
+        )
+    };
     for s in &parts {
-        if s.man["config_hash"] != first.man["config_hash"]
-            || s.man["command"] != first.man["command"]
-        {
+        if s.man.config_hash != first.man.config_hash || s.man.command != first.man.command {
+            let ((c, h), (c0, h0)) = (shown(s), shown(first));
             return Err(bad(format!(
-                "{} comes from a different config or command ({} {}) than {} ({} {})",
+                "{} comes from a different config or command ({c} {h}) than {} ({c0} {h0})",
                 s.path.display(),
-                s.man["command"],
-                s.man["config_hash"],
                 first.path.display(),
-                first.man["command"],
-                first.man["config_hash"]
             )));
         }
-        if s.man["shard"]["count"].as_u64() != Some(n as u64) {
+        if s.of().count != n as u64 {
             return Err(bad(format!(
                 "{} is shard {} of {}, {} is one of {n}",
                 s.path.display(),
                 s.index,
-                s.man["shard"]["count"],
+                s.of().count,
                 first.path.display()
             )));
         }
@@ -161,7 +181,7 @@ fn join(parts: &[Shard], suffix: &str, rows: bool) -> Result<Vec<u8>, Failure> {
             _ => {}
         }
         if rows {
-            let want = s.man["rows"].as_u64().unwrap_or(u64::MAX);
+            let want = s.man.rows;
             if body.len() as u64 != want {
                 return Err(bad(format!(
                     "{} is incomplete: {} rows, its manifest says {want}",
@@ -183,11 +203,8 @@ pub fn run(shards: &[PathBuf], output: &Path, force: bool) -> Result<(), Failure
     }
     let parts = complete_set(shards, output)?;
     let n = parts.len();
-    let lanes: u64 = parts
-        .iter()
-        .map(|s| s.man["shard"]["lanes"].as_u64().unwrap_or(0))
-        .sum();
-    let total = parts[0].man["shard"]["total_lanes"].as_u64().unwrap_or(0);
+    let lanes: u64 = parts.iter().map(|s| s.of().lanes).sum();
+    let total = parts[0].of().total_lanes;
     if lanes != total {
         return Err(bad(format!(
             "the shards hold {lanes} lanes, the run has {total}"
@@ -196,7 +213,7 @@ pub fn run(shards: &[PathBuf], output: &Path, force: bool) -> Result<(), Failure
     // the companion files: a sweep always has its jumps; section points
     // when the shards were run with --poincare (all or none of them)
     let mut kinds: Vec<&str> = vec![""];
-    if parts[0].man["command"] == "sweep" {
+    if parts[0].man.command == "sweep" {
         kinds.push("_jumps.csv");
     }
     let has = |s: &Shard, k: &str| super::sibling(&s.path, k).exists();
@@ -224,33 +241,21 @@ pub fn run(shards: &[PathBuf], output: &Path, force: bool) -> Result<(), Failure
         super::write_atomic(target, bytes)?;
     }
     let mut man = parts[0].man.clone();
-    man["shard"] = Value::Null;
-    man["merged_from"] = Value::Array(
-        parts
-            .iter()
-            .map(|s| Value::String(s.path.display().to_string()))
-            .collect(),
+    man.shard = Some(None);
+    man.rest.insert(
+        "merged_from".into(),
+        Value::Array(
+            parts
+                .iter()
+                .map(|s| Value::String(s.path.display().to_string()))
+                .collect(),
+        ),
     );
-    man["output"] = Value::String(output.display().to_string());
-    man["rows"] = serde_json::json!(
-        parts
-            .iter()
-            .map(|s| s.man["rows"].as_u64().unwrap_or(0))
-            .sum::<u64>()
-    );
-    man["instances"] = serde_json::json!(total);
-    man["capped_steps"] = serde_json::json!(
-        parts
-            .iter()
-            .map(|s| s.man["capped_steps"].as_u64().unwrap_or(0))
-            .sum::<u64>()
-    );
-    man["wall_time_s"] = serde_json::json!(
-        parts
-            .iter()
-            .map(|s| s.man["wall_time_s"].as_f64().unwrap_or(0.0))
-            .sum::<f64>()
-    );
+    man.output = output.display().to_string();
+    man.rows = parts.iter().map(|s| s.man.rows).sum();
+    man.instances = total;
+    man.capped_steps = parts.iter().map(|s| s.man.capped_steps).sum();
+    man.wall_time_s = parts.iter().map(|s| s.man.wall_time_s).sum();
     super::write_manifest(output, &man)?;
     eprintln!(
         "merged {n} shards, {total} lanes -> {}",

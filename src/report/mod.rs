@@ -29,10 +29,10 @@ pub fn sibling(path: &Path, suffix: &str) -> PathBuf {
 }
 
 /// The run manifest beside `output` (`<name>.manifest.json`), atomically.
-pub fn write_manifest(output: &Path, man: &serde_json::Value) -> Result<()> {
+pub fn write_manifest(output: &Path, man: &manifest::Manifest) -> Result<()> {
     write_atomic(
         &sibling(output, ".manifest.json"),
-        serde_json::to_string_pretty(man)?.as_bytes(),
+        serde_json::to_string_pretty(&man.to_json())?.as_bytes(),
     )
 }
 
