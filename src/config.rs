@@ -206,6 +206,57 @@ pub fn param_spec(key: &str) -> Option<&'static ParamSpec> {
     PARAMS.iter().find(|s| s.key == key)
 }
 
+/// The config's keys beyond the physical scalars of `PARAMS` (which carry
+/// their own table): (table, key), "" the top level. With PARAMS this is
+/// every key a config may hold outside the axis tables (`[grid]`, and
+/// `[sweep]` beyond its own two): the unknown-key messages list a table's
+/// keys from here, and tests/config_reference.rs keeps the README's config
+/// reference equal to the two lists.
+pub static KEYS: &[(&str, &str)] = &[
+    ("", "model"),
+    ("", "gear"),
+    ("", "lubricant"),
+    ("", "simulation"),
+    ("", "diagnostics"),
+    ("", "grid"),
+    ("", "sweep"),
+    ("", "starts"),
+    ("gear", "pitch_point"),
+    ("lubricant", "films"),
+    ("lubricant", "film_in_contact"),
+    ("simulation", "dt"),
+    ("simulation", "discard"),
+    ("simulation", "average"),
+    ("simulation", "substeps"),
+    ("simulation", "contact_profile"),
+    ("simulation", "precision"),
+    ("simulation", "chunk_samples"),
+    ("simulation", "stepping"),
+    ("simulation", "contact_events"),
+    ("diagnostics", "poincare_points"),
+    ("diagnostics", "harmonics"),
+    ("diagnostics", "lyapunov"),
+    ("diagnostics", "lyapunov_offset"),
+    ("starts", "count"),
+    ("starts", "dte_range"),
+    ("starts", "rate_range"),
+    ("starts", "phase_range"),
+    ("starts", "seed"),
+    ("sweep", "directions"),
+    ("sweep", "overlap_tolerance"),
+];
+
+/// The keys of one table: its physical scalars, then the rest, in the
+/// lists' order.
+pub fn keys_of(table: &str) -> Vec<&'static str> {
+    PARAMS
+        .iter()
+        .filter(|s| s.table == table)
+        .map(|s| s.key)
+        .chain(KEYS.iter().filter(|k| k.0 == table).map(|k| k.1))
+        .collect()
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Precision {
@@ -767,16 +818,7 @@ pub fn parse_str(text: &str, file: &str) -> Result<Config, ConfigError> {
         }
     })?;
 
-    let top = [
-        "model",
-        "gear",
-        "lubricant",
-        "simulation",
-        "diagnostics",
-        "grid",
-        "sweep",
-        "starts",
-    ];
+    let top = keys_of("");
     for k in root.keys() {
         if !top.contains(&k.as_str()) {
             return Err(unknown(&c, "", k, &top));
@@ -815,17 +857,7 @@ pub fn parse_str(text: &str, file: &str) -> Result<Config, ConfigError> {
                     )
                 })?;
             } else {
-                let mut allowed: Vec<&str> = PARAMS
-                    .iter()
-                    .filter(|s| s.table == table)
-                    .map(|s| s.key)
-                    .collect();
-                allowed.extend(if table == "gear" {
-                    vec!["pitch_point"]
-                } else {
-                    vec!["films", "film_in_contact"]
-                });
-                return Err(unknown(&c, table, k, &allowed));
+                return Err(unknown(&c, table, k, &keys_of(table)));
             }
         }
     }
@@ -894,22 +926,7 @@ pub fn parse_str(text: &str, file: &str) -> Result<Config, ConfigError> {
                         };
                 }
                 _ => {
-                    return Err(unknown(
-                        &c,
-                        tb,
-                        k,
-                        &[
-                            "dt",
-                            "discard",
-                            "average",
-                            "substeps",
-                            "contact_profile",
-                            "precision",
-                            "chunk_samples",
-                            "stepping",
-                            "contact_events",
-                        ],
-                    ));
+                    return Err(unknown(&c, tb, k, &keys_of(tb)));
                 }
             }
         }
@@ -988,7 +1005,9 @@ pub fn parse_str(text: &str, file: &str) -> Result<Config, ConfigError> {
                 }
                 overlap_tolerance = x;
             }
-            let axes = parse_axes(&c, tb, t, &["speed_rpm", "directions", "overlap_tolerance"])?;
+            let mut own = vec!["speed_rpm"];
+            own.extend(keys_of(tb));
+            let axes = parse_axes(&c, tb, t, &own)?;
             Some(SweepSpec {
                 speeds,
                 directions,
@@ -1093,12 +1112,7 @@ fn parse_starts(c: &Ctx, root: &Table) -> Result<Starts, ConfigError> {
                 };
             }
             _ => {
-                return Err(unknown(
-                    c,
-                    tb,
-                    k,
-                    &["count", "dte_range", "rate_range", "phase_range", "seed"],
-                ));
+                return Err(unknown(c, tb, k, &keys_of(tb)));
             }
         }
     }
@@ -1176,17 +1190,7 @@ fn parse_diagnostics(c: &Ctx, root: &Table) -> Result<Diagnostics, ConfigError> 
                 d.lyapunov_offset = Some(x);
             }
             _ => {
-                return Err(unknown(
-                    c,
-                    tb,
-                    k,
-                    &[
-                        "poincare_points",
-                        "harmonics",
-                        "lyapunov",
-                        "lyapunov_offset",
-                    ],
-                ));
+                return Err(unknown(c, tb, k, &keys_of(tb)));
             }
         }
     }
