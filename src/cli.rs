@@ -238,20 +238,10 @@ impl From<EventsArg> for crate::stepping::ContactEvents {
     }
 }
 
-/// The config's identity for checkpoints and shards (the command, with
-/// what changes a row's content, such as `--poincare`).
-pub fn config_hash(cfg: &config::Config, command: &str) -> u64 {
-    let text = toml::to_string(&cfg.raw).unwrap_or_default();
-    report::checkpoint::fnv1a(format!("{command}\n{text}").as_bytes())
-}
-
-/// Runs lanes with checkpointing and sharding and returns the lanes run
-/// (the shard's slice) with their outcome. `group`: lanes that must stay
-/// together (an operating point's starts). `stream`: the extra columns of a
-/// rows CSV written to `output` while the run goes (report::stream); the
-/// outcome then holds no rows.
+/// A grid or sweep job from the command line (`job::Job`): a progress bar,
+/// SIGINT and SIGTERM as its stop, its warnings on stderr.
 #[allow(clippy::too_many_arguments)]
-pub fn run_job(
+fn run_job(
     cfg: &config::Config,
     lanes: Vec<crate::schedule::Lane>,
     command: &str,
@@ -269,200 +259,37 @@ pub fn run_job(
     ),
     Failure,
 > {
-    let total_lanes = lanes.len();
-    // a group (an operating point's starts) never straddles a shard or a
-    // checkpoint block, so each point's census is whole in one of them
-    let group = group.max(1);
-    let points = total_lanes / group;
-    let (first, lanes) = match job.shard {
-        None => (0, lanes),
-        Some((i, n)) => {
-            let (a, z) = ((i - 1) * points / n * group, i * points / n * group);
-            (a, lanes[a..z].to_vec())
-        }
-    };
-    let hash = config_hash(
-        cfg,
-        &format!(
-            "{command}{}",
-            if cfg.sim.keep_sections {
-                " (section points kept)"
-            } else {
-                ""
-            }
-        ),
-    );
-    let ck_path = report::checkpoint::path_for(output);
-    let (mut ck, mut done) = if job.resume {
-        report::checkpoint::Checkpoint::resume(output, hash, lanes.len())?
-    } else {
-        if ck_path.exists() && !force {
-            return Err(Failure::Run(anyhow::anyhow!(
-                "{} holds an interrupted run; pass --resume to continue it or --force to start over",
-                ck_path.display()
-            )));
-        }
-        report::check_writable(output, force)?;
-        (
-            report::checkpoint::Checkpoint::create(output, hash, lanes.len())?,
-            Default::default(),
-        )
-    };
-    let t_backend = std::time::Instant::now();
-    let gpu = open_backend_for(cfg, b.backend, b.adapter.as_deref(), &b.knobs)?;
-    let (gpu, choice) = match (b.backend, gpu) {
-        (engine::Backend::Auto, Some(g)) => {
-            let steps = engine::estimate_steps(&lanes, &cfg.sim);
-            let (g, why) = engine::auto_by_work(
-                g,
-                lanes.len(),
-                steps,
-                cfg.sim.precision,
-                b.knobs.require_gpu,
-            );
-            (g, Some(why))
-        }
-        (_, g) => (g, None),
-    };
-    let backend_s = t_backend.elapsed().as_secs_f64();
-    let layout = report::csv_out::Layout::new(
-        stream.map(|s| s.0).unwrap_or(&[]),
-        false,
-        &cfg.sim.diag,
-        gpu.is_some() && cfg.sim.precision == config::Precision::F32,
-    );
-    // streamed: the kept lanes go to the writer, the engine only learns
-    // which they are
-    let mut rows_out = match stream {
-        Some((_, format)) => {
-            let kept: std::collections::HashMap<usize, Vec<engine::Row>> =
-                std::mem::take(&mut done);
-            done = kept.keys().map(|&i| (i, Vec::new())).collect();
-            Some(report::stream::RowStream::create(
-                output,
-                lanes.len(),
-                layout,
-                kept,
-                format,
-            )?)
-        }
-        None => None,
-    };
-    let per = cfg.sim.samples_per_point();
-    let total: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
-    let pb = progress_bar(total, command);
+    let pb = progress_bar(0, command);
     let stop = stop_flag();
-    let progress = |d: u64, _t: u64| pb.set_position(d);
-    let mut sink = Sinks {
-        ck: &mut ck,
-        rows: rows_out.as_mut(),
-        lanes: &lanes,
+    let progress = |d: u64, t: u64| {
+        pb.set_length(t);
+        pb.set_position(d);
     };
-    let res = engine::Resumable {
-        done,
-        block: job.block.div_ceil(group) * group,
-        sink: &mut sink,
-        keep_rows: stream.is_none(),
-        warn: &|w| eprintln!("warning: {w}"),
-    };
-    let t_run = std::time::Instant::now();
-    let out = engine::execute_resumable(
-        &lanes,
-        &cfg.sim,
-        gpu.as_ref(),
-        &progress,
-        &|| stop.load(Ordering::SeqCst),
-        res,
-    );
-    let run_s = t_run.elapsed().as_secs_f64();
-    let out = out.map(|mut o| {
-        o.info.backend_choice = choice.clone();
-        o
-    });
-    pb.finish_and_clear();
-    let out = match out {
-        Ok(o) => o,
-        Err(e) => {
-            ck.sync().ok();
-            let interrupted = e.downcast_ref::<crate::stop::Interrupted>().is_some();
-            return Err(Failure::Run(if interrupted {
-                // the context keeps the typed error underneath for the exit status
-                e.context(format!(
-                    "finished lanes are kept in {}: rerun the same command with --resume to continue",
-                    ck_path.display()
-                ))
-            } else {
-                e.context(format!(
-                    "finished lanes are kept in {}; --resume continues after the cause is fixed",
-                    ck_path.display()
-                ))
-            }));
-        }
-    };
-    let t_finish = std::time::Instant::now();
-    let (rows, not_ok): (usize, u64) = match rows_out {
-        Some(w) => {
-            let n = (w.rows as usize, w.not_ok);
-            w.finish(&lanes)?;
-            n
-        }
-        None => (
-            out.rows.iter().map(|r| r.len()).sum(),
-            out.rows
-                .iter()
-                .flatten()
-                .filter(|r| r.status != engine::Status::Ok)
-                .count() as u64,
-        ),
-    };
-    let finish_s = t_finish.elapsed().as_secs_f64();
-    let mut man = report::manifest::build(
+    let j = crate::job::Job {
         cfg,
         command,
-        &output.display().to_string(),
-        lanes.len(),
-        rows,
-        &out.info,
+        output,
+        backend: b.backend,
+        adapter: b.adapter.as_deref(),
+        knobs: &b.knobs,
+        force,
+        resume: job.resume,
+        shard: job.shard,
+        block: job.block,
+        group,
+        stream,
+    };
+    let done = j.run(
+        lanes,
+        &crate::job::Hooks {
+            progress: &progress,
+            stop: &|| stop.load(Ordering::SeqCst),
+            warn: &|w| eprintln!("warning: {w}"),
+        },
     );
-    man.config_hash = Some(format!("{hash:016x}"));
-    man.resumed = Some(job.resume);
-    man.rows_not_ok = Some(not_ok);
-    man.backend_choice = Some(choice);
-    man.format = Some(stream.map(|s| s.1).unwrap_or(report::stream::Format::Csv));
-    man.timings_s = Some(report::manifest::Timings {
-        open_backend: backend_s,
-        run: run_s,
-        finish_output: finish_s,
-        build_lanes: None,
-    });
-    man.shard = Some(job.shard.map(|(i, n)| report::manifest::Shard {
-        index: i as u64,
-        count: n as u64,
-        first_lane: first as u64,
-        lanes: lanes.len() as u64,
-        total_lanes: total_lanes as u64,
-    }));
-    Ok((lanes, out, man))
-}
-
-/// The checkpoint (each lane) and, when streamed, the rows CSV (each block).
-struct Sinks<'c, 'w> {
-    ck: &'c mut report::checkpoint::Checkpoint,
-    rows: Option<&'c mut report::stream::RowStream<'w>>,
-    lanes: &'c [crate::schedule::Lane],
-}
-
-impl engine::LaneSink for Sinks<'_, '_> {
-    fn lane(&mut self, i: usize, rows: &[engine::Row]) -> anyhow::Result<()> {
-        self.ck.append(i, rows)
-    }
-    fn block(&mut self, lanes: &[usize], rows: &[&[engine::Row]]) -> anyhow::Result<()> {
-        self.ck.sync()?;
-        match self.rows.as_mut() {
-            Some(w) => w.block(self.lanes, lanes, rows),
-            None => Ok(()),
-        }
-    }
+    pb.finish_and_clear();
+    let d = done?;
+    Ok((d.lanes, d.outcome, d.manifest))
 }
 
 /// The rows CSV (and with --poincare the section points) of a finished run.

@@ -16,6 +16,7 @@ pub mod cli;
 pub mod config;
 pub mod engine;
 pub mod gpu;
+pub mod job;
 pub mod knobs;
 pub mod model;
 pub mod observe;

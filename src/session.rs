@@ -86,6 +86,17 @@ pub fn open_backend_for(
     adapter: Option<&str>,
     knobs: &crate::knobs::Knobs,
 ) -> Result<Option<crate::gpu::Gpu>, Failure> {
+    open_backend_warned(cfg, backend, adapter, knobs, &|w| eprintln!("warning: {w}"))
+}
+
+/// `open_backend_for`, telling `warn` when `auto` falls back to the CPU.
+pub fn open_backend_warned(
+    cfg: &config::Config,
+    backend: Backend,
+    adapter: Option<&str>,
+    knobs: &crate::knobs::Knobs,
+    warn: &dyn Fn(&str),
+) -> Result<Option<crate::gpu::Gpu>, Failure> {
     let (gpu, warning) =
         engine::open_backend(backend, adapter, cfg.sim.precision, knobs).map_err(|e| {
             match e.downcast_ref::<crate::gpu::context::NoShaderF64>() {
@@ -98,7 +109,7 @@ pub fn open_backend_for(
             }
         })?;
     if let Some(w) = warning {
-        eprintln!("warning: {w}");
+        warn(&w);
     }
     Ok(gpu)
 }

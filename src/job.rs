@@ -1,0 +1,278 @@
+//! A grid or sweep run on the library side (`Job`): the CLI parses its
+//! arguments into one, shows its progress and warnings, turns signals into
+//! its stop, and writes what comes back; a program that embeds the library
+//! does the same without the CLI.
+
+use crate::config;
+use crate::engine::{self, Backend};
+use crate::knobs::Knobs;
+use crate::report;
+use crate::report::manifest::Manifest;
+use crate::schedule::Lane;
+use crate::session::Failure;
+use std::path::Path;
+
+/// The config's identity for checkpoints and shards (the command, with
+/// what changes a row's content, such as `--poincare`).
+pub fn config_hash(cfg: &config::Config, command: &str) -> u64 {
+    let text = toml::to_string(&cfg.raw).unwrap_or_default();
+    report::checkpoint::fnv1a(format!("{command}\n{text}").as_bytes())
+}
+
+/// A run of grid or sweep lanes with checkpointing and sharding, as the
+/// CLI makes it: the shard's slice, the checkpoint (resumed or new), the
+/// backend (`auto`'s choice by the work), the streamed rows. What it runs
+/// on and how it shows itself come from the caller (`Hooks`); nothing here
+/// reads the environment, handles a signal or prints.
+pub struct Job<'a> {
+    pub cfg: &'a config::Config,
+    /// "grid" or "sweep" (the manifest's, the checkpoint's identity)
+    pub command: &'a str,
+    pub output: &'a Path,
+    pub backend: Backend,
+    pub adapter: Option<&'a str>,
+    pub knobs: &'a Knobs,
+    /// overwrite finished work (and an interrupted run's checkpoint)
+    pub force: bool,
+    /// go on from the checkpoint beside `output`
+    pub resume: bool,
+    /// slice I of N (1-based) of the lanes
+    pub shard: Option<(usize, usize)>,
+    /// lanes per checkpointed block
+    pub block: usize,
+    /// lanes that must stay together (an operating point's starts)
+    pub group: usize,
+    /// the extra columns of a rows file written to `output` while the run
+    /// goes (report::stream), and its format; the outcome then holds no rows
+    pub stream: Option<(&'a [&'static str], report::stream::Format)>,
+}
+
+/// How a job shows itself and when it stops.
+pub struct Hooks<'a> {
+    /// samples done, of the total
+    pub progress: engine::Progress<'a>,
+    /// true: stop after the chunk in flight (the checkpoint keeps the rest)
+    pub stop: &'a (dyn Fn() -> bool + Sync),
+    /// each warning as it arises
+    pub warn: &'a dyn Fn(&str),
+}
+
+/// What a job ran (the shard's lanes), how it went and its manifest.
+pub struct Done {
+    pub lanes: Vec<Lane>,
+    pub outcome: engine::Outcome,
+    pub manifest: Manifest,
+}
+
+impl Job<'_> {
+    /// Runs `lanes` (all of the run's; the job takes its shard's slice).
+    pub fn run(&self, lanes: Vec<Lane>, hooks: &Hooks) -> Result<Done, Failure> {
+        let Job {
+            cfg,
+            command,
+            output,
+            force,
+            group,
+            stream,
+            ..
+        } = *self;
+        let total_lanes = lanes.len();
+        // a group (an operating point's starts) never straddles a shard or a
+        // checkpoint block, so each point's census is whole in one of them
+        let group = group.max(1);
+        let points = total_lanes / group;
+        let (first, lanes) = match self.shard {
+            None => (0, lanes),
+            Some((i, n)) => {
+                let (a, z) = ((i - 1) * points / n * group, i * points / n * group);
+                (a, lanes[a..z].to_vec())
+            }
+        };
+        let hash = config_hash(
+            cfg,
+            &format!(
+                "{command}{}",
+                if cfg.sim.keep_sections {
+                    " (section points kept)"
+                } else {
+                    ""
+                }
+            ),
+        );
+        let ck_path = report::checkpoint::path_for(output);
+        let (mut ck, mut done) = if self.resume {
+            report::checkpoint::Checkpoint::resume(output, hash, lanes.len())?
+        } else {
+            if ck_path.exists() && !force {
+                return Err(Failure::Run(anyhow::anyhow!(
+                    "{} holds an interrupted run; pass --resume to continue it or --force to start over",
+                    ck_path.display()
+                )));
+            }
+            report::check_writable(output, force)?;
+            (
+                report::checkpoint::Checkpoint::create(output, hash, lanes.len())?,
+                Default::default(),
+            )
+        };
+        let t_backend = std::time::Instant::now();
+        let gpu = crate::session::open_backend_warned(
+            cfg,
+            self.backend,
+            self.adapter,
+            self.knobs,
+            hooks.warn,
+        )?;
+        let (gpu, choice) = match (self.backend, gpu) {
+            (engine::Backend::Auto, Some(g)) => {
+                let steps = engine::estimate_steps(&lanes, &cfg.sim);
+                let (g, why) = engine::auto_by_work(
+                    g,
+                    lanes.len(),
+                    steps,
+                    cfg.sim.precision,
+                    self.knobs.require_gpu,
+                );
+                (g, Some(why))
+            }
+            (_, g) => (g, None),
+        };
+        let backend_s = t_backend.elapsed().as_secs_f64();
+        let layout = report::csv_out::Layout::new(
+            stream.map(|s| s.0).unwrap_or(&[]),
+            false,
+            &cfg.sim.diag,
+            gpu.is_some() && cfg.sim.precision == config::Precision::F32,
+        );
+        // streamed: the kept lanes go to the writer, the engine only learns
+        // which they are
+        let mut rows_out = match stream {
+            Some((_, format)) => {
+                let kept: std::collections::HashMap<usize, Vec<engine::Row>> =
+                    std::mem::take(&mut done);
+                done = kept.keys().map(|&i| (i, Vec::new())).collect();
+                Some(report::stream::RowStream::create(
+                    output,
+                    lanes.len(),
+                    layout,
+                    kept,
+                    format,
+                )?)
+            }
+            None => None,
+        };
+        let mut sink = Sinks {
+            ck: &mut ck,
+            rows: rows_out.as_mut(),
+            lanes: &lanes,
+        };
+        let res = engine::Resumable {
+            done,
+            block: self.block.div_ceil(group) * group,
+            sink: &mut sink,
+            keep_rows: stream.is_none(),
+            warn: hooks.warn,
+        };
+        let t_run = std::time::Instant::now();
+        let out = engine::execute_resumable(
+            &lanes,
+            &cfg.sim,
+            gpu.as_ref(),
+            hooks.progress,
+            hooks.stop,
+            res,
+        );
+        let run_s = t_run.elapsed().as_secs_f64();
+        let out = out.map(|mut o| {
+            o.info.backend_choice = choice.clone();
+            o
+        });
+        let out = match out {
+            Ok(o) => o,
+            Err(e) => {
+                ck.sync().ok();
+                let interrupted = e.downcast_ref::<crate::stop::Interrupted>().is_some();
+                return Err(Failure::Run(if interrupted {
+                    // the context keeps the typed error underneath for the exit status
+                    e.context(format!(
+                    "finished lanes are kept in {}: rerun the same command with --resume to continue",
+                    ck_path.display()
+                ))
+                } else {
+                    e.context(format!(
+                    "finished lanes are kept in {}; --resume continues after the cause is fixed",
+                    ck_path.display()
+                ))
+                }));
+            }
+        };
+        let t_finish = std::time::Instant::now();
+        let (rows, not_ok): (usize, u64) = match rows_out {
+            Some(w) => {
+                let n = (w.rows as usize, w.not_ok);
+                w.finish(&lanes)?;
+                n
+            }
+            None => (
+                out.rows.iter().map(|r| r.len()).sum(),
+                out.rows
+                    .iter()
+                    .flatten()
+                    .filter(|r| r.status != engine::Status::Ok)
+                    .count() as u64,
+            ),
+        };
+        let finish_s = t_finish.elapsed().as_secs_f64();
+        let mut man = report::manifest::build(
+            cfg,
+            command,
+            &output.display().to_string(),
+            lanes.len(),
+            rows,
+            &out.info,
+        );
+        man.config_hash = Some(format!("{hash:016x}"));
+        man.resumed = Some(self.resume);
+        man.rows_not_ok = Some(not_ok);
+        man.backend_choice = Some(choice);
+        man.format = Some(stream.map(|s| s.1).unwrap_or(report::stream::Format::Csv));
+        man.timings_s = Some(report::manifest::Timings {
+            open_backend: backend_s,
+            run: run_s,
+            finish_output: finish_s,
+            build_lanes: None,
+        });
+        man.shard = Some(self.shard.map(|(i, n)| report::manifest::Shard {
+            index: i as u64,
+            count: n as u64,
+            first_lane: first as u64,
+            lanes: lanes.len() as u64,
+            total_lanes: total_lanes as u64,
+        }));
+        Ok(Done {
+            lanes,
+            outcome: out,
+            manifest: man,
+        })
+    }
+}
+
+/// The checkpoint (each lane) and, when streamed, the rows CSV (each block).
+struct Sinks<'c, 'w> {
+    ck: &'c mut report::checkpoint::Checkpoint,
+    rows: Option<&'c mut report::stream::RowStream<'w>>,
+    lanes: &'c [Lane],
+}
+
+impl engine::LaneSink for Sinks<'_, '_> {
+    fn lane(&mut self, i: usize, rows: &[engine::Row]) -> anyhow::Result<()> {
+        self.ck.append(i, rows)
+    }
+    fn block(&mut self, lanes: &[usize], rows: &[&[engine::Row]]) -> anyhow::Result<()> {
+        self.ck.sync()?;
+        match self.rows.as_mut() {
+            Some(w) => w.block(self.lanes, lanes, rows),
+            None => Ok(()),
+        }
+    }
+}
