@@ -135,8 +135,7 @@ pub fn run(
     pb.finish_and_clear();
     let out = out?;
     let census = report::census::census(&lanes, &out.rows);
-    let layout =
-        report::csv_out::Layout::new(&[], false, &cfg.sim.diag, out.info.precision == "f32");
+    let layout = report::csv_out::Layout::new(&[], false, &cfg.sim.diag, out.info.rows_f32());
     report::write_atomic(
         output,
         &report::csv_out::render_all_starts(&lanes, &out.rows, &census, &layout)?,

@@ -302,8 +302,7 @@ fn write_rows(
     sweep: bool,
     job: &JobArgs,
 ) -> Result<(), Failure> {
-    let layout =
-        report::csv_out::Layout::new(extra, sweep, &cfg.sim.diag, out.info.precision == "f32");
+    let layout = report::csv_out::Layout::new(extra, sweep, &cfg.sim.diag, out.info.rows_f32());
     report::write_atomic(output, &report::csv_out::render(lanes, &out.rows, &layout)?)?;
     if job.poincare {
         report::write_atomic(
@@ -380,7 +379,7 @@ fn grid(
         let c = report::census::census(&lanes, &out.rows);
         let classify_s = t0.elapsed().as_secs_f64();
         let layout =
-            report::csv_out::Layout::new(&extra, false, &cfg.sim.diag, out.info.precision == "f32");
+            report::csv_out::Layout::new(&extra, false, &cfg.sim.diag, out.info.rows_f32());
         let (bytes, rows) = if all_starts {
             (
                 report::csv_out::render_all_starts(&lanes, &out.rows, &c, &layout)?,

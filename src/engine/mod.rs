@@ -116,6 +116,12 @@ pub struct RunInfo {
     pub capped_steps: u64,
 }
 impl RunInfo {
+    /// The rows' reals were computed in f32 (on the GPU at `precision =
+    /// "f32"`): what the writers round them as.
+    pub fn rows_f32(&self) -> bool {
+        self.backend == "gpu" && self.precision == "f32"
+    }
+
     /// "on <adapter> (<precision>) in <t> s, <r> instance-steps/s", for the
     /// CLI's closing line.
     pub fn summary(&self) -> String {
