@@ -11,15 +11,29 @@ pub fn run_cpu(
     sim: &Simulation,
     progress: Progress,
 ) -> Result<Vec<Vec<Point<f64>>>> {
-    let out: Vec<Mutex<Vec<Point<f64>>>> = lanes.iter().map(|_| Mutex::default()).collect();
-    run_cpu_each(lanes, substeps, sim, progress, &|| false, &|j, t| {
-        *out[j].lock().expect("no panic holds it") = t.points;
+    let (out, _) = run_cpu_all(lanes, substeps, sim, progress, &|| false)?;
+    Ok(out.into_iter().map(|t| t.points).collect())
+}
+/// Every lane's output in lane order and the steps that met the crossing
+/// cap; a stop before every lane ran is `stop::Interrupted`.
+pub(super) fn run_cpu_all(
+    lanes: &[Lane],
+    substeps: &[u32],
+    sim: &Simulation,
+    progress: Progress,
+    stop: &(dyn Fn() -> bool + Sync),
+) -> Result<(Vec<TaskOut>, u64)> {
+    let kept: Vec<Mutex<Option<TaskOut>>> = lanes.iter().map(|_| Mutex::default()).collect();
+    let capped = run_cpu_each(lanes, substeps, sim, progress, stop, &|j, t| {
+        *kept[j].lock().expect("no panic holds it") = Some(t);
         Ok(())
     })?;
-    Ok(out
+    let out: Option<Vec<TaskOut>> = kept
         .into_iter()
         .map(|m| m.into_inner().expect("no panic holds it"))
-        .collect())
+        .collect();
+    // a stop leaves lanes unstarted
+    Ok((out.ok_or(crate::stop::Interrupted)?, capped))
 }
 /// The CPU path lane by lane: `each(j, out)` as lane j finishes, so a
 /// checkpoint keeps every finished lane; after `stop()` no further lane

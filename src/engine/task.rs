@@ -4,6 +4,7 @@
 //! second window from where the first ended) calls this once per round with
 //! the kernels compiled once.
 
+use super::cpu::run_cpu_all;
 use super::*;
 
 /// What one task (a lane) hands back: a point per speed and where it ended,
@@ -49,18 +50,9 @@ pub fn integrate(
             g, k, tasks, &substeps, sim, progress, stop, &mut tally, true,
         )?,
         None => {
-            let kept: Vec<Mutex<Option<TaskOut>>> =
-                tasks.iter().map(|_| Mutex::default()).collect();
-            tally.capped_steps += run_cpu_each(tasks, &substeps, sim, progress, stop, &|j, t| {
-                *kept[j].lock().expect("no panic holds it") = Some(t);
-                Ok(())
-            })?;
-            let out: Option<Vec<TaskOut>> = kept
-                .into_iter()
-                .map(|m| m.into_inner().expect("no panic holds it"))
-                .collect();
-            // a stop leaves lanes unstarted
-            out.ok_or(crate::stop::Interrupted)?
+            let (out, capped) = run_cpu_all(tasks, &substeps, sim, progress, stop)?;
+            tally.capped_steps += capped;
+            out
         }
     };
     Ok(Integrated {

@@ -59,7 +59,7 @@ pub(super) fn nice_log_ticks(lo: f64, hi: f64) -> Vec<f64> {
     if t.len() >= 2 { t } else { vec![lo, hi] }
 }
 
-pub(super) fn edges(v: &[f64], log: bool) -> Vec<f64> {
+fn edges(v: &[f64], log: bool) -> Vec<f64> {
     let n = v.len();
     let f = |x: f64| if log { x.ln() } else { x };
     let g = |x: f64| if log { x.exp() } else { x };
