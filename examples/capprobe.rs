@@ -53,6 +53,7 @@ fn works(gpu: &Gpu, k: &Kernel<f32>, l: &Lane, sim: &Simulation, ns: u32, chunk:
             points: sim.diag.poincare_points,
             orders: &sim.diag.orders_m(),
             lyapunov: None,
+            plugins: 0,
         },
         &mut |_| {},
         &|| false,

@@ -116,7 +116,7 @@ fn diverged_row() -> Metrics {
 
 // The operating point's observers finish into its row; (e, v): where the
 // instance is, beside the shadow.
-fn finish_point(p: Params, row: u32, acc: Acc, ord: OrderSet, sec: u32, sum: real, she: real, shv: real, e: real, v: real) {
+fn finish_point(p: Params, row: u32, acc: Acc, ord: OrderSet, pl: Plugins, sec: u32, sum: real, she: real, shv: real, e: real, v: real) {
     if LYAPUNOV {
         lyap_sums[row] = shadow_finish(sum, she, shv, e, v, inv_omega_n(p));
     }
@@ -126,6 +126,9 @@ fn finish_point(p: Params, row: u32, acc: Acc, ord: OrderSet, sec: u32, sum: rea
     }
     if POINCARE {
         poincare_finish(row, sec);
+    }
+    if PLUGINS != 0u {
+        plugins_finish(pl, row, run.n_average);
     }
 }
 
@@ -142,6 +145,7 @@ fn sample_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
     var clock = Clock((*st).psi, (*st).psi_frac, (*st).cycles);
     var acc = (*st).acc;
     var ord = orders_load(inst);
+    var pl = plugins_load(inst);
     var sec = (*st).sec_count;
     var sh = Traj((*st).sh_e, (*st).sh_v, (*st).sh_a, 0.0, 0.0, (*st).sh_region, 0u, 0u, 0u, 0u);
     var sum = (*st).sh_sum;
@@ -197,6 +201,9 @@ fn sample_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
                 if ORDER_COUNT > 0u {
                     orders_add(&ord, j - run.n_discard, base.e - acc.e_ref, clock.cycles, clock.psi);
                 }
+                if PLUGINS != 0u {
+                    plugins_add(&pl, Seen(j - run.n_discard, base.e, base.v, clock.psi, clock.cycles, f.contact));
+                }
             }
         }
         (*st).sample = (*st).sample + (k - 1u);
@@ -209,7 +216,7 @@ fn sample_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
             break;
         }
         if (*st).sample == total {
-            finish_point(p, row, acc, ord, sec, sum, sh.e, sh.v, base.e, base.v);
+            finish_point(p, row, acc, ord, pl, sec, sum, sh.e, sh.v, base.e, base.v);
             sh_on = false;
             known = false;
             (*st).speed_k = (*st).speed_k + 1u;
@@ -237,6 +244,9 @@ fn sample_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
     store_shadow(st, sh, sum, sh_on);
     if ORDER_COUNT > 0u {
         orders_store(inst, ord);
+    }
+    if PLUGINS != 0u {
+        plugins_store(inst, pl);
     }
     if capped > 0u {
         atomicAdd(&capped_steps[0], capped);
@@ -284,6 +294,7 @@ fn mesh_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
     var a_valid = ((*st).planned & 2u) != 0u;
     var acc = (*st).acc;
     var ord = orders_load(inst);
+    var pl = plugins_load(inst);
     var sec = (*st).sec_count;
     var sh_on = (*st).sh_on != 0u;
     var capped = 0u;
@@ -356,6 +367,9 @@ fn mesh_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
                         if ORDER_COUNT > 0u {
                             orders_add(&ord, i - run.n_discard, es - acc.e_ref, s.cycles, s.psi);
                         }
+                        if PLUGINS != 0u {
+                            plugins_add(&pl, Seen(i - run.n_discard, es, vs, s.psi, s.cycles, contact_state(p, es)));
+                        }
                     }
                     clock = s;
                     clock_advance(sp, &s);
@@ -409,7 +423,7 @@ fn mesh_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
         if (*st).sample == total {
             // the window's last partial cycle from where instance and
             // shadow were last known together
-            finish_point(p, row, acc, ord, sec, sum, mk.z, mk.w, mk.x, mk.y);
+            finish_point(p, row, acc, ord, pl, sec, sum, mk.z, mk.w, mk.x, mk.y);
             sh_on = false;
             // the next speed starts at this sample
             base = Traj(es, vs, 0.0, 0.0, 0.0, 0u, 0u, 0u, 0u, 0u);
@@ -461,6 +475,9 @@ fn mesh_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
     store_shadow(st, sh, sum, sh_on);
     if ORDER_COUNT > 0u {
         orders_store(inst, ord);
+    }
+    if PLUGINS != 0u {
+        plugins_store(inst, pl);
     }
     if capped > 0u {
         atomicAdd(&capped_steps[0], capped);

@@ -173,6 +173,7 @@ fn reference(cfg: &Config, lane: &Lane) -> Reference {
         harmonics: vec![],
         lyapunov: true,
         lyapunov_offset: None,
+        observers: vec![],
     };
     let (pts, _) = run_lane_observed(
         &p,

@@ -237,6 +237,7 @@ pub static KEYS: &[(&str, &str)] = &[
     ("diagnostics", "harmonics"),
     ("diagnostics", "lyapunov"),
     ("diagnostics", "lyapunov_offset"),
+    ("diagnostics", "observers"),
     ("starts", "count"),
     ("starts", "dte_range"),
     ("starts", "rate_range"),
@@ -1188,6 +1189,48 @@ fn parse_diagnostics(c: &Ctx, root: &Table) -> Result<Diagnostics, ConfigError> 
                     return Err(c.err(tb, k, format!("{x} is not allowed: an offset d0 in DTE (m) with 1e-30 <= d0 <= 1e-5 (defaults: {:e} in f32, {:e} in f32 with contact events located, {:e} in f64)", crate::observe::lyapunov::OFFSET_F32, crate::observe::lyapunov::OFFSET_F32_LOCATED, crate::observe::lyapunov::OFFSET_F64)));
                 }
                 d.lyapunov_offset = Some(x);
+            }
+            "observers" => {
+                let known = crate::observe::plugins::names();
+                let a = v.as_array().ok_or_else(|| {
+                    c.err(
+                        tb,
+                        k,
+                        format!(
+                            "expected a list of observer names ({}), found {}",
+                            known.join(", "),
+                            type_name(v)
+                        ),
+                    )
+                })?;
+                let mut on: Vec<String> = vec![];
+                for x in a {
+                    let name = x.as_str().ok_or_else(|| {
+                        c.err(
+                            tb,
+                            k,
+                            format!("expected an observer's name, found {}", type_name(x)),
+                        )
+                    })?;
+                    if !known.contains(&name) {
+                        return Err(c.err(
+                            tb,
+                            k,
+                            format!(
+                                "\"{name}\" is not an observer{}: these are {}",
+                                did_you_mean(name, &known)
+                                    .map(|s| format!(" (did you mean \"{s}\"?)"))
+                                    .unwrap_or_default(),
+                                known.join(", ")
+                            ),
+                        ));
+                    }
+                    if on.iter().any(|o| o == name) {
+                        return Err(c.err(tb, k, format!("\"{name}\" is listed twice")));
+                    }
+                    on.push(name.to_string());
+                }
+                d.observers = on;
             }
             _ => {
                 return Err(unknown(c, tb, k, &keys_of(tb)));

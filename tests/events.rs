@@ -240,6 +240,7 @@ fn diag() -> Diagnostics {
         harmonics: vec![],
         lyapunov: true,
         lyapunov_offset: None,
+        observers: vec![],
     }
 }
 

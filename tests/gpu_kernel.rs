@@ -89,6 +89,7 @@ fn gpu_run_from<R: Real>(
             points: 0,
             orders: &[],
             lyapunov: None,
+            plugins: 0,
         },
         &mut |_| {},
         &|| false,

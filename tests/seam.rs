@@ -42,7 +42,7 @@ fn config(stepping: &str, events: &str, precision: &str) -> Config {
         &format!(
             "model = \"MWF\"\n[lubricant]\nviscosity = 0.25\n\
              [simulation]\nsubsteps = 4\nstepping = \"{stepping}\"\ncontact_events = \"{events}\"\nprecision = \"{precision}\"\n\
-             [diagnostics]\nlyapunov = true\n\
+             [diagnostics]\nlyapunov = true\nobservers = [\"rate\"]\n\
              [starts]\ncount = 2\n\
              [grid]\nspeed_rpm = [1500.0, 2700.0, 4011.0]\n"
         ),

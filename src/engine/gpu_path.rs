@@ -43,7 +43,10 @@ fn points_of<R: Real>(
     count: usize,
     points: usize,
     orders: usize,
+    plugins: u32,
 ) -> Vec<Point<f64>> {
+    let off = crate::observe::plugins::offsets();
+    let all = crate::observe::plugins::all::<f64>();
     (first..first + count)
         .map(|row| {
             let sections = if points > 0 {
@@ -64,6 +67,17 @@ fn points_of<R: Real>(
                     .map(|x| x.f64())
                     .collect(),
                 lyap: out.lyap.get(row).map(|x| x.f64()),
+                // the enabled plug-ins' columns from their fixed places
+                extra: all
+                    .iter()
+                    .enumerate()
+                    .filter(|(i, _)| plugins & 1 << i != 0)
+                    .flat_map(|(i, p)| {
+                        let first = row * off.columns + off.each[i].1;
+                        out.extra[first..first + p.columns().len()].iter()
+                    })
+                    .map(|x| x.f64())
+                    .collect(),
             }
         })
         .collect()
@@ -92,6 +106,8 @@ fn run_gpu_typed<R: Real>(
     }
     let points = sim.diag.poincare_points as usize;
     let orders = sim.diag.orders_m();
+    let plugins = crate::observe::plugins::mask(&sim.diag.observers);
+    let off = crate::observe::plugins::offsets();
     let max_bind = gpu.limits.max_storage_buffer_binding_size as usize;
     let rsz = std::mem::size_of::<R>();
     // bytes per lane and per row of the largest buffer of each kind
@@ -100,12 +116,14 @@ fn run_gpu_typed<R: Real>(
         std::mem::size_of::<crate::observe::orders::OrderAcc<R>>()
             * crate::observe::orders::MAX_ORDERS
             * (!orders.is_empty()) as usize,
+        rsz * off.state * (plugins != 0) as usize,
     ];
     let row_sizes = [
         std::mem::size_of::<Metrics<R>>(),
         2 * rsz * (points + 1),
         rsz * orders.len(),
         rsz,
+        rsz * off.columns * (plugins != 0) as usize,
     ];
     let spp = sim.samples_per_point() as u32;
     for ((n, _flags), idx) in groups {
@@ -170,6 +188,7 @@ fn run_gpu_typed<R: Real>(
                             .offset(!R::WIDE, sim.contact_events == ContactEvents::Located),
                     )
                 }),
+                plugins,
             };
             let lanes_in = batch.len() as u64;
             let max_speeds = batch.iter().map(|l| l.speeds.len()).max().unwrap_or(0) as u64;
@@ -192,6 +211,7 @@ fn run_gpu_typed<R: Real>(
                         p.speed_count as usize,
                         points,
                         orders.len(),
+                        plugins,
                     ),
                     end: res
                         .ends

@@ -74,6 +74,8 @@ pub struct Diag {
     pub amps: Vec<f64>,
     /// the largest Lyapunov exponent (1/s), with `[diagnostics] lyapunov`
     pub lyapunov: Option<f64>,
+    /// the enabled plug-in observers' columns (`observe::plugins`)
+    pub extra: Vec<f64>,
     /// the kept section points, oldest first (deviation e, rate), when the
     /// run keeps them (`Simulation::keep_sections`)
     pub sections: Vec<[f64; 2]>,
@@ -186,6 +188,7 @@ fn to_rows(
             };
             let mut diag = Diag {
                 amps: pt.amps,
+                extra: pt.extra,
                 lyapunov: pt.lyap.map(|s| s / (sim.average as f64 * sim.dt)),
                 ..Diag::default()
             };

@@ -27,6 +27,8 @@ pub struct Variant {
     /// m = 4k of each order
     pub orders: Vec<u32>,
     pub lyapunov: bool,
+    /// the plug-in observers' bits (`observe::plugins::mask`)
+    pub plugins: u32,
 }
 
 /// Compiled pipelines for one precision: `integrate` once per variant,
@@ -56,10 +58,10 @@ fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
 
 /// The bindings of `integrate`: run, params, speeds, states, metrics, then
 /// the observers' (sections, section counts, order sums, amplitudes, the
-/// Lyapunov sums). All
+/// Lyapunov sums, the plug-ins' lane states and rows). All
 /// are bound whatever is compiled in (a disabled observer gets a one-element
 /// buffer), so the layout is fixed.
-const INTEGRATE_BINDINGS: [(u32, bool); 11] = [
+const INTEGRATE_BINDINGS: [(u32, bool); 13] = [
     (1, true),
     (2, true),
     (3, false),
@@ -70,6 +72,8 @@ const INTEGRATE_BINDINGS: [(u32, bool); 11] = [
     (10, false),
     (12, false),
     (13, false),
+    (14, false),
+    (15, false),
     (0, true),
 ];
 
@@ -163,6 +167,7 @@ impl<R: Real> Kernel<R> {
             ),
             ("POINCARE".into(), v.poincare as u32 as f64),
             ("LYAPUNOV".into(), v.lyapunov as u32 as f64),
+            ("PLUGINS".into(), v.plugins as f64),
             ("WORKGROUP".into(), gpu.workgroup as f64),
         ];
         constants.extend(order_constants(&v.orders));
@@ -233,17 +238,22 @@ pub struct Batch<'a, R> {
     pub orders: &'a [u32],
     /// the Lyapunov shadow, its offset d0 as f32 bits
     pub lyapunov: Option<u32>,
+    /// the plug-in observers switched on (`observe::plugins::mask`)
+    pub plugins: u32,
 }
 
 /// What a batch reports per row: the moments, the section ring (`points`
 /// slots a row, then a scratch slot) with the count of points seen, the
-/// order amplitudes, the shadow's Σ ln(|δ|/d0) (empty without it).
+/// order amplitudes, the shadow's Σ ln(|δ|/d0) (empty without it), the
+/// plug-ins' columns (`plugins::offsets().columns` a row; empty without
+/// them).
 pub struct BatchOut<R> {
     pub metrics: Vec<Metrics<R>>,
     pub sections: Vec<[R; 2]>,
     pub section_counts: Vec<u32>,
     pub amps: Vec<R>,
     pub lyap: Vec<R>,
+    pub extra: Vec<R>,
     /// steps that reached the crossing cap, over the batch
     pub capped_steps: u64,
     /// per lane, where it ended (None: it diverged), when the batch asked
@@ -354,6 +364,7 @@ pub fn run_batch<R: Real>(
             poincare: b.points > 0,
             orders: b.orders.to_vec(),
             lyapunov: b.lyapunov.is_some(),
+            plugins: b.plugins,
         },
     )?;
     let cap = max_chunk(b.shape, b.discard + b.average);
@@ -421,6 +432,14 @@ pub fn run_batch<R: Real>(
     let amps = zeroed::<R>(gpu, "amplitudes", b.rows * no);
     let nl = if b.lyapunov.is_some() { b.rows } else { 0 };
     let lyap = zeroed::<R>(gpu, "lyapunov sums", nl);
+    let off = crate::observe::plugins::offsets();
+    let (pl_lanes, pl_rows) = if b.plugins != 0 {
+        (n * off.state, b.rows * off.columns)
+    } else {
+        (0, 0)
+    };
+    let plugin_lanes = zeroed::<R>(gpu, "plug-in states", pl_lanes);
+    let plugin_rows = zeroed::<R>(gpu, "plug-in rows", pl_rows);
     let capped = zeroed::<u32>(gpu, "capped steps", 1);
     if let Some(e) = pollster::block_on(oom.pop()) {
         bail!("out of GPU memory for {n} instances: {e}");
@@ -440,6 +459,8 @@ pub fn run_batch<R: Real>(
             entry(10, &amps),
             entry(12, &lyap),
             entry(13, &capped),
+            entry(14, &plugin_lanes),
+            entry(15, &plugin_rows),
         ],
     });
     let max_speeds = b.params.iter().map(|p| p.speed_count).max().unwrap_or(0) as u64;
@@ -482,6 +503,7 @@ pub fn run_batch<R: Real>(
         section_counts: read_back::<u32>(gpu, &counts, if np > 0 { b.rows } else { 0 })?,
         amps: read_back::<R>(gpu, &amps, b.rows * no)?,
         lyap: read_back::<R>(gpu, &lyap, nl)?,
+        extra: read_back::<R>(gpu, &plugin_rows, pl_rows)?,
         capped_steps: read_back::<u32>(gpu, &capped, 1)?[0] as u64,
         ends: if b.ends {
             read_back::<GpuState<R>>(gpu, &state_buf, n)?

@@ -3,11 +3,13 @@
 //! of MODEL.md §8 (always), the Poincaré section and the mesh-order
 //! amplitudes of §10 (`[diagnostics]`, on by default, compiled out of the
 //! kernel when off). Each has reset / add / finish, its own columns and its
-//! own buffer.
+//! own buffer. Diagnostics beyond these are plug-ins (`plugins`): one file
+//! on each side and a line in its registry.
 
 pub mod lyapunov;
 pub mod moments;
 pub mod orders;
+pub mod plugins;
 pub mod poincare;
 
 use serde::Serialize;
@@ -24,6 +26,10 @@ pub struct Diagnostics {
     /// its offset d0 (m); None: the precision's default
     /// (`lyapunov::OFFSET_F32`, `OFFSET_F32_LOCATED`, `OFFSET_F64`)
     pub lyapunov_offset: Option<f64>,
+    /// the plug-in observers switched on (`plugins`), by name, in the
+    /// config's order (their columns follow the registry's)
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub observers: Vec<String>,
 }
 
 impl Default for Diagnostics {
@@ -33,6 +39,7 @@ impl Default for Diagnostics {
             harmonics: vec![0.5, 1.0, 2.0, 3.0],
             lyapunov: false,
             lyapunov_offset: None,
+            observers: vec![],
         }
     }
 }
@@ -45,6 +52,7 @@ impl Diagnostics {
             harmonics: vec![],
             lyapunov: false,
             lyapunov_offset: None,
+            observers: vec![],
         }
     }
 

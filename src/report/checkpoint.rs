@@ -56,7 +56,8 @@ fn put_int(out: &mut Vec<u8>, x: u64) {
 
 /// One row as space-separated tokens: the 12 reals, status, diverged
 /// sample, kernel status, period, spread, the amplitudes (count first), the
-/// exponent (`-` for none), the section points (count first).
+/// exponent (`-` for none), the section points (count first), the plug-in
+/// observers' columns (`x` and count first, only where some run).
 fn put_row(out: &mut Vec<u8>, r: &Row) {
     for x in r.m.reals() {
         put_hex(out, x);
@@ -79,6 +80,15 @@ fn put_row(out: &mut Vec<u8>, r: &Row) {
     for p in &d.sections {
         put_hex(out, p[0]);
         put_hex(out, p[1]);
+    }
+    // the plug-ins' columns, only where some run: `x`, the count, the
+    // values (a row never starts with `x`, so a reader tells them apart)
+    if !d.extra.is_empty() {
+        out.extend_from_slice(b"x ");
+        put_int(out, d.extra.len() as u64);
+        for a in &d.extra {
+            put_hex(out, *a);
+        }
     }
 }
 
@@ -122,6 +132,13 @@ fn row_from(t: &mut Tokens) -> Option<Row> {
     let sections = (0..ns)
         .map(|_| Some([t.real()?, t.real()?]))
         .collect::<Option<Vec<_>>>()?;
+    let extra = if t.0.clone().next() == Some("x") {
+        t.0.next();
+        let n = t.int()? as usize;
+        (0..n).map(|_| t.real()).collect::<Option<Vec<_>>>()?
+    } else {
+        vec![]
+    };
     Some(Row {
         m: Metrics::from_reals(x, kstatus, diverged),
         status,
@@ -131,6 +148,7 @@ fn row_from(t: &mut Tokens) -> Option<Row> {
             amps,
             lyapunov,
             sections,
+            extra,
         },
     })
 }

@@ -44,6 +44,8 @@ pub enum Source {
     Motion,
     /// the order amplitude of `Diagnostics::harmonics[j]`
     Amp(usize),
+    /// column j of the enabled plug-in observers' (`observe::plugins`)
+    Plugin(usize),
     Status,
     DivergedSample,
 }
@@ -95,7 +97,8 @@ pub fn columns(extra: &[&'static str], sweep: bool, diag: &Diagnostics) -> Vec<C
 
 /// The observers' columns after the moments: period and spread with a
 /// section, the exponent, the motion's class with a section, then amp_<k>
-/// per order, k as the config writes it.
+/// per order, k as the config writes it, then the plug-in observers'
+/// columns in registry order.
 fn diagnostics(d: &Diagnostics) -> Vec<Column> {
     let mut c = vec![];
     if d.poincare_points > 0 {
@@ -114,6 +117,12 @@ fn diagnostics(d: &Diagnostics) -> Vec<Column> {
             Kind::Real,
             Source::Amp(j),
         ));
+    }
+    let names = crate::observe::plugins::enabled::<f64>(&d.observers)
+        .into_iter()
+        .flat_map(|p| p.columns().iter().copied());
+    for (j, n) in names.enumerate() {
+        c.push(col(n, Kind::Real, Source::Plugin(j)));
     }
     c
 }
@@ -175,6 +184,7 @@ pub fn cell(source: Source, lane: &Lane, k: usize, row: &Row) -> Cell {
         )),
         Source::Motion => Cell::Empty,
         Source::Amp(j) => real(row.diag.amps.get(j).copied().unwrap_or(f64::NAN)),
+        Source::Plugin(j) => real(row.diag.extra.get(j).copied().unwrap_or(f64::NAN)),
         Source::Status => Cell::Text(row.status.name()),
         Source::DivergedSample if row.status == Status::Diverged => {
             Cell::Int(row.m.diverged_sample as u64)

@@ -10,6 +10,7 @@ use crate::observe::moments::{
     acc_start_average, is_sane,
 };
 use crate::observe::orders::{OrderAcc, orders_add, orders_finish, orders_reset};
+use crate::observe::plugins::{self, Seen};
 use crate::observe::poincare::{chronological, poincare_add};
 use crate::observe::{Diagnostics, lyapunov};
 use crate::stepping::{Clock, Stepper};
@@ -84,6 +85,8 @@ pub struct Point<R> {
     /// Σ ln(|δ|/d0) of the Lyapunov shadow over the averaging window (the
     /// exponent times n_average·dt)
     pub lyap: Option<R>,
+    /// the enabled plug-in observers' columns, in registry order
+    pub extra: Vec<R>,
 }
 
 /// Runs a lane and returns its moments per speed (no other diagnostics);
@@ -131,6 +134,7 @@ pub fn run_lane_observed<R: Real, S: Stepper<R> + ?Sized>(
     let mut acc = Acc::default();
     let mut ord = vec![OrderAcc::<R>::default(); m.len()];
     let mut ring = vec![[R::zero(); 2]; diag.poincare_points as usize];
+    let mut extra = plugins::Running::<R>::new(&diag.observers);
     let total = win.discard + win.average;
     let d0: R = lyapunov::lyap_offset(lyapunov::offset_bits(
         diag.offset(!R::WIDE, stepper.locates_contact()),
@@ -168,6 +172,16 @@ pub fn run_lane_observed<R: Real, S: Stepper<R> + ?Sized>(
                 acc_add_sample(&mut acc, p, j, e, so.contact);
                 acc_add_peaks(&mut acc, &so.peaks);
                 orders_add(&mut ord, &m, j, e - acc.e_ref, clock.cycles, clock.psi);
+                if !extra.is_empty() {
+                    extra.add(&Seen {
+                        index: j,
+                        e,
+                        v,
+                        psi: clock.psi,
+                        cycles: clock.cycles,
+                        contact: so.contact,
+                    });
+                }
                 if let Some(obs) = observe.as_mut() {
                     let f = so
                         .forces
@@ -188,6 +202,7 @@ pub fn run_lane_observed<R: Real, S: Stepper<R> + ?Sized>(
             m: acc_finish(&acc, p, win.average),
             sections: chronological(&ring, count),
             amps: orders_finish(&ord, mean_s, win.average),
+            extra: extra.finish(win.average),
             lyap: if diag.lyapunov {
                 stepper.shadow_finish(p, e, v)
             } else {

@@ -197,6 +197,7 @@ pub fn gpu_batch<R: Real>(
                     s.contact_events == gearlube_gpu::stepping::ContactEvents::Located,
                 ))
             }),
+            plugins: gearlube_gpu::observe::plugins::mask(&s.diag.observers),
         },
         &mut |_| {},
         &|| false,
