@@ -27,6 +27,8 @@ faults = [
  ("18-crossing-region-rust", "src/stepping/events.rs", "    let entered = if below { lower.1 } else { upper.1 };", "    let entered = if below { upper.1 } else { lower.1 };"),
  ("19-end-state-wrong-lane", "src/engine/gpu_path.rs", "                        .get(j)\n", "                        .get((j + 1) % (end - start))\n"),
  ("20-end-clock-fraction-dropped-rust", "src/solver/lane.rs", "        if k > 0 {\n            clock.frac = 0;", "        if k < usize::MAX {\n            clock.frac = 0;"),
+ ("21-plugin-reset-dropped-glue", "src/gpu/shader.rs", "{}        if x.index == 1u {{\\n", "{}        if x.index == 0u {{\\n"),
+ ("22-plugin-window-length-rust", "src/solver/lane.rs", "            extra: extra.finish(win.average),", "            extra: extra.finish(total),"),
 ]
 os.makedirs('tests/faults', exist_ok=True)
 for f in os.listdir('tests/faults'):
