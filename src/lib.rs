@@ -20,6 +20,7 @@ pub mod job;
 pub mod knobs;
 pub mod model;
 pub mod observe;
+pub mod orbit;
 pub mod report;
 pub mod schedule;
 pub mod session;

@@ -92,7 +92,7 @@ fn the_layers_do_not_reach_up() {
 fn nothing_below_the_cli_reads_the_environment_or_prints() {
     let mut bad = vec![];
     for dir in [
-        "model", "stepping", "observe", "solver", "schedule", "engine", "gpu", "job",
+        "model", "stepping", "observe", "solver", "schedule", "engine", "gpu", "job", "orbit",
     ] {
         bad.extend(offending(
             dir,

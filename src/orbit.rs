@@ -1,0 +1,350 @@
+//! Periodic orbits by shooting (MODEL.md §10–11): a period-N orbit is a
+//! fixed point of the N-cycle Poincaré map P_N at ψ = 0, found by Newton on
+//! F(x) = P_N(x) − x, x = (e, ė); its stability is the eigenvalues of the
+//! map's Jacobian J = DP_N, the Floquet multipliers.
+//!
+//! Built on the seam (`engine::integrate`), on either backend, all orbits
+//! of a round at once. Under mesh-locked stepping ψ = 0 is a step boundary,
+//! and the section observer records the integration's own state there, so
+//! a task started at ψ = 0 from x with the section on reads P(x), P²(x), …
+//! off its section points: the map is exactly the one the run integrates
+//! (its substeps, its contact events), not an interpolation. Each Newton
+//! iteration integrates five tasks per orbit, x and four companions offset
+//! both ways along e and along ė, and J is their central difference, which
+//! takes in every contact transition's saltation on the way. Sample-locked stepping
+//! has no step at ψ = 0 and is refused.
+
+use crate::config::Simulation;
+use crate::engine::{Kernels, TaskOut, integrate};
+use crate::gpu::Gpu;
+use crate::model::{Params, Speed};
+use crate::observe::Diagnostics;
+use crate::schedule::Lane;
+use crate::solver::rk45::Rk45;
+use crate::solver::{Start, Window, run_lane_observed};
+use crate::stepping::Stepping;
+use anyhow::{Result, bail};
+use std::collections::BTreeMap;
+
+/// Tasks per orbit and Newton iteration: the iterate, then the companions
+/// at ±offset along e and along ė.
+const COMPANIONS: usize = 5;
+
+/// Newton's settings, per precision.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Newton {
+    pub max_iterations: u32,
+    /// converged when |F| ≤ this (m; the rate scaled by 1/ω_n, as the
+    /// section's tolerance is)
+    pub tolerance: f64,
+    /// the companions' offset along e (m; along ė: this times ω_n)
+    pub offset: f64,
+}
+
+impl Newton {
+    /// J is a central difference: a forward one's truncation, the offset
+    /// times the map's curvature, is what limits it at an impact
+    /// (measured: forward at 1e-7 m in f32 put J's entries 1–5% off
+    /// RK45's and the multipliers up to 0.8, at the impacting points of
+    /// tests/orbits.rs), and central leaves its square. f64: |F| to 1e-12 m
+    /// (1e-7 of the paper's DTE deviations; the map's rounding is ~1e-20
+    /// m), offset 1e-8 m (truncation ~(1e-8 · 5e5/m)²/6 = 4e-6 relative,
+    /// rounding 1e-12). f32: a map of a few hundred steps is rounded to
+    /// ~1e-11 m (an ulp of a 5 µm deviation is 5e-13 m, a random walk over
+    /// the steps), so |F| to 1e-10 m, and the offset 1e-7 m, where that
+    /// noise is 1e-4 of it and the truncation 4e-4.
+    pub fn for_precision(f32_precision: bool) -> Self {
+        if f32_precision {
+            Newton {
+                max_iterations: 8,
+                tolerance: 1e-10,
+                offset: 1e-7,
+            }
+        } else {
+            Newton {
+                max_iterations: 8,
+                tolerance: 1e-12,
+                offset: 1e-8,
+            }
+        }
+    }
+}
+
+/// An orbit to refine: the lane (its parameters and first speed), a guess
+/// of the fixed point at ψ = 0 and the period in mesh cycles.
+#[derive(Clone, Debug)]
+pub struct Seed {
+    pub lane: Lane,
+    pub x: [f64; 2],
+    pub period: u32,
+}
+
+/// A refined orbit.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Orbit {
+    /// the fixed point at ψ = 0 (e from static equilibrium, m; ė, m/s):
+    /// the last iterate
+    pub x: [f64; 2],
+    /// |P_N(x) − x| there (m, rate scaled by 1/ω_n)
+    pub residual: f64,
+    /// Newton updates taken
+    pub iterations: u32,
+    pub converged: bool,
+    /// the Floquet multipliers (re, im), |μ1| ≥ |μ2|, of J at `x`
+    pub multipliers: [[f64; 2]; 2],
+    /// J = DP_N at `x`, row-major
+    pub jacobian: [[f64; 2]; 2],
+    pub period: u32,
+    /// the mesh period T_m (s)
+    pub mesh_period: f64,
+}
+
+impl Orbit {
+    /// ln|μ1| / (N·T_m) (1/s): the orbit's rate of contraction (< 0) or
+    /// divergence.
+    pub fn floquet_exponent(&self) -> f64 {
+        modulus(self.multipliers[0]).ln() / (self.period as f64 * self.mesh_period)
+    }
+
+    pub fn stable(&self) -> bool {
+        modulus(self.multipliers[0]) < 1.0
+    }
+}
+
+fn modulus(z: [f64; 2]) -> f64 {
+    z[0].hypot(z[1])
+}
+
+/// The eigenvalues of a 2x2 matrix, (re, im), the larger modulus first.
+pub fn eigenvalues(j: [[f64; 2]; 2]) -> [[f64; 2]; 2] {
+    let tr = j[0][0] + j[1][1];
+    let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
+    let h = 0.5 * tr;
+    let disc = h * h - det;
+    if disc >= 0.0 {
+        let s = disc.sqrt();
+        // the root away from cancellation, the other from the product
+        let big = if h >= 0.0 { h + s } else { h - s };
+        let small = if big != 0.0 { det / big } else { 0.0 };
+        [[big, 0.0], [small, 0.0]]
+    } else {
+        let s = (-disc).sqrt();
+        [[h, s], [h, -s]]
+    }
+}
+
+/// The mesh period at `rpm` (s).
+pub fn mesh_period(lane: &Lane, rpm: f64) -> f64 {
+    60.0 / (lane.phys.teeth_pinion * rpm)
+}
+
+/// Samples a task of `n` cycles at `rpm` needs for the section to hold
+/// P_n: the window to the n-th ψ = 0 and two samples more (the section
+/// point of a step that holds a sample is recorded at the next sample).
+fn window(lane: &Lane, rpm: f64, n: u32, dt: f64) -> u32 {
+    (n as f64 * mesh_period(lane, rpm) / dt).ceil() as u32 + 2
+}
+
+/// Integrates a round's tasks under a round's simulation: the seam, or a
+/// reference solver (`rk45_round`).
+pub type Round<'a> = dyn FnMut(&[Lane], &Simulation) -> Result<Vec<TaskOut>> + 'a;
+
+/// Refines every seed by Newton on the engine (the GPU when `gpu` holds it
+/// and its kernels, else the CPU path), all of a round's tasks in one
+/// `integrate` per window length (orbits of one speed and period share
+/// one). Seeds that fail (a task diverged, F not below the tolerance after
+/// `max_iterations`) come back with `converged` false and their last
+/// iterate. `stop()` true ends the refinement with `stop::Interrupted`.
+pub fn refine(
+    seeds: &[Seed],
+    sim: &Simulation,
+    gpu: Option<(&Gpu, &Kernels)>,
+    newton: &Newton,
+    stop: &(dyn Fn() -> bool + Sync),
+) -> Result<Vec<Orbit>> {
+    refine_with(seeds, sim, newton, stop, &mut |tasks, round_sim| {
+        Ok(integrate(tasks, round_sim, gpu, &|_, _| {}, stop)?.tasks)
+    })
+}
+
+/// RK45 in f64 at `rtol` on the CPU (in parallel): its section points are
+/// its own states at ψ = 0, where it breaks its steps, so its map is the
+/// flow's to its tolerance: the reference the RK4 map's orbits are held
+/// to.
+pub fn rk45_round(rtol: f64) -> impl FnMut(&[Lane], &Simulation) -> Result<Vec<TaskOut>> {
+    move |tasks, sim| {
+        use rayon::prelude::*;
+        Ok(tasks
+            .par_iter()
+            .map(|l| {
+                let p: Params<f64> = Params::new(&l.phys, &l.opt);
+                let speeds: Vec<Speed<f64>> = l
+                    .speeds
+                    .iter()
+                    .map(|&rpm| Speed::new(rpm, l.phys.teeth_pinion, sim.dt, 1))
+                    .collect();
+                let mut st = Rk45::new(&p, sim.dt, rtol);
+                let (points, end) = run_lane_observed(
+                    &p,
+                    &speeds,
+                    Window {
+                        discard: sim.discard,
+                        average: sim.average,
+                    },
+                    &sim.diag,
+                    &mut st,
+                    l.init,
+                    None,
+                );
+                let diverged = points
+                    .iter()
+                    .any(|pt| pt.m.status == crate::observe::moments::STATUS_DIVERGED);
+                TaskOut {
+                    points,
+                    end: (!diverged).then_some(end),
+                }
+            })
+            .collect())
+    }
+}
+
+/// `refine` with the rounds integrated by `round`.
+pub fn refine_with(
+    seeds: &[Seed],
+    sim: &Simulation,
+    newton: &Newton,
+    stop: &(dyn Fn() -> bool + Sync),
+    round: &mut Round,
+) -> Result<Vec<Orbit>> {
+    if sim.stepping != Stepping::MeshLocked {
+        bail!(
+            "periodic orbits need stepping = \"mesh-locked\": the map is taken at ψ = 0, a step boundary only when the steps are locked to the mesh cycle"
+        );
+    }
+    let mut orbits: Vec<Orbit> = seeds
+        .iter()
+        .map(|s| Orbit {
+            x: s.x,
+            residual: f64::INFINITY,
+            iterations: 0,
+            converged: false,
+            multipliers: [[f64::NAN; 2]; 2],
+            jacobian: [[f64::NAN; 2]; 2],
+            period: s.period,
+            mesh_period: mesh_period(&s.lane, s.lane.speeds[0]),
+        })
+        .collect();
+    let mut active: Vec<usize> = (0..seeds.len()).filter(|&i| seeds[i].period > 0).collect();
+    for it in 0..=newton.max_iterations {
+        if active.is_empty() {
+            break;
+        }
+        // (window, ring) → the orbits integrated with it
+        let mut groups: BTreeMap<(u32, u32), Vec<usize>> = BTreeMap::new();
+        for &i in &active {
+            let s = &seeds[i];
+            let w = window(&s.lane, s.lane.speeds[0], s.period, sim.dt);
+            groups.entry((w, s.period + 3)).or_default().push(i);
+        }
+        let mut next = vec![];
+        for ((w, ring), idx) in groups {
+            let round_sim = Simulation {
+                discard: 0,
+                average: w,
+                diag: Diagnostics {
+                    poincare_points: ring,
+                    ..Diagnostics::none()
+                },
+                ..sim.clone()
+            };
+            let mut tasks = Vec::with_capacity(COMPANIONS * idx.len());
+            for &i in &idx {
+                let s = &seeds[i];
+                let o = &orbits[i];
+                let wn = s.lane.phys.derived().omega_n;
+                let (de, dv) = (newton.offset, newton.offset * wn);
+                for d in [[0.0, 0.0], [de, 0.0], [-de, 0.0], [0.0, dv], [0.0, -dv]] {
+                    tasks.push(Lane {
+                        speeds: vec![s.lane.speeds[0]],
+                        direction: None,
+                        init: Start {
+                            e: o.x[0] + d[0],
+                            v: o.x[1] + d[1],
+                            psi: 0,
+                            frac: 0,
+                            cycles: 0,
+                        },
+                        ..s.lane.clone()
+                    });
+                }
+            }
+            if stop() {
+                return Err(crate::stop::Interrupted.into());
+            }
+            let out = round(&tasks, &round_sim)?;
+            for (k, &i) in idx.iter().enumerate() {
+                let n = seeds[i].period as usize;
+                let maps: Option<Vec<[f64; 2]>> = (0..COMPANIONS)
+                    .map(|c| {
+                        let t = &out[COMPANIONS * k + c];
+                        t.end?;
+                        t.points.first()?.sections.get(n - 1).copied()
+                    })
+                    .collect();
+                let o = &mut orbits[i];
+                let Some(y) = maps else {
+                    // a task diverged or passed ψ = 0 too few times
+                    o.converged = false;
+                    continue;
+                };
+                let wn = seeds[i].lane.phys.derived().omega_n;
+                let f = [y[0][0] - o.x[0], y[0][1] - o.x[1]];
+                let (de2, dv2) = (2.0 * newton.offset, 2.0 * newton.offset * wn);
+                let j = [
+                    [(y[1][0] - y[2][0]) / de2, (y[3][0] - y[4][0]) / dv2],
+                    [(y[1][1] - y[2][1]) / de2, (y[3][1] - y[4][1]) / dv2],
+                ];
+                o.residual = f[0].hypot(f[1] / wn);
+                o.jacobian = j;
+                o.multipliers = eigenvalues(j);
+                if o.residual <= newton.tolerance {
+                    o.converged = true;
+                    continue;
+                }
+                if it == newton.max_iterations {
+                    continue;
+                }
+                // (J − I) Δ = −F
+                let (a, b, c, d) = (j[0][0] - 1.0, j[0][1], j[1][0], j[1][1] - 1.0);
+                let det = a * d - b * c;
+                if !(det.abs() > 0.0) || !det.is_finite() {
+                    continue;
+                }
+                let dx = [(-f[0] * d + f[1] * b) / det, (f[0] * c - f[1] * a) / det];
+                o.x = [o.x[0] + dx[0], o.x[1] + dx[1]];
+                o.iterations += 1;
+                next.push(i);
+            }
+        }
+        active = next;
+    }
+    Ok(orbits)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn eigenvalues_of_known_matrices() {
+        let e = eigenvalues([[0.5, 0.0], [0.0, -2.0]]);
+        assert_eq!(e, [[-2.0, 0.0], [0.5, 0.0]]);
+        // a rotation by 90° scaled by 0.5: ±0.5 i
+        let e = eigenvalues([[0.0, -0.5], [0.5, 0.0]]);
+        assert_eq!(e, [[0.0, 0.5], [0.0, -0.5]]);
+        // a small root from the product, not a difference of near-equal
+        // numbers
+        let e = eigenvalues([[1e8, 1.0], [1.0, 1e-8]]);
+        assert_eq!(e[1][0], (1e8 * 1e-8 - 1.0) / e[0][0]);
+    }
+}

@@ -1,0 +1,356 @@
+//! Periodic orbits by shooting (`orbit::refine`), mesh-locked stepping,
+//! contact events located.
+//!
+//! In permanent contact the map's determinant is known: without friction
+//! the equation in contact is m_e ë + c ė + k(ψ)·(…) = F, its Jacobian's
+//! trace is −c/m_e whatever the stiffness does, and by Liouville's formula
+//! the N-cycle map's determinant is μ1·μ2 = exp(−c·N·T_m/m_e). The RK4 map
+//! is not the flow's: per step of length h its determinant is the product
+//! of the RK4 stability polynomial R(hλ) over the flow's two eigenvalues
+//! λ = ω_n(−ζ ± i√(1−ζ²)), and ln R(z) = z − z⁵/120 + z⁶/144 + …, so the
+//! step's determinant is off by ζ(hω_n)⁵/12 + (hω_n)⁶/72 relative (the
+//! damping term first: 5.9e-9 against 6.8e-10 at h = 2.5 µs, ζ = 0.09).
+//! Summed over the steps of N cycles that is the bound the test holds the
+//! Liouville check to (measured at 0.8 of it), and with 8 substeps, 32x
+//! smaller, it is below 1e-6.
+//!
+//! At impacting points the map is piecewise smooth and nothing is known in
+//! closed form: the RK4 orbits are held to RK45's (in f64 at rtol 1e-10,
+//! breaking its steps at ψ = 0 and at every contact event), refined by the
+//! same Newton from the same seeds.
+
+mod common;
+
+use common::open_gpu;
+use gearlube_gpu::config::{Config, Simulation, parse_str};
+use gearlube_gpu::engine::{Integrated, Kernels, integrate};
+use gearlube_gpu::gpu::Gpu;
+use gearlube_gpu::model::{Model, Options, Physical};
+use gearlube_gpu::observe::poincare;
+use gearlube_gpu::orbit::{Newton, Orbit, Seed, refine, refine_with, rk45_round};
+use gearlube_gpu::schedule::{Lane, grid_lanes};
+use std::sync::OnceLock;
+
+fn gpu() -> &'static Gpu {
+    static G: OnceLock<Gpu> = OnceLock::new();
+    G.get_or_init(|| open_gpu(true))
+}
+
+/// Permanent contact at 0.052 Pa s (the flanks never part: separated and
+/// back-contact fractions 0), every model, speeds whose mesh cycle is not a
+/// whole number of samples (98.6, 39.9, 24.0 and 20.1 samples). The window
+/// is long enough (20,000 samples, 250 to 1,000 cycles) for the
+/// two-trajectory exponent's start-up (the shadow's first offset is not
+/// along the slowest direction, a bias of ln(projection)/window) to fall
+/// under 1%.
+fn contact_config(precision: &str, substeps: u32) -> Config {
+    parse_str(
+        &format!(
+            "[lubricant]\nviscosity = 0.052\n\
+             [simulation]\nsubsteps = {substeps}\ndiscard = 20000\naverage = 20000\n\
+             stepping = \"mesh-locked\"\ncontact_events = \"located\"\nprecision = \"{precision}\"\n\
+             [diagnostics]\nlyapunov = true\n\
+             [grid]\nmodel = [\"DNF\", \"DWF\", \"MNF\", \"MWF\"]\nspeed_rpm = [1217.0, 3011.0, 5003.0, 5981.0]\n"
+        ),
+        "orbits.toml",
+    )
+    .expect("config")
+}
+
+/// A settled window's last section point and period as the seed, and the
+/// window's two-trajectory exponent (1/s).
+fn seeds(lanes: &[Lane], sim: &Simulation, g: Option<(&Gpu, &Kernels)>) -> Vec<(Seed, f64)> {
+    let Integrated { tasks, .. } =
+        integrate(lanes, sim, g, &|_, _| {}, &|| false).expect("integrate");
+    let floor = poincare::period_floor(
+        sim.precision == gearlube_gpu::config::Precision::F32 && g.is_some(),
+        true,
+    );
+    lanes
+        .iter()
+        .zip(&tasks)
+        .map(|(l, t)| {
+            let pt = &t.points[0];
+            let (period, _) = poincare::classify(&pt.sections, l.phys.derived().omega_n, floor);
+            let lyap = pt.lyap.expect("an exponent") / (sim.average as f64 * sim.dt);
+            let x = *pt.sections.last().expect("a section");
+            (
+                Seed {
+                    lane: l.clone(),
+                    x,
+                    period,
+                },
+                lyap,
+            )
+        })
+        .collect()
+}
+
+fn det(o: &Orbit) -> f64 {
+    o.jacobian[0][0] * o.jacobian[1][1] - o.jacobian[0][1] * o.jacobian[1][0]
+}
+
+/// The distance of two fixed points, the rate as v/ω_n (m).
+fn apart(a: [f64; 2], b: [f64; 2], omega_n: f64) -> f64 {
+    (a[0] - b[0]).hypot((a[1] - b[1]) / omega_n)
+}
+
+fn mu_apart(a: &Orbit, b: &Orbit) -> f64 {
+    (0..2)
+        .map(|k| {
+            (a.multipliers[k][0] - b.multipliers[k][0])
+                .hypot(a.multipliers[k][1] - b.multipliers[k][1])
+        })
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn permanent_contact_orbits_obey_liouville() {
+    let mut cpu_f64: Vec<Orbit> = vec![];
+    for (precision, on_gpu) in [("f64", false), ("f64", true), ("f32", true)] {
+        let cfg = contact_config(precision, 4);
+        let kernels = on_gpu.then(|| Kernels::new(gpu(), cfg.sim.precision).expect("kernels"));
+        let g = kernels.as_ref().map(|k| (gpu(), k));
+        let lanes = grid_lanes(&cfg).expect("lanes");
+        let seeded = seeds(&lanes, &cfg.sim, g);
+        let f32_run = precision == "f32";
+        let newton = Newton::for_precision(f32_run);
+        // from static equilibrium, far from the orbit (its fixed point is
+        // some µm and 0.03 to 0.11 m/s away)
+        let far: Vec<Seed> = seeded
+            .iter()
+            .map(|(s, _)| Seed {
+                x: [0.0, 0.0],
+                ..s.clone()
+            })
+            .collect();
+        let orbits = refine(&far, &cfg.sim, g, &newton, &|| false).expect("refine");
+        for (((s, lyap), o), l) in seeded.iter().zip(&orbits).zip(&lanes) {
+            let d = l.phys.derived();
+            let what = format!(
+                "{precision} gpu {on_gpu}: {} {} rpm",
+                l.opt.model.name(),
+                l.speeds[0]
+            );
+            let cycles = o.period as f64 * o.mesh_period;
+            assert_eq!(s.period, 1, "{what}: the window's period");
+            assert!(o.converged && o.iterations <= 4, "{what}: {o:?}");
+            assert!(o.residual <= newton.tolerance, "{what}: {o:?}");
+            // the fixed point is the settled window's section point, to the
+            // precision's floor
+            let floor = if f32_run { 1e-10 } else { 1e-15 };
+            assert!(
+                apart(o.x, s.x, d.omega_n) < floor,
+                "{what}: {:?} {:?}",
+                o.x,
+                s.x
+            );
+            if !l.opt.model.has_friction() {
+                let want = (-d.damping / d.m_e * cycles).exp();
+                let h = cfg.sim.dt / 4.0;
+                let z = h * d.omega_n;
+                let per_step = 0.09 * z.powi(5) / 12.0 + z.powi(6) / 72.0;
+                let bound = (cycles / h).ceil() * per_step;
+                let rel = (det(o) - want).abs() / want;
+                // f32: the forward difference of f32 maps, ~1e-11 m of
+                // noise over an offset of 1e-7 m: 1e-4 per entry
+                let tol = if f32_run { 3e-4 } else { bound };
+                assert!(
+                    rel <= tol,
+                    "{what}: det {} against {want}: {rel:e} > {tol:e}",
+                    det(o)
+                );
+            }
+            // a stable orbit: the shadow's exponent is the slowest
+            // multiplier's rate
+            let fl = o.floquet_exponent();
+            assert!(o.stable() && fl < 0.0, "{what}: {o:?}");
+            assert!(
+                (fl - lyap).abs() <= 0.01 * fl.abs(),
+                "{what}: Floquet {fl}, two trajectories {lyap}"
+            );
+        }
+        match (precision, on_gpu) {
+            ("f64", false) => cpu_f64 = orbits,
+            ("f64", true) => {
+                for (a, b) in orbits.iter().zip(&cpu_f64) {
+                    // the same map to the drivers' last bits
+                    assert!(
+                        apart(a.x, b.x, 1e4) < 1e-16 && mu_apart(a, b) < 1e-9,
+                        "{a:?} {b:?}"
+                    );
+                }
+            }
+            _ => {
+                for (a, b) in orbits.iter().zip(&cpu_f64) {
+                    assert!(mu_apart(a, b) < 1e-3, "f32 multipliers: {a:?} {b:?}");
+                }
+            }
+        }
+    }
+    // 8 substeps: the RK4 map's determinant within 1e-6 of Liouville's
+    let cfg = contact_config("f64", 8);
+    let lanes = grid_lanes(&cfg).expect("lanes");
+    let seeded: Vec<Seed> = seeds(&lanes, &cfg.sim, None)
+        .into_iter()
+        .map(|x| x.0)
+        .collect();
+    let orbits = refine(
+        &seeded,
+        &cfg.sim,
+        None,
+        &Newton::for_precision(false),
+        &|| false,
+    )
+    .expect("refine");
+    for (o, l) in orbits.iter().zip(&lanes) {
+        if !l.opt.model.has_friction() {
+            let d = l.phys.derived();
+            let want = (-d.damping / d.m_e * o.period as f64 * o.mesh_period).exp();
+            let rel = (det(o) - want).abs() / want;
+            assert!(
+                rel < 1e-6,
+                "{} {} rpm: {rel:e}",
+                l.opt.model.name(),
+                l.speeds[0]
+            );
+        }
+    }
+}
+
+/// Impacting points (separated 10–70% of the time): every model, the film
+/// both ways (`film_in_contact`); tests/events.rs holds their windows to
+/// RK45.
+fn impacting() -> Vec<Lane> {
+    let pt = |m: Model, rpm: f64, eta: f64, fic: bool| Lane {
+        phys: Physical {
+            viscosity: eta,
+            ..Physical::default()
+        },
+        opt: Options {
+            model: m,
+            film_in_contact: fic,
+            ..Options::default()
+        },
+        speeds: vec![rpm],
+        ..Lane::default()
+    };
+    vec![
+        pt(Model::DNF, 2011.0, 0.25, false),
+        pt(Model::DNF, 4507.0, 0.25, false),
+        pt(Model::DWF, 2011.0, 0.052, false),
+        pt(Model::DWF, 3989.0, 0.052, false),
+        pt(Model::MNF, 2011.0, 0.052, false),
+        pt(Model::MNF, 3989.0, 0.25, false),
+        pt(Model::MNF, 4507.0, 0.052, false),
+        pt(Model::MWF, 2011.0, 0.25, false),
+        pt(Model::MWF, 3989.0, 0.052, false),
+        pt(Model::MWF, 4507.0, 0.25, false),
+        pt(Model::MNF, 2011.0, 0.052, true),
+        pt(Model::MNF, 3989.0, 0.25, true),
+        pt(Model::MNF, 4507.0, 0.25, true),
+        pt(Model::MWF, 4507.0, 0.052, true),
+    ]
+}
+
+#[test]
+fn impacting_orbits_agree_with_rk45_shooting() {
+    let lanes = impacting();
+    let sim = |precision: &str| {
+        parse_str(
+            &format!(
+                "[simulation]\nsubsteps = 4\ndiscard = 20000\naverage = 20000\n\
+                 stepping = \"mesh-locked\"\ncontact_events = \"located\"\nprecision = \"{precision}\"\n\
+                 [diagnostics]\nlyapunov = true\n"
+            ),
+            "impacting.toml",
+        )
+        .expect("config")
+        .sim
+    };
+    let (s64, s32) = (sim("f64"), sim("f32"));
+    let kernels = Kernels::new(gpu(), s32.precision).expect("kernels");
+    let g = Some((gpu(), &kernels));
+    let cpu_seeds = seeds(&lanes, &s64, None);
+    let gpu_seeds = seeds(&lanes, &s32, g);
+    let plain = |v: &[(Seed, f64)]| v.iter().map(|x| x.0.clone()).collect::<Vec<_>>();
+    let n64 = Newton::for_precision(false);
+    let cpu = refine(&plain(&cpu_seeds), &s64, None, &n64, &|| false).expect("refine");
+    let on_gpu = refine(
+        &plain(&gpu_seeds),
+        &s32,
+        g,
+        &Newton::for_precision(true),
+        &|| false,
+    )
+    .expect("refine");
+    let reference = refine_with(
+        &plain(&cpu_seeds),
+        &s64,
+        &n64,
+        &|| false,
+        &mut rk45_round(1e-10),
+    )
+    .expect("refine");
+    let mut periodic = 0;
+    for (i, l) in lanes.iter().enumerate() {
+        let (s, lyap) = &cpu_seeds[i];
+        let what = format!(
+            "{} {} rpm {} Pa s fic {}",
+            l.opt.model.name(),
+            l.speeds[0],
+            l.phys.viscosity,
+            l.opt.film_in_contact
+        );
+        let (a, b, r) = (&cpu[i], &on_gpu[i], &reference[i]);
+        let wn = l.phys.derived().omega_n;
+        eprintln!(
+            "{what}: period {} | cpu it {} conv {} |F| {:.1e} mu {:?} fl {:.1} lyap {lyap:.1} | gpu32 conv {} |F| {:.1e} dx {:.1e} dmu {:.1e} | rk45 conv {} |F| {:.1e} dx {:.1e} dmu {:.1e}",
+            s.period,
+            a.iterations,
+            a.converged,
+            a.residual,
+            a.multipliers,
+            a.floquet_exponent(),
+            b.converged,
+            b.residual,
+            apart(a.x, b.x, wn),
+            mu_apart(a, b),
+            r.converged,
+            r.residual,
+            apart(a.x, r.x, wn),
+            mu_apart(a, r)
+        );
+        if s.period == 0 {
+            continue;
+        }
+        periodic += 1;
+        assert_eq!(gpu_seeds[i].0.period, s.period, "{what}: the GPU's window");
+        for (o, name) in [(a, "RK4 f64"), (b, "GPU f32"), (r, "RK45")] {
+            assert!(o.converged && o.iterations <= 4, "{what}: {name} {o:?}");
+            assert!(o.stable(), "{what}: {name} {o:?}");
+        }
+        // RK4 against RK45: the RK4 map's own error at 4 substeps
+        // (measured up to 2.3e-10 m and 1.4e-3; their windows' ODTE agree
+        // to 4e-5 relative, tests/events.rs)
+        assert!(
+            apart(a.x, r.x, wn) < 1e-9,
+            "{what}: fixed point against RK45"
+        );
+        assert!(mu_apart(a, r) < 5e-3, "{what}: multipliers against RK45");
+        // the GPU's f32 map against the f64 one: ~1e-11 m of rounding over
+        // a cycle (measured 7.7e-12 m) and the central difference's 1e-4
+        // noise and 4e-4 truncation (measured 2.7e-3 on the multipliers)
+        assert!(apart(a.x, b.x, wn) < 5e-11, "{what}: GPU f32 fixed point");
+        assert!(mu_apart(a, b) < 6e-3, "{what}: GPU f32 multipliers");
+        // the orbit's contraction seen two ways, on both backends
+        for (o, l2) in [(a, *lyap), (b, gpu_seeds[i].1)] {
+            let fl = o.floquet_exponent();
+            assert!(
+                (fl - l2).abs() <= 0.05 * fl.abs() + 20.0,
+                "{what}: Floquet {fl}, two trajectories {l2}"
+            );
+        }
+    }
+    assert!(periodic >= 12, "{periodic} periodic impacting points");
+}
