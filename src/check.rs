@@ -174,6 +174,7 @@ fn reference(cfg: &Config, lane: &Lane) -> Reference {
         lyapunov: true,
         lyapunov_offset: None,
         observers: vec![],
+        orbits: false,
     };
     let (pts, _) = run_lane_observed(
         &p,

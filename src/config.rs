@@ -238,6 +238,7 @@ pub static KEYS: &[(&str, &str)] = &[
     ("diagnostics", "lyapunov"),
     ("diagnostics", "lyapunov_offset"),
     ("diagnostics", "observers"),
+    ("diagnostics", "orbits"),
     ("starts", "count"),
     ("starts", "dte_range"),
     ("starts", "rate_range"),
@@ -933,6 +934,20 @@ pub fn parse_str(text: &str, file: &str) -> Result<Config, ConfigError> {
         }
     }
     sim.diag = parse_diagnostics(&c, &root)?;
+    if sim.diag.orbits && sim.stepping != Stepping::MeshLocked {
+        return Err(c.err(
+            "diagnostics",
+            "orbits",
+            "needs [simulation] stepping = \"mesh-locked\": an orbit is a fixed point of the map at mesh phase 0, which is a step boundary only when the steps are locked to the mesh cycle (sample-locked steps cross it anywhere in a step)".to_string(),
+        ));
+    }
+    if sim.diag.orbits && sim.diag.poincare_points == 0 {
+        return Err(c.err(
+            "diagnostics",
+            "orbits",
+            "needs the section (poincare_points >= 2): the orbits are seeded by the period it finds".to_string(),
+        ));
+    }
     let starts = parse_starts(&c, &root)?;
     if sim.discard as u64 + sim.average as u64 > u32::MAX as u64 {
         return Err(c.err(
@@ -1189,6 +1204,15 @@ fn parse_diagnostics(c: &Ctx, root: &Table) -> Result<Diagnostics, ConfigError> 
                     return Err(c.err(tb, k, format!("{x} is not allowed: an offset d0 in DTE (m) with 1e-30 <= d0 <= 1e-5 (defaults: {:e} in f32, {:e} in f32 with contact events located, {:e} in f64)", crate::observe::lyapunov::OFFSET_F32, crate::observe::lyapunov::OFFSET_F32_LOCATED, crate::observe::lyapunov::OFFSET_F64)));
                 }
                 d.lyapunov_offset = Some(x);
+            }
+            "orbits" => {
+                d.orbits = v.as_bool().ok_or_else(|| {
+                    c.err(
+                        tb,
+                        k,
+                        format!("expected true or false, found {}", type_name(v)),
+                    )
+                })?;
             }
             "observers" => {
                 let known = crate::observe::plugins::names();

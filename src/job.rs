@@ -172,6 +172,11 @@ impl Job<'_> {
             sink: &mut sink,
             keep_rows: stream.is_none(),
             warn: hooks.warn,
+            post: cfg
+                .sim
+                .diag
+                .orbits
+                .then_some(&crate::orbit::refine_rows as engine::Post),
         };
         let t_run = std::time::Instant::now();
         let out = engine::execute_resumable(

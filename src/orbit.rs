@@ -15,7 +15,7 @@
 //! has no step at ψ = 0 and is refused.
 
 use crate::config::Simulation;
-use crate::engine::{Kernels, TaskOut, integrate};
+use crate::engine::{Kernels, OrbitCells, Row, Status, TaskOut, integrate};
 use crate::gpu::Gpu;
 use crate::model::{Params, Speed};
 use crate::observe::Diagnostics;
@@ -329,6 +329,62 @@ pub fn refine_with(
         active = next;
     }
     Ok(orbits)
+}
+
+/// `[diagnostics] orbits`: refines the orbit of every row whose section
+/// found a period, seeded by its last section point, on the run's backend
+/// and under its stepping (an `engine::Post`). Each such row gets its
+/// `OrbitCells`; the section points its seed came from are dropped again
+/// unless the run keeps them.
+pub fn refine_rows(
+    lanes: &[Lane],
+    rows: &mut [Vec<Row>],
+    sim: &Simulation,
+    gpu: Option<(&Gpu, &Kernels)>,
+    stop: &(dyn Fn() -> bool + Sync),
+) -> Result<()> {
+    let mut seeds = vec![];
+    let mut at = vec![];
+    for (j, (lane, lane_rows)) in lanes.iter().zip(rows.iter()).enumerate() {
+        for (k, row) in lane_rows.iter().enumerate() {
+            let d = &row.diag;
+            if row.status != Status::Ok || d.period == 0 {
+                continue;
+            }
+            let Some(&x) = d.sections.last() else {
+                continue;
+            };
+            seeds.push(Seed {
+                lane: Lane {
+                    speeds: vec![lane.speeds[k]],
+                    ..lane.clone()
+                },
+                x,
+                period: d.period,
+            });
+            at.push((j, k));
+        }
+    }
+    let f32_maps = gpu.is_some() && sim.precision == crate::config::Precision::F32;
+    let orbits = refine(&seeds, sim, gpu, &Newton::for_precision(f32_maps), stop)?;
+    for ((j, k), (o, s)) in at.into_iter().zip(orbits.iter().zip(&seeds)) {
+        let dte_static = s.lane.phys.derived().dte_static;
+        rows[j][k].diag.orbit = Some(OrbitCells {
+            dte: o.x[0] + dte_static,
+            rate: o.x[1],
+            residual: o.residual,
+            iterations: o.iterations,
+            converged: o.converged,
+            multipliers: o.multipliers,
+            floquet: o.floquet_exponent(),
+        });
+    }
+    if !sim.keep_orbit && !sim.keep_sections {
+        for r in rows.iter_mut().flatten() {
+            r.diag.sections.clear();
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]

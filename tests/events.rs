@@ -241,6 +241,7 @@ fn diag() -> Diagnostics {
         lyapunov: true,
         lyapunov_offset: None,
         observers: vec![],
+        orbits: false,
     }
 }
 

@@ -354,3 +354,117 @@ fn impacting_orbits_agree_with_rk45_shooting() {
     }
     assert!(periodic >= 12, "{periodic} periodic impacting points");
 }
+
+#[test]
+fn grid_writes_the_orbits_and_keeps_them_through_a_checkpoint() {
+    use common::{bin, ok, records, write};
+    let dir = tempfile::tempdir().unwrap();
+    let text = "model = \"MWF\"\n[lubricant]\nviscosity = 0.25\n\
+                [simulation]\ndiscard = 20000\naverage = 4000\n\
+                [diagnostics]\norbits = true\nlyapunov = true\n\
+                [grid]\nspeed_rpm = [1500.0, 2011.0, 2700.0, 3011.0, 4011.0, 4507.0, 5003.0]\n";
+    let cfg = write(dir.path(), "orbits.toml", text);
+    let names = [
+        "orbit_dte",
+        "orbit_rate",
+        "orbit_residual",
+        "newton_iterations",
+        "multiplier_1_re",
+        "multiplier_1_im",
+        "multiplier_2_re",
+        "multiplier_2_im",
+        "stability",
+        "floquet_exponent",
+    ];
+    let mut by_backend = vec![];
+    for backend in ["cpu", "gpu"] {
+        let out = dir.path().join(format!("{backend}.csv"));
+        ok(bin()
+            .arg("grid")
+            .arg(&cfg)
+            .arg("-o")
+            .arg(&out)
+            .args(["--backend", backend]));
+        let (h, rows) = records(&out);
+        let at = h
+            .iter()
+            .position(|c| c == "orbit_dte")
+            .expect("orbit columns");
+        assert_eq!(&h[at..at + names.len()], &names, "{backend}");
+        let col =
+            |r: &csv::StringRecord, n: &str| r[h.iter().position(|c| c == n).unwrap()].to_string();
+        for r in &rows {
+            let what = format!("{backend} {} rpm", col(r, "speed_rpm"));
+            // every point here settles to period 1 (impacting from 2011 to
+            // 4507 rpm), and its orbit converges from the window's point
+            assert_eq!(col(r, "motion"), "period-1", "{what}");
+            assert_eq!(col(r, "stability"), "stable", "{what}");
+            let it: u32 = col(r, "newton_iterations").parse().unwrap();
+            assert!(it <= 4, "{what}");
+            let residual: f64 = col(r, "orbit_residual").parse().unwrap();
+            assert!(residual <= 1e-10, "{what}: {residual}");
+            let dte: f64 = col(r, "orbit_dte").parse().unwrap();
+            let (lo, hi): (f64, f64) = (
+                col(r, "dte_min").parse().unwrap(),
+                col(r, "dte_max").parse().unwrap(),
+            );
+            assert!(
+                dte >= lo - 1e-9 && dte <= hi + 1e-9,
+                "{what}: the orbit's point lies on the window's range"
+            );
+            let fl: f64 = col(r, "floquet_exponent").parse().unwrap();
+            let ly: f64 = col(r, "lyapunov").parse().unwrap();
+            assert!(
+                (fl - ly).abs() <= 0.05 * fl.abs() + 20.0,
+                "{what}: {fl} {ly}"
+            );
+        }
+        by_backend.push(
+            rows.iter()
+                .map(|r| col(r, "multiplier_1_re").parse::<f64>().unwrap())
+                .collect::<Vec<_>>(),
+        );
+    }
+    for (a, b) in by_backend[0].iter().zip(&by_backend[1]) {
+        assert!((a - b).abs() < 6e-3, "CPU f64 against GPU f32: {a} {b}");
+    }
+    // the orbit's cells go through the checkpoint: a resumed run writes the
+    // same file
+    let big = write(
+        dir.path(),
+        "ck.toml",
+        &text.replace(
+            "speed_rpm = [1500.0, 2011.0, 2700.0, 3011.0, 4011.0, 4507.0, 5003.0]",
+            "speed_rpm = { from = 1500.0, to = 5000.0, count = 24 }",
+        ),
+    );
+    let r = common::interrupt_and_resume(dir.path(), "grid", &big, 4, "INT", |_, kept| {
+        assert!((4..24).contains(&kept), "{kept}");
+    });
+    let full = std::fs::read(&r.full).unwrap();
+    assert_eq!(full, std::fs::read(&r.part).unwrap(), "resumed CSV");
+
+    // refused where the map is not the run's own, or has no seed
+    for (from, to, says) in [
+        (
+            "[simulation]\n",
+            "[simulation]\nstepping = \"sample-locked\"\n",
+            "needs [simulation] stepping = \"mesh-locked\"",
+        ),
+        (
+            "[diagnostics]\n",
+            "[diagnostics]\npoincare_points = 0\n",
+            "needs the section",
+        ),
+    ] {
+        let t = text.replace(from, to);
+        let bad = write(dir.path(), "bad.toml", &t);
+        let o = bin().arg("grid").arg(&bad).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(
+            err.contains("[diagnostics] orbits") && err.contains(says),
+            "{err}"
+        );
+    }
+}

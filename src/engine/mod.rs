@@ -79,6 +79,25 @@ pub struct Diag {
     /// the kept section points, oldest first (deviation e, rate), when the
     /// run keeps them (`Simulation::keep_sections`)
     pub sections: Vec<[f64; 2]>,
+    /// the periodic orbit refined by shooting (`[diagnostics] orbits`,
+    /// `orbit::refine_rows`), where the section found a period
+    pub orbit: Option<OrbitCells>,
+}
+/// A row's periodic orbit, refined by Newton on its N-cycle map at ψ = 0.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OrbitCells {
+    /// the fixed point: DTE (m, not its deviation) and its rate (m/s); the
+    /// last iterate where Newton did not converge
+    pub dte: f64,
+    pub rate: f64,
+    /// |P_N(x) − x| (m, the rate as v/ω_n)
+    pub residual: f64,
+    pub iterations: u32,
+    pub converged: bool,
+    /// the Floquet multipliers (re, im), |μ1| ≥ |μ2|
+    pub multipliers: [[f64; 2]; 2],
+    /// ln|μ1| / (N·T_m) (1/s)
+    pub floquet: f64,
 }
 #[derive(Clone, Debug)]
 pub struct Row {
@@ -196,7 +215,9 @@ fn to_rows(
                 (diag.period, diag.spread) = poincare::classify(&pt.sections, omega_n, floor);
                 if sim.keep_sections {
                     diag.sections = pt.sections;
-                } else if sim.keep_orbit && diag.period > 0 {
+                } else if (sim.keep_orbit || sim.diag.orbits) && diag.period > 0 {
+                    // (the orbits' seeds: `orbit::refine_rows` clears them
+                    // again unless the run keeps them)
                     let p = diag.period as usize;
                     diag.sections = pt.sections[pt.sections.len() - p..].to_vec();
                 }
@@ -236,7 +257,22 @@ pub struct Resumable<'a> {
     pub sink: &'a mut dyn LaneSink,
     pub keep_rows: bool,
     pub warn: &'a dyn Fn(&str),
+    /// what a block's rows go through before the sinks see them (the
+    /// orbits' refinement, `orbit::refine_rows`, which the engine does not
+    /// know of): the block's lanes, their rows, the run, the backend
+    pub post: Option<Post<'a>>,
 }
+/// A pass over a block's finished rows on the run's backend.
+pub type Post<'a> = &'a (
+        dyn Fn(
+    &[Lane],
+    &mut [Vec<Row>],
+    &Simulation,
+    Option<(&Gpu, &Kernels)>,
+    &(dyn Fn() -> bool + Sync),
+) -> Result<()>
+            + Sync
+    );
 /// Runs lanes end to end and reports how; the warnings only in the
 /// outcome's `RunInfo`.
 pub fn execute(
@@ -264,6 +300,7 @@ pub fn execute_warned(
         sink: &mut sink,
         keep_rows: true,
         warn,
+        post: None,
     };
     execute_resumable(lanes, sim, gpu, progress, stop, r)
 }
@@ -310,8 +347,38 @@ pub fn execute_resumable(
             (Some(g), Some(k)) => {
                 let raw = run_gpu(g, k, &sub, &subs, sim, &prog, stop, &mut tally, false)?;
                 let f32_precision = sim.precision == Precision::F32;
-                for (j, (&i, t)) in block.iter().zip(raw).enumerate() {
-                    let r = to_rows(&sub[j], t.points, sim, f32_precision)?;
+                let mut got = sub
+                    .iter()
+                    .zip(raw)
+                    .map(|(l, t)| to_rows(l, t.points, sim, f32_precision))
+                    .collect::<Result<Vec<_>>>()?;
+                if let Some(post) = res.post {
+                    post(&sub, &mut got, sim, Some((g, k)), stop)?;
+                }
+                for (&i, r) in block.iter().zip(got) {
+                    res.sink.lane(i, &r)?;
+                    rows[i] = Some(r);
+                }
+            }
+            _ if res.post.is_some() => {
+                // the pass needs the block whole: the lanes go to the
+                // checkpoint after it (a kill mid-block loses the block)
+                let got = Mutex::new(vec![None; sub.len()]);
+                tally.capped_steps += run_cpu_each(&sub, &subs, sim, &prog, stop, &|j, t| {
+                    let r = to_rows(&sub[j], t.points, sim, false)?;
+                    got.lock().expect("no panic holds it")[j] = Some(r);
+                    Ok(())
+                })?;
+                let got: Option<Vec<Vec<Row>>> = got
+                    .into_inner()
+                    .expect("no panic holds it")
+                    .into_iter()
+                    .collect();
+                let Some(mut got) = got else {
+                    return Err(crate::stop::Interrupted.into());
+                };
+                (res.post.expect("checked"))(&sub, &mut got, sim, None, stop)?;
+                for (&i, r) in block.iter().zip(got) {
                     res.sink.lane(i, &r)?;
                     rows[i] = Some(r);
                 }

@@ -30,6 +30,10 @@ pub struct Diagnostics {
     /// config's order (their columns follow the registry's)
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub observers: Vec<String>,
+    /// each row's periodic orbit refined by shooting (`orbit`), where the
+    /// section found a period
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub orbits: bool,
 }
 
 impl Default for Diagnostics {
@@ -40,6 +44,7 @@ impl Default for Diagnostics {
             lyapunov: false,
             lyapunov_offset: None,
             observers: vec![],
+            orbits: false,
         }
     }
 }
@@ -53,6 +58,7 @@ impl Diagnostics {
             lyapunov: false,
             lyapunov_offset: None,
             observers: vec![],
+            orbits: false,
         }
     }
 

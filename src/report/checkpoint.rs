@@ -8,7 +8,7 @@
 //! mid-write) is found and dropped. Plain tokens, not JSON: a million-lane
 //! grid appends a million lines.
 
-use crate::engine::{Diag, Row, Status};
+use crate::engine::{Diag, OrbitCells, Row, Status};
 use crate::solver::Metrics;
 use anyhow::{Context, Result, bail};
 use serde_json::{Value, json};
@@ -57,7 +57,8 @@ fn put_int(out: &mut Vec<u8>, x: u64) {
 /// One row as space-separated tokens: the 12 reals, status, diverged
 /// sample, kernel status, period, spread, the amplitudes (count first), the
 /// exponent (`-` for none), the section points (count first), the plug-in
-/// observers' columns (`x` and count first, only where some run).
+/// observers' columns (`x` and count first, only where some run), the
+/// refined orbit (`o` first, only where there is one).
 fn put_row(out: &mut Vec<u8>, r: &Row) {
     for x in r.m.reals() {
         put_hex(out, x);
@@ -89,6 +90,19 @@ fn put_row(out: &mut Vec<u8>, r: &Row) {
         for a in &d.extra {
             put_hex(out, *a);
         }
+    }
+    // the refined orbit, only where there is one: `o` and its cells
+    if let Some(o) = &d.orbit {
+        out.extend_from_slice(b"o ");
+        for x in [o.dte, o.rate, o.residual] {
+            put_hex(out, x);
+        }
+        put_int(out, o.iterations as u64);
+        put_int(out, o.converged as u64);
+        for m in o.multipliers.iter().flatten() {
+            put_hex(out, *m);
+        }
+        put_hex(out, o.floquet);
     }
 }
 
@@ -139,6 +153,26 @@ fn row_from(t: &mut Tokens) -> Option<Row> {
     } else {
         vec![]
     };
+    let orbit = if t.0.clone().next() == Some("o") {
+        t.0.next();
+        let (dte, rate, residual) = (t.real()?, t.real()?, t.real()?);
+        let (iterations, converged) = (t.int()? as u32, t.int()? != 0);
+        let mut multipliers = [[0.0; 2]; 2];
+        for m in multipliers.iter_mut().flatten() {
+            *m = t.real()?;
+        }
+        Some(OrbitCells {
+            dte,
+            rate,
+            residual,
+            iterations,
+            converged,
+            multipliers,
+            floquet: t.real()?,
+        })
+    } else {
+        None
+    };
     Some(Row {
         m: Metrics::from_reals(x, kstatus, diverged),
         status,
@@ -149,6 +183,7 @@ fn row_from(t: &mut Tokens) -> Option<Row> {
             lyapunov,
             sections,
             extra,
+            orbit,
         },
     })
 }

@@ -46,8 +46,23 @@ pub enum Source {
     Amp(usize),
     /// column j of the enabled plug-in observers' (`observe::plugins`)
     Plugin(usize),
+    /// a cell of the refined orbit (`[diagnostics] orbits`)
+    Orbit(OrbitField),
     Status,
     DivergedSample,
+}
+
+/// The refined orbit's columns, in order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OrbitField {
+    Dte,
+    Rate,
+    Residual,
+    Iterations,
+    /// (multiplier 0 or 1, imaginary part)
+    Multiplier(usize, bool),
+    Stability,
+    Floquet,
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -124,6 +139,22 @@ fn diagnostics(d: &Diagnostics) -> Vec<Column> {
     for (j, n) in names.enumerate() {
         c.push(col(n, Kind::Real, Source::Plugin(j)));
     }
+    if d.orbits {
+        use OrbitField as F;
+        let o = |n: &str, k: Kind, f: F| col(n, k, Source::Orbit(f));
+        c.extend([
+            o("orbit_dte", Kind::Real, F::Dte),
+            o("orbit_rate", Kind::Real, F::Rate),
+            o("orbit_residual", Kind::Real, F::Residual),
+            o("newton_iterations", Kind::OptInt32, F::Iterations),
+            o("multiplier_1_re", Kind::Real, F::Multiplier(0, false)),
+            o("multiplier_1_im", Kind::Real, F::Multiplier(0, true)),
+            o("multiplier_2_re", Kind::Real, F::Multiplier(1, false)),
+            o("multiplier_2_im", Kind::Real, F::Multiplier(1, true)),
+            o("stability", Kind::OptText, F::Stability),
+            o("floquet_exponent", Kind::Real, F::Floquet),
+        ]);
+    }
     c
 }
 
@@ -178,17 +209,51 @@ pub fn cell(source: Source, lane: &Lane, k: usize, row: &Row) -> Cell {
         Source::Period => Cell::Empty,
         Source::Spread => real(row.diag.spread),
         Source::Lyapunov => real(row.diag.lyapunov.unwrap_or(f64::NAN)),
+        // with the orbits refined, a period is one whose orbit converged
         Source::Motion if ok => Cell::Owned(crate::observe::lyapunov::motion(
-            row.diag.period,
+            match row.diag.orbit {
+                Some(o) if !o.converged => 0,
+                _ => row.diag.period,
+            },
             row.diag.lyapunov,
         )),
         Source::Motion => Cell::Empty,
         Source::Amp(j) => real(row.diag.amps.get(j).copied().unwrap_or(f64::NAN)),
         Source::Plugin(j) => real(row.diag.extra.get(j).copied().unwrap_or(f64::NAN)),
+        Source::Orbit(f) => orbit_cell(f, row),
         Source::Status => Cell::Text(row.status.name()),
         Source::DivergedSample if row.status == Status::Diverged => {
             Cell::Int(row.m.diverged_sample as u64)
         }
         Source::DivergedSample => Cell::Empty,
+    }
+}
+
+/// A refined orbit's cell: empty (NaN) where the row has none; where Newton
+/// did not converge only the residual and the iterations (the row keeps its
+/// window's values, and says so by its empty stability).
+fn orbit_cell(f: OrbitField, row: &Row) -> Cell {
+    let Some(o) = row.diag.orbit.filter(|_| row.status == Status::Ok) else {
+        return match f {
+            OrbitField::Iterations | OrbitField::Stability => Cell::Empty,
+            _ => Cell::Real(f64::NAN),
+        };
+    };
+    let refined = |x: f64| Cell::Real(if o.converged { x } else { f64::NAN });
+    match f {
+        OrbitField::Dte => refined(o.dte),
+        OrbitField::Rate => refined(o.rate),
+        OrbitField::Residual => Cell::Real(o.residual),
+        OrbitField::Iterations => Cell::Int(o.iterations as u64),
+        OrbitField::Multiplier(k, im) => refined(o.multipliers[k][im as usize]),
+        OrbitField::Stability if o.converged => {
+            Cell::Text(if o.multipliers[0][0].hypot(o.multipliers[0][1]) < 1.0 {
+                "stable"
+            } else {
+                "unstable"
+            })
+        }
+        OrbitField::Stability => Cell::Empty,
+        OrbitField::Floquet => refined(o.floquet),
     }
 }
