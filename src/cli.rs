@@ -62,6 +62,20 @@ fn parse_shard(s: &str) -> Result<(usize, usize), String> {
     Ok((i, n))
 }
 
+fn parse_pair(s: &str) -> Result<(f64, f64), String> {
+    let (a, b) = s
+        .split_once(',')
+        .ok_or("expected DTE,RATE, e.g. 2.05e-4,0.03")?;
+    let x = |t: &str| {
+        t.trim()
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or(format!("{t:?} is not a number"))
+    };
+    Ok((x(a)?, x(b)?))
+}
+
 #[derive(Subcommand)]
 pub enum Command {
     /// Run every combination of the [grid] axes, each from static equilibrium (or from every [starts] state: the attractor census); one CSV row per instance (per attractor with [starts])
@@ -127,6 +141,29 @@ pub enum Command {
         svg: bool,
         #[command(flatten)]
         job: JobArgs,
+    },
+    /// One periodic orbit refined by shooting from a guess (stable or not), printed with its Floquet multipliers; its one-period trace as CSV and, with --plot, the phase plane
+    Orbit {
+        config: PathBuf,
+        /// Pinion speed (rpm)
+        #[arg(long)]
+        speed: f64,
+        /// The guess at mesh phase 0: DTE (m, not its deviation) and its rate (m/s); default the window's last section point from static equilibrium
+        #[arg(long, value_parser = parse_pair, allow_hyphen_values = true)]
+        start: Option<(f64, f64)>,
+        /// The period in mesh cycles (default: the window's, or 1 with --start)
+        #[arg(long)]
+        period: Option<u32>,
+        #[arg(short, long, default_value = "orbit.csv")]
+        output: PathBuf,
+        #[command(flatten)]
+        backend: BackendArgs,
+        /// Draw the orbit in the phase plane, `<name>_phase.png`
+        #[arg(long)]
+        plot: bool,
+        /// Overwrite existing outputs
+        #[arg(long)]
+        force: bool,
     },
     /// Time series of one operating point (per model of the config): every sample of N mesh cycles
     Trace {
@@ -659,6 +696,27 @@ pub fn run(cli: Cli) -> i32 {
             svg,
             job,
         } => sweep(config, output, backend, *force, *plot, *svg, job),
+        Command::Orbit {
+            config,
+            speed,
+            start,
+            period,
+            output,
+            backend,
+            plot,
+            force,
+        } => crate::orbit_command::run(&crate::orbit_command::Request {
+            config,
+            speed: *speed,
+            start: *start,
+            period: *period,
+            output,
+            backend: backend.backend,
+            adapter: backend.adapter.as_deref(),
+            knobs: &backend.knobs,
+            plot: *plot,
+            force: *force,
+        }),
         Command::Trace {
             config,
             speed,

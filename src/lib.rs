@@ -21,6 +21,7 @@ pub mod knobs;
 pub mod model;
 pub mod observe;
 pub mod orbit;
+pub mod orbit_command;
 pub mod report;
 pub mod schedule;
 pub mod session;

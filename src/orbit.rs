@@ -30,6 +30,36 @@ use std::collections::BTreeMap;
 /// at ±offset along e and along ė.
 const COMPANIONS: usize = 5;
 
+/// An iterate Newton stepped from, and the step.
+#[derive(Clone, Copy, Debug)]
+struct Accepted {
+    x: [f64; 2],
+    residual: f64,
+    jacobian: [[f64; 2]; 2],
+    step: [f64; 2],
+}
+
+impl Accepted {
+    /// Puts `o` at the next halving of the step (and back to this
+    /// iterate's residual and Jacobian), unless the halvings are spent.
+    fn retry_halved(&self, o: &mut Orbit, halvings: &mut u32) -> bool {
+        if *halvings >= MAX_HALVINGS {
+            return false;
+        }
+        *halvings += 1;
+        let h = 0.5f64.powi(*halvings as i32);
+        o.x = [self.x[0] + h * self.step[0], self.x[1] + h * self.step[1]];
+        o.residual = self.residual;
+        o.jacobian = self.jacobian;
+        o.multipliers = eigenvalues(self.jacobian);
+        true
+    }
+}
+
+/// Halvings of a Newton step that did not lower |F| before it is taken
+/// anyway.
+const MAX_HALVINGS: u32 = 6;
+
 /// Newton's settings, per precision.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Newton {
@@ -56,13 +86,13 @@ impl Newton {
     pub fn for_precision(f32_precision: bool) -> Self {
         if f32_precision {
             Newton {
-                max_iterations: 8,
+                max_iterations: 16,
                 tolerance: 1e-10,
                 offset: 1e-7,
             }
         } else {
             Newton {
-                max_iterations: 8,
+                max_iterations: 16,
                 tolerance: 1e-12,
                 offset: 1e-8,
             }
@@ -235,7 +265,12 @@ pub fn refine_with(
         })
         .collect();
     let mut active: Vec<usize> = (0..seeds.len()).filter(|&i| seeds[i].period > 0).collect();
-    for it in 0..=newton.max_iterations {
+    // per orbit: the last accepted iterate (x, |F|, J) and the Newton step
+    // taken from it, and the halvings of that step so far
+    let mut accepted: Vec<Option<Accepted>> = vec![None; seeds.len()];
+    let mut halvings = vec![0u32; seeds.len()];
+    let max_rounds = (newton.max_iterations + 1) * (MAX_HALVINGS + 1);
+    for _ in 0..max_rounds {
         if active.is_empty() {
             break;
         }
@@ -293,7 +328,16 @@ pub fn refine_with(
                     .collect();
                 let o = &mut orbits[i];
                 let Some(y) = maps else {
-                    // a task diverged or passed ψ = 0 too few times
+                    // a task diverged or passed ψ = 0 too few times: a
+                    // step too long, halved as one that raised |F|, else
+                    // the orbit has failed
+                    if let Some(a) = &accepted[i] {
+                        if a.retry_halved(o, &mut halvings[i]) {
+                            next.push(i);
+                            continue;
+                        }
+                        o.x = a.x;
+                    }
                     o.converged = false;
                     continue;
                 };
@@ -304,14 +348,27 @@ pub fn refine_with(
                     [(y[1][0] - y[2][0]) / de2, (y[3][0] - y[4][0]) / dv2],
                     [(y[1][1] - y[2][1]) / de2, (y[3][1] - y[4][1]) / dv2],
                 ];
-                o.residual = f[0].hypot(f[1] / wn);
-                o.jacobian = j;
-                o.multipliers = eigenvalues(j);
-                if o.residual <= newton.tolerance {
+                let residual = f[0].hypot(f[1] / wn);
+                if residual <= newton.tolerance {
+                    o.residual = residual;
+                    o.jacobian = j;
+                    o.multipliers = eigenvalues(j);
                     o.converged = true;
                     continue;
                 }
-                if it == newton.max_iterations {
+                // backtracking: a step that did not lower |F| is halved
+                // (an undamped step from between two attractors can leave
+                // for a far part of the map, where the impacts differ)
+                if let Some(a) = accepted[i].as_ref().filter(|a| !(residual < a.residual))
+                    && a.retry_halved(o, &mut halvings[i])
+                {
+                    next.push(i);
+                    continue;
+                }
+                o.residual = residual;
+                o.jacobian = j;
+                o.multipliers = eigenvalues(j);
+                if o.iterations == newton.max_iterations {
                     continue;
                 }
                 // (J − I) Δ = −F
@@ -321,6 +378,13 @@ pub fn refine_with(
                     continue;
                 }
                 let dx = [(-f[0] * d + f[1] * b) / det, (f[0] * c - f[1] * a) / det];
+                accepted[i] = Some(Accepted {
+                    x: o.x,
+                    residual,
+                    jacobian: j,
+                    step: dx,
+                });
+                halvings[i] = 0;
                 o.x = [o.x[0] + dx[0], o.x[1] + dx[1]];
                 o.iterations += 1;
                 next.push(i);

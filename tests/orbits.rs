@@ -468,3 +468,149 @@ fn grid_writes_the_orbits_and_keeps_them_through_a_checkpoint() {
         );
     }
 }
+
+/// MWF at 2700 rpm, 0.25 Pa s: inside the overlap, two stable period-1
+/// orbits coexist (the basin image of docs/paper.md: in contact, and
+/// separated 65% of the time). Starts from both basins refine to both
+/// fixed points on both backends; the orbit command, started on the
+/// segment between them (0.6 of the way from the contact orbit), finds the
+/// period-1 saddle between them, which no window can settle on.
+#[test]
+fn two_attractors_and_the_saddle_between_them() {
+    use common::{bin, ok, write};
+    let dir = tempfile::tempdir().unwrap();
+    let text = "model = \"MWF\"\n[lubricant]\nviscosity = 0.25\n\
+                [simulation]\ndiscard = 100000\naverage = 20000\n\
+                [diagnostics]\norbits = true\nlyapunov = true\n\
+                [starts]\ncount = 32\n\
+                [grid]\nspeed_rpm = [2700.0]\n";
+    let cfg = write(dir.path(), "b2700.toml", text);
+    let mut found: Vec<Vec<[f64; 6]>> = vec![];
+    for backend in ["cpu", "gpu"] {
+        let out = dir.path().join(format!("{backend}.csv"));
+        ok(bin().arg("grid").arg(&cfg).arg("-o").arg(&out).args([
+            "--backend",
+            backend,
+            "--all-starts",
+        ]));
+        let (h, rows) = common::records(&out);
+        let col = |r: &csv::StringRecord, n: &str| -> f64 {
+            r[h.iter().position(|c| c == n).unwrap()].parse().unwrap()
+        };
+        // one refined orbit per attractor, each the same from every start
+        let mut orbits: Vec<[f64; 6]> = vec![];
+        for r in &rows {
+            assert_eq!(
+                &r[h.iter().position(|c| c == "stability").unwrap()],
+                "stable"
+            );
+            let o = [
+                col(r, "orbit_dte"),
+                col(r, "orbit_rate"),
+                col(r, "multiplier_1_re"),
+                col(r, "multiplier_1_im").abs(),
+                col(r, "attractor"),
+                col(r, "separated_fraction"),
+            ];
+            match orbits.iter().find(|x| x[4] == o[4]) {
+                // f32: an f32 DTE of 221 µm is written to its ulp, 2.7e-11
+                // m, and the map is rounded to ~1e-11 m
+                Some(x) => assert!(
+                    (x[0] - o[0]).abs() < if backend == "gpu" { 6e-11 } else { 1e-12 }
+                        && (x[2] - o[2]).abs() < 6e-3,
+                    "{backend}: one attractor, two orbits {x:?} {o:?}"
+                ),
+                None => orbits.push(o),
+            }
+        }
+        orbits.sort_by(|a, b| a[0].partial_cmp(&b[0]).unwrap());
+        assert_eq!(orbits.len(), 2, "{backend}: {orbits:?}");
+        // in contact, and separated
+        assert!(
+            orbits[0][5] == 0.0 && orbits[1][5] > 0.5,
+            "{backend}: {orbits:?}"
+        );
+        found.push(orbits);
+    }
+    for (a, b) in found[0].iter().zip(&found[1]) {
+        assert!(
+            (a[0] - b[0]).abs() < 5e-11 && (a[1] - b[1]).abs() < 5e-11 * 2.4e4,
+            "CPU and GPU fixed points: {a:?} {b:?}"
+        );
+        assert!(
+            (a[2] - b[2]).abs() < 6e-3 && (a[3] - b[3]).abs() < 6e-3,
+            "CPU and GPU multipliers: {a:?} {b:?}"
+        );
+    }
+    // the saddle: from 0.6 of the way between them
+    let (p, q) = (found[0][0], found[0][1]);
+    let start = format!(
+        "{},{}",
+        p[0] + 0.6 * (q[0] - p[0]),
+        p[1] + 0.6 * (q[1] - p[1])
+    );
+    let point = write(
+        dir.path(),
+        "point.toml",
+        "model = \"MWF\"\n[lubricant]\nviscosity = 0.25\n",
+    );
+    for backend in ["cpu", "gpu"] {
+        let out = dir.path().join(format!("saddle_{backend}.csv"));
+        let o = bin()
+            .arg("orbit")
+            .arg(&point)
+            .args([
+                "--speed",
+                "2700",
+                "--start",
+                &start,
+                "--backend",
+                backend,
+                "--plot",
+                "-o",
+            ])
+            .arg(&out)
+            .output()
+            .unwrap();
+        let said = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            o.status.success(),
+            "{said} {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(
+            said.contains("unstable: a saddle, one multiplier outside the unit circle"),
+            "{backend}: {said}"
+        );
+        let m: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.path().join(format!("saddle_{backend}.manifest.json")))
+                .unwrap(),
+        )
+        .unwrap();
+        let orbit = &m["orbit"];
+        assert_eq!(orbit["converged"], true, "{backend}");
+        let mu = |k: usize| {
+            let z = &orbit["multipliers"][k];
+            z[0].as_f64().unwrap().hypot(z[1].as_f64().unwrap())
+        };
+        assert!(mu(0) > 1.0 && mu(1) < 1.0, "{backend}: {orbit}");
+        let dte = orbit["dte"].as_f64().unwrap();
+        // between the two attractors' fixed points, apart from both
+        assert!(
+            dte > p[0] + 1e-7 && dte < q[0] - 1e-7,
+            "{backend}: {dte} not between {} and {}",
+            p[0],
+            q[0]
+        );
+        // its trace: one period from the fixed point
+        let (h, rows) = common::records(&out);
+        assert_eq!(h, ["t_s", "dte", "dte_rate"]);
+        assert!(rows.len() > 40, "{}", rows.len());
+        assert_eq!(rows[0][1].parse::<f64>().unwrap(), dte);
+        assert!(
+            dir.path()
+                .join(format!("saddle_{backend}_phase.png"))
+                .exists()
+        );
+    }
+}

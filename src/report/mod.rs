@@ -10,6 +10,7 @@ pub mod fastnum;
 pub mod jumps;
 pub mod manifest;
 pub mod merge;
+pub mod orbit_plot;
 pub mod parquet_out;
 pub mod plots;
 pub mod stream;
