@@ -73,28 +73,34 @@ pub struct Newton {
 
 impl Newton {
     /// J is a central difference: a forward one's truncation, the offset
-    /// times the map's curvature, is what limits it at an impact
-    /// (measured: forward at 1e-7 m in f32 put J's entries 1–5% off
-    /// RK45's and the multipliers up to 0.8, at the impacting points of
-    /// tests/orbits.rs), and central leaves its square. f64: |F| to 1e-12 m
-    /// (1e-7 of the paper's DTE deviations; the map's rounding is ~1e-20
-    /// m), offset 1e-8 m (truncation ~(1e-8 · 5e5/m)²/6 = 4e-6 relative,
-    /// rounding 1e-12). f32: a map of a few hundred steps is rounded to
-    /// ~1e-11 m (an ulp of a 5 µm deviation is 5e-13 m, a random walk over
-    /// the steps), so |F| to 1e-10 m, and the offset 1e-7 m, where that
-    /// noise is 1e-4 of it and the truncation 4e-4.
+    /// times the map's curvature, is what limits it at an impact (forward
+    /// at 1e-7 m put the f32 multipliers up to 0.8 off RK45's at the
+    /// impacting points of tests/orbits.rs), and central leaves its square.
+    /// The map can still curve within 1e-7 m: on the heavily impacting
+    /// down branch of MWF at 0.25 Pa s (1723 rpm, the orbit near a graze)
+    /// J's first entry is −2.697 at offsets 1e-10 and 1e-9 m, −2.690 at
+    /// 1e-8, −3.23 at 1e-7, and the multipliers go from 0.019 ± 0.717i to a
+    /// spurious saddle (−1.29, 0.80) on both backends alike. So the offset
+    /// is as small as the rounding allows. f64: |F| to 1e-12 m (1e-7 of
+    /// the paper's DTE deviations; the map's rounding is ~1e-20 m), offset
+    /// 1e-10 m (rounding 1e-10 of it). f32: a map of a few hundred steps is
+    /// rounded to ~1e-11 m (an ulp of a 5 µm deviation is 5e-13 m, a random
+    /// walk over the steps), so |F| to 1e-10 m, and the offset 3e-9 m,
+    /// where that rounding is up to 3e-3 of it (measured: multipliers
+    /// within 8.9e-4 of CPU f64 at the impacting points, determinants
+    /// within 5.8e-4 of Liouville's in contact).
     pub fn for_precision(f32_precision: bool) -> Self {
         if f32_precision {
             Newton {
                 max_iterations: 16,
                 tolerance: 1e-10,
-                offset: 1e-7,
+                offset: 3e-9,
             }
         } else {
             Newton {
                 max_iterations: 16,
                 tolerance: 1e-12,
-                offset: 1e-8,
+                offset: 1e-10,
             }
         }
     }

@@ -152,9 +152,10 @@ fn permanent_contact_orbits_obey_liouville() {
                 let per_step = 0.09 * z.powi(5) / 12.0 + z.powi(6) / 72.0;
                 let bound = (cycles / h).ceil() * per_step;
                 let rel = (det(o) - want).abs() / want;
-                // f32: the forward difference of f32 maps, ~1e-11 m of
-                // noise over an offset of 1e-7 m: 1e-4 per entry
-                let tol = if f32_run { 3e-4 } else { bound };
+                // f32: the difference of f32 maps, ~1e-11 m of rounding
+                // over an offset of 3e-9 m: up to 3e-3 per entry (measured
+                // 5.8e-4 on the determinant)
+                let tol = if f32_run { 2e-3 } else { bound };
                 assert!(
                     rel <= tol,
                     "{what}: det {} against {want}: {rel:e} > {tol:e}",
@@ -443,6 +444,35 @@ fn grid_writes_the_orbits_and_keeps_them_through_a_checkpoint() {
     });
     let full = std::fs::read(&r.full).unwrap();
     assert_eq!(full, std::fs::read(&r.part).unwrap(), "resumed CSV");
+
+    // a sweep refines its rows too, and draws the multipliers and the
+    // orbits' stability on the bifurcation diagram
+    let sweep = write(
+        dir.path(),
+        "sweep.toml",
+        "model = \"MWF\"\n[lubricant]\nviscosity = 0.25\n\
+         [simulation]\ndiscard = 20000\naverage = 4000\n\
+         [diagnostics]\norbits = true\n\
+         [sweep]\nspeed_rpm = { from = 2000.0, to = 4500.0, ratio = 1.1 }\ndirections = [\"up\", \"down\"]\n",
+    );
+    let out = dir.path().join("sweep.csv");
+    ok(bin()
+        .arg("sweep")
+        .arg(&sweep)
+        .arg("-o")
+        .arg(&out)
+        .args(["--backend", "cpu", "--plot"]));
+    let (h, rows) = records(&out);
+    let st = h.iter().position(|c| c == "stability").unwrap();
+    // 9 speeds each way, all on stable period-1 orbits at this viscosity
+    assert!(
+        rows.len() == 18 && rows.iter().all(|r| &r[st] == "stable"),
+        "{} rows",
+        rows.len()
+    );
+    for f in ["sweep_multipliers.png", "sweep_bifurcation.png"] {
+        assert!(dir.path().join(f).metadata().unwrap().len() > 10_000, "{f}");
+    }
 
     // refused where the map is not the run's own, or has no seed
     for (from, to, says) in [

@@ -210,9 +210,15 @@ pub fn cell(source: Source, lane: &Lane, k: usize, row: &Row) -> Cell {
         Source::Spread => real(row.diag.spread),
         Source::Lyapunov => real(row.diag.lyapunov.unwrap_or(f64::NAN)),
         // with the orbits refined, a period is one whose orbit converged
+        // and is stable: a window cannot stay on an unstable one (one that
+        // looked periodic was a near-periodic stretch of something else)
         Source::Motion if ok => Cell::Owned(crate::observe::lyapunov::motion(
             match row.diag.orbit {
-                Some(o) if !o.converged => 0,
+                Some(o)
+                    if !o.converged || o.multipliers[0][0].hypot(o.multipliers[0][1]) >= 1.0 =>
+                {
+                    0
+                }
                 _ => row.diag.period,
             },
             row.diag.lyapunov,

@@ -30,6 +30,20 @@ pub struct Pair {
     /// ascending (empty without `[diagnostics] lyapunov`)
     pub odte: (Branch, Branch),
     pub lyapunov: (Branch, Branch),
+    /// the refined orbits (`[diagnostics] orbits`) of both branches
+    pub orbits: Vec<OrbitMark>,
+}
+
+/// A row's refined periodic orbit, for the bifurcation diagram and the
+/// multiplier plot.
+#[derive(Clone, Copy, Debug)]
+pub struct OrbitMark {
+    pub speed: f64,
+    /// the fixed point's DTE (µm)
+    pub dte: f64,
+    pub stable: bool,
+    /// μ1 and μ2 (re, im)
+    pub multipliers: [[f64; 2]; 2],
 }
 
 /// The series legend of a panel, boxed, at `$pos`.
@@ -105,6 +119,29 @@ fn bifurcation_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Pair
         .light_line_style(RGBColor(235, 235, 235))
         .draw()
         .map_err(e)?;
+    // the refined orbits' fixed points: stable filled, unstable open
+    for (stable, name) in [(true, "orbit, stable"), (false, "orbit, unstable")] {
+        let marks: Vec<&OrbitMark> = p.orbits.iter().filter(|o| o.stable == stable).collect();
+        if marks.is_empty() {
+            continue;
+        }
+        // under the section points (drawn after): a grey disc or a ring
+        // around each refined fixed point
+        let style = if stable {
+            RGBColor(170, 170, 170).filled()
+        } else {
+            BLACK.stroke_width(2)
+        };
+        chart
+            .draw_series(
+                marks
+                    .iter()
+                    .map(|o| Circle::new((o.speed, o.dte), 6, style)),
+            )
+            .map_err(e)?
+            .label(name)
+            .legend(move |(x, y)| Circle::new((x + 10, y), 5, style));
+    }
     for (pts, c, name, dx) in [
         (&p.up, UP, "up branch", -0.0015),
         (&p.down, DOWN, "down branch", 0.0015),
@@ -122,6 +159,82 @@ fn bifurcation_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Pair
     }
     legend!(chart, SeriesLabelPosition::UpperRight, 15);
     Ok(())
+}
+
+/// The colour of `t` in [0, 1] from blue through grey to red.
+fn ramp(t: f64) -> RGBColor {
+    let t = t.clamp(0.0, 1.0);
+    let mix = |a: f64, b: f64| (a + (b - a) * t) as u8;
+    RGBColor(mix(31.0, 214.0), mix(119.0, 39.0), mix(180.0, 40.0))
+}
+
+fn multipliers_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Pair) -> Result<()> {
+    let r = p
+        .orbits
+        .iter()
+        .flat_map(|o| o.multipliers.iter().map(|z| z[0].hypot(z[1])))
+        .fold(1.0f64, f64::max)
+        .min(4.0)
+        * 1.1;
+    let (lo, hi) = p
+        .orbits
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), o| {
+            (a.min(o.speed), b.max(o.speed))
+        });
+    let mut chart = ChartBuilder::on(area)
+        .caption(
+            format!(
+                "{} (colour: speed, blue {lo:.0} to red {hi:.0} rpm)",
+                p.label
+            ),
+            ("sans-serif", 20),
+        )
+        .margin(14)
+        .x_label_area_size(50)
+        .y_label_area_size(70)
+        .build_cartesian_2d(-r..r, -r..r)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc("Re μ")
+        .y_desc("Im μ")
+        .label_style(("sans-serif", 16))
+        .axis_desc_style(("sans-serif", 18))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(e)?;
+    let grey = RGBColor(90, 90, 90);
+    chart
+        .draw_series(LineSeries::new(
+            (0..=360).map(|k| {
+                let a = (k as f64).to_radians();
+                (a.cos(), a.sin())
+            }),
+            grey.stroke_width(2),
+        ))
+        .map_err(e)?
+        .label("unit circle: |μ| = 1")
+        .legend(move |(x, y)| PathElement::new([(x, y), (x + 24, y)], grey.stroke_width(2)));
+    let span = (hi - lo).max(1e-9);
+    chart
+        .draw_series(p.orbits.iter().flat_map(|o| {
+            let c = ramp((o.speed - lo) / span);
+            o.multipliers
+                .iter()
+                .filter(|z| z[0].abs() <= r && z[1].abs() <= r)
+                .map(move |z| Circle::new((z[0], z[1]), 3, c.filled()))
+                .collect::<Vec<_>>()
+        }))
+        .map_err(e)?;
+    legend!(chart, SeriesLabelPosition::UpperRight, 15);
+    Ok(())
+}
+
+/// `<stem>_multipliers.png`: the Floquet multipliers of every refined
+/// orbit in the complex plane, one panel per lane pair.
+pub fn multipliers(path: &Path, title: &str, pairs: &[Pair]) -> Result<()> {
+    panels(path, title, pairs, 700, &|a, p| multipliers_panel(a, p))
 }
 
 /// One panel of a figure: the lane pair drawn into its cell.

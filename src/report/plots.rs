@@ -732,12 +732,31 @@ pub fn sweep_plots(
             let odte = |r: &Row| Some(r.m.odte * 1e6);
             let lyap = |r: &Row| r.diag.lyapunov;
             let order = |li: Option<usize>, k: usize| line(li, &|r| Some(r.diag.amps[k] * 1e6));
+            let orbits = |li: Option<usize>| -> Vec<super::dynamics_plots::OrbitMark> {
+                let Some(li) = li else { return vec![] };
+                lanes[li]
+                    .speeds
+                    .iter()
+                    .zip(&rows[li])
+                    .filter(|(_, r)| r.status == Status::Ok)
+                    .filter_map(|(&sp, r)| {
+                        let o = r.diag.orbit.filter(|o| o.converged)?;
+                        Some(super::dynamics_plots::OrbitMark {
+                            speed: sp,
+                            dte: o.dte * 1e6,
+                            stable: o.multipliers[0][0].hypot(o.multipliers[0][1]) < 1.0,
+                            multipliers: o.multipliers,
+                        })
+                    })
+                    .collect()
+            };
             super::dynamics_plots::Pair {
                 label,
                 up: sections(j.up),
                 down: sections(j.down),
                 odte: (line(j.up, &odte), line(j.down, &odte)),
                 lyapunov: (line(j.up, &lyap), line(j.down, &lyap)),
+                orbits: [orbits(j.up), orbits(j.down)].concat(),
                 orders: diag
                     .harmonics
                     .iter()
@@ -761,6 +780,17 @@ pub fn sweep_plots(
                 "Bifurcation diagram: DTE at the last {} cycle starts of each speed, {} stepping — {common_text}{fic}{subset}",
                 diag.poincare_points,
                 cfg.sim.stepping.name()
+            ),
+            &pairs,
+        )?;
+        out.push(p);
+    }
+    if diag.orbits && pairs.iter().any(|p| !p.orbits.is_empty()) {
+        let p = dir.join(format!("{st}_multipliers.png"));
+        super::dynamics_plots::multipliers(
+            &p,
+            &format!(
+                "Floquet multipliers of the refined periodic orbits (inside the unit circle: stable), both branches — {common_text}{fic}{subset}"
             ),
             &pairs,
         )?;
