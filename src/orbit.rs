@@ -116,7 +116,7 @@ pub struct Seed {
 }
 
 /// A refined orbit.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Orbit {
     /// the fixed point at ψ = 0 (e from static equilibrium, m; ė, m/s):
     /// the last iterate
@@ -133,6 +133,9 @@ pub struct Orbit {
     pub period: u32,
     /// the mesh period T_m (s)
     pub mesh_period: f64,
+    /// where converged, the orbit's N points at ψ = 0, P(x) … P_N(x) (the
+    /// last is x to |F|)
+    pub points: Vec<[f64; 2]>,
 }
 
 impl Orbit {
@@ -268,6 +271,7 @@ pub fn refine_with(
             jacobian: [[f64::NAN; 2]; 2],
             period: s.period,
             mesh_period: mesh_period(&s.lane, s.lane.speeds[0]),
+            points: vec![],
         })
         .collect();
     let mut active: Vec<usize> = (0..seeds.len()).filter(|&i| seeds[i].period > 0).collect();
@@ -356,6 +360,7 @@ pub fn refine_with(
                 ];
                 let residual = f[0].hypot(f[1] / wn);
                 if residual <= newton.tolerance {
+                    o.points = out[COMPANIONS * k].points[0].sections[..n].to_vec();
                     o.residual = residual;
                     o.jacobian = j;
                     o.multipliers = eigenvalues(j);
@@ -439,6 +444,11 @@ pub fn refine_rows(
     let orbits = refine(&seeds, sim, gpu, &Newton::for_precision(f32_maps), stop)?;
     for ((j, k), (o, s)) in at.into_iter().zip(orbits.iter().zip(&seeds)) {
         let dte_static = s.lane.phys.derived().dte_static;
+        // the census tells attractors apart by their orbits: the refined
+        // one's points in place of the window's
+        if sim.keep_orbit && o.converged && o.points.len() == o.period as usize {
+            rows[j][k].diag.sections = o.points.clone();
+        }
         rows[j][k].diag.orbit = Some(OrbitCells {
             dte: o.x[0] + dte_static,
             rate: o.x[1],

@@ -191,7 +191,8 @@ pub fn run(r: &Request) -> Result<(), Failure> {
         period,
     };
     let o = refine(std::slice::from_ref(&seed), &cfg.sim, g, &newton, &|| false)
-        .map_err(Failure::Run)?[0];
+        .map_err(Failure::Run)?
+        .remove(0);
     let wall_s = t0.elapsed().as_secs_f64();
     let backend = match &gpu {
         Some(g) => format!(

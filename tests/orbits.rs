@@ -644,3 +644,130 @@ fn two_attractors_and_the_saddle_between_them() {
         );
     }
 }
+
+/// The census by orbit, at reduced size of the census config (42 points of
+/// its viscosity-speed range, 16 starts each, its windows): members whose
+/// orbits converge stable are one attractor exactly when their refined
+/// orbits coincide up to a cyclic shift. No two attractors of a point come
+/// out with refined orbits within 1e-7 m of each other (100 times the
+/// tolerance: the census did not split one orbit), and the GPU (f32) and
+/// the CPU path count the same attractors at 95% of the points or more.
+#[test]
+fn the_census_knows_attractors_by_their_orbits() {
+    use gearlube_gpu::engine::{Resumable, Row, execute_resumable};
+    use gearlube_gpu::report::census::census;
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/configs/census_viscosity_speed.toml"
+    ))
+    .unwrap()
+    .replace("count = 32", "count = 16")
+    .replace(
+        "speed_rpm = { from = 1500.0, to = 7000.0, ratio = 1.025 }",
+        "speed_rpm = { from = 1500.0, to = 7000.0, ratio = 1.25 }",
+    )
+    .replace(
+        "viscosity = { from = 0.02, to = 5.2, ratio = 1.0577 }",
+        "viscosity = { from = 0.02, to = 5.2, ratio = 3.0 }",
+    ) + "\n[diagnostics]\norbits = true\n";
+    let mut cfg = parse_str(&text, "census.toml").expect("config");
+    cfg.sim.keep_orbit = true;
+    let lanes = grid_lanes(&cfg).expect("lanes");
+    assert_eq!(lanes.len(), 42 * 16);
+    let mut counts = vec![];
+    for on_gpu in [false, true] {
+        let mut sink = |_: usize, _: &[Row]| Ok(());
+        let res = Resumable {
+            done: Default::default(),
+            block: usize::MAX,
+            sink: &mut sink,
+            keep_rows: true,
+            warn: &|_| {},
+            post: Some(&gearlube_gpu::orbit::refine_rows),
+        };
+        let out = execute_resumable(
+            &lanes,
+            &cfg.sim,
+            on_gpu.then(gpu),
+            &|_, _| {},
+            &|| false,
+            res,
+        )
+        .expect("run");
+        let points = census(&lanes, &out.rows);
+        assert_eq!(points.len(), 42);
+        for p in &points {
+            let inv_wn = 1.0 / lanes[p.first].phys.derived().omega_n;
+            let orbit = |i: usize| -> Option<(u32, Vec<[f64; 2]>)> {
+                let r = &out.rows[p.first + i][0];
+                let o = r.diag.orbit?;
+                let stable = o.converged && o.multipliers[0][0].hypot(o.multipliers[0][1]) < 1.0;
+                stable.then(|| (r.diag.period, r.diag.sections.clone()))
+            };
+            // the smallest distance over cyclic shifts of two orbits
+            let apart = |a: &(u32, Vec<[f64; 2]>), b: &(u32, Vec<[f64; 2]>)| -> f64 {
+                let n = a.1.len();
+                if a.0 != b.0 || n != b.1.len() {
+                    return f64::INFINITY;
+                }
+                (0..n)
+                    .map(|s| {
+                        (0..n)
+                            .map(|i| {
+                                let (x, y) = (a.1[i], b.1[(i + s) % n]);
+                                (x[0] - y[0]).abs().max((x[1] - y[1]).abs() * inv_wn)
+                            })
+                            .fold(0.0, f64::max)
+                    })
+                    .fold(f64::INFINITY, f64::min)
+            };
+            for (ga, a) in p.attractors.iter().enumerate() {
+                for b in &p.attractors[ga + 1..] {
+                    for &i in a {
+                        for &j in b {
+                            if let (Some(x), Some(y)) = (orbit(i), orbit(j)) {
+                                assert!(
+                                    apart(&x, &y) > 1e-7,
+                                    "gpu {on_gpu}: point at lane {}: starts {i} and {j} in two attractors, orbits {:e} apart",
+                                    p.first,
+                                    apart(&x, &y)
+                                );
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        let refined = out
+            .rows
+            .iter()
+            .flatten()
+            .filter(|r| r.diag.orbit.is_some_and(|o| o.converged))
+            .count();
+        let total: usize = points.iter().map(|p| p.attractors.len()).sum();
+        eprintln!(
+            "gpu {on_gpu}: {total} attractors, {refined} of {} rows refined",
+            lanes.len()
+        );
+        // most of the map is periodic (measured: 71 attractors, both)
+        assert!(refined * 10 >= lanes.len() * 9, "{refined} refined");
+        counts.push(
+            points
+                .iter()
+                .map(|p| p.attractors.len())
+                .collect::<Vec<_>>(),
+        );
+    }
+    let same = counts[0]
+        .iter()
+        .zip(&counts[1])
+        .filter(|(a, b)| a == b)
+        .count();
+    assert!(
+        same * 100 >= 95 * counts[0].len(),
+        "attractor counts agree at {same} of {} points: CPU {:?}, GPU {:?}",
+        counts[0].len(),
+        counts[0],
+        counts[1]
+    );
+}

@@ -37,6 +37,22 @@ use crate::schedule::Lane;
 /// in f64, tests/dynamics.rs), distinct orbits by micrometres.
 pub const ORBIT_REL: f64 = 1e-3;
 pub const ORBIT_ABS: f64 = 1e-9;
+/// Refined orbits (`[diagnostics] orbits`) are fixed points to their
+/// residual |F| (at most 1e-12 m in f64, 1e-10 m in f32), so to within
+/// |F| / (1 − |μ1|) of the exact one: two rows are one attractor exactly
+/// when their points coincide, up to a cyclic shift, within four times the
+/// sum of those bounds, and never less than this (measured: a weakly
+/// stable period-12 orbit, |μ1| = 0.96–0.98, reached from four starts in
+/// f32 agrees to ~1e-8 m, distinct attractors differ by micrometres).
+pub const ORBIT_REFINED: f64 = 1e-9;
+
+/// How far a refined orbit's points can be from the exact orbit's (m).
+fn refined_error(r: &Row) -> f64 {
+    r.diag.orbit.map_or(f64::INFINITY, |o| {
+        let m = o.multipliers[0][0].hypot(o.multipliers[0][1]);
+        o.residual / (1.0 - m).max(1e-6)
+    })
+}
 /// Non-periodic attractors: a chaotic window's statistics scatter from one
 /// trajectory to the next (measured on the MWF η 0.25 down sweeps, 4000
 /// samples: ODTE 8e-4, separated fraction 5e-3 between CPU f64 and GPU
@@ -114,8 +130,29 @@ pub fn same_attractor(a: &Row, b: &Row, inv_wn: f64) -> bool {
     if !oa || !ob {
         return oa == ob;
     }
+    // a refined orbit: the row's own where it converged stable; a row whose
+    // orbit came out unstable was not on it, and is grouped by its
+    // statistics
+    let refined = |r: &Row| {
+        r.diag
+            .orbit
+            .map(|o| o.converged && o.multipliers[0][0].hypot(o.multipliers[0][1]) < 1.0)
+    };
+    if let (Some(ra), Some(rb)) = (refined(a), refined(b))
+        && ra
+        && rb
+    {
+        let (pa, pb) = (a.diag.period as usize, b.diag.period as usize);
+        let (sa, sb) = (&a.diag.sections, &b.diag.sections);
+        if sa.len() == pa && sb.len() == pb {
+            let tol = (4.0 * (refined_error(a) + refined_error(b))).max(ORBIT_REFINED);
+            return pa == pb && orbit_distance(sa, sb, pa, inv_wn) <= tol;
+        }
+    }
+    let stable_or_unrefined = |r: &Row| refined(r) != Some(false);
     let (pa, pb) = (a.diag.period as usize, b.diag.period as usize);
-    let periodic = |r: &Row, p: usize| p > 0 && r.diag.sections.len() >= p;
+    let periodic =
+        |r: &Row, p: usize| p > 0 && r.diag.sections.len() >= p && stable_or_unrefined(r);
     match (periodic(a, pa), periodic(b, pb)) {
         (true, true) => {
             let (sa, sb) = (&a.diag.sections, &b.diag.sections);
