@@ -80,6 +80,17 @@ pub const EXPONENT_ABS: f64 = 20.0;
 /// offset to ~1e-3 a step, and its exponent scattered by 2% (MWF 3989 rpm
 /// 0.25 Pa s); at 1e-10 by 0.3%, for 1.5x the steps.
 pub const REFERENCE_RTOL: f64 = 1e-10;
+/// The GPU's refined fixed points against RK45's own shooting (m, the rate
+/// as v/ω_n): the RK4 map's error, up to 2.3e-10 m at impacting points
+/// with 4 substeps (tests/orbits.rs) and 16 times that with 2 (what "auto"
+/// gives the paper's gear; measured 2.4e-9 m at MWF 2011 rpm), and f32's
+/// rounding of a map (~1e-11 m).
+pub const ORBIT_X: f64 = 1e-8;
+/// Their multipliers (largest |Δμ|): RK4 against RK45 up to 1.5e-3, f32
+/// against f64 up to 9e-4 at the impacting points of tests/orbits.rs, but
+/// up to 0.09 on heavily impacting orbits near a graze, where the map
+/// curves within the difference's offset (README: periodic orbits).
+pub const ORBIT_MU: f64 = 0.1;
 
 /// A metric of the table above by name.
 fn get(m: &Metrics<f64>, name: &str) -> f64 {
@@ -229,9 +240,20 @@ pub fn run(
         },
         ..cfg.sim.clone()
     };
-    let out = engine::execute_warned(&gpu_lanes, &sim, Some(&gpu), &|_, _| {}, &|| false, &|w| {
-        eprintln!("warning: {w}")
-    })?;
+    // with `[diagnostics] orbits` the GPU's rows are refined as a grid's
+    let mut sink = |_: usize, _: &[engine::Row]| Ok(());
+    let res = engine::Resumable {
+        done: Default::default(),
+        block: usize::MAX,
+        sink: &mut sink,
+        keep_rows: true,
+        warn: &|w| eprintln!("warning: {w}"),
+        post: sim
+            .diag
+            .orbits
+            .then_some(&crate::orbit::refine_rows as engine::Post),
+    };
+    let out = engine::execute_resumable(&gpu_lanes, &sim, Some(&gpu), &|_, _| {}, &|| false, res)?;
     let refs: Vec<Reference> = lanes.par_iter().map(|l| reference(&cfg, l)).collect();
     println!(
         "GPU ({}, {}, {} stepping, contact {}) against CPU RK45 f64 (rtol {REFERENCE_RTOL:e}); relative differences:",
@@ -332,6 +354,9 @@ pub fn run(
             }
         }
     }
+    if sim.diag.orbits {
+        fails.extend(compare_orbits(&cfg, &lanes, &out.rows));
+    }
     if !motion_fails.is_empty() {
         println!(
             "! periodic reference: period or exponent (tolerance {:.0}% + {EXPONENT_ABS} 1/s) differ",
@@ -352,4 +377,92 @@ pub fn run(
     } else {
         Err(Failure::Check(fails.join(", ")))
     }
+}
+
+/// `[diagnostics] orbits`: the GPU rows' refined orbits against RK45's own
+/// shooting from the GPU's fixed points (the reference's map is the flow's
+/// to its tolerance); a table, and the failures beyond `ORBIT_X` and
+/// `ORBIT_MU`.
+fn compare_orbits(cfg: &Config, lanes: &[Lane], rows: &[Vec<engine::Row>]) -> Vec<String> {
+    use crate::orbit::{Newton, Seed, refine_with, rk45_round};
+    let mut seeds = vec![];
+    let mut which = vec![];
+    for (i, l) in lanes.iter().enumerate() {
+        if let Some(o) = rows[i][0].diag.orbit.filter(|o| o.converged) {
+            let st = l.phys.derived().dte_static;
+            seeds.push(Seed {
+                lane: l.clone(),
+                x: [o.dte - st, o.rate],
+                period: o.period,
+            });
+            which.push((i, o));
+        }
+    }
+    println!(
+        "orbits: {} of {} refined on the GPU; against RK45's shooting (rtol {REFERENCE_RTOL:e}) from their fixed points:",
+        seeds.len(),
+        lanes.len()
+    );
+    let reference = match refine_with(
+        &seeds,
+        &cfg.sim,
+        &Newton::for_precision(false),
+        &|| false,
+        &mut rk45_round(REFERENCE_RTOL),
+    ) {
+        Ok(r) => r,
+        Err(e) => return vec![format!("the reference's shooting failed: {e:#}")],
+    };
+    let mut fails = vec![];
+    let (mut wx, mut wmu) = (0.0f64, 0.0f64);
+    for ((i, g), r) in which.iter().zip(&reference) {
+        let l = &lanes[*i];
+        let wn = l.phys.derived().omega_n;
+        let st = l.phys.derived().dte_static;
+        let what = format!(
+            "{} {} rpm {} Pa s",
+            l.opt.model.name(),
+            l.speeds[0],
+            l.phys.viscosity
+        );
+        if !r.converged {
+            println!(
+                "{what:>32}: period {}, the reference did not converge (|F| {:.1e})",
+                g.period, r.residual
+            );
+            fails.push(format!("{what}: the reference's orbit did not converge"));
+            continue;
+        }
+        let dx = (g.dte - st - r.x[0])
+            .abs()
+            .hypot((g.rate - r.x[1]).abs() / wn);
+        let dmu = (0..2)
+            .map(|k| {
+                (g.multipliers[k][0] - r.multipliers[k][0])
+                    .hypot(g.multipliers[k][1] - r.multipliers[k][1])
+            })
+            .fold(0.0, f64::max);
+        wx = wx.max(dx);
+        wmu = wmu.max(dmu);
+        let mark = if dx <= ORBIT_X && dmu <= ORBIT_MU {
+            ""
+        } else {
+            " !"
+        };
+        println!(
+            "{what:>32}: period {}, |dx| {dx:.2e} m, |dmu| {dmu:.2e} (GPU mu1 {:.4}{:+.4}i, reference {:.4}{:+.4}i){mark}",
+            g.period,
+            g.multipliers[0][0],
+            g.multipliers[0][1],
+            r.multipliers[0][0],
+            r.multipliers[0][1]
+        );
+        if !mark.is_empty() {
+            fails.push(format!("{what}: orbit |dx| {dx:.2e} m, |dmu| {dmu:.2e}"));
+        }
+    }
+    println!(
+        "orbits: worst |dx| {wx:.2e} m (tolerance {ORBIT_X:.0e}), |dmu| {wmu:.2e} (tolerance {ORBIT_MU})"
+    );
+    fails
 }

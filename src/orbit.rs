@@ -423,7 +423,13 @@ pub fn refine_rows(
     for (j, (lane, lane_rows)) in lanes.iter().zip(rows.iter()).enumerate() {
         for (k, row) in lane_rows.iter().enumerate() {
             let d = &row.diag;
-            if row.status != Status::Ok || d.period == 0 {
+            // a window that had not settled (no period) and is not
+            // chaotic: its period-1 orbit is tried, kept where it
+            // converges stable
+            let unsettled = d.period == 0
+                && d.lyapunov
+                    .is_none_or(|l| l <= crate::observe::lyapunov::CHAOS_THRESHOLD);
+            if row.status != Status::Ok || (d.period == 0 && !unsettled) {
                 continue;
             }
             let Some(&x) = d.sections.last() else {
@@ -435,7 +441,7 @@ pub fn refine_rows(
                     ..lane.clone()
                 },
                 x,
-                period: d.period,
+                period: d.period.max(1),
             });
             at.push((j, k));
         }
@@ -444,6 +450,9 @@ pub fn refine_rows(
     let orbits = refine(&seeds, sim, gpu, &Newton::for_precision(f32_maps), stop)?;
     for ((j, k), (o, s)) in at.into_iter().zip(orbits.iter().zip(&seeds)) {
         let dte_static = s.lane.phys.derived().dte_static;
+        if rows[j][k].diag.period == 0 && !(o.converged && o.stable()) {
+            continue;
+        }
         // the census tells attractors apart by their orbits: the refined
         // one's points in place of the window's
         if sim.keep_orbit && o.converged && o.points.len() == o.period as usize {
@@ -457,11 +466,16 @@ pub fn refine_rows(
             converged: o.converged,
             multipliers: o.multipliers,
             floquet: o.floquet_exponent(),
+            period: o.period,
         });
     }
-    if !sim.keep_orbit && !sim.keep_sections {
+    if !sim.keep_sections {
         for r in rows.iter_mut().flatten() {
-            r.diag.sections.clear();
+            // what the run keeps: with the census an orbit's points, else
+            // nothing (an unsettled row's seed goes either way)
+            if !sim.keep_orbit || (r.diag.period == 0 && r.diag.orbit.is_none()) {
+                r.diag.sections.clear();
+            }
         }
     }
     Ok(())

@@ -445,6 +445,33 @@ fn grid_writes_the_orbits_and_keeps_them_through_a_checkpoint() {
     let full = std::fs::read(&r.full).unwrap();
     assert_eq!(full, std::fs::read(&r.part).unwrap(), "resumed CSV");
 
+    // windows too short to settle (100 + 1000 samples): the section finds
+    // no period, the period-1 orbit from the last section point converges,
+    // and the row is periodic by its orbit
+    let short = write(
+        dir.path(),
+        "short.toml",
+        &text.replace(
+            "discard = 20000\naverage = 4000",
+            "discard = 100\naverage = 1000",
+        ),
+    );
+    let out = dir.path().join("short.csv");
+    ok(bin()
+        .arg("grid")
+        .arg(&short)
+        .arg("-o")
+        .arg(&out)
+        .args(["--backend", "cpu"]));
+    let (h, rows) = records(&out);
+    let col =
+        |r: &csv::StringRecord, n: &str| r[h.iter().position(|c| c == n).unwrap()].to_string();
+    for r in &rows {
+        assert_eq!(col(r, "period"), "0", "not settled");
+        assert_eq!(col(r, "motion"), "period-1", "by its orbit");
+        assert_eq!(col(r, "stability"), "stable");
+    }
+
     // a sweep refines its rows too, and draws the multipliers and the
     // orbits' stability on the bifurcation diagram
     let sweep = write(
@@ -770,4 +797,47 @@ fn the_census_knows_attractors_by_their_orbits() {
         counts[0],
         counts[1]
     );
+}
+
+/// `check` with `[diagnostics] orbits`: the GPU's refined orbits against
+/// RK45's own shooting from their fixed points, within `check::ORBIT_X`
+/// and `ORBIT_MU`; a GPU run with a skewed parameter fails on them. (1500
+/// rpm is a whole 80 samples per mesh cycle: RK45's section used to miss
+/// every cycle start there, and its shooting could not start.)
+#[test]
+fn check_holds_the_orbits_to_rk45_shooting() {
+    use common::{bin, write};
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = write(
+        dir.path(),
+        "check.toml",
+        "model = \"MWF\"\n[lubricant]\nviscosity = 0.25\n\
+         [simulation]\ndiscard = 20000\naverage = 4000\n\
+         [diagnostics]\norbits = true\n\
+         [grid]\nspeed_rpm = [1500.0, 2011.0, 2700.0, 3011.0, 4011.0, 4507.0, 5003.0]\n",
+    );
+    let o = bin()
+        .arg("check")
+        .arg(&cfg)
+        .args(["--samples", "7"])
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{said}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(said.contains("orbits: 7 of 7 refined on the GPU"), "{said}");
+    assert!(said.contains("all within tolerance"), "{said}");
+    let o = bin()
+        .arg("check")
+        .arg(&cfg)
+        .args(["--samples", "7"])
+        .env("GEARLUBE_CHECK_SKEW", "mesh_stiffness:1.01")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "a skewed GPU run passed");
+    assert!(err.contains("orbit |dx|"), "{err}");
 }

@@ -98,6 +98,9 @@ pub struct OrbitCells {
     pub multipliers: [[f64; 2]; 2],
     /// ln|μ1| / (N·T_m) (1/s)
     pub floquet: f64,
+    /// N: the section's period, or 1 for a row whose window had not
+    /// settled (its `period` 0) and whose period-1 orbit converged
+    pub period: u32,
 }
 #[derive(Clone, Debug)]
 pub struct Row {
@@ -215,6 +218,9 @@ fn to_rows(
                 (diag.period, diag.spread) = poincare::classify(&pt.sections, omega_n, floor);
                 if sim.keep_sections {
                     diag.sections = pt.sections;
+                } else if sim.diag.orbits && diag.period == 0 && !pt.sections.is_empty() {
+                    // the seed of an unsettled row's period-1 orbit
+                    diag.sections = pt.sections[pt.sections.len() - 1..].to_vec();
                 } else if (sim.keep_orbit || sim.diag.orbits) && diag.period > 0 {
                     // (the orbits' seeds: `orbit::refine_rows` clears them
                     // again unless the run keeps them)

@@ -142,7 +142,8 @@ pub fn same_attractor(a: &Row, b: &Row, inv_wn: f64) -> bool {
         && ra
         && rb
     {
-        let (pa, pb) = (a.diag.period as usize, b.diag.period as usize);
+        let period = |r: &Row| r.diag.orbit.map_or(0, |o| o.period as usize);
+        let (pa, pb) = (period(a), period(b));
         let (sa, sb) = (&a.diag.sections, &b.diag.sections);
         if sa.len() == pa && sb.len() == pb {
             let tol = (4.0 * (refined_error(a) + refined_error(b))).max(ORBIT_REFINED);

@@ -103,6 +103,7 @@ fn put_row(out: &mut Vec<u8>, r: &Row) {
             put_hex(out, *m);
         }
         put_hex(out, o.floquet);
+        put_int(out, o.period as u64);
     }
 }
 
@@ -169,6 +170,7 @@ fn row_from(t: &mut Tokens) -> Option<Row> {
             converged,
             multipliers,
             floquet: t.real()?,
+            period: t.int()? as u32,
         })
     } else {
         None

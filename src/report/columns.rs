@@ -219,7 +219,8 @@ pub fn cell(source: Source, lane: &Lane, k: usize, row: &Row) -> Cell {
                 {
                     0
                 }
-                _ => row.diag.period,
+                Some(o) => o.period,
+                None => row.diag.period,
             },
             row.diag.lyapunov,
         )),

@@ -284,7 +284,13 @@ impl Stepper<f64> for Rk45 {
             }
         }
         ends.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap());
-        ends.push((dt, false));
+        // a cycle that starts on the sample's end (a whole number of samples
+        // per cycle, 1500 rpm at dt = 1e-5 s): the breaks above leave both
+        // ends out, so it is this sample's (it was never reported before:
+        // the section, and with it the reference's period, stayed empty)
+        let psi1 = psi0 + dpsi;
+        let on_end = (psi1 - psi1.round()).abs() < 1e-12 && psi1.round() > psi0;
+        ends.push((dt, on_end));
         let mut y = Y::new(*e, *v);
         let mut mode = self.mode.unwrap_or_else(|| contact_state(p, *e));
         let mut tau = 0.0;
