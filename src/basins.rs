@@ -124,13 +124,28 @@ pub fn run(
     let per = cfg.sim.samples_per_point();
     let pb = crate::session::progress_bar(per * lanes.len() as u64, "basins");
     let stop = crate::session::stop_flag();
-    let out = engine::execute_warned(
+    // with `[diagnostics] orbits` every start's orbit is refined, and the
+    // census tells the attractors apart by them
+    let mut sink = |_: usize, _: &[engine::Row]| Ok(());
+    let res = engine::Resumable {
+        done: Default::default(),
+        block: usize::MAX,
+        sink: &mut sink,
+        keep_rows: true,
+        warn: &|w| eprintln!("warning: {w}"),
+        post: cfg
+            .sim
+            .diag
+            .orbits
+            .then_some(&crate::orbit::refine_rows as engine::Post),
+    };
+    let out = engine::execute_resumable(
         &lanes,
         &cfg.sim,
         gpu.as_ref(),
         &|d, _| pb.set_position(d),
         &|| stop.load(Ordering::SeqCst),
-        &|w| eprintln!("warning: {w}"),
+        res,
     );
     pb.finish_and_clear();
     let out = out?;
@@ -170,10 +185,29 @@ pub fn run(
                     100.0 * m.len() as f64 / c.count as f64
                 );
             }
+            // the orbit's multipliers where it was refined
+            let mu = r
+                .diag
+                .orbit
+                .filter(|o| o.converged)
+                .map(|o| {
+                    format!(
+                        ", μ1 {:.3}{:+.3}i",
+                        o.multipliers[0][0], o.multipliers[0][1]
+                    )
+                })
+                .unwrap_or_default();
+            let period = match r.diag.orbit {
+                Some(o) if o.converged && o.multipliers[0][0].hypot(o.multipliers[0][1]) < 1.0 => {
+                    o.period
+                }
+                Some(_) => 0,
+                None => r.diag.period,
+            };
             format!(
-                "{a}: ODTE {:.3} µm, {}, separated {:.0}%, basin {:.1}%",
+                "{a}: ODTE {:.3} µm, {}{mu}, separated {:.0}%, basin {:.1}%",
                 r.m.odte * 1e6,
-                motion(r.diag.period, r.diag.lyapunov),
+                motion(period, r.diag.lyapunov),
                 100.0 * r.m.separated_fraction,
                 100.0 * m.len() as f64 / c.count as f64
             )

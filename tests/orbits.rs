@@ -599,6 +599,32 @@ fn two_attractors_and_the_saddle_between_them() {
             "CPU and GPU multipliers: {a:?} {b:?}"
         );
     }
+    // the basin image's census knows them by their orbits too
+    let basins = dir.path().join("basins.csv");
+    let o = bin()
+        .arg("basins")
+        .arg(&cfg)
+        .args([
+            "--speed",
+            "2700",
+            "--resolution",
+            "8",
+            "--backend",
+            "cpu",
+            "-o",
+        ])
+        .arg(&basins)
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{said}");
+    assert!(said.contains("(2 attractors)"), "{said}");
+    assert_eq!(
+        said.matches(", μ1 ").count(),
+        2,
+        "both legends with their multiplier: {said}"
+    );
+
     // the saddle: from 0.6 of the way between them
     let (p, q) = (found[0][0], found[0][1]);
     let start = format!(

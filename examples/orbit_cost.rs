@@ -1,0 +1,92 @@
+//! What refining the periodic orbits costs (issue: "a grid of 4096 periodic
+//! rows refines in at most the time of one more averaging window"): the
+//! same lanes run three times on one backend in one process, the kernels
+//! compiled once (a warm-up run first):
+//!
+//! - the config's window without `[diagnostics] orbits`;
+//! - the same with the orbits refined (`orbit::refine_rows` as the block's
+//!   pass, as `grid` runs it);
+//! - without orbits, the averaging window twice as long.
+//!
+//! The refinement's cost is the second minus the first; one more averaging
+//! window is the third minus the first.
+//!
+//!     cargo run --release --example orbit_cost -- configs/orbits_map.toml [gpu|cpu]
+
+use gearlube_gpu::config::{Simulation, load};
+use gearlube_gpu::engine::{Resumable, Row, execute_resumable};
+use gearlube_gpu::gpu::Gpu;
+use std::time::Instant;
+
+fn run(
+    lanes: &[gearlube_gpu::schedule::Lane],
+    sim: &Simulation,
+    gpu: Option<&Gpu>,
+    orbits: bool,
+) -> (f64, usize) {
+    let mut sink = |_: usize, _: &[Row]| Ok(());
+    let res = Resumable {
+        done: Default::default(),
+        block: usize::MAX,
+        sink: &mut sink,
+        keep_rows: true,
+        warn: &|_| {},
+        post: orbits.then_some(&gearlube_gpu::orbit::refine_rows as gearlube_gpu::engine::Post),
+    };
+    let sim = Simulation {
+        diag: gearlube_gpu::observe::Diagnostics {
+            orbits,
+            ..sim.diag.clone()
+        },
+        ..sim.clone()
+    };
+    let t0 = Instant::now();
+    let out = execute_resumable(lanes, &sim, gpu, &|_, _| {}, &|| false, res).expect("run");
+    let refined = out
+        .rows
+        .iter()
+        .flatten()
+        .filter(|r| r.diag.orbit.is_some_and(|o| o.converged))
+        .count();
+    (t0.elapsed().as_secs_f64(), refined)
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let path = args
+        .get(1)
+        .map(String::as_str)
+        .unwrap_or("configs/orbits_map.toml");
+    let on_gpu = args.get(2).map(String::as_str) != Some("cpu");
+    let cfg = load(std::path::Path::new(path)).expect("config");
+    let lanes = gearlube_gpu::schedule::grid_lanes(&cfg).expect("lanes");
+    let gpu = on_gpu.then(|| {
+        Gpu::open(
+            None,
+            cfg.sim.precision == gearlube_gpu::config::Precision::F64,
+        )
+        .expect("a GPU adapter")
+    });
+    let g = gpu.as_ref();
+    let sim = cfg.sim.clone();
+    let twice = Simulation {
+        average: 2 * sim.average,
+        ..sim.clone()
+    };
+    // warm-up: pipelines, caches
+    run(&lanes[..lanes.len().min(64)], &sim, g, true);
+    let (base, _) = run(&lanes, &sim, g, false);
+    let (with, refined) = run(&lanes, &sim, g, true);
+    let (longer, _) = run(&lanes, &twice, g, false);
+    println!(
+        "{} rows on {}: window {} + {} samples {base:.2} s; with the orbits refined ({refined} converged) {with:.2} s (+{:.2} s); with average {} {longer:.2} s (+{:.2} s): the refinement costs {:.2} of one more averaging window",
+        lanes.len(),
+        g.map(|g| g.desc.name.as_str()).unwrap_or("the CPU path"),
+        sim.discard,
+        sim.average,
+        with - base,
+        twice.average,
+        longer - base,
+        (with - base) / (longer - base)
+    );
+}
