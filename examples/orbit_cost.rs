@@ -1,7 +1,8 @@
 //! What refining the periodic orbits costs (issue: "a grid of 4096 periodic
 //! rows refines in at most the time of one more averaging window"): the
 //! same lanes run three times on one backend in one process, the kernels
-//! compiled once (a warm-up run first):
+//! best of three each, interleaved, by the runs' own wall time (the
+//! kernels' compile left out; a warm-up run first):
 //!
 //! - the config's window without `[diagnostics] orbits`;
 //! - the same with the orbits refined (`orbit::refine_rows` as the block's
@@ -16,7 +17,6 @@
 use gearlube_gpu::config::{Simulation, load};
 use gearlube_gpu::engine::{Resumable, Row, execute_resumable};
 use gearlube_gpu::gpu::Gpu;
-use std::time::Instant;
 
 fn run(
     lanes: &[gearlube_gpu::schedule::Lane],
@@ -40,7 +40,6 @@ fn run(
         },
         ..sim.clone()
     };
-    let t0 = Instant::now();
     let out = execute_resumable(lanes, &sim, gpu, &|_, _| {}, &|| false, res).expect("run");
     let refined = out
         .rows
@@ -48,7 +47,9 @@ fn run(
         .flatten()
         .filter(|r| r.diag.orbit.is_some_and(|o| o.converged))
         .count();
-    (t0.elapsed().as_secs_f64(), refined)
+    // the run's own wall time: from the compiled pipelines to the last
+    // row, the refinement included (`RunInfo::wall_s`)
+    (out.info.wall_s, refined)
 }
 
 fn main() {
@@ -75,9 +76,15 @@ fn main() {
     };
     // warm-up: pipelines, caches
     run(&lanes[..lanes.len().min(64)], &sim, g, true);
-    let (base, _) = run(&lanes, &sim, g, false);
-    let (with, refined) = run(&lanes, &sim, g, true);
-    let (longer, _) = run(&lanes, &twice, g, false);
+    // the best of three of each, interleaved (this machine's run-to-run
+    // spread is larger than the differences)
+    let (mut base, mut with, mut longer, mut refined) = (f64::MAX, f64::MAX, f64::MAX, 0);
+    for _ in 0..3 {
+        base = base.min(run(&lanes, &sim, g, false).0);
+        let (w, r) = run(&lanes, &sim, g, true);
+        (with, refined) = (with.min(w), r);
+        longer = longer.min(run(&lanes, &twice, g, false).0);
+    }
     println!(
         "{} rows on {}: window {} + {} samples {base:.2} s; with the orbits refined ({refined} converged) {with:.2} s (+{:.2} s); with average {} {longer:.2} s (+{:.2} s): the refinement costs {:.2} of one more averaging window",
         lanes.len(),
