@@ -406,6 +406,44 @@ pub fn refine_with(
     Ok(orbits)
 }
 
+/// The census's settle round: a member whose window found no period gets a
+/// second window from where the first ended (its state and phase, on the
+/// seam), and is grouped by that one. Lanes of one speed only (a census's).
+fn settle(
+    lanes: &[Lane],
+    rows: &mut [Vec<Row>],
+    ends: &[Option<Start<f64>>],
+    sim: &Simulation,
+    gpu: Option<(&Gpu, &Kernels)>,
+    stop: &(dyn Fn() -> bool + Sync),
+) -> Result<()> {
+    let again: Vec<usize> = (0..lanes.len())
+        .filter(|&j| {
+            lanes[j].speeds.len() == 1
+                && rows[j]
+                    .first()
+                    .is_some_and(|r| r.status == Status::Ok && r.diag.period == 0)
+                && ends.get(j).copied().flatten().is_some()
+        })
+        .collect();
+    if again.is_empty() {
+        return Ok(());
+    }
+    let tasks: Vec<Lane> = again
+        .iter()
+        .map(|&j| Lane {
+            init: ends[j].expect("filtered"),
+            ..lanes[j].clone()
+        })
+        .collect();
+    let out = integrate(&tasks, sim, gpu, &|_, _| {}, stop)?;
+    let f32_rows = gpu.is_some() && sim.precision == crate::config::Precision::F32;
+    for ((&j, t), l) in again.iter().zip(out.tasks).zip(&tasks) {
+        rows[j] = crate::engine::to_rows(l, t.points, sim, f32_rows)?;
+    }
+    Ok(())
+}
+
 /// `[diagnostics] orbits`: refines the orbit of every row whose section
 /// found a period, seeded by its last section point, on the run's backend
 /// and under its stepping (an `engine::Post`). Each such row gets its
@@ -414,10 +452,14 @@ pub fn refine_with(
 pub fn refine_rows(
     lanes: &[Lane],
     rows: &mut [Vec<Row>],
+    ends: &[Option<Start<f64>>],
     sim: &Simulation,
     gpu: Option<(&Gpu, &Kernels)>,
     stop: &(dyn Fn() -> bool + Sync),
 ) -> Result<()> {
+    if sim.keep_orbit {
+        settle(lanes, rows, ends, sim, gpu, stop)?;
+    }
     let mut seeds = vec![];
     let mut at = vec![];
     for (j, (lane, lane_rows)) in lanes.iter().zip(rows.iter()).enumerate() {
@@ -447,8 +489,46 @@ pub fn refine_rows(
         }
     }
     let f32_maps = gpu.is_some() && sim.precision == crate::config::Precision::F32;
-    let orbits = refine(&seeds, sim, gpu, &Newton::for_precision(f32_maps), stop)?;
+    let newton = Newton::for_precision(f32_maps);
+    let mut orbits = refine(&seeds, sim, gpu, &newton, stop)?;
+    // a window's section can take a period-1 orbit that is still settling
+    // for a period-3 one (f32, 2700 rpm, a short window): a converged
+    // orbit whose points repeat with a divisor d of N is refined again as
+    // period d, so its multipliers are its own map's
+    let mut shorter = vec![];
+    let mut again = vec![];
+    for (i, o) in orbits.iter().enumerate() {
+        if !o.converged || o.points.len() != o.period as usize {
+            continue;
+        }
+        let wn = seeds[i].lane.phys.derived().omega_n;
+        let tol = (4.0 * o.residual / (1.0 - modulus(o.multipliers[0])).max(1e-6)).max(1e-9);
+        let n = o.points.len();
+        let d = (1..n).filter(|d| n.is_multiple_of(*d)).find(|&d| {
+            (d..n).all(|k| {
+                let (a, b) = (o.points[k], o.points[k - d]);
+                (a[0] - b[0]).abs().max((a[1] - b[1]).abs() / wn) <= tol
+            })
+        });
+        if let Some(d) = d {
+            shorter.push(i);
+            again.push(Seed {
+                x: o.x,
+                period: d as u32,
+                ..seeds[i].clone()
+            });
+        }
+    }
+    if !again.is_empty() {
+        let redone = refine(&again, sim, gpu, &newton, stop)?;
+        for (i, o) in shorter.into_iter().zip(redone) {
+            if o.converged {
+                orbits[i] = o;
+            }
+        }
+    }
     for ((j, k), (o, s)) in at.into_iter().zip(orbits.iter().zip(&seeds)) {
+        // (the seed's lane; its period may have come down above)
         let dte_static = s.lane.phys.derived().dte_static;
         if rows[j][k].diag.period == 0 && !(o.converged && o.stable()) {
             continue;

@@ -867,3 +867,47 @@ fn check_holds_the_orbits_to_rk45_shooting() {
     assert!(!o.status.success(), "a skewed GPU run passed");
     assert!(err.contains("orbit |dx|"), "{err}");
 }
+
+/// The census's settle round and the orbit's own period: at 2700 rpm with
+/// a window too short to settle (100 + 1000 samples; a grid row there has
+/// no period, see above), the members that found none get a second window
+/// from where they ended, and the contact members' sections repeat in it;
+/// an orbit refined as period 3 from a still-settling f32 section whose
+/// points repeat every cycle is refined again as period 1. Every member is
+/// then one of the two period-1 attractors, on both backends.
+#[test]
+fn the_census_settles_members_and_finds_their_own_period() {
+    use common::{bin, ok, records, write};
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = write(
+        dir.path(),
+        "settle.toml",
+        "model = \"MWF\"\n[lubricant]\nviscosity = 0.25\n\
+         [simulation]\ndiscard = 100\naverage = 1000\n\
+         [diagnostics]\norbits = true\n\
+         [starts]\ncount = 16\n\
+         [grid]\nspeed_rpm = [2700.0]\n",
+    );
+    for backend in ["cpu", "gpu"] {
+        let out = dir.path().join(format!("{backend}.csv"));
+        ok(bin().arg("grid").arg(&cfg).arg("-o").arg(&out).args([
+            "--backend",
+            backend,
+            "--all-starts",
+        ]));
+        let (h, rows) = records(&out);
+        let col =
+            |r: &csv::StringRecord, n: &str| r[h.iter().position(|c| c == n).unwrap()].to_string();
+        let mut attractors = std::collections::BTreeSet::new();
+        for r in &rows {
+            assert_eq!(col(r, "motion"), "period-1", "{backend}: {r:?}");
+            assert_eq!(col(r, "stability"), "stable", "{backend}");
+            attractors.insert(col(r, "attractor"));
+            if col(r, "separated_fraction") == "0e0" {
+                // settled in the second window
+                assert_eq!(col(r, "period"), "1", "{backend}: a contact member");
+            }
+        }
+        assert_eq!(attractors.len(), 2, "{backend}");
+    }
+}

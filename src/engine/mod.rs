@@ -186,7 +186,7 @@ fn total_steps(lanes: &[Lane], substeps: &[u32], sim: &Simulation) -> (u64, u64)
 /// left unrun without one means the kernel was cut short. The period and
 /// spread come from the kept section points, the same code for every
 /// backend, with the floor of the precision they were computed in.
-fn to_rows(
+pub(crate) fn to_rows(
     lane: &Lane,
     pts: Vec<Point<f64>>,
     sim: &Simulation,
@@ -268,11 +268,15 @@ pub struct Resumable<'a> {
     /// know of): the block's lanes, their rows, the run, the backend
     pub post: Option<Post<'a>>,
 }
-/// A pass over a block's finished rows on the run's backend.
+/// A lane's rows and where it ended, for a pass over its block.
+type Finished = (Vec<Row>, Option<Start<f64>>);
+/// A pass over a block's finished rows on the run's backend: the block's
+/// lanes, their rows, where each lane ended (None: it diverged), the run.
 pub type Post<'a> = &'a (
         dyn Fn(
     &[Lane],
     &mut [Vec<Row>],
+    &[Option<Start<f64>>],
     &Simulation,
     Option<(&Gpu, &Kernels)>,
     &(dyn Fn() -> bool + Sync),
@@ -351,15 +355,17 @@ pub fn execute_resumable(
         let prog = |d: u64, _t: u64| progress(base + d.min(block_samples), total);
         match (gpu, &kernels) {
             (Some(g), Some(k)) => {
-                let raw = run_gpu(g, k, &sub, &subs, sim, &prog, stop, &mut tally, false)?;
+                let ends_too = res.post.is_some();
+                let raw = run_gpu(g, k, &sub, &subs, sim, &prog, stop, &mut tally, ends_too)?;
                 let f32_precision = sim.precision == Precision::F32;
+                let ends: Vec<Option<Start<f64>>> = raw.iter().map(|t| t.end).collect();
                 let mut got = sub
                     .iter()
                     .zip(raw)
                     .map(|(l, t)| to_rows(l, t.points, sim, f32_precision))
                     .collect::<Result<Vec<_>>>()?;
                 if let Some(post) = res.post {
-                    post(&sub, &mut got, sim, Some((g, k)), stop)?;
+                    post(&sub, &mut got, &ends, sim, Some((g, k)), stop)?;
                 }
                 for (&i, r) in block.iter().zip(got) {
                     res.sink.lane(i, &r)?;
@@ -371,19 +377,22 @@ pub fn execute_resumable(
                 // checkpoint after it (a kill mid-block loses the block)
                 let got = Mutex::new(vec![None; sub.len()]);
                 tally.capped_steps += run_cpu_each(&sub, &subs, sim, &prog, stop, &|j, t| {
+                    let end = t.end;
                     let r = to_rows(&sub[j], t.points, sim, false)?;
-                    got.lock().expect("no panic holds it")[j] = Some(r);
+                    got.lock().expect("no panic holds it")[j] = Some((r, end));
                     Ok(())
                 })?;
-                let got: Option<Vec<Vec<Row>>> = got
+                let got: Option<Vec<Finished>> = got
                     .into_inner()
                     .expect("no panic holds it")
                     .into_iter()
                     .collect();
-                let Some(mut got) = got else {
+                let Some(got) = got else {
                     return Err(crate::stop::Interrupted.into());
                 };
-                (res.post.expect("checked"))(&sub, &mut got, sim, None, stop)?;
+                let (mut got, ends): (Vec<Vec<Row>>, Vec<Option<Start<f64>>>) =
+                    got.into_iter().unzip();
+                (res.post.expect("checked"))(&sub, &mut got, &ends, sim, None, stop)?;
                 for (&i, r) in block.iter().zip(got) {
                     res.sink.lane(i, &r)?;
                     rows[i] = Some(r);
