@@ -15,7 +15,7 @@
 //!     cargo run --release --example orbit_cost -- configs/orbits_map.toml [gpu|cpu]
 
 use gearlube_gpu::config::{Simulation, load};
-use gearlube_gpu::engine::{Resumable, Row, execute_resumable};
+use gearlube_gpu::engine::execute_posted;
 use gearlube_gpu::gpu::Gpu;
 
 fn run(
@@ -24,15 +24,6 @@ fn run(
     gpu: Option<&Gpu>,
     orbits: bool,
 ) -> (f64, usize) {
-    let mut sink = |_: usize, _: &[Row]| Ok(());
-    let res = Resumable {
-        done: Default::default(),
-        block: usize::MAX,
-        sink: &mut sink,
-        keep_rows: true,
-        warn: &|_| {},
-        post: orbits.then_some(&gearlube_gpu::orbit::refine_rows as gearlube_gpu::engine::Post),
-    };
     let sim = Simulation {
         diag: gearlube_gpu::observe::Diagnostics {
             orbits,
@@ -40,7 +31,16 @@ fn run(
         },
         ..sim.clone()
     };
-    let out = execute_resumable(lanes, &sim, gpu, &|_, _| {}, &|| false, res).expect("run");
+    let out = execute_posted(
+        lanes,
+        &sim,
+        gpu,
+        &|_, _| {},
+        &|| false,
+        &|_| {},
+        gearlube_gpu::orbit::post_for(&sim),
+    )
+    .expect("run");
     let refined = out
         .rows
         .iter()

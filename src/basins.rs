@@ -126,26 +126,14 @@ pub fn run(
     let stop = crate::session::stop_flag();
     // with `[diagnostics] orbits` every start's orbit is refined, and the
     // census tells the attractors apart by them
-    let mut sink = |_: usize, _: &[engine::Row]| Ok(());
-    let res = engine::Resumable {
-        done: Default::default(),
-        block: usize::MAX,
-        sink: &mut sink,
-        keep_rows: true,
-        warn: &|w| eprintln!("warning: {w}"),
-        post: cfg
-            .sim
-            .diag
-            .orbits
-            .then_some(&crate::orbit::refine_rows as engine::Post),
-    };
-    let out = engine::execute_resumable(
+    let out = engine::execute_posted(
         &lanes,
         &cfg.sim,
         gpu.as_ref(),
         &|d, _| pb.set_position(d),
         &|| stop.load(Ordering::SeqCst),
-        res,
+        &|w| eprintln!("warning: {w}"),
+        crate::orbit::post_for(&cfg.sim),
     );
     pb.finish_and_clear();
     let out = out?;
@@ -197,13 +185,7 @@ pub fn run(
                     )
                 })
                 .unwrap_or_default();
-            let period = match r.diag.orbit {
-                Some(o) if o.converged && o.multipliers[0][0].hypot(o.multipliers[0][1]) < 1.0 => {
-                    o.period
-                }
-                Some(_) => 0,
-                None => r.diag.period,
-            };
+            let period = r.diag.orbit.map_or(r.diag.period, |o| o.motion_period());
             format!(
                 "{a}: ODTE {:.3} µm, {}{mu}, separated {:.0}%, basin {:.1}%",
                 r.m.odte * 1e6,

@@ -241,19 +241,15 @@ pub fn run(
         ..cfg.sim.clone()
     };
     // with `[diagnostics] orbits` the GPU's rows are refined as a grid's
-    let mut sink = |_: usize, _: &[engine::Row]| Ok(());
-    let res = engine::Resumable {
-        done: Default::default(),
-        block: usize::MAX,
-        sink: &mut sink,
-        keep_rows: true,
-        warn: &|w| eprintln!("warning: {w}"),
-        post: sim
-            .diag
-            .orbits
-            .then_some(&crate::orbit::refine_rows as engine::Post),
-    };
-    let out = engine::execute_resumable(&gpu_lanes, &sim, Some(&gpu), &|_, _| {}, &|| false, res)?;
+    let out = engine::execute_posted(
+        &gpu_lanes,
+        &sim,
+        Some(&gpu),
+        &|_, _| {},
+        &|| false,
+        &|w| eprintln!("warning: {w}"),
+        crate::orbit::post_for(&sim),
+    )?;
     let refs: Vec<Reference> = lanes.par_iter().map(|l| reference(&cfg, l)).collect();
     println!(
         "GPU ({}, {}, {} stepping, contact {}) against CPU RK45 f64 (rtol {REFERENCE_RTOL:e}); relative differences:",

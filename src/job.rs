@@ -172,11 +172,7 @@ impl Job<'_> {
             sink: &mut sink,
             keep_rows: stream.is_none(),
             warn: hooks.warn,
-            post: cfg
-                .sim
-                .diag
-                .orbits
-                .then_some(&crate::orbit::refine_rows as engine::Post),
+            post: crate::orbit::post_for(&cfg.sim),
         };
         let t_run = std::time::Instant::now();
         let out = engine::execute_resumable(

@@ -406,6 +406,14 @@ pub fn refine_with(
     Ok(orbits)
 }
 
+/// The pass a run with `[diagnostics] orbits` gives its blocks' rows
+/// (`refine_rows`), None without.
+pub fn post_for(sim: &Simulation) -> Option<crate::engine::Post<'static>> {
+    sim.diag
+        .orbits
+        .then_some(&refine_rows as crate::engine::Post)
+}
+
 /// The census's settle round: a member whose window found no period gets a
 /// second window from where the first ended (its state and phase, on the
 /// seam), and is grouped by that one. Lanes of one speed only (a census's).
@@ -504,13 +512,8 @@ pub fn refine_rows(
         let wn = seeds[i].lane.phys.derived().omega_n;
         let tol = (4.0 * o.residual / (1.0 - modulus(o.multipliers[0])).max(1e-6)).max(1e-9);
         let n = o.points.len();
-        let d = (1..n).filter(|d| n.is_multiple_of(*d)).find(|&d| {
-            (d..n).all(|k| {
-                let (a, b) = (o.points[k], o.points[k - d]);
-                (a[0] - b[0]).abs().max((a[1] - b[1]).abs() / wn) <= tol
-            })
-        });
-        if let Some(d) = d {
+        let d = crate::observe::poincare::repeat_divisor(&o.points, n, 1.0 / wn, tol);
+        if d < n {
             shorter.push(i);
             again.push(Seed {
                 x: o.x,

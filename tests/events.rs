@@ -195,40 +195,6 @@ fn stepped_outputs_are_bit_identical_to_before() {
 // 2.-3. accuracy against RK45
 // ---------------------------------------------------------------------------
 
-/// Impacting points (separated 10–70% of the time): every model, the film
-/// both ways (`film_in_contact`).
-fn impacting() -> Vec<Lane> {
-    let pt = |m: Model, rpm: f64, eta: f64, fic: bool| Lane {
-        phys: Physical {
-            viscosity: eta,
-            ..Physical::default()
-        },
-        opt: Options {
-            model: m,
-            film_in_contact: fic,
-            ..Options::default()
-        },
-        speeds: vec![rpm],
-        ..Lane::default()
-    };
-    vec![
-        pt(Model::DNF, 2011.0, 0.25, false),
-        pt(Model::DNF, 4507.0, 0.25, false),
-        pt(Model::DWF, 2011.0, 0.052, false),
-        pt(Model::DWF, 3989.0, 0.052, false),
-        pt(Model::MNF, 2011.0, 0.052, false),
-        pt(Model::MNF, 3989.0, 0.25, false),
-        pt(Model::MNF, 4507.0, 0.052, false),
-        pt(Model::MWF, 2011.0, 0.25, false),
-        pt(Model::MWF, 3989.0, 0.052, false),
-        pt(Model::MWF, 4507.0, 0.25, false),
-        pt(Model::MNF, 2011.0, 0.052, true),
-        pt(Model::MNF, 3989.0, 0.25, true),
-        pt(Model::MNF, 4507.0, 0.25, true),
-        pt(Model::MWF, 4507.0, 0.052, true),
-    ]
-}
-
 const WIN: Window = Window {
     discard: 20_000,
     average: 4_000,
@@ -271,7 +237,7 @@ fn period(pt: &Point<f64>, l: &Lane, floor: f64) -> u32 {
 /// rpm 0.052 Pa s, a period-4 section at rtol 1e-9).
 #[test]
 fn rk45_lands_on_its_events_and_agrees_with_a_tighter_solve() {
-    let lanes = impacting();
+    let lanes = common::impacting();
     let mut fails = vec![];
     for l in &lanes {
         let (a, sa) = rk45(l, 1e-9);
@@ -329,7 +295,7 @@ fn rk4(l: &Lane, events: ContactEvents, substeps: u32) -> Point<f64> {
 /// measured 4.3e-5).
 #[test]
 fn located_rk4_agrees_with_rk45_at_impacting_points() {
-    let lanes = impacting();
+    let lanes = common::impacting();
     assert!(lanes.len() >= 12);
     let refs: Vec<Point<f64>> = lanes.iter().map(|l| rk45(l, 1e-11).0).collect();
     let s = Simulation {
@@ -473,7 +439,7 @@ fn the_paper_config_is_period_one_everywhere() {
 /// (1e-8) is within 3% + 20 1/s of it at every one.
 #[test]
 fn the_exponent_does_not_depend_on_the_offset_where_the_flanks_impact() {
-    let lanes = impacting();
+    let lanes = common::impacting();
     let with = |d0: Option<f64>, precision| Simulation {
         discard: WIN.discard,
         average: WIN.average,

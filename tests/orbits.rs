@@ -25,7 +25,6 @@ use common::open_gpu;
 use gearlube_gpu::config::{Config, Simulation, parse_str};
 use gearlube_gpu::engine::{Integrated, Kernels, integrate};
 use gearlube_gpu::gpu::Gpu;
-use gearlube_gpu::model::{Model, Options, Physical};
 use gearlube_gpu::observe::poincare;
 use gearlube_gpu::orbit::{Newton, Orbit, Seed, refine, refine_with, rk45_round};
 use gearlube_gpu::schedule::{Lane, grid_lanes};
@@ -219,44 +218,9 @@ fn permanent_contact_orbits_obey_liouville() {
     }
 }
 
-/// Impacting points (separated 10–70% of the time): every model, the film
-/// both ways (`film_in_contact`); tests/events.rs holds their windows to
-/// RK45.
-fn impacting() -> Vec<Lane> {
-    let pt = |m: Model, rpm: f64, eta: f64, fic: bool| Lane {
-        phys: Physical {
-            viscosity: eta,
-            ..Physical::default()
-        },
-        opt: Options {
-            model: m,
-            film_in_contact: fic,
-            ..Options::default()
-        },
-        speeds: vec![rpm],
-        ..Lane::default()
-    };
-    vec![
-        pt(Model::DNF, 2011.0, 0.25, false),
-        pt(Model::DNF, 4507.0, 0.25, false),
-        pt(Model::DWF, 2011.0, 0.052, false),
-        pt(Model::DWF, 3989.0, 0.052, false),
-        pt(Model::MNF, 2011.0, 0.052, false),
-        pt(Model::MNF, 3989.0, 0.25, false),
-        pt(Model::MNF, 4507.0, 0.052, false),
-        pt(Model::MWF, 2011.0, 0.25, false),
-        pt(Model::MWF, 3989.0, 0.052, false),
-        pt(Model::MWF, 4507.0, 0.25, false),
-        pt(Model::MNF, 2011.0, 0.052, true),
-        pt(Model::MNF, 3989.0, 0.25, true),
-        pt(Model::MNF, 4507.0, 0.25, true),
-        pt(Model::MWF, 4507.0, 0.052, true),
-    ]
-}
-
 #[test]
 fn impacting_orbits_agree_with_rk45_shooting() {
-    let lanes = impacting();
+    let lanes = common::impacting();
     let sim = |precision: &str| {
         parse_str(
             &format!(
@@ -707,7 +671,7 @@ fn two_attractors_and_the_saddle_between_them() {
 /// the CPU path count the same attractors at 95% of the points or more.
 #[test]
 fn the_census_knows_attractors_by_their_orbits() {
-    use gearlube_gpu::engine::{Resumable, Row, execute_resumable};
+    use gearlube_gpu::engine::execute_posted;
     use gearlube_gpu::report::census::census;
     let text = std::fs::read_to_string(concat!(
         env!("CARGO_MANIFEST_DIR"),
@@ -729,22 +693,14 @@ fn the_census_knows_attractors_by_their_orbits() {
     assert_eq!(lanes.len(), 42 * 16);
     let mut counts = vec![];
     for on_gpu in [false, true] {
-        let mut sink = |_: usize, _: &[Row]| Ok(());
-        let res = Resumable {
-            done: Default::default(),
-            block: usize::MAX,
-            sink: &mut sink,
-            keep_rows: true,
-            warn: &|_| {},
-            post: Some(&gearlube_gpu::orbit::refine_rows),
-        };
-        let out = execute_resumable(
+        let out = execute_posted(
             &lanes,
             &cfg.sim,
             on_gpu.then(gpu),
             &|_, _| {},
             &|| false,
-            res,
+            &|_| {},
+            gearlube_gpu::orbit::post_for(&cfg.sim),
         )
         .expect("run");
         let points = census(&lanes, &out.rows);

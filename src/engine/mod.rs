@@ -102,6 +102,21 @@ pub struct OrbitCells {
     /// settled (its `period` 0) and whose period-1 orbit converged
     pub period: u32,
 }
+impl OrbitCells {
+    /// |μ1|
+    pub fn leading(&self) -> f64 {
+        self.multipliers[0][0].hypot(self.multipliers[0][1])
+    }
+    /// Converged, and inside the unit circle: an orbit a window can be on.
+    pub fn stable(&self) -> bool {
+        self.converged && self.leading() < 1.0
+    }
+    /// The period the row's motion has by its orbit: N where it is stable,
+    /// none (0) where it is not or did not converge.
+    pub fn motion_period(&self) -> u32 {
+        if self.stable() { self.period } else { 0 }
+    }
+}
 #[derive(Clone, Debug)]
 pub struct Row {
     pub m: Metrics<f64>,
@@ -303,6 +318,19 @@ pub fn execute_warned(
     stop: &(dyn Fn() -> bool + Sync),
     warn: &dyn Fn(&str),
 ) -> Result<Outcome> {
+    execute_posted(lanes, sim, gpu, progress, stop, warn, None)
+}
+/// `execute_warned` with `post` run over each block's rows before they are
+/// kept (`orbit::post_for`).
+pub fn execute_posted(
+    lanes: &[Lane],
+    sim: &Simulation,
+    gpu: Option<&Gpu>,
+    progress: Progress,
+    stop: &(dyn Fn() -> bool + Sync),
+    warn: &dyn Fn(&str),
+    post: Option<Post>,
+) -> Result<Outcome> {
     let mut sink = |_: usize, _: &[Row]| Ok(());
     let r = Resumable {
         done: HashMap::new(),
@@ -310,7 +338,7 @@ pub fn execute_warned(
         sink: &mut sink,
         keep_rows: true,
         warn,
-        post: None,
+        post,
     };
     execute_resumable(lanes, sim, gpu, progress, stop, r)
 }

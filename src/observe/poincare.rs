@@ -65,6 +65,22 @@ pub fn period_floor(f32_precision: bool, located: bool) -> f64 {
     }
 }
 
+/// The smallest divisor d of p with which the last p points repeat within
+/// `tol` (the larger of the DTE and rate·`inv_wn` differences), p where
+/// none does: a period-p orbit's own period.
+pub fn repeat_divisor(points: &[[f64; 2]], p: usize, inv_wn: f64, tol: f64) -> usize {
+    let pts = &points[points.len() - p..];
+    (1..p)
+        .filter(|d| p.is_multiple_of(*d))
+        .find(|&d| {
+            (d..p).all(|i| {
+                let (x, y) = (pts[i], pts[i - d]);
+                (x[0] - y[0]).abs().max((x[1] - y[1]).abs() * inv_wn) <= tol
+            })
+        })
+        .unwrap_or(p)
+}
+
 /// period (0: none up to P/2) and spread (max − min of the kept DTE
 /// deviations, m) of the kept points. The rate is compared as v / ω_n, a
 /// length like DTE.

@@ -49,8 +49,7 @@ pub const ORBIT_REFINED: f64 = 1e-9;
 /// How far a refined orbit's points can be from the exact orbit's (m).
 fn refined_error(r: &Row) -> f64 {
     r.diag.orbit.map_or(f64::INFINITY, |o| {
-        let m = o.multipliers[0][0].hypot(o.multipliers[0][1]);
-        o.residual / (1.0 - m).max(1e-6)
+        o.residual / (1.0 - o.leading()).max(1e-6)
     })
 }
 /// Non-periodic attractors: a chaotic window's statistics scatter from one
@@ -111,17 +110,8 @@ fn orbit_size(a: &[[f64; 2]], p: usize, inv_wn: f64) -> f64 {
 /// The smallest divisor d of the period p with which the orbit's last p
 /// points repeat within the census's orbit tolerance.
 fn orbit_period(a: &[[f64; 2]], p: usize, inv_wn: f64) -> usize {
-    let pts = &a[a.len() - p..];
     let tol = (ORBIT_REL * orbit_size(a, p, inv_wn)).max(ORBIT_ABS);
-    (1..p)
-        .filter(|d| p.is_multiple_of(*d))
-        .find(|&d| {
-            (d..p).all(|i| {
-                let (x, y) = (pts[i], pts[i - d]);
-                (x[0] - y[0]).abs().max((x[1] - y[1]).abs() * inv_wn) <= tol
-            })
-        })
-        .unwrap_or(p)
+    crate::observe::poincare::repeat_divisor(a, p, inv_wn, tol)
 }
 
 /// Whether two instances of one point are on the same attractor (above).
@@ -133,11 +123,7 @@ pub fn same_attractor(a: &Row, b: &Row, inv_wn: f64) -> bool {
     // a refined orbit: the row's own where it converged stable; a row whose
     // orbit came out unstable was not on it, and is grouped by its
     // statistics
-    let refined = |r: &Row| {
-        r.diag
-            .orbit
-            .map(|o| o.converged && o.multipliers[0][0].hypot(o.multipliers[0][1]) < 1.0)
-    };
+    let refined = |r: &Row| r.diag.orbit.map(|o| o.stable());
     if let (Some(ra), Some(rb)) = (refined(a), refined(b))
         && ra
         && rb

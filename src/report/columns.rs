@@ -213,15 +213,9 @@ pub fn cell(source: Source, lane: &Lane, k: usize, row: &Row) -> Cell {
         // and is stable: a window cannot stay on an unstable one (one that
         // looked periodic was a near-periodic stretch of something else)
         Source::Motion if ok => Cell::Owned(crate::observe::lyapunov::motion(
-            match row.diag.orbit {
-                Some(o)
-                    if !o.converged || o.multipliers[0][0].hypot(o.multipliers[0][1]) >= 1.0 =>
-                {
-                    0
-                }
-                Some(o) => o.period,
-                None => row.diag.period,
-            },
+            row.diag
+                .orbit
+                .map_or(row.diag.period, |o| o.motion_period()),
             row.diag.lyapunov,
         )),
         Source::Motion => Cell::Empty,
@@ -253,13 +247,11 @@ fn orbit_cell(f: OrbitField, row: &Row) -> Cell {
         OrbitField::Residual => Cell::Real(o.residual),
         OrbitField::Iterations => Cell::Int(o.iterations as u64),
         OrbitField::Multiplier(k, im) => refined(o.multipliers[k][im as usize]),
-        OrbitField::Stability if o.converged => {
-            Cell::Text(if o.multipliers[0][0].hypot(o.multipliers[0][1]) < 1.0 {
-                "stable"
-            } else {
-                "unstable"
-            })
-        }
+        OrbitField::Stability if o.converged => Cell::Text(if o.leading() < 1.0 {
+            "stable"
+        } else {
+            "unstable"
+        }),
         OrbitField::Stability => Cell::Empty,
         OrbitField::Floquet => refined(o.floquet),
     }

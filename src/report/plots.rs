@@ -744,7 +744,7 @@ pub fn sweep_plots(
                         Some(super::dynamics_plots::OrbitMark {
                             speed: sp,
                             dte: o.dte * 1e6,
-                            stable: o.multipliers[0][0].hypot(o.multipliers[0][1]) < 1.0,
+                            stable: o.leading() < 1.0,
                             multipliers: o.multipliers,
                         })
                     })

@@ -351,3 +351,38 @@ pub fn cpu_twin<R: Real>(
     )
     .0
 }
+
+/// Impacting points (separated 10–70% of the time): every model, the film
+/// both ways (`film_in_contact`): tests/events.rs holds their windows to RK45,
+/// tests/orbits.rs their orbits to RK45's shooting.
+pub fn impacting() -> Vec<gearlube_gpu::schedule::Lane> {
+    let pt = |m: Model, rpm: f64, eta: f64, fic: bool| gearlube_gpu::schedule::Lane {
+        phys: Physical {
+            viscosity: eta,
+            ..Physical::default()
+        },
+        opt: Options {
+            model: m,
+            film_in_contact: fic,
+            ..Options::default()
+        },
+        speeds: vec![rpm],
+        ..gearlube_gpu::schedule::Lane::default()
+    };
+    vec![
+        pt(Model::DNF, 2011.0, 0.25, false),
+        pt(Model::DNF, 4507.0, 0.25, false),
+        pt(Model::DWF, 2011.0, 0.052, false),
+        pt(Model::DWF, 3989.0, 0.052, false),
+        pt(Model::MNF, 2011.0, 0.052, false),
+        pt(Model::MNF, 3989.0, 0.25, false),
+        pt(Model::MNF, 4507.0, 0.052, false),
+        pt(Model::MWF, 2011.0, 0.25, false),
+        pt(Model::MWF, 3989.0, 0.052, false),
+        pt(Model::MWF, 4507.0, 0.25, false),
+        pt(Model::MNF, 2011.0, 0.052, true),
+        pt(Model::MNF, 3989.0, 0.25, true),
+        pt(Model::MNF, 4507.0, 0.25, true),
+        pt(Model::MWF, 4507.0, 0.052, true),
+    ]
+}
