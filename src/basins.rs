@@ -90,77 +90,63 @@ pub fn lanes(cfg: &Config, speed: f64, n: u32) -> Result<Vec<Lane>, Failure> {
     Ok(out)
 }
 
-#[allow(clippy::too_many_arguments)]
-pub fn run(
-    config: &Path,
+/// The starts of one operating point, checked: the lanes `compute` runs.
+pub fn prepare(
+    cfg: &mut Config,
     speed: f64,
     resolution: u32,
-    output: &Path,
-    backend: Backend,
-    adapter: Option<&str>,
     knobs: &crate::knobs::Knobs,
-    plot: bool,
-    force: bool,
-) -> Result<(), Failure> {
-    let mut cfg = config::load(config)?;
+) -> Result<Vec<Lane>, Failure> {
     if !(2..=MAX_RESOLUTION).contains(&resolution) {
         return Err(Failure::Config(ConfigError {
-            file: config.display().to_string(),
+            file: cfg.file.display().to_string(),
             key: "--resolution".into(),
             message: format!("{resolution} is not allowed: 2..={MAX_RESOLUTION} cells a side"),
         }));
     }
     cfg.sim.keep_orbit = true;
-    let lanes = lanes(&cfg, speed, resolution)?;
+    let lanes = lanes(cfg, speed, resolution)?;
     if !knobs.unsafe_chunk {
-        crate::engine::validate_chunk(&cfg, &lanes)?;
+        crate::engine::validate_chunk(cfg, &lanes)?;
     }
-    report::check_writable(output, force)?;
-    let png = output.with_extension("png");
-    if plot {
-        report::check_writable(&png, force)?;
-    }
-    let gpu = crate::session::open_backend_for(&cfg, backend, adapter, knobs)?;
-    let per = cfg.sim.samples_per_point();
-    let pb = crate::session::progress_bar(per * lanes.len() as u64, "basins");
-    let stop = crate::session::stop_flag();
+    Ok(lanes)
+}
+
+/// A finished basin run: every start's row, the census, a line per
+/// attractor.
+pub struct Basins {
+    pub lanes: Vec<Lane>,
+    pub out: engine::Outcome,
+    pub census: Vec<report::census::PointCensus>,
+    pub legend: Vec<String>,
+}
+
+/// Runs the starts of `prepare` and sorts them into attractors.
+#[allow(clippy::too_many_arguments)]
+pub fn compute(
+    cfg: &Config,
+    lanes: Vec<Lane>,
+    backend: Backend,
+    adapter: Option<&str>,
+    knobs: &crate::knobs::Knobs,
+    progress: engine::Progress,
+    stop: &(dyn Fn() -> bool + Sync),
+    warn: &dyn Fn(&str),
+) -> Result<Basins, Failure> {
+    let gpu = crate::session::open_backend_warned(cfg, backend, adapter, knobs, warn)?;
     // with `[diagnostics] orbits` every start's orbit is refined, and the
     // census tells the attractors apart by them
     let out = engine::execute_posted(
         &lanes,
         &cfg.sim,
         gpu.as_ref(),
-        &|d, _| pb.set_position(d),
-        &|| stop.load(Ordering::SeqCst),
-        &|w| eprintln!("warning: {w}"),
+        progress,
+        stop,
+        warn,
         crate::orbit::post_for(&cfg.sim),
-    );
-    pb.finish_and_clear();
-    let out = out?;
-    let census = report::census::census(&lanes, &out.rows);
-    let layout = report::csv_out::Layout::new(&[], false, &cfg.sim.diag, out.info.rows_f32());
-    report::write_atomic(
-        output,
-        &report::csv_out::render_all_starts(&lanes, &out.rows, &census, &layout)?,
     )?;
+    let census = report::census::census(&lanes, &out.rows);
     let c = &census[0];
-    let mut man = report::manifest::build(
-        &cfg,
-        "basins",
-        &output.display().to_string(),
-        lanes.len(),
-        lanes.len(),
-        &out.info,
-    );
-    man.rest.insert(
-        "basins".into(),
-        serde_json::json!({
-            "speed_rpm": speed,
-            "resolution": resolution,
-            "attractors": c.attractors.len(),
-        }),
-    );
-    report::write_manifest(output, &man)?;
     let legend: Vec<String> = c
         .attractors
         .iter()
@@ -195,6 +181,94 @@ pub fn run(
             )
         })
         .collect();
+    Ok(Basins {
+        lanes,
+        out,
+        census,
+        legend,
+    })
+}
+
+impl Basins {
+    /// Every start with its attractor (the CLI's CSV).
+    pub fn csv(&self, cfg: &Config) -> anyhow::Result<Vec<u8>> {
+        report::csv_out::render_all_starts(
+            &self.lanes,
+            &self.out.rows,
+            &self.census,
+            &self.layout(cfg),
+        )
+    }
+
+    pub fn layout<'a>(&self, cfg: &'a Config) -> report::csv_out::Layout<'a> {
+        report::csv_out::Layout::new(&[], false, &cfg.sim.diag, self.out.info.rows_f32())
+    }
+
+    pub fn manifest(
+        &self,
+        cfg: &Config,
+        speed: f64,
+        resolution: u32,
+        output: &str,
+    ) -> report::manifest::Manifest {
+        let mut man = report::manifest::build(
+            cfg,
+            "basins",
+            output,
+            self.lanes.len(),
+            self.lanes.len(),
+            &self.out.info,
+        );
+        man.rest.insert(
+            "basins".into(),
+            serde_json::json!({
+                "speed_rpm": speed,
+                "resolution": resolution,
+                "attractors": self.census[0].attractors.len(),
+            }),
+        );
+        man
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+pub fn run(
+    config: &Path,
+    speed: f64,
+    resolution: u32,
+    output: &Path,
+    backend: Backend,
+    adapter: Option<&str>,
+    knobs: &crate::knobs::Knobs,
+    plot: bool,
+    force: bool,
+) -> Result<(), Failure> {
+    let mut cfg = config::load(config)?;
+    let lanes = prepare(&mut cfg, speed, resolution, knobs)?;
+    report::check_writable(output, force)?;
+    let png = output.with_extension("png");
+    if plot {
+        report::check_writable(&png, force)?;
+    }
+    let per = cfg.sim.samples_per_point();
+    let pb = crate::session::progress_bar(per * lanes.len() as u64, "basins");
+    let stop = crate::session::stop_flag();
+    let b = compute(
+        &cfg,
+        lanes,
+        backend,
+        adapter,
+        knobs,
+        &|d, _| pb.set_position(d),
+        &|| stop.load(Ordering::SeqCst),
+        &|w| eprintln!("warning: {w}"),
+    );
+    pb.finish_and_clear();
+    let b = b?;
+    report::write_atomic(output, &b.csv(&cfg)?)?;
+    let man = b.manifest(&cfg, speed, resolution, &output.display().to_string());
+    report::write_manifest(output, &man)?;
+    let (c, lanes, legend) = (&b.census[0], &b.lanes, &b.legend);
     if plot {
         let (de, dv, _) = ranges(&cfg.starts, &lanes[0].phys);
         let dte_static = lanes[0].phys.derived().dte_static;
@@ -215,13 +289,13 @@ pub fn run(
         )?;
         eprintln!("plot: {}", png.display());
     }
-    for l in &legend {
+    for l in legend {
         eprintln!("  {l}");
     }
     eprintln!(
         "{} starts at {speed} rpm {} -> {} ({} attractors)",
         lanes.len(),
-        out.info.summary(),
+        b.out.info.summary(),
         output.display(),
         c.attractors.len()
     );

@@ -210,24 +210,66 @@ fn reference(cfg: &Config, lane: &Lane) -> Reference {
     }
 }
 
-pub fn run(
-    path: &Path,
+/// One sampled instance, GPU against the reference.
+#[derive(Clone, Debug)]
+pub struct Sample {
+    pub model: &'static str,
+    pub speed_rpm: f64,
+    pub viscosity: f64,
+    /// the extra swept parameters, in `extra_columns` order
+    pub extra: Vec<f64>,
+    /// None: an instance diverged on one side (GPU status, CPU status)
+    pub compared: Result<Compared, (String, u32)>,
+}
+
+/// The two sides of a sample where both finished.
+#[derive(Clone, Debug)]
+pub struct Compared {
+    /// relative differences, in `TOLERANCES` order
+    pub diffs: [f64; 6],
+    pub gpu_motion: String,
+    pub gpu_exponent: f64,
+    pub reference_motion: String,
+    pub reference_exponent: f64,
+    pub chaotic: bool,
+    /// a periodic reference whose period or exponent the GPU missed
+    pub motion_differs: bool,
+}
+
+/// What `check` measured and decided.
+pub struct Comparison {
+    /// the header line: adapter, precision, stepping, contact events
+    pub title: String,
+    pub extra: Vec<&'static str>,
+    pub samples: Vec<Sample>,
+    /// the worst difference per metric, (periodic, chaotic)
+    pub worst: [[f64; 6]; 2],
+    /// `[diagnostics] orbits`: the orbit table's lines
+    pub orbit_lines: Vec<String>,
+    /// why it failed; empty: all within tolerance
+    pub failures: Vec<String>,
+    motion_fails: usize,
+}
+
+/// The sample on the GPU and on the reference, compared (nothing printed).
+pub fn compare(
+    cfg: &Config,
     samples: usize,
     adapter: Option<&str>,
     knobs: &Knobs,
-) -> Result<(), Failure> {
-    let cfg = config::load(path)?;
-    let all = crate::schedule::grid_lanes(&cfg)?;
+    warn: &dyn Fn(&str),
+) -> Result<Comparison, Failure> {
+    let all = crate::schedule::grid_lanes(cfg)?;
     if !knobs.unsafe_chunk {
-        crate::engine::validate_chunk(&cfg, &all)?;
+        crate::engine::validate_chunk(cfg, &all)?;
     }
     let axes = cfg.grid.as_deref().unwrap_or(&[]);
     let lanes: Vec<Lane> = stratified(axes, all.len(), samples.max(1))
         .into_iter()
         .map(|i| all[i].clone())
         .collect();
-    let gpu =
-        crate::session::open_backend_for(&cfg, Backend::Gpu, adapter, knobs)?.expect("gpu backend");
+    let gpu = crate::session::open_backend_warned(cfg, Backend::Gpu, adapter, knobs, warn)?
+        .expect("gpu backend");
     let mut gpu_lanes = lanes.clone();
     skew(&mut gpu_lanes, knobs)?;
     // a section and the exponent on the GPU too, to hold its periods and
@@ -247,11 +289,11 @@ pub fn run(
         Some(&gpu),
         &|_, _| {},
         &|| false,
-        &|w| eprintln!("warning: {w}"),
+        warn,
         crate::orbit::post_for(&sim),
     )?;
-    let refs: Vec<Reference> = lanes.par_iter().map(|l| reference(&cfg, l)).collect();
-    println!(
+    let refs: Vec<Reference> = lanes.par_iter().map(|l| reference(cfg, l)).collect();
+    let title = format!(
         "GPU ({}, {}, {} stepping, contact {}) against CPU RK45 f64 (rtol {REFERENCE_RTOL:e}); relative differences:",
         gpu.desc.name,
         out.info.precision,
@@ -259,59 +301,48 @@ pub fn run(
         cfg.sim.contact_events.name()
     );
     let extra = crate::schedule::extra_columns(axes);
-    print!("{:>6} {:>9} {:>10}", "model", "rpm", "viscosity");
-    for k in &extra {
-        print!(" {k:>12}");
-    }
-    for (name, _) in TOLERANCES {
-        print!(" {name:>10}");
-    }
-    println!("  GPU motion (1/s) | reference motion (1/s)");
     let mut worst = [[0.0f64; 6]; 2];
     let mut bad_status = false;
-    let mut n_chaotic = 0;
     let mut motion_fails: Vec<String> = vec![];
+    let mut table = vec![];
     for (i, lane) in lanes.iter().enumerate() {
         let row = &out.rows[i][0];
         let r = &refs[i];
-        print!(
-            "{:>6} {:>9} {:>10}",
-            lane.opt.model.name(),
-            lane.speeds[0],
-            lane.phys.viscosity
-        );
-        for k in &extra {
-            let spec = config::param_spec(k).expect("a parameter");
-            print!(" {:>12}", *(spec.field)(&mut lane.phys.clone()));
-        }
+        let mut sample = Sample {
+            model: lane.opt.model.name(),
+            speed_rpm: lane.speeds[0],
+            viscosity: lane.phys.viscosity,
+            extra: extra
+                .iter()
+                .map(|k| {
+                    let spec = config::param_spec(k).expect("a parameter");
+                    *(spec.field)(&mut lane.phys.clone())
+                })
+                .collect(),
+            compared: Err((row.status.name().to_string(), r.m.status)),
+        };
         if row.status != Status::Ok || r.m.status != crate::observe::moments::STATUS_OK {
-            println!(
-                "  not comparable: GPU {} / CPU status {}",
-                row.status.name(),
-                r.m.status
-            );
             bad_status = true;
+            table.push(sample);
             continue;
         }
         let class = motion(r.period, Some(r.exponent));
         let chaotic = class == "chaotic";
-        n_chaotic += chaotic as usize;
+        let mut diffs = [0.0; 6];
         for (j, (name, _)) in TOLERANCES.iter().enumerate() {
             let (a, b) = (get(&row.m, name), get(&r.m, name));
             let d = (a - b).abs() / b.abs().max(1e-300);
             worst[chaotic as usize][j] = worst[chaotic as usize][j].max(d);
-            print!(" {d:>10.2e}");
+            diffs[j] = d;
         }
         let gx = row.diag.lyapunov.unwrap_or(f64::NAN);
         let gclass = motion(row.diag.period, row.diag.lyapunov);
         // a periodic reference: its period and exponent, as strictly at
         // impacting points as where the flanks stay in contact
-        let mut mark = "";
-        if r.period > 0
+        let differs = r.period > 0
             && (row.diag.period != r.period
-                || !((gx - r.exponent).abs() <= EXPONENT_REL * r.exponent.abs() + EXPONENT_ABS))
-        {
-            mark = " !";
+                || !((gx - r.exponent).abs() <= EXPONENT_REL * r.exponent.abs() + EXPONENT_ABS));
+        if differs {
             motion_fails.push(format!(
                 "{} {} rpm: {gclass} ({gx:.0} 1/s) where the reference is {class} ({:.0} 1/s)",
                 lane.opt.model.name(),
@@ -319,28 +350,20 @@ pub fn run(
                 r.exponent
             ));
         }
-        println!(
-            "  {gclass} ({gx:.0}) | {class} ({:.0}){}{mark}",
-            r.exponent,
-            if chaotic { " *" } else { "" }
-        );
-    }
-    let pad = 27 + 13 * extra.len();
-    print!("{:>pad$}", "tolerance");
-    for (_, t) in TOLERANCES {
-        print!(" {t:>10.1e}");
-    }
-    println!();
-    if n_chaotic > 0 {
-        print!("{:>pad$}", "* chaotic: statistics");
-        for (_, t) in CHAOTIC {
-            print!(" {t:>10.1e}");
-        }
-        println!();
+        sample.compared = Ok(Compared {
+            diffs,
+            gpu_motion: gclass,
+            gpu_exponent: gx,
+            reference_motion: class,
+            reference_exponent: r.exponent,
+            chaotic,
+            motion_differs: differs,
+        });
+        table.push(sample);
     }
     let mut fails: Vec<String> = vec![];
-    for (k, table) in [TOLERANCES, CHAOTIC].iter().enumerate() {
-        for (j, (n, t)) in table.iter().enumerate() {
+    for (k, tol) in [TOLERANCES, CHAOTIC].iter().enumerate() {
+        for (j, (n, t)) in tol.iter().enumerate() {
             if !(worst[k][j] <= *t) {
                 fails.push(format!(
                     "{n} {:.2e} > {t:.1e}{}",
@@ -350,14 +373,11 @@ pub fn run(
             }
         }
     }
+    let mut orbit_lines = vec![];
     if sim.diag.orbits {
-        fails.extend(compare_orbits(&cfg, &lanes, &out.rows));
+        fails.extend(compare_orbits(cfg, &lanes, &out.rows, &mut orbit_lines));
     }
     if !motion_fails.is_empty() {
-        println!(
-            "! periodic reference: period or exponent (tolerance {:.0}% + {EXPONENT_ABS} 1/s) differ",
-            EXPONENT_REL * 100.0
-        );
         fails.push(format!(
             "{} periodic points differ in period or exponent: {}",
             motion_fails.len(),
@@ -367,11 +387,160 @@ pub fn run(
     if bad_status {
         fails.push("an instance diverged on one side".into());
     }
-    if fails.is_empty() {
-        println!("all within tolerance");
+    Ok(Comparison {
+        title,
+        extra,
+        samples: table,
+        worst,
+        orbit_lines,
+        failures: fails,
+        motion_fails: motion_fails.len(),
+    })
+}
+
+impl Comparison {
+    /// The table as the CLI prints it.
+    pub fn print(&self) {
+        println!("{}", self.title);
+        print!("{:>6} {:>9} {:>10}", "model", "rpm", "viscosity");
+        for k in &self.extra {
+            print!(" {k:>12}");
+        }
+        for (name, _) in TOLERANCES {
+            print!(" {name:>10}");
+        }
+        println!("  GPU motion (1/s) | reference motion (1/s)");
+        let mut n_chaotic = 0;
+        for s in &self.samples {
+            print!("{:>6} {:>9} {:>10}", s.model, s.speed_rpm, s.viscosity);
+            for x in &s.extra {
+                print!(" {x:>12}");
+            }
+            let c = match &s.compared {
+                Err((g, c)) => {
+                    println!("  not comparable: GPU {g} / CPU status {c}");
+                    continue;
+                }
+                Ok(c) => c,
+            };
+            n_chaotic += c.chaotic as usize;
+            for d in c.diffs {
+                print!(" {d:>10.2e}");
+            }
+            println!(
+                "  {} ({:.0}) | {} ({:.0}){}{}",
+                c.gpu_motion,
+                c.gpu_exponent,
+                c.reference_motion,
+                c.reference_exponent,
+                if c.chaotic { " *" } else { "" },
+                if c.motion_differs { " !" } else { "" }
+            );
+        }
+        let pad = 27 + 13 * self.extra.len();
+        print!("{:>pad$}", "tolerance");
+        for (_, t) in TOLERANCES {
+            print!(" {t:>10.1e}");
+        }
+        println!();
+        if n_chaotic > 0 {
+            print!("{:>pad$}", "* chaotic: statistics");
+            for (_, t) in CHAOTIC {
+                print!(" {t:>10.1e}");
+            }
+            println!();
+        }
+        for l in &self.orbit_lines {
+            println!("{l}");
+        }
+        if self.motion_fails > 0 {
+            println!(
+                "! periodic reference: period or exponent (tolerance {:.0}% + {EXPONENT_ABS} 1/s) differ",
+                EXPONENT_REL * 100.0
+            );
+        }
+        if self.failures.is_empty() {
+            println!("all within tolerance");
+        }
+    }
+
+    /// The table as CSV: a row per sample, its axes, the differences, the
+    /// two motions and exponents, `chaotic`, `within` (every difference
+    /// within its tolerance, the motion where the reference is periodic).
+    pub fn csv(&self) -> anyhow::Result<Vec<u8>> {
+        let mut w = csv::Writer::from_writer(vec![]);
+        let mut h: Vec<String> = ["model", "speed_rpm", "viscosity"]
+            .map(String::from)
+            .to_vec();
+        h.extend(self.extra.iter().map(|k| k.to_string()));
+        h.extend(TOLERANCES.iter().map(|(n, _)| format!("{n}_rel_diff")));
+        h.extend(
+            [
+                "gpu_motion",
+                "gpu_exponent",
+                "reference_motion",
+                "reference_exponent",
+                "chaotic",
+                "within",
+                "not_comparable",
+            ]
+            .map(String::from),
+        );
+        w.write_record(&h)?;
+        for s in &self.samples {
+            let mut r: Vec<String> = vec![
+                s.model.to_string(),
+                format!("{}", s.speed_rpm),
+                format!("{}", s.viscosity),
+            ];
+            r.extend(s.extra.iter().map(|x| format!("{x}")));
+            match &s.compared {
+                Ok(c) => {
+                    let tol = if c.chaotic { CHAOTIC } else { TOLERANCES };
+                    let within =
+                        !c.motion_differs && c.diffs.iter().zip(tol).all(|(d, (_, t))| *d <= t);
+                    r.extend(c.diffs.iter().map(|d| format!("{d:e}")));
+                    r.extend([
+                        c.gpu_motion.clone(),
+                        format!("{:e}", c.gpu_exponent),
+                        c.reference_motion.clone(),
+                        format!("{:e}", c.reference_exponent),
+                        c.chaotic.to_string(),
+                        within.to_string(),
+                        String::new(),
+                    ]);
+                }
+                Err((g, c)) => {
+                    r.extend((0..6).map(|_| String::new()));
+                    r.extend(
+                        ["", "", "", "", "", "false"]
+                            .map(String::from)
+                            .into_iter()
+                            .chain([format!("GPU {g} / CPU status {c}")]),
+                    );
+                }
+            }
+            w.write_record(&r)?;
+        }
+        Ok(w.into_inner()?)
+    }
+}
+
+pub fn run(
+    path: &Path,
+    samples: usize,
+    adapter: Option<&str>,
+    knobs: &Knobs,
+) -> Result<(), Failure> {
+    let cfg = config::load(path)?;
+    let c = compare(&cfg, samples, adapter, knobs, &|w| {
+        eprintln!("warning: {w}")
+    })?;
+    c.print();
+    if c.failures.is_empty() {
         Ok(())
     } else {
-        Err(Failure::Check(fails.join(", ")))
+        Err(Failure::Check(c.failures.join(", ")))
     }
 }
 
@@ -379,7 +548,12 @@ pub fn run(
 /// shooting from the GPU's fixed points (the reference's map is the flow's
 /// to its tolerance); a table, and the failures beyond `ORBIT_X` and
 /// `ORBIT_MU`.
-fn compare_orbits(cfg: &Config, lanes: &[Lane], rows: &[Vec<engine::Row>]) -> Vec<String> {
+fn compare_orbits(
+    cfg: &Config,
+    lanes: &[Lane],
+    rows: &[Vec<engine::Row>],
+    lines: &mut Vec<String>,
+) -> Vec<String> {
     use crate::orbit::{Newton, Seed, refine_with, rk45_round};
     let mut seeds = vec![];
     let mut which = vec![];
@@ -394,11 +568,11 @@ fn compare_orbits(cfg: &Config, lanes: &[Lane], rows: &[Vec<engine::Row>]) -> Ve
             which.push((i, o));
         }
     }
-    println!(
+    lines.push(format!(
         "orbits: {} of {} refined on the GPU; against RK45's shooting (rtol {REFERENCE_RTOL:e}) from their fixed points:",
         seeds.len(),
         lanes.len()
-    );
+    ));
     let reference = match refine_with(
         &seeds,
         &cfg.sim,
@@ -422,10 +596,10 @@ fn compare_orbits(cfg: &Config, lanes: &[Lane], rows: &[Vec<engine::Row>]) -> Ve
             l.phys.viscosity
         );
         if !r.converged {
-            println!(
+            lines.push(format!(
                 "{what:>32}: period {}, the reference did not converge (|F| {:.1e})",
                 g.period, r.residual
-            );
+            ));
             fails.push(format!("{what}: the reference's orbit did not converge"));
             continue;
         }
@@ -445,20 +619,20 @@ fn compare_orbits(cfg: &Config, lanes: &[Lane], rows: &[Vec<engine::Row>]) -> Ve
         } else {
             " !"
         };
-        println!(
+        lines.push(format!(
             "{what:>32}: period {}, |dx| {dx:.2e} m, |dmu| {dmu:.2e} (GPU mu1 {:.4}{:+.4}i, reference {:.4}{:+.4}i){mark}",
             g.period,
             g.multipliers[0][0],
             g.multipliers[0][1],
             r.multipliers[0][0],
             r.multipliers[0][1]
-        );
+        ));
         if !mark.is_empty() {
             fails.push(format!("{what}: orbit |dx| {dx:.2e} m, |dmu| {dmu:.2e}"));
         }
     }
-    println!(
+    lines.push(format!(
         "orbits: worst |dx| {wx:.2e} m (tolerance {ORBIT_X:.0e}), |dmu| {wmu:.2e} (tolerance {ORBIT_MU})"
-    );
+    ));
     fails
 }

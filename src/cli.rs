@@ -305,7 +305,7 @@ fn run_job(
     let j = crate::job::Job {
         cfg,
         command,
-        output,
+        output: Some(output),
         backend: b.backend,
         adapter: b.adapter.as_deref(),
         knobs: &b.knobs,
@@ -315,6 +315,7 @@ fn run_job(
         block: job.block,
         group,
         stream,
+        frame: None,
     };
     let done = j.run(
         lanes,
@@ -366,11 +367,7 @@ fn grid(
     let k = cfg.starts.count as usize;
     let census = k > 1;
     if all_starts && !census {
-        return Err(Failure::Config(config::ConfigError {
-            file: cfg.file.display().to_string(),
-            key: "[starts] count".into(),
-            message: "--all-starts needs more than one start per operating point".into(),
-        }));
+        return Err(crate::api::all_starts_error(&cfg));
     }
     cfg.sim.keep_orbit = census;
     // rows straight to the file as blocks finish, unless something after
@@ -412,22 +409,10 @@ fn grid(
     }
     let mut census_rows = None;
     if census {
-        let t0 = std::time::Instant::now();
-        let c = report::census::census(&lanes, &out.rows);
-        let classify_s = t0.elapsed().as_secs_f64();
         let layout =
             report::csv_out::Layout::new(&extra, false, &cfg.sim.diag, out.info.rows_f32());
-        let (bytes, rows) = if all_starts {
-            (
-                report::csv_out::render_all_starts(&lanes, &out.rows, &c, &layout)?,
-                lanes.len(),
-            )
-        } else {
-            (
-                report::csv_out::render_census(&lanes, &out.rows, &c, &layout)?,
-                c.iter().map(|p| p.attractors.len()).sum(),
-            )
-        };
+        let (bytes, c, rows, json) =
+            crate::api::census_csv(&lanes, &out.rows, k, all_starts, &layout)?;
         report::write_atomic(output, &bytes)?;
         if job.poincare {
             report::write_atomic(
@@ -436,13 +421,7 @@ fn grid(
             )?;
         }
         man.rows = rows as u64;
-        man.rest.insert("census".into(), serde_json::json!({
-            "starts_per_point": k,
-            "points": c.len(),
-            "attractors": c.iter().map(|p| p.attractors.len()).sum::<usize>(),
-            "classification_s": classify_s,
-            "rows": if all_starts { "every instance (--all-starts)" } else { "one per (point, attractor)" },
-        }));
+        man.rest.insert("census".into(), json);
         census_rows = Some(c);
     } else if !streamed {
         write_rows(&cfg, output, &lanes, &out, &extra, false, job)?;

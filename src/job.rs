@@ -28,7 +28,10 @@ pub struct Job<'a> {
     pub cfg: &'a config::Config,
     /// "grid" or "sweep" (the manifest's, the checkpoint's identity)
     pub command: &'a str,
-    pub output: &'a Path,
+    /// where the rows go, with the checkpoint beside it; None: the rows
+    /// stay in memory (`frame` or the outcome) and nothing is checkpointed
+    /// (no resume, no shards)
+    pub output: Option<&'a Path>,
     pub backend: Backend,
     pub adapter: Option<&'a str>,
     pub knobs: &'a Knobs,
@@ -45,6 +48,10 @@ pub struct Job<'a> {
     /// the extra columns of a rows file written to `output` while the run
     /// goes (report::stream), and its format; the outcome then holds no rows
     pub stream: Option<(&'a [&'static str], report::stream::Format)>,
+    /// the rows as columns (`report::frame`) built block by block while
+    /// the run goes, with these extra columns; the outcome then holds no
+    /// rows
+    pub frame: Option<&'a [&'static str]>,
 }
 
 /// How a job shows itself and when it stops.
@@ -62,6 +69,8 @@ pub struct Done {
     pub lanes: Vec<Lane>,
     pub outcome: engine::Outcome,
     pub manifest: Manifest,
+    /// the rows as columns, when the job asked for them
+    pub frame: Option<report::frame::Frame>,
 }
 
 impl Job<'_> {
@@ -99,21 +108,30 @@ impl Job<'_> {
                 }
             ),
         );
-        let ck_path = report::checkpoint::path_for(output);
-        let (mut ck, mut done) = if self.resume {
-            report::checkpoint::Checkpoint::resume(output, hash, lanes.len())?
-        } else {
-            if ck_path.exists() && !force {
-                return Err(Failure::Run(anyhow::anyhow!(
-                    "{} holds an interrupted run; pass --resume to continue it or --force to start over",
-                    ck_path.display()
-                )));
+        let ck_path = output.map(report::checkpoint::path_for);
+        let (mut ck, mut done) = match (output, &ck_path) {
+            (Some(output), _) if self.resume => {
+                let (ck, done) = report::checkpoint::Checkpoint::resume(output, hash, lanes.len())?;
+                (Some(ck), done)
             }
-            report::check_writable(output, force)?;
-            (
-                report::checkpoint::Checkpoint::create(output, hash, lanes.len())?,
-                Default::default(),
-            )
+            (Some(output), Some(ck_path)) => {
+                if ck_path.exists() && !force {
+                    return Err(Failure::Run(anyhow::anyhow!(
+                        "{} holds an interrupted run; pass --resume to continue it or --force to start over",
+                        ck_path.display()
+                    )));
+                }
+                report::check_writable(output, force)?;
+                (
+                    Some(report::checkpoint::Checkpoint::create(
+                        output,
+                        hash,
+                        lanes.len(),
+                    )?),
+                    Default::default(),
+                )
+            }
+            _ => (None, Default::default()),
         };
         let t_backend = std::time::Instant::now();
         let gpu = crate::session::open_backend_warned(
@@ -139,38 +157,42 @@ impl Job<'_> {
         };
         let backend_s = t_backend.elapsed().as_secs_f64();
         let layout = report::csv_out::Layout::new(
-            stream.map(|s| s.0).unwrap_or(&[]),
+            stream.map(|s| s.0).or(self.frame).unwrap_or(&[]),
             false,
             &cfg.sim.diag,
             gpu.is_some() && cfg.sim.precision == config::Precision::F32,
         );
         // streamed: the kept lanes go to the writer, the engine only learns
         // which they are
-        let mut rows_out = match stream {
-            Some((_, format)) => {
+        let mut rows_out = match (stream, output) {
+            (Some((_, format)), Some(output)) => {
                 let kept: std::collections::HashMap<usize, Vec<engine::Row>> =
                     std::mem::take(&mut done);
                 done = kept.keys().map(|&i| (i, Vec::new())).collect();
                 Some(report::stream::RowStream::create(
                     output,
                     lanes.len(),
-                    layout,
+                    layout.clone(),
                     kept,
                     format,
                 )?)
             }
-            None => None,
+            _ => None,
         };
+        let mut frame = self
+            .frame
+            .map(|_| report::frame::Frame::for_layout(&layout));
         let mut sink = Sinks {
-            ck: &mut ck,
+            ck: ck.as_mut(),
             rows: rows_out.as_mut(),
+            frame: frame.as_mut().map(|f| (f, &layout)),
             lanes: &lanes,
         };
         let res = engine::Resumable {
             done,
             block: self.block.div_ceil(group) * group,
             sink: &mut sink,
-            keep_rows: stream.is_none(),
+            keep_rows: stream.is_none() && self.frame.is_none(),
             warn: hooks.warn,
             post: crate::orbit::post_for(&cfg.sim),
         };
@@ -191,7 +213,12 @@ impl Job<'_> {
         let out = match out {
             Ok(o) => o,
             Err(e) => {
-                ck.sync().ok();
+                let Some(ck_path) = ck_path else {
+                    return Err(Failure::Run(e));
+                };
+                if let Some(ck) = ck.as_mut() {
+                    ck.sync().ok();
+                }
                 let interrupted = e.downcast_ref::<crate::stop::Interrupted>().is_some();
                 return Err(Failure::Run(if interrupted {
                     // the context keeps the typed error underneath for the exit status
@@ -214,6 +241,19 @@ impl Job<'_> {
                 w.finish(&lanes)?;
                 n
             }
+            None if frame.is_some() => {
+                let f = frame.as_ref().expect("a frame");
+                let not_ok = match f.column("status") {
+                    Some(report::frame::Values::Text {
+                        codes, categories, ..
+                    }) => codes
+                        .iter()
+                        .filter(|&&c| c < 0 || categories[c as usize] != "ok")
+                        .count() as u64,
+                    _ => 0,
+                };
+                (f.rows(), not_ok)
+            }
             None => (
                 out.rows.iter().map(|r| r.len()).sum(),
                 out.rows
@@ -227,7 +267,7 @@ impl Job<'_> {
         let mut man = report::manifest::build(
             cfg,
             command,
-            &output.display().to_string(),
+            &output.map_or("(in memory)".into(), |o| o.display().to_string()),
             lanes.len(),
             rows,
             &out.info,
@@ -254,23 +294,40 @@ impl Job<'_> {
             lanes,
             outcome: out,
             manifest: man,
+            frame,
         })
     }
 }
 
 /// The checkpoint (each lane) and, when streamed, the rows CSV (each block).
 struct Sinks<'c, 'w> {
-    ck: &'c mut report::checkpoint::Checkpoint,
+    ck: Option<&'c mut report::checkpoint::Checkpoint>,
     rows: Option<&'c mut report::stream::RowStream<'w>>,
+    /// the columns in memory, and their layout
+    frame: Option<(
+        &'c mut report::frame::Frame,
+        &'c report::csv_out::Layout<'w>,
+    )>,
     lanes: &'c [Lane],
 }
 
 impl engine::LaneSink for Sinks<'_, '_> {
     fn lane(&mut self, i: usize, rows: &[engine::Row]) -> anyhow::Result<()> {
-        self.ck.append(i, rows)
+        match self.ck.as_mut() {
+            Some(ck) => ck.append(i, rows),
+            None => Ok(()),
+        }
     }
     fn block(&mut self, lanes: &[usize], rows: &[&[engine::Row]]) -> anyhow::Result<()> {
-        self.ck.sync()?;
+        if let Some(ck) = self.ck.as_mut() {
+            ck.sync()?;
+        }
+        // without a checkpoint every block is run, in lane order
+        if let Some((f, layout)) = self.frame.as_mut() {
+            let items: Vec<(usize, &[engine::Row])> =
+                lanes.iter().copied().zip(rows.iter().copied()).collect();
+            f.push(self.lanes, &items, layout);
+        }
         match self.rows.as_mut() {
             Some(w) => w.block(self.lanes, lanes, rows),
             None => Ok(()),

@@ -9,6 +9,7 @@
 // step control must reject NaN, which `x <= 0.0` would let through.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod api;
 pub mod basins;
 pub mod bench;
 pub mod check;

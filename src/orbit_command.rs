@@ -89,25 +89,26 @@ fn describe(z: [f64; 2]) -> String {
     }
 }
 
-pub fn run(r: &Request) -> Result<(), Failure> {
-    let cfg = config::load(r.config)?;
+/// The operating point's lane, checked: mesh-locked stepping, a speed, a
+/// period.
+pub fn point(cfg: &config::Config, speed: f64, period: Option<u32>) -> Result<Lane, Failure> {
     if cfg.sim.stepping != Stepping::MeshLocked {
         return Err(config_error(
-            &cfg,
+            cfg,
             "[simulation] stepping",
             "the orbit command needs \"mesh-locked\": an orbit is a fixed point of the map at mesh phase 0, a step boundary only when the steps are locked to the mesh cycle".into(),
         ));
     }
-    if !(r.speed > 0.0 && r.speed.is_finite()) {
+    if !(speed > 0.0 && speed.is_finite()) {
         return Err(config_error(
-            &cfg,
+            cfg,
             "--speed",
-            format!("{} is not a speed (rpm > 0)", r.speed),
+            format!("{} is not a speed (rpm > 0)", speed),
         ));
     }
-    if r.period == Some(0) {
+    if period == Some(0) {
         return Err(config_error(
-            &cfg,
+            cfg,
             "--period",
             "0 is not a period: 1 or more mesh cycles".into(),
         ));
@@ -115,16 +116,47 @@ pub fn run(r: &Request) -> Result<(), Failure> {
     let lane = Lane {
         phys: cfg.phys.clone(),
         opt: cfg.opt,
-        speeds: vec![r.speed],
+        speeds: vec![speed],
         ..Lane::default()
     };
-    crate::config::validate_instance(&cfg, &lane.phys, Some(r.speed))?;
-    report::check_writable(r.output, r.force)?;
-    let png = report::sibling(r.output, "_phase.png");
-    if r.plot {
-        report::check_writable(&png, r.force)?;
-    }
-    let gpu = crate::session::open_backend_for(&cfg, r.backend, r.adapter, r.knobs)?;
+    crate::config::validate_instance(cfg, &lane.phys, Some(speed))?;
+    Ok(lane)
+}
+
+/// A refined orbit: its guess, the result, and one period of its trace.
+pub struct Found {
+    pub lane: Lane,
+    pub speed: f64,
+    pub o: Orbit,
+    pub period: u32,
+    /// where the guess came from
+    pub from: String,
+    /// the guess (deviation from static DTE, rate)
+    pub x: [f64; 2],
+    /// what ran the maps
+    pub backend: String,
+    pub newton: Newton,
+    /// (t, DTE, rate) from the fixed point, one period
+    pub rows: Vec<[f64; 3]>,
+    pub substeps: u32,
+    pub wall_s: f64,
+}
+
+/// Refines the orbit of `lane` from `start` (DTE, rate), or from the
+/// window's last section point.
+#[allow(clippy::too_many_arguments)]
+pub fn compute(
+    cfg: &config::Config,
+    lane: Lane,
+    start: Option<(f64, f64)>,
+    period: Option<u32>,
+    backend: Backend,
+    adapter: Option<&str>,
+    knobs: &crate::knobs::Knobs,
+    warn: &dyn Fn(&str),
+) -> Result<Found, Failure> {
+    let speed = lane.speeds[0];
+    let gpu = crate::session::open_backend_warned(cfg, backend, adapter, knobs, warn)?;
     let kernels = match &gpu {
         Some(g) => Some(Kernels::new(g, cfg.sim.precision).map_err(Failure::Run)?),
         None => None,
@@ -133,10 +165,10 @@ pub fn run(r: &Request) -> Result<(), Failure> {
     let derived = lane.phys.derived();
     let t0 = std::time::Instant::now();
     // the guess
-    let (x, period, from) = match r.start {
+    let (x, period, from) = match start {
         Some((dte, rate)) => (
             [dte - derived.dte_static, rate],
-            r.period.unwrap_or(1),
+            period.unwrap_or(1),
             "--start".to_string(),
         ),
         None => {
@@ -152,13 +184,13 @@ pub fn run(r: &Request) -> Result<(), Failure> {
             } = engine::integrate(std::slice::from_ref(&lane), &sim, g, &|_, _| {}, &|| false)
                 .map_err(Failure::Run)?;
             for w in warnings {
-                eprintln!("warning: {w}");
+                warn(&w);
             }
             let pt = &tasks[0].points[0];
             if tasks[0].end.is_none() {
                 return Err(Failure::Run(anyhow!(
                     "the window from static equilibrium diverged at {} rpm",
-                    r.speed
+                    speed
                 )));
             }
             let floor = poincare::period_floor(
@@ -166,12 +198,12 @@ pub fn run(r: &Request) -> Result<(), Failure> {
                 cfg.sim.contact_events == crate::stepping::ContactEvents::Located,
             );
             let (found, _) = poincare::classify(&pt.sections, derived.omega_n, floor);
-            let period = match (r.period, found) {
+            let period = match (period, found) {
                 (Some(n), _) => n,
                 (None, 0) => {
                     return Err(Failure::Run(anyhow!(
                         "the window from static equilibrium found no period at {} rpm (not settled, or not periodic): give --period N, and --start DTE,RATE for the guess",
-                        r.speed
+                        speed
                     )));
                 }
                 (None, n) => n,
@@ -205,84 +237,149 @@ pub fn run(r: &Request) -> Result<(), Failure> {
         ),
         None => "CPU (f64 RK4)".into(),
     };
-    let stable = o.stable();
-    let outside = o
-        .multipliers
-        .iter()
-        .filter(|z| z[0].hypot(z[1]) > 1.0)
-        .count();
-    let kind = match (stable, outside) {
-        (true, _) => "stable".to_string(),
-        (false, 1) => "unstable: a saddle, one multiplier outside the unit circle".to_string(),
-        (false, n) => format!("unstable: {n} multipliers outside the unit circle"),
-    };
-    println!(
-        "{} {} rpm, period {period}, from {from}, on {backend}:",
-        lane.opt.model.name(),
-        r.speed
-    );
-    if o.converged {
-        println!(
-            "  fixed point at ψ = 0: DTE {:.9e} m (deviation {:.6e} m), rate {:.9e} m/s",
-            o.x[0] + derived.dte_static,
-            o.x[0],
-            o.x[1]
-        );
-    } else {
-        println!(
-            "  NOT CONVERGED after {} iterations (|F| = {:.3e} m > {:.0e}): the last iterate is DTE {:.9e} m, rate {:.9e} m/s",
-            o.iterations,
-            o.residual,
-            newton.tolerance,
-            o.x[0] + derived.dte_static,
-            o.x[1]
-        );
-    }
-    println!(
-        "  |P_{period}(x) - x| = {:.3e} m after {} Newton iterations",
-        o.residual, o.iterations
-    );
-    println!("  multiplier 1: {}", describe(o.multipliers[0]));
-    println!("  multiplier 2: {}", describe(o.multipliers[1]));
-    println!("  {kind}; Floquet exponent {:.2} 1/s", o.floquet_exponent());
     // the trace: one period on the CPU path in f64 from the fixed point
     let (substeps, _, _) = engine::plan_substeps(std::slice::from_ref(&lane), &cfg.sim);
     let rows = one_period(&lane, &cfg.sim, substeps[0], &o);
-    let mut csv = String::from("t_s,dte,dte_rate\n");
-    for row in &rows {
-        csv += &format!("{:e},{:e},{:e}\n", row[0], row[1], row[2]);
+    Ok(Found {
+        lane,
+        speed,
+        o,
+        period,
+        from,
+        x,
+        backend,
+        newton,
+        rows,
+        substeps: substeps[0],
+        wall_s,
+    })
+}
+
+impl Found {
+    /// "stable", or how it is unstable.
+    pub fn kind(&self) -> String {
+        let outside = self
+            .o
+            .multipliers
+            .iter()
+            .filter(|z| z[0].hypot(z[1]) > 1.0)
+            .count();
+        match (self.o.stable(), outside) {
+            (true, _) => "stable".to_string(),
+            (false, 1) => "unstable: a saddle, one multiplier outside the unit circle".to_string(),
+            (false, n) => format!("unstable: {n} multipliers outside the unit circle"),
+        }
     }
-    report::write_atomic(r.output, csv.as_bytes()).map_err(Failure::Run)?;
-    let man = serde_json::json!({
-        "tool": "gearlube-gpu",
-        "version": env!("CARGO_PKG_VERSION"),
-        "command": "orbit",
-        "argv": std::env::args().collect::<Vec<_>>(),
-        "config_file": r.config.display().to_string(),
-        "model": lane.opt.model.name(),
-        "speed_rpm": r.speed,
-        "backend": backend,
-        "guess": { "from": from, "dte": x[0] + derived.dte_static, "rate": x[1] },
-        "newton": { "tolerance_m": newton.tolerance, "offset_m": newton.offset, "max_iterations": newton.max_iterations },
-        "orbit": {
-            "period": period,
-            "converged": o.converged,
-            "dte": o.x[0] + derived.dte_static,
-            "rate": o.x[1],
-            "residual_m": o.residual,
-            "iterations": o.iterations,
-            "multipliers": o.multipliers,
-            "jacobian": o.jacobian,
-            "stability": if stable { "stable" } else { "unstable" },
-            "floquet_exponent": o.floquet_exponent(),
-        },
-        "trace": {
-            "rows": rows.len(),
-            "t": "from the fixed point at psi = 0, every dt, one period (the CPU path, f64 RK4, the run's stepping and substeps)",
-            "substeps": substeps[0],
-        },
-        "wall_time_s": wall_s,
-    });
+
+    /// The one-period trace as CSV.
+    pub fn csv(&self) -> String {
+        let mut csv = String::from("t_s,dte,dte_rate\n");
+        for row in &self.rows {
+            csv += &format!("{:e},{:e},{:e}\n", row[0], row[1], row[2]);
+        }
+        csv
+    }
+
+    pub fn manifest(&self, config_file: &str) -> serde_json::Value {
+        let (lane, o, x, newton, period) = (&self.lane, &self.o, self.x, &self.newton, self.period);
+        let derived = lane.phys.derived();
+        serde_json::json!({
+            "tool": "gearlube-gpu",
+            "version": env!("CARGO_PKG_VERSION"),
+            "command": "orbit",
+            "argv": std::env::args().collect::<Vec<_>>(),
+            "config_file": config_file,
+            "model": lane.opt.model.name(),
+            "speed_rpm": self.speed,
+            "backend": self.backend,
+            "guess": { "from": self.from, "dte": x[0] + derived.dte_static, "rate": x[1] },
+            "newton": { "tolerance_m": newton.tolerance, "offset_m": newton.offset, "max_iterations": newton.max_iterations },
+            "orbit": {
+                "period": period,
+                "converged": o.converged,
+                "dte": o.x[0] + derived.dte_static,
+                "rate": o.x[1],
+                "residual_m": o.residual,
+                "iterations": o.iterations,
+                "multipliers": o.multipliers,
+                "jacobian": o.jacobian,
+                "stability": if o.stable() { "stable" } else { "unstable" },
+                "floquet_exponent": o.floquet_exponent(),
+            },
+            "trace": {
+                "rows": self.rows.len(),
+                "t": "from the fixed point at psi = 0, every dt, one period (the CPU path, f64 RK4, the run's stepping and substeps)",
+                "substeps": self.substeps,
+            },
+            "wall_time_s": self.wall_s,
+        })
+    }
+
+    fn print(&self) {
+        let (lane, o, newton, period, from, backend) = (
+            &self.lane,
+            &self.o,
+            &self.newton,
+            self.period,
+            &self.from,
+            &self.backend,
+        );
+        let derived = lane.phys.derived();
+        let kind = self.kind();
+        let speed = self.speed;
+        println!(
+            "{} {} rpm, period {period}, from {from}, on {backend}:",
+            lane.opt.model.name(),
+            speed
+        );
+        if o.converged {
+            println!(
+                "  fixed point at ψ = 0: DTE {:.9e} m (deviation {:.6e} m), rate {:.9e} m/s",
+                o.x[0] + derived.dte_static,
+                o.x[0],
+                o.x[1]
+            );
+        } else {
+            println!(
+                "  NOT CONVERGED after {} iterations (|F| = {:.3e} m > {:.0e}): the last iterate is DTE {:.9e} m, rate {:.9e} m/s",
+                o.iterations,
+                o.residual,
+                newton.tolerance,
+                o.x[0] + derived.dte_static,
+                o.x[1]
+            );
+        }
+        println!(
+            "  |P_{period}(x) - x| = {:.3e} m after {} Newton iterations",
+            o.residual, o.iterations
+        );
+        println!("  multiplier 1: {}", describe(o.multipliers[0]));
+        println!("  multiplier 2: {}", describe(o.multipliers[1]));
+        println!("  {kind}; Floquet exponent {:.2} 1/s", o.floquet_exponent());
+    }
+}
+
+pub fn run(r: &Request) -> Result<(), Failure> {
+    let cfg = config::load(r.config)?;
+    let lane = point(&cfg, r.speed, r.period)?;
+    report::check_writable(r.output, r.force)?;
+    let png = report::sibling(r.output, "_phase.png");
+    if r.plot {
+        report::check_writable(&png, r.force)?;
+    }
+    let f = compute(
+        &cfg,
+        lane,
+        r.start,
+        r.period,
+        r.backend,
+        r.adapter,
+        r.knobs,
+        &|w| eprintln!("warning: {w}"),
+    )?;
+    f.print();
+    report::write_atomic(r.output, f.csv().as_bytes()).map_err(Failure::Run)?;
+    let man = f.manifest(&r.config.display().to_string());
     report::write_atomic(
         &report::sibling(r.output, ".manifest.json"),
         serde_json::to_string_pretty(&man)
@@ -291,8 +388,15 @@ pub fn run(r: &Request) -> Result<(), Failure> {
     )
     .map_err(Failure::Run)?;
     if r.plot {
-        report::orbit_plot::phase_plane(&png, &rows, derived.b, &o, &lane, r.speed)
-            .map_err(Failure::Run)?;
+        report::orbit_plot::phase_plane(
+            &png,
+            &f.rows,
+            f.lane.phys.derived().b,
+            &f.o,
+            &f.lane,
+            r.speed,
+        )
+        .map_err(Failure::Run)?;
         eprintln!("plot: {}", png.display());
     }
     eprintln!("orbit -> {}", r.output.display());

@@ -342,7 +342,8 @@ pub fn outputs(output: &Path, plot: bool) -> Vec<PathBuf> {
     v
 }
 
-fn manifest(
+/// The trace's manifest (`output`: what the CSV is written to).
+pub fn manifest(
     cfg: &Config,
     plan: &Plan,
     cycles: u32,

@@ -7,6 +7,7 @@ pub mod columns;
 pub mod csv_out;
 pub mod dynamics_plots;
 pub mod fastnum;
+pub mod frame;
 pub mod jumps;
 pub mod manifest;
 pub mod merge;
