@@ -30,3 +30,12 @@ if [ "${CI:-}" = "true" ]; then export GEARLUBE_REQUIRE_GPU=1; fi
 # (scripts/slurm-local.sh: installs slurm-wlm and munge when missing) and
 # takes it down again
 cargo test --release "$@"
+
+# the Python package (python/): built into a virtual environment of its own
+# with maturin, then its tests (pytest) and the notebook, which run against
+# the CLI that cargo built above. Arguments given to this script go to
+# cargo only; GEARLUBE_SKIP_PYTHON=1 skips this part (a quick Rust-only run).
+if [ "${GEARLUBE_SKIP_PYTHON:-}" != 1 ]; then
+  ./scripts/python-env.sh
+  target/python-venv/bin/python -m pytest -q python/tests
+fi

@@ -1,0 +1,521 @@
+//! `gearlube._native`: the engine's commands (`gearlube_gpu::api`) for
+//! Python. This is the package's command line, as `cli` is the binary's:
+//! it reads the knobs from the environment, runs each command on a thread
+//! of its own while the caller's thread waits with the GIL released (a
+//! notebook stays responsive, other Python threads run), polls Ctrl-C and
+//! reports progress between waits, and hands the result over as columns
+//! of plain bytes that `gearlube/__init__.py` wraps into a DataFrame
+//! without copying them again.
+
+use gearlube_gpu::api::{self, Run, Table};
+use gearlube_gpu::config::Config;
+use gearlube_gpu::engine::Backend;
+use gearlube_gpu::job::Hooks;
+use gearlube_gpu::knobs::Knobs;
+use gearlube_gpu::report::frame::{Frame, Values};
+use gearlube_gpu::report::trace_rows::Branch;
+use gearlube_gpu::session::Failure;
+use pyo3::exceptions::{PyKeyboardInterrupt, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyByteArray, PyList, PyTuple};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+/// How often the waiting thread takes the GIL back: to check Ctrl-C and
+/// move the progress bar.
+const POLL: Duration = Duration::from_millis(100);
+
+/// What the worker thread shares with the waiting one.
+#[derive(Default)]
+struct Shared {
+    done: AtomicU64,
+    total: AtomicU64,
+    stop: AtomicBool,
+    warnings: Mutex<Vec<String>>,
+}
+
+impl Shared {
+    fn progress(&self, d: u64, t: u64) {
+        self.total.store(t, Ordering::Relaxed);
+        self.done.store(d, Ordering::Relaxed);
+    }
+    fn warn(&self, w: &str) {
+        self.warnings
+            .lock()
+            .expect("not poisoned")
+            .push(w.to_string());
+    }
+    fn stopped(&self) -> bool {
+        self.stop.load(Ordering::SeqCst)
+    }
+}
+
+/// A Python exception of the package (`gearlube.ConfigError`, `RunError`).
+fn package_error<'py, A: pyo3::call::PyCallArgs<'py>>(
+    py: Python<'py>,
+    class: &str,
+    args: A,
+) -> PyErr {
+    let made = py
+        .import("gearlube")
+        .and_then(|m| m.getattr(class))
+        .and_then(|c| c.call1(args));
+    match made {
+        Ok(e) => PyErr::from_value(e),
+        Err(e) => e,
+    }
+}
+
+fn failure(py: Python, f: Failure) -> PyErr {
+    match &f {
+        Failure::Config(e) => package_error(
+            py,
+            "ConfigError",
+            (f.to_string(), e.key.clone(), e.file.clone()),
+        ),
+        Failure::Input(_) => package_error(py, "ConfigError", (f.to_string(), "", "")),
+        Failure::Run(e)
+            if e.downcast_ref::<gearlube_gpu::stop::Interrupted>()
+                .is_some() =>
+        {
+            PyKeyboardInterrupt::new_err(f.to_string())
+        }
+        Failure::Run(_) | Failure::Check(_) => package_error(py, "RunError", (f.to_string(),)),
+    }
+}
+
+/// Runs `work` on its own thread, the GIL released while it goes; between
+/// waits of `POLL`, calls `progress(done, total)` and checks for Ctrl-C,
+/// which stops the work after its chunk in flight and is raised once it
+/// has. Warnings are returned for the caller to issue.
+fn drive<T: Send>(
+    py: Python,
+    progress: Option<&Bound<PyAny>>,
+    work: impl FnOnce(&Shared) -> Result<T, Failure> + Send,
+) -> PyResult<(T, Vec<String>)> {
+    let shared = Shared::default();
+    let mut raised: Option<PyErr> = None;
+    let result = std::thread::scope(|s| {
+        let handle = s.spawn(|| work(&shared));
+        let mut last = (u64::MAX, u64::MAX);
+        loop {
+            py.detach(|| {
+                let t0 = Instant::now();
+                while !handle.is_finished() && t0.elapsed() < POLL {
+                    std::thread::sleep(Duration::from_millis(5));
+                }
+            });
+            if raised.is_none() {
+                let now = (
+                    shared.done.load(Ordering::Relaxed),
+                    shared.total.load(Ordering::Relaxed),
+                );
+                if let Some(cb) = progress.filter(|_| now != last && now.1 > 0) {
+                    if let Err(e) = cb.call1(now) {
+                        shared.stop.store(true, Ordering::SeqCst);
+                        raised = Some(e);
+                    }
+                    last = now;
+                }
+            }
+            if raised.is_none()
+                && let Err(e) = py.check_signals()
+            {
+                shared.stop.store(true, Ordering::SeqCst);
+                raised = Some(e);
+            }
+            if handle.is_finished() {
+                break;
+            }
+        }
+        handle.join()
+    });
+    let warnings = std::mem::take(&mut *shared.warnings.lock().expect("not poisoned"));
+    if let Some(e) = raised {
+        return Err(e);
+    }
+    match result {
+        Ok(Ok(t)) => Ok((t, warnings)),
+        Ok(Err(f)) => Err(failure(py, f)),
+        Err(_) => Err(package_error(
+            py,
+            "RunError",
+            ("the engine's thread panicked",),
+        )),
+    }
+}
+
+/// The config from the package: a file's path, TOML text, or JSON of a
+/// dict in the TOML's shape; `label` names it in messages.
+fn config(py: Python, kind: &str, source: &str, label: &str) -> PyResult<Config> {
+    let c = match kind {
+        "path" => gearlube_gpu::config::load(std::path::Path::new(source)),
+        "toml" => api::config_from_toml(source, label),
+        "json" => api::config_from_json(source, label),
+        _ => return Err(PyValueError::new_err(format!("config kind {kind:?}"))),
+    };
+    c.map_err(|e| failure(py, Failure::Config(e)))
+}
+
+fn backend(py: Python, name: &str) -> PyResult<Backend> {
+    match name {
+        "auto" => Ok(Backend::Auto),
+        "gpu" => Ok(Backend::Gpu),
+        "cpu" => Ok(Backend::Cpu),
+        _ => Err(package_error(
+            py,
+            "ConfigError",
+            (
+                format!("backend: {name:?} is not a backend: \"auto\", \"gpu\" or \"cpu\""),
+                "backend",
+                "",
+            ),
+        )),
+    }
+}
+
+fn bytes_of<T: bytemuck::Pod>(py: Python, v: Vec<T>) -> Bound<PyByteArray> {
+    PyByteArray::new(py, bytemuck::cast_slice(&v))
+}
+
+/// The frame as `[(name, kind, data, extra)]`, each column's vector freed
+/// as soon as its bytes are made: at most one column is held twice.
+fn columns<'py>(py: Python<'py>, frame: Frame) -> PyResult<Bound<'py, PyList>> {
+    let out = PyList::empty(py);
+    for (name, values) in frame.columns {
+        let mask = |valid: Vec<bool>| -> Vec<u8> { valid.iter().map(|v| !v as u8).collect() };
+        let item: Bound<PyTuple> = match values {
+            Values::F64(v) => ("f64", bytes_of(py, v), py.None()).into_pyobject(py)?,
+            Values::F32(v) => ("f32", bytes_of(py, v), py.None()).into_pyobject(py)?,
+            Values::I32 { values, valid } => (
+                "i32",
+                bytes_of(py, values),
+                bytes_of(py, mask(valid)).into_any().unbind(),
+            )
+                .into_pyobject(py)?,
+            Values::I64 { values, valid } => (
+                "i64",
+                bytes_of(py, values),
+                bytes_of(py, mask(valid)).into_any().unbind(),
+            )
+                .into_pyobject(py)?,
+            Values::Text {
+                codes, categories, ..
+            } => (
+                "cat",
+                bytes_of(py, codes),
+                PyList::new(py, categories)?.into_any().unbind(),
+            )
+                .into_pyobject(py)?,
+        };
+        out.append((name, item))?;
+    }
+    Ok(out)
+}
+
+/// A table as (columns, manifest JSON, warnings).
+fn table<'py>(
+    py: Python<'py>,
+    t: Table,
+    warnings: Vec<String>,
+) -> PyResult<(Bound<'py, PyList>, String, Vec<String>)> {
+    Ok((columns(py, t.frame)?, t.manifest.to_string(), warnings))
+}
+
+/// The run's settings as the engine takes them, over the shared hooks.
+fn run_of<'a>(
+    backend: Backend,
+    adapter: Option<&'a str>,
+    knobs: &'a Knobs,
+    progress: &'a (dyn Fn(u64, u64) + Sync),
+    stop: &'a (dyn Fn() -> bool + Sync),
+    warn: &'a dyn Fn(&str),
+) -> Run<'a> {
+    Run {
+        backend,
+        adapter,
+        knobs,
+        hooks: Hooks {
+            progress,
+            stop,
+            warn,
+        },
+    }
+}
+
+macro_rules! hooks {
+    ($s:ident => $progress:ident, $stop:ident, $warn:ident) => {
+        let $progress = |d: u64, t: u64| $s.progress(d, t);
+        let $stop = || $s.stopped();
+        let $warn = |w: &str| $s.warn(w);
+    };
+}
+
+#[pyfunction]
+#[pyo3(signature = (kind, source, label, backend_name, adapter, all_starts, progress))]
+#[allow(clippy::too_many_arguments)]
+fn grid<'py>(
+    py: Python<'py>,
+    kind: &str,
+    source: &str,
+    label: &str,
+    backend_name: &str,
+    adapter: Option<String>,
+    all_starts: bool,
+    progress: Option<Bound<'py, PyAny>>,
+) -> PyResult<(Bound<'py, PyList>, String, Vec<String>)> {
+    let mut cfg = config(py, kind, source, label)?;
+    let b = backend(py, backend_name)?;
+    let knobs = Knobs::from_env();
+    let (t, w) = drive(py, progress.as_ref(), |s| {
+        hooks!(s => p, st, w);
+        api::grid(
+            &mut cfg,
+            all_starts,
+            &run_of(b, adapter.as_deref(), &knobs, &p, &st, &w),
+        )
+    })?;
+    table(py, t, w)
+}
+
+type Two<'py> = (Bound<'py, PyList>, Bound<'py, PyList>, String, Vec<String>);
+
+#[pyfunction]
+#[pyo3(signature = (kind, source, label, backend_name, adapter, progress))]
+fn sweep<'py>(
+    py: Python<'py>,
+    kind: &str,
+    source: &str,
+    label: &str,
+    backend_name: &str,
+    adapter: Option<String>,
+    progress: Option<Bound<'py, PyAny>>,
+) -> PyResult<Two<'py>> {
+    let mut cfg = config(py, kind, source, label)?;
+    let b = backend(py, backend_name)?;
+    let knobs = Knobs::from_env();
+    let ((t, jumps), w) = drive(py, progress.as_ref(), |s| {
+        hooks!(s => p, st, w);
+        api::sweep(
+            &mut cfg,
+            &run_of(b, adapter.as_deref(), &knobs, &p, &st, &w),
+        )
+    })?;
+    Ok((
+        columns(py, t.frame)?,
+        columns(py, jumps)?,
+        t.manifest.to_string(),
+        w,
+    ))
+}
+
+#[pyfunction]
+#[pyo3(signature = (kind, source, label, speed, branch, cycles, progress))]
+#[allow(clippy::too_many_arguments)]
+fn trace<'py>(
+    py: Python<'py>,
+    kind: &str,
+    source: &str,
+    label: &str,
+    speed: f64,
+    branch: Option<String>,
+    cycles: u32,
+    progress: Option<Bound<'py, PyAny>>,
+) -> PyResult<(Bound<'py, PyList>, String, Vec<String>)> {
+    let cfg = config(py, kind, source, label)?;
+    let branch = match branch.as_deref() {
+        None => None,
+        Some("up") => Some(Branch::Up),
+        Some("down") => Some(Branch::Down),
+        Some(b) => {
+            return Err(package_error(
+                py,
+                "ConfigError",
+                (
+                    format!("branch: {b:?} is not a branch: \"up\" or \"down\""),
+                    "branch",
+                    "",
+                ),
+            ));
+        }
+    };
+    let (t, w) = drive(py, progress.as_ref(), |s| {
+        let p = |d: u64, t: u64| s.progress(d, t);
+        api::trace(&cfg, speed, branch, cycles, &p)
+    })?;
+    table(py, t, w)
+}
+
+#[pyfunction]
+#[pyo3(signature = (kind, source, label, speed, resolution, backend_name, adapter, progress))]
+#[allow(clippy::too_many_arguments)]
+fn basins<'py>(
+    py: Python<'py>,
+    kind: &str,
+    source: &str,
+    label: &str,
+    speed: f64,
+    resolution: u32,
+    backend_name: &str,
+    adapter: Option<String>,
+    progress: Option<Bound<'py, PyAny>>,
+) -> PyResult<(Bound<'py, PyList>, String, Vec<String>)> {
+    let mut cfg = config(py, kind, source, label)?;
+    let b = backend(py, backend_name)?;
+    let knobs = Knobs::from_env();
+    let (t, w) = drive(py, progress.as_ref(), |s| {
+        hooks!(s => p, st, w);
+        api::basins(
+            &mut cfg,
+            speed,
+            resolution,
+            &run_of(b, adapter.as_deref(), &knobs, &p, &st, &w),
+        )
+    })?;
+    table(py, t, w)
+}
+
+#[pyfunction]
+#[pyo3(signature = (kind, source, label, speed, start, period, backend_name, adapter))]
+#[allow(clippy::too_many_arguments)]
+fn orbit<'py>(
+    py: Python<'py>,
+    kind: &str,
+    source: &str,
+    label: &str,
+    speed: f64,
+    start: Option<(f64, f64)>,
+    period: Option<u32>,
+    backend_name: &str,
+    adapter: Option<String>,
+) -> PyResult<(Bound<'py, PyList>, String, Vec<String>)> {
+    let cfg = config(py, kind, source, label)?;
+    let b = backend(py, backend_name)?;
+    let knobs = Knobs::from_env();
+    let (t, w) = drive(py, None, |s| {
+        hooks!(s => p, st, w);
+        api::orbit(
+            &cfg,
+            speed,
+            start,
+            period,
+            &run_of(b, adapter.as_deref(), &knobs, &p, &st, &w),
+        )
+    })?;
+    table(py, t, w)
+}
+
+#[pyfunction]
+#[pyo3(signature = (kind, source, label, samples, adapter))]
+fn check<'py>(
+    py: Python<'py>,
+    kind: &str,
+    source: &str,
+    label: &str,
+    samples: usize,
+    adapter: Option<String>,
+) -> PyResult<(Bound<'py, PyList>, String, Vec<String>)> {
+    let cfg = config(py, kind, source, label)?;
+    let knobs = Knobs::from_env();
+    let (t, w) = drive(py, None, |s| {
+        api::check(&cfg, samples, adapter.as_deref(), &knobs, &|w| s.warn(w))
+    })?;
+    table(py, t, w)
+}
+
+/// A config's tables as JSON (a file, TOML text or JSON), checked.
+#[pyfunction]
+fn config_json(py: Python, kind: &str, source: &str, label: &str) -> PyResult<String> {
+    let cfg = config(py, kind, source, label)?;
+    serde_json::to_string(&cfg.raw).map_err(|e| PyValueError::new_err(e.to_string()))
+}
+
+/// The adapters wgpu sees, the default first, as JSON.
+#[pyfunction]
+fn devices(py: Python) -> PyResult<String> {
+    gearlube_gpu::gpu::context::quiet_loader();
+    let list = py.detach(gearlube_gpu::gpu::context::list);
+    serde_json::to_string(&list).map_err(|e| PyValueError::new_err(e.to_string()))
+}
+
+/// `bench`: the report as JSON.
+#[pyfunction]
+#[pyo3(name = "bench", signature = (models, instances, samples, backend_name, precisions, repeat, adapter))]
+#[allow(clippy::too_many_arguments)]
+fn run_bench(
+    py: Python,
+    models: Vec<String>,
+    instances: Vec<usize>,
+    samples: u32,
+    backend_name: &str,
+    precisions: Vec<String>,
+    repeat: usize,
+    adapter: Option<String>,
+) -> PyResult<(String, Vec<String>)> {
+    use gearlube_gpu::config::Precision;
+    use gearlube_gpu::model::Model;
+    let bad = |key: &str, message: String| package_error(py, "ConfigError", (message, key, ""));
+    let models = models
+        .iter()
+        .map(|m| {
+            Model::ALL
+                .into_iter()
+                .find(|x| x.name().eq_ignore_ascii_case(m))
+                .ok_or_else(|| {
+                    bad(
+                        "models",
+                        format!("models: {m:?}: one of DNF, DWF, MNF, MWF"),
+                    )
+                })
+        })
+        .collect::<PyResult<Vec<_>>>()?;
+    let precisions = precisions
+        .iter()
+        .map(|p| match p.as_str() {
+            "f32" => Ok(Precision::F32),
+            "f64" => Ok(Precision::F64),
+            _ => Err(bad("precisions", format!("precisions: {p:?}: f32 or f64"))),
+        })
+        .collect::<PyResult<Vec<_>>>()?;
+    if instances.contains(&0) || samples < 2 || repeat == 0 {
+        return Err(bad(
+            "instances",
+            "instances: at least 1 each, samples at least 2, repeat at least 1".into(),
+        ));
+    }
+    let spec = gearlube_gpu::bench::Spec {
+        models,
+        instances,
+        samples,
+        backend: backend(py, backend_name)?,
+        precisions,
+        repeat,
+        adapter,
+        knobs: Knobs::from_env(),
+        ..Default::default()
+    };
+    let (report, w) = drive(py, None, |_| {
+        gearlube_gpu::bench::run(&spec, &|_| {}).map_err(Failure::Run)
+    })?;
+    Ok((
+        serde_json::to_string(&report).map_err(|e| PyValueError::new_err(e.to_string()))?,
+        w,
+    ))
+}
+
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    gearlube_gpu::gpu::context::quiet_loader();
+    m.add_function(wrap_pyfunction!(grid, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep, m)?)?;
+    m.add_function(wrap_pyfunction!(trace, m)?)?;
+    m.add_function(wrap_pyfunction!(basins, m)?)?;
+    m.add_function(wrap_pyfunction!(orbit, m)?)?;
+    m.add_function(wrap_pyfunction!(check, m)?)?;
+    m.add_function(wrap_pyfunction!(config_json, m)?)?;
+    m.add_function(wrap_pyfunction!(devices, m)?)?;
+    m.add_function(wrap_pyfunction!(run_bench, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}
