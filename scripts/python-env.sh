@@ -16,7 +16,7 @@ if ! "$py" -c 'import venv, ensurepip' 2>/dev/null; then
 fi
 [ -x "$venv/bin/python" ] || "$py" -m venv "$venv"
 "$venv/bin/python" -m pip install -q --disable-pip-version-check \
-  "maturin>=1.5,<2" numpy pandas pyarrow pytest tqdm matplotlib nbclient nbformat ipykernel
+  "maturin>=1.5,<2" numpy pandas pyarrow pytest tqdm ipywidgets matplotlib nbclient nbformat ipykernel
 # the extension, built with the workspace's target directory (the engine's
 # dependencies are already compiled by cargo test --release) and installed
 # into the environment

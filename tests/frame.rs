@@ -39,31 +39,14 @@ fn run(backend: Backend, knobs: &Knobs) -> Run<'_> {
     }
 }
 
-#[test]
-fn a_grid_frame_is_the_cli_csv_as_values() {
-    let knobs = Knobs::default();
-    let mut cfg = api::config_from_toml(CONFIG, "frame.toml").unwrap();
-    let t = api::grid(&mut cfg, false, &run(Backend::Cpu, &knobs)).unwrap();
-    assert_eq!(t.frame.rows(), 12);
-    // the same config through the CLI, read back into a frame
-    let dir = tempfile::tempdir().unwrap();
-    let path = common::write(dir.path(), "frame.toml", CONFIG);
-    let out = dir.path().join("rows.csv");
-    common::ok(common::bin().args([
-        "grid",
-        path.to_str().unwrap(),
-        "--backend",
-        "cpu",
-        "-o",
-        out.to_str().unwrap(),
-    ]));
-    let bytes = std::fs::read(&out).unwrap();
-    let diag = cfg.sim.diag.clone();
-    let layout = gearlube_gpu::report::csv_out::Layout::new(&[], false, &diag, false);
-    let back = Frame::from_layout_csv(&bytes, &layout).unwrap();
+/// The frame equals the CSV at `path` read back with `layout`'s types.
+fn same(frame: &Frame, path: &std::path::Path, layout: &gearlube_gpu::report::csv_out::Layout) {
+    let bytes = std::fs::read(path).unwrap();
+    let back = Frame::from_layout_csv(&bytes, layout).unwrap();
     let names = |f: &Frame| f.columns.iter().map(|c| c.0.clone()).collect::<Vec<_>>();
-    assert_eq!(names(&t.frame), names(&back));
-    for ((name, a), (_, b)) in t.frame.columns.iter().zip(&back.columns) {
+    assert_eq!(names(frame), names(&back));
+    assert_eq!(frame.rows(), back.rows());
+    for ((name, a), (_, b)) in frame.columns.iter().zip(&back.columns) {
         match (a, b) {
             (Values::F64(a), Values::F64(b)) => {
                 for (x, y) in a.iter().zip(b) {
@@ -92,6 +75,58 @@ fn a_grid_frame_is_the_cli_csv_as_values() {
             (a, b) => assert_eq!(a, b, "{name}"),
         }
     }
+}
+
+#[test]
+fn a_sweep_frame_is_the_cli_csv_as_values() {
+    let text = format!(
+        "{CONFIG}\n[sweep]\nspeed_rpm = {{ from = 2500.0, to = 5000.0, ratio = 1.1 }}\nviscosity = [0.052, 0.25]\n"
+    );
+    let knobs = Knobs::default();
+    let mut cfg = api::config_from_toml(&text, "sweep.toml").unwrap();
+    let (t, jumps) = api::sweep(&mut cfg, &run(Backend::Cpu, &knobs)).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let path = common::write(dir.path(), "sweep.toml", &text);
+    let out = dir.path().join("sweep.csv");
+    common::ok(common::bin().args([
+        "sweep",
+        path.to_str().unwrap(),
+        "--backend",
+        "cpu",
+        "-o",
+        out.to_str().unwrap(),
+    ]));
+    let diag = cfg.sim.diag.clone();
+    let layout = gearlube_gpu::report::csv_out::Layout::new(&[], true, &diag, false);
+    // 2 viscosities x 2 directions x 8 speeds: each lane's speeds in order
+    assert_eq!(t.frame.rows(), 32);
+    same(&t.frame, &out, &layout);
+    let j = std::fs::read(dir.path().join("sweep_jumps.csv")).unwrap();
+    assert_eq!(jumps, Frame::from_plain_csv(&j).unwrap());
+    assert_eq!(jumps.rows(), 2);
+}
+
+#[test]
+fn a_grid_frame_is_the_cli_csv_as_values() {
+    let knobs = Knobs::default();
+    let mut cfg = api::config_from_toml(CONFIG, "frame.toml").unwrap();
+    let t = api::grid(&mut cfg, false, &run(Backend::Cpu, &knobs)).unwrap();
+    assert_eq!(t.frame.rows(), 12);
+    // the same config through the CLI, read back into a frame
+    let dir = tempfile::tempdir().unwrap();
+    let path = common::write(dir.path(), "frame.toml", CONFIG);
+    let out = dir.path().join("rows.csv");
+    common::ok(common::bin().args([
+        "grid",
+        path.to_str().unwrap(),
+        "--backend",
+        "cpu",
+        "-o",
+        out.to_str().unwrap(),
+    ]));
+    let diag = cfg.sim.diag.clone();
+    let layout = gearlube_gpu::report::csv_out::Layout::new(&[], false, &diag, false);
+    same(&t.frame, &out, &layout);
     assert_eq!(t.manifest["output"], "(in memory)");
     assert_eq!(t.manifest["rows"], 12);
     // nothing was written beside the working directory's files
