@@ -114,10 +114,13 @@ def _plain(x: Any, where: str = "") -> Any:
         return os.fspath(x)
     if isinstance(x, (str, bool, int, float)):
         return x
+    # the key as the CLI names it: "[table] key", or "key" at the top
+    table, _, rest = where.partition(".")
+    key = f"[{table}] {rest}" if rest else table
     raise ConfigError(
-        f"<dict>: {where}: {x!r} ({type(x).__name__}) is not a config value: "
+        f"<dict>: {key}: {x!r} ({type(x).__name__}) is not a config value: "
         "a number, a string, a boolean, a list or a table",
-        key=where,
+        key=key,
         file="<dict>",
         value=x,
     )

@@ -53,7 +53,8 @@ def test_config_error_of_a_missing_file():
 def test_config_error_of_a_value_a_config_cannot_hold():
     with pytest.raises(gearlube.ConfigError) as e:
         gearlube.grid({"model": "DNF", "lubricant": {"viscosity": None}}, progress=False)
-    assert e.value.key == "lubricant.viscosity" and e.value.value is None
+    assert e.value.key == "[lubricant] viscosity" and e.value.value is None
+    assert str(e.value).startswith("<dict>: [lubricant] viscosity: None")
 
 
 def test_config_error_of_the_call_arguments(small):

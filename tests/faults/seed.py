@@ -10,7 +10,7 @@ faults = [
  ("01-film-force", "shaders/physics.wgsl", "    let xdot_sq = min(xdot, 0.0);\n    return vec2<real>(-(pair.sq * q) * xdot_sq, pair.ent * q);", "    q = q * 1.0001;\n    let xdot_sq = min(xdot, 0.0);\n    return vec2<real>(-(pair.sq * q) * xdot_sq, pair.ent * q);"),
  ("02-odte-first-diff-rust", "src/observe/moments.rs", "    acc.blk_d2 = acc.blk_d2 + d * d;", "    if i != 1 {\n        acc.blk_d2 = acc.blk_d2 + d * d;\n    }"),
  ("03-odte-first-diff-wgsl", "shaders/observe/moments.wgsl", "    (*acc).blk_d2 = (*acc).blk_d2 + d * d;", "    if i != 1u {\n        (*acc).blk_d2 = (*acc).blk_d2 + d * d;\n    }"),
- ("04-resume-recomputes", "src/job.rs", "            report::checkpoint::Checkpoint::resume(output, hash, lanes.len())?\n", "            let (ck, _done) = report::checkpoint::Checkpoint::resume(output, hash, lanes.len())?;\n            (ck, Default::default())\n"),
+ ("04-resume-recomputes", "src/job.rs", "                (Some(ck), done)\n", "                let _ = done;\n                (Some(ck), Default::default())\n"),
  ("05-sweep-direction", "src/report/columns.rs", '            Some(crate::config::Direction::Down) => "down",\n            _ => "up",', '            Some(crate::config::Direction::Down) => "up",\n            _ => "down",'),
  ("06-merge-drops-row", "src/report/merge.rs", "        for l in body {", "        for l in &body[..body.len().saturating_sub(1)] {"),
  ("07-min-film-zero-rust", "src/observe/moments.rs", "    acc.min_film = acc.min_film.min(film);", "    acc.min_film = R::zero();"),
@@ -29,6 +29,8 @@ faults = [
  ("20-end-clock-fraction-dropped-rust", "src/solver/lane.rs", "        if k > 0 {\n            clock.frac = 0;", "        if k < usize::MAX {\n            clock.frac = 0;"),
  ("21-plugin-reset-dropped-glue", "src/gpu/shader.rs", "{}        if x.index == 1u {{\\n", "{}        if x.index == 0u {{\\n"),
  ("22-plugin-window-length-rust", "src/solver/lane.rs", "            extra: extra.finish(win.average),", "            extra: extra.finish(total),"),
+ ("23-frame-first-speed", "src/report/frame.rs", "values.push_cell(cell(c.source, &lanes[*i], k, row));", "values.push_cell(cell(c.source, &lanes[*i], 0, row));"),
+ ("24-frame-f32-widened", "src/report/frame.rs", "        Kind::Real if f32 => Values::F32(vec![]),", "        Kind::Real if f32 && k != Kind::Real => Values::F32(vec![]),"),
 ]
 os.makedirs('tests/faults', exist_ok=True)
 for f in os.listdir('tests/faults'):
