@@ -32,6 +32,32 @@ pub struct Table {
 /// run's progress and stop come at the same places.
 const BLOCK: usize = 8192;
 
+/// A grid or sweep job whose rows stay in memory: no output file, no
+/// checkpoint; `frame`: its rows as columns, with these extra columns.
+fn in_memory<'a>(
+    cfg: &'a Config,
+    command: &'a str,
+    r: &'a Run,
+    group: usize,
+    frame: Option<&'a [&'static str]>,
+) -> Job<'a> {
+    Job {
+        cfg,
+        command,
+        output: None,
+        backend: r.backend,
+        adapter: r.adapter,
+        knobs: r.knobs,
+        force: false,
+        resume: false,
+        shard: None,
+        block: BLOCK,
+        group,
+        stream: None,
+        frame,
+    }
+}
+
 /// The census's rows and its entry in the manifest: one row per (point,
 /// attractor), or with `all_starts` every instance (the CLI's grid CSV).
 pub fn census_csv(
@@ -96,24 +122,10 @@ pub fn grid(cfg: &mut Config, all_starts: bool, r: &Run) -> Result<Table, Failur
     if !r.knobs.unsafe_chunk {
         engine::validate_chunk(cfg, &lanes)?;
     }
-    let job = Job {
-        cfg,
-        command: "grid",
-        output: None,
-        backend: r.backend,
-        adapter: r.adapter,
-        knobs: r.knobs,
-        force: false,
-        resume: false,
-        shard: None,
-        block: BLOCK,
-        group: k,
-        stream: None,
-        // a plain grid's rows become columns as blocks finish: the rows
-        // are never all held at once
-        frame: (!census).then_some(&extra[..]),
-    };
-    let done = job.run(lanes, &r.hooks)?;
+    // a plain grid's rows become columns as blocks finish: the rows are
+    // never all held at once
+    let done =
+        in_memory(cfg, "grid", r, k, (!census).then_some(&extra[..])).run(lanes, &r.hooks)?;
     let mut man = done.manifest;
     let frame = match done.frame {
         Some(f) => f,
@@ -151,22 +163,7 @@ pub fn sweep(cfg: &mut Config, r: &Run) -> Result<(Table, Frame), Failure> {
         engine::validate_chunk(cfg, &lanes)?;
     }
     let sw = cfg.sweep.as_ref().expect("sweep_lanes checked it");
-    let job = Job {
-        cfg,
-        command: "sweep",
-        output: None,
-        backend: r.backend,
-        adapter: r.adapter,
-        knobs: r.knobs,
-        force: false,
-        resume: false,
-        shard: None,
-        block: BLOCK,
-        group: sw.directions.len(),
-        stream: None,
-        frame: None,
-    };
-    let done = job.run(lanes, &r.hooks)?;
+    let done = in_memory(cfg, "sweep", r, sw.directions.len(), None).run(lanes, &r.hooks)?;
     let extra = crate::schedule::extra_columns(&sw.axes);
     let layout =
         report::csv_out::Layout::new(&extra, true, &cfg.sim.diag, done.outcome.info.rows_f32());

@@ -89,6 +89,49 @@ impl Default for Spec {
     }
 }
 
+/// The models and precisions a caller names, and its counts, checked: the
+/// first name or count that is not one, as (which, the message).
+pub fn parse_args(
+    models: &[String],
+    precisions: &[String],
+    instances: &[usize],
+    samples: u32,
+) -> Result<(Vec<Model>, Vec<Precision>), (Arg, String)> {
+    let models = models
+        .iter()
+        .map(|m| {
+            Model::ALL
+                .into_iter()
+                .find(|x| x.name().eq_ignore_ascii_case(m))
+                .ok_or_else(|| (Arg::Model, format!("{m:?}: one of DNF, DWF, MNF, MWF")))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let precisions = precisions
+        .iter()
+        .map(|p| match p.as_str() {
+            "f32" => Ok(Precision::F32),
+            "f64" => Ok(Precision::F64),
+            _ => Err((Arg::Precision, format!("{p:?}: f32 or f64"))),
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    if let Some(n) = instances.iter().find(|&&n| n == 0) {
+        return Err((Arg::Instances, format!("{n}: at least 1")));
+    }
+    if samples < 2 {
+        return Err((Arg::Samples, format!("{samples}: at least 2")));
+    }
+    Ok((models, precisions))
+}
+
+/// Which argument of `parse_args` is wrong.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Arg {
+    Model,
+    Precision,
+    Instances,
+    Samples,
+}
+
 /// The instances the CPU path runs at most (see the module's comment).
 pub const CPU_INSTANCES: usize = 4096;
 

@@ -552,29 +552,17 @@ fn bench(
     events: &[crate::stepping::ContactEvents],
     grid: crate::bench::Grid,
 ) -> Result<(), Failure> {
-    let models = models
-        .iter()
-        .map(|m| {
-            crate::model::Model::ALL
-                .into_iter()
-                .find(|x| x.name().eq_ignore_ascii_case(m))
-                .ok_or_else(|| usage("--model", format!("{m:?}: one of DNF, DWF, MNF, MWF")))
-        })
-        .collect::<Result<Vec<_>, _>>()?;
-    let precisions = precisions
-        .iter()
-        .map(|p| match p.as_str() {
-            "f32" => Ok(config::Precision::F32),
-            "f64" => Ok(config::Precision::F64),
-            _ => Err(usage("--precision", format!("{p:?}: f32 or f64"))),
-        })
-        .collect::<Result<Vec<_>, _>>()?;
-    if let Some(n) = instances.iter().find(|&&n| n == 0) {
-        return Err(usage("--instances", format!("{n}: at least 1")));
-    }
-    if samples < 2 {
-        return Err(usage("--samples", format!("{samples}: at least 2")));
-    }
+    let (models, precisions) = crate::bench::parse_args(models, precisions, instances, samples)
+        .map_err(|(arg, message)| {
+            use crate::bench::Arg;
+            let key = match arg {
+                Arg::Model => "--model",
+                Arg::Precision => "--precision",
+                Arg::Instances => "--instances",
+                Arg::Samples => "--samples",
+            };
+            usage(key, message)
+        })?;
     let spec = crate::bench::Spec {
         models,
         instances: instances.to_vec(),

@@ -85,6 +85,8 @@ impl Job<'_> {
             stream,
             ..
         } = *self;
+        // a streamed file is written beside the output: there must be one
+        debug_assert!(stream.is_none() || output.is_some());
         let total_lanes = lanes.len();
         // a group (an operating point's starts) never straddles a shard or a
         // checkpoint block, so each point's census is whole in one of them

@@ -39,6 +39,21 @@ fn run(backend: Backend, knobs: &Knobs) -> Run<'_> {
     }
 }
 
+/// The CLI's `command` on the CPU path for the config `text`: its rows CSV.
+fn cli_cpu(dir: &std::path::Path, command: &str, text: &str) -> std::path::PathBuf {
+    let path = common::write(dir, &format!("{command}.toml"), text);
+    let out = dir.join(format!("{command}.csv"));
+    common::ok(common::bin().args([
+        command,
+        path.to_str().unwrap(),
+        "--backend",
+        "cpu",
+        "-o",
+        out.to_str().unwrap(),
+    ]));
+    out
+}
+
 /// The frame equals the CSV at `path` read back with `layout`'s types.
 fn same(frame: &Frame, path: &std::path::Path, layout: &gearlube_gpu::report::csv_out::Layout) {
     let bytes = std::fs::read(path).unwrap();
@@ -86,16 +101,7 @@ fn a_sweep_frame_is_the_cli_csv_as_values() {
     let mut cfg = api::config_from_toml(&text, "sweep.toml").unwrap();
     let (t, jumps) = api::sweep(&mut cfg, &run(Backend::Cpu, &knobs)).unwrap();
     let dir = tempfile::tempdir().unwrap();
-    let path = common::write(dir.path(), "sweep.toml", &text);
-    let out = dir.path().join("sweep.csv");
-    common::ok(common::bin().args([
-        "sweep",
-        path.to_str().unwrap(),
-        "--backend",
-        "cpu",
-        "-o",
-        out.to_str().unwrap(),
-    ]));
+    let out = cli_cpu(dir.path(), "sweep", &text);
     let diag = cfg.sim.diag.clone();
     let layout = gearlube_gpu::report::csv_out::Layout::new(&[], true, &diag, false);
     // 2 viscosities x 2 directions x 8 speeds: each lane's speeds in order
@@ -114,16 +120,7 @@ fn a_grid_frame_is_the_cli_csv_as_values() {
     assert_eq!(t.frame.rows(), 12);
     // the same config through the CLI, read back into a frame
     let dir = tempfile::tempdir().unwrap();
-    let path = common::write(dir.path(), "frame.toml", CONFIG);
-    let out = dir.path().join("rows.csv");
-    common::ok(common::bin().args([
-        "grid",
-        path.to_str().unwrap(),
-        "--backend",
-        "cpu",
-        "-o",
-        out.to_str().unwrap(),
-    ]));
+    let out = cli_cpu(dir.path(), "grid", CONFIG);
     let diag = cfg.sim.diag.clone();
     let layout = gearlube_gpu::report::csv_out::Layout::new(&[], false, &diag, false);
     same(&t.frame, &out, &layout);

@@ -339,20 +339,16 @@ def grid(
         The CLI's CSV columns, typed as its Parquet file; the run manifest
         in ``df.attrs["manifest"]``.
     """
+    kind, source, label = _source(config)
     if starts is not None:
-        d = _as_dict(config)
-        d.setdefault("starts", {})["count"] = starts
-        src = _source(d)
-        label = "<dict>" if isinstance(config, Mapping) else _source(config)[2]
-        src = (src[0], src[1], label)
-        cfg_for_errors: Any = d
-    else:
-        src = _source(config)
-        cfg_for_errors = config
+        # the count goes into the config, where it is checked as the file's
+        config = _as_dict(config)
+        config.setdefault("starts", {})["count"] = starts
+        kind, source, _ = _source(config)
     return _table(
         _running(
-            "grid", progress, _native.grid, cfg_for_errors, *src, backend, adapter, all_starts,
-            flags={"backend": backend},
+            "grid", progress, _native.grid, config, kind, source, label, backend, adapter,
+            all_starts, flags={"backend": backend},
         )
     )
 
@@ -376,13 +372,10 @@ def sweep(
         pair, the jump-up and jump-down speeds and the overlap (the CLI's
         ``<name>_jumps.csv``).
     """
-    cb, close = _progress(progress, "sweep")
-    try:
-        rows, jumps, manifest, ws = _call(
-            _native.sweep, config, *_source(config), backend, adapter, cb, flags={"backend": backend}
-        )
-    finally:
-        close()
+    rows, jumps, manifest, ws = _running(
+        "sweep", progress, _native.sweep, config, *_source(config), backend, adapter,
+        flags={"backend": backend},
+    )
     _warn(ws)
     r, j = _frame(rows), _frame(jumps)
     r.attrs["manifest"] = json.loads(manifest)

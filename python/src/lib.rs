@@ -223,33 +223,39 @@ fn table<'py>(
     Ok((columns(py, t.frame)?, t.manifest.to_string(), warnings))
 }
 
-/// The run's settings as the engine takes them, over the shared hooks.
-fn run_of<'a>(
-    backend: Backend,
-    adapter: Option<&'a str>,
-    knobs: &'a Knobs,
-    progress: &'a (dyn Fn(u64, u64) + Sync),
-    stop: &'a (dyn Fn() -> bool + Sync),
-    warn: &'a dyn Fn(&str),
-) -> Run<'a> {
-    Run {
-        backend,
-        adapter,
-        knobs,
-        hooks: Hooks {
-            progress,
-            stop,
-            warn,
-        },
-    }
-}
-
-macro_rules! hooks {
-    ($s:ident => $progress:ident, $stop:ident, $warn:ident) => {
-        let $progress = |d: u64, t: u64| $s.progress(d, t);
-        let $stop = || $s.stopped();
-        let $warn = |w: &str| $s.warn(w);
-    };
+/// A command that runs lanes: its config and backend parsed, the knobs
+/// read, then `work` on the engine's thread (`drive`) with the hooks over
+/// the shared progress, stop and warnings.
+#[allow(clippy::too_many_arguments)]
+fn run_on<T: Send>(
+    py: Python,
+    kind: &str,
+    source: &str,
+    label: &str,
+    backend_name: &str,
+    adapter: Option<String>,
+    progress: Option<&Bound<PyAny>>,
+    work: impl FnOnce(&mut Config, &Run) -> Result<T, Failure> + Send,
+) -> PyResult<(T, Vec<String>)> {
+    let mut cfg = config(py, kind, source, label)?;
+    let backend = backend(py, backend_name)?;
+    let knobs = Knobs::from_env();
+    drive(py, progress, |s| {
+        let progress = |d: u64, t: u64| s.progress(d, t);
+        let stop = || s.stopped();
+        let warn = |w: &str| s.warn(w);
+        let run = Run {
+            backend,
+            adapter: adapter.as_deref(),
+            knobs: &knobs,
+            hooks: Hooks {
+                progress: &progress,
+                stop: &stop,
+                warn: &warn,
+            },
+        };
+        work(&mut cfg, &run)
+    })
 }
 
 #[pyfunction]
@@ -265,17 +271,16 @@ fn grid<'py>(
     all_starts: bool,
     progress: Option<Bound<'py, PyAny>>,
 ) -> PyResult<(Bound<'py, PyList>, String, Vec<String>)> {
-    let mut cfg = config(py, kind, source, label)?;
-    let b = backend(py, backend_name)?;
-    let knobs = Knobs::from_env();
-    let (t, w) = drive(py, progress.as_ref(), |s| {
-        hooks!(s => p, st, w);
-        api::grid(
-            &mut cfg,
-            all_starts,
-            &run_of(b, adapter.as_deref(), &knobs, &p, &st, &w),
-        )
-    })?;
+    let (t, w) = run_on(
+        py,
+        kind,
+        source,
+        label,
+        backend_name,
+        adapter,
+        progress.as_ref(),
+        |cfg, r| api::grid(cfg, all_starts, r),
+    )?;
     table(py, t, w)
 }
 
@@ -292,16 +297,16 @@ fn sweep<'py>(
     adapter: Option<String>,
     progress: Option<Bound<'py, PyAny>>,
 ) -> PyResult<Two<'py>> {
-    let mut cfg = config(py, kind, source, label)?;
-    let b = backend(py, backend_name)?;
-    let knobs = Knobs::from_env();
-    let ((t, jumps), w) = drive(py, progress.as_ref(), |s| {
-        hooks!(s => p, st, w);
-        api::sweep(
-            &mut cfg,
-            &run_of(b, adapter.as_deref(), &knobs, &p, &st, &w),
-        )
-    })?;
+    let ((t, jumps), w) = run_on(
+        py,
+        kind,
+        source,
+        label,
+        backend_name,
+        adapter,
+        progress.as_ref(),
+        api::sweep,
+    )?;
     Ok((
         columns(py, t.frame)?,
         columns(py, jumps)?,
@@ -361,18 +366,16 @@ fn basins<'py>(
     adapter: Option<String>,
     progress: Option<Bound<'py, PyAny>>,
 ) -> PyResult<(Bound<'py, PyList>, String, Vec<String>)> {
-    let mut cfg = config(py, kind, source, label)?;
-    let b = backend(py, backend_name)?;
-    let knobs = Knobs::from_env();
-    let (t, w) = drive(py, progress.as_ref(), |s| {
-        hooks!(s => p, st, w);
-        api::basins(
-            &mut cfg,
-            speed,
-            resolution,
-            &run_of(b, adapter.as_deref(), &knobs, &p, &st, &w),
-        )
-    })?;
+    let (t, w) = run_on(
+        py,
+        kind,
+        source,
+        label,
+        backend_name,
+        adapter,
+        progress.as_ref(),
+        |cfg, r| api::basins(cfg, speed, resolution, r),
+    )?;
     table(py, t, w)
 }
 
@@ -390,19 +393,16 @@ fn orbit<'py>(
     backend_name: &str,
     adapter: Option<String>,
 ) -> PyResult<(Bound<'py, PyList>, String, Vec<String>)> {
-    let cfg = config(py, kind, source, label)?;
-    let b = backend(py, backend_name)?;
-    let knobs = Knobs::from_env();
-    let (t, w) = drive(py, None, |s| {
-        hooks!(s => p, st, w);
-        api::orbit(
-            &cfg,
-            speed,
-            start,
-            period,
-            &run_of(b, adapter.as_deref(), &knobs, &p, &st, &w),
-        )
-    })?;
+    let (t, w) = run_on(
+        py,
+        kind,
+        source,
+        label,
+        backend_name,
+        adapter,
+        None,
+        |cfg, r| api::orbit(cfg, speed, start, period, r),
+    )?;
     table(py, t, w)
 }
 
@@ -453,37 +453,19 @@ fn run_bench(
     repeat: usize,
     adapter: Option<String>,
 ) -> PyResult<(String, Vec<String>)> {
-    use gearlube_gpu::config::Precision;
-    use gearlube_gpu::model::Model;
-    let bad = |key: &str, message: String| package_error(py, "ConfigError", (message, key, ""));
-    let models = models
-        .iter()
-        .map(|m| {
-            Model::ALL
-                .into_iter()
-                .find(|x| x.name().eq_ignore_ascii_case(m))
-                .ok_or_else(|| {
-                    bad(
-                        "models",
-                        format!("models: {m:?}: one of DNF, DWF, MNF, MWF"),
-                    )
-                })
-        })
-        .collect::<PyResult<Vec<_>>>()?;
-    let precisions = precisions
-        .iter()
-        .map(|p| match p.as_str() {
-            "f32" => Ok(Precision::F32),
-            "f64" => Ok(Precision::F64),
-            _ => Err(bad("precisions", format!("precisions: {p:?}: f32 or f64"))),
-        })
-        .collect::<PyResult<Vec<_>>>()?;
-    if instances.contains(&0) || samples < 2 || repeat == 0 {
-        return Err(bad(
-            "instances",
-            "instances: at least 1 each, samples at least 2, repeat at least 1".into(),
-        ));
-    }
+    use gearlube_gpu::bench::Arg;
+    let (models, precisions) =
+        gearlube_gpu::bench::parse_args(&models, &precisions, &instances, samples).map_err(
+            |(arg, message)| {
+                let key = match arg {
+                    Arg::Model => "models",
+                    Arg::Precision => "precisions",
+                    Arg::Instances => "instances",
+                    Arg::Samples => "samples",
+                };
+                package_error(py, "ConfigError", (format!("{key}: {message}"), key, ""))
+            },
+        )?;
     let spec = gearlube_gpu::bench::Spec {
         models,
         instances,
