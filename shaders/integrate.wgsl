@@ -102,8 +102,9 @@ struct State {
 @group(0) @binding(2) var<storage, read> speeds: array<Speed>;
 @group(0) @binding(3) var<storage, read_write> states: array<State>;
 @group(0) @binding(4) var<storage, read_write> metrics: array<Metrics>;
-// steps that reached CROSSING_CAP and were finished stepped (one counter
-// for the whole batch: rare, and the manifest reports the total)
+// [steps that reached CROSSING_CAP and were finished stepped, legs of no
+// time] (counters for the whole batch: rare, and the manifest reports the
+// totals)
 @group(0) @binding(13) var<storage, read_write> capped_steps: array<atomic<u32>>;
 
 fn instance_index(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
@@ -150,7 +151,7 @@ fn sample_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
     var sh = Traj((*st).sh_e, (*st).sh_v, (*st).sh_a, 0.0, 0.0, (*st).sh_region, 0u, 0u, 0u, 0u);
     var sum = (*st).sh_sum;
     var sh_on = (*st).sh_on != 0u;
-    var capped = 0u;
+    var capped = vec2<u32>(0u);
     let inv_wn = inv_omega_n(p);
     var left = run.chunk;
     var bad = 0u;
@@ -170,7 +171,7 @@ fn sample_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
             base.region = region_of(p, base.e);
             known = true;
         }
-        let fr0 = Frame(clock.psi, 0u, 0.0, sp.omega_p, false, 0u, 0u);
+        let fr0 = Frame(clock.psi, 0u, 0.0, sp.omega_p, false, 0u, 0u, 0u);
         base.a = forces_region(p, fr0, 0u, clock.psi, mesh_at(p, phase_real(clock.psi), sp.omega_p), base.region, base.e, base.v).accel;
         if in_discard {
             for (; k <= seg; k++) {
@@ -248,8 +249,11 @@ fn sample_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
     if PLUGINS != 0u {
         plugins_store(inst, pl);
     }
-    if capped > 0u {
-        atomicAdd(&capped_steps[0], capped);
+    if capped.x > 0u {
+        atomicAdd(&capped_steps[0], capped.x);
+    }
+    if capped.y > 0u {
+        atomicAdd(&capped_steps[1], capped.y);
     }
 }
 
@@ -297,7 +301,7 @@ fn mesh_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
     var pl = plugins_load(inst);
     var sec = (*st).sec_count;
     var sh_on = (*st).sh_on != 0u;
-    var capped = 0u;
+    var capped = vec2<u32>(0u);
     let inv_wn = inv_omega_n(p);
     var left = run.chunk;
     var bad = 0u;
@@ -347,13 +351,13 @@ fn mesh_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
             let flags = sp.seg_regime[pc.k];
             let ba = piece_step(pc);
             let end_flags = select(flags, sp.seg_regime[(pc.k + 1u) % sp.n_seg], pc.j + 1u == pc.n);
-            let fr = Frame(ba.x, ba.y, real(ba.y) * sp.h_unit, sp.omega_p, true, flags, end_flags);
+            let fr = Frame(ba.x, ba.y, real(ba.y) * sp.h_unit, sp.omega_p, true, flags, end_flags, sp.inc_whole / FILM_LEGS_PER_SAMPLE);
             // the sample is ahead of the step's start by less than a cycle
             let rel = s.psi - ba.x;
             var keep = false;
             if base.q != ba.y {
                 let lo = leg(p, fr, &base, located);
-                capped = capped + select(0u, 1u, lo.capped);
+                count_leg(&capped, lo);
                 let holds = lo.accepted && leg_holds(lo.q0, lo.q1, rel, s.frac);
                 keep = holds && i == total;
                 if holds {
@@ -389,7 +393,7 @@ fn mesh_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
             if LYAPUNOV && sh_on && !keep && sh.q != ba.y {
                 // the shadow takes the instance's step, its own legs
                 let lo = leg(p, fr, &sh, located);
-                capped = capped + select(0u, 1u, lo.capped);
+                count_leg(&capped, lo);
             }
             if !keep && base.q == ba.y && (!(LYAPUNOV && sh_on) || sh.q == ba.y) {
                 pc.j = pc.j + 1u;
@@ -479,8 +483,11 @@ fn mesh_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
     if PLUGINS != 0u {
         plugins_store(inst, pl);
     }
-    if capped > 0u {
-        atomicAdd(&capped_steps[0], capped);
+    if capped.x > 0u {
+        atomicAdd(&capped_steps[0], capped.x);
+    }
+    if capped.y > 0u {
+        atomicAdd(&capped_steps[1], capped.y);
     }
 }
 
@@ -546,6 +553,32 @@ fn probe(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
     }
     let q = probes[i];
     probe_out[i] = forces(params[q.instance], q.psi, q.omega_p, q.e, q.v);
+}
+
+// ---- the crossing search fed given steps (stepping/events.wgsl) -------------
+
+struct CrossingProbe {
+    e0: real,
+    v0: real,
+    e1: real,
+    v1: real,
+    h: real,
+    region: u32,
+    instance: u32,
+}
+
+@group(0) @binding(14) var<storage, read> crossing_probes: array<CrossingProbe>;
+@group(0) @binding(15) var<storage, read_write> crossing_out: array<vec2<real>>;
+
+// (θ*, the region entered) of each step's first crossing, as a leg finds it
+@compute @workgroup_size(WORKGROUP)
+fn crossing_probe(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = instance_index(gid, nwg);
+    if i >= arrayLength(&crossing_probes) {
+        return;
+    }
+    let q = crossing_probes[i];
+    crossing_out[i] = crossing(params[q.instance], q.region, q.e0, q.v0, q.e1, q.v1, q.h);
 }
 
 // ---- the orders observer fed given samples ----------------------------------

@@ -291,7 +291,7 @@ pub fn compute(
                 path: plan.path.clone(),
                 window: ms[0],
                 rows,
-                capped_steps: stepper.capped_steps(),
+                legs: stepper.counts(),
             })
         })
         .collect()
@@ -405,7 +405,11 @@ pub fn manifest(
         instance_steps_per_s: steps as f64 / wall_s.max(1e-9),
         samples_per_s: samples as f64 / wall_s.max(1e-9),
         chunk_samples: vec![],
-        capped_steps: traces.iter().map(|t| t.capped_steps).sum(),
+        legs: traces.iter().fold(Default::default(), |mut a, t| {
+            a += t.legs;
+            a
+        }),
+        located: cfg.sim.contact_events == crate::stepping::ContactEvents::Located,
     };
     let rows: usize = traces.iter().map(|t| t.rows.len()).sum();
     let mut man = report::manifest::build(

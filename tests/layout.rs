@@ -7,7 +7,7 @@
 //! kernel binds. The module is validated too, so a shader that no longer
 //! compiles fails here with naga's message rather than at pipeline creation.
 
-use gearlube_gpu::gpu::layout::{GpuState, OrderSample, Probe, RunUniform};
+use gearlube_gpu::gpu::layout::{CrossingProbe, GpuState, OrderSample, Probe, RunUniform};
 use gearlube_gpu::gpu::shader;
 use gearlube_gpu::model::physics::Forces;
 use gearlube_gpu::model::{Params, Real, Speed};
@@ -194,6 +194,17 @@ fn rust_layouts<R: Real>() -> Vec<RustLayout> {
         rust_layout!(Probe<R>, "Probe", e, v, omega_p, psi, instance),
         rust_layout!(OrderAcc<R>, "OrderAcc", tot, blk),
         rust_layout!(OrderSample<R>, "OrderSample", s, psi, cycles),
+        rust_layout!(
+            CrossingProbe<R>,
+            "CrossingProbe",
+            e0,
+            v0,
+            e1,
+            v1,
+            h,
+            region,
+            instance
+        ),
     ];
     let run = rust_layout!(
         RunUniform,
@@ -301,7 +312,7 @@ fn layout_errors<R: Real>(module: &Module) -> Vec<String> {
 
     // The host uploads slices of these structs: the stride of each runtime
     // array the kernel binds must be the Rust element size.
-    let expect: [(&str, usize); 8] = [
+    let expect: [(&str, usize); 9] = [
         ("Params", size_of::<Params<R>>()),
         ("Speed", size_of::<Speed<R>>()),
         ("State", size_of::<GpuState<R>>()),
@@ -310,6 +321,7 @@ fn layout_errors<R: Real>(module: &Module) -> Vec<String> {
         ("Forces", size_of::<Forces<R>>()),
         ("OrderAcc", size_of::<OrderAcc<R>>()),
         ("OrderSample", size_of::<OrderSample<R>>()),
+        ("CrossingProbe", size_of::<CrossingProbe<R>>()),
     ];
     for (name, size) in expect {
         let (h, _) = find_struct(module, name);

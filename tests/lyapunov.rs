@@ -154,7 +154,7 @@ fn sample1(
         &mut t,
         None,
         none,
-        &mut 0,
+        &mut Default::default(),
     );
     (*e, *v, *a) = (t.e, t.v, t.a);
 }

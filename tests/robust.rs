@@ -256,7 +256,10 @@ fn three_shards_merge_into_the_single_run() {
 #[test]
 fn an_unstable_instance_is_flagged_and_harms_no_other() {
     let d = tempfile::tempdir().unwrap();
-    let base = "model = \"MNF\"\n[simulation]\ndiscard = 4000\naverage = 2000\nsubsteps = 1\n[grid]\nspeed_rpm = [1613.0, 4217.0]\n";
+    // contact stepped: located, the film's near zone is taken in sub-legs
+    // short against the gap, and there the 1e4 Pa s film no longer breaks
+    // RK4 (the instance then ends period-1, the flanks held apart)
+    let base = "model = \"MNF\"\n[simulation]\ndiscard = 4000\naverage = 2000\nsubsteps = 1\ncontact_events = \"stepped\"\n[grid]\nspeed_rpm = [1613.0, 4217.0]\n";
     let with = write(
         d.path(),
         "with.toml",

@@ -9,39 +9,78 @@
 // the pipeline's scheme: 0 stepped, 1 located (stepping::ContactEvents)
 override EVENTS: u32 = 0u;
 
+// the guard of a bound on a step's Hermite (events.rs): G monotone in
+// [lo, hi], its root the exit; tol its rounding
 struct Guard {
     g0: real,
     d1: real,
     d2: real,
     d3: real,
+    lo: real,
     hi: real,
+    tol: real,
 }
 
 fn guard_at(g: Guard, th: real) -> vec2<real> {
     return vec2<real>(g.g0 + th * (g.d1 + th * (g.d2 + th * g.d3)), g.d1 + th * (2.0 * g.d2 + 3.0 * g.d3 * th));
 }
 
-// one safeguarded Newton iteration on (θ, lo, hi)
-fn newton_step(x: vec3<real>, g: Guard) -> vec3<real> {
-    let th = x.x;
-    let gd = guard_at(g, th);
-    let lo = select(x.y, th, gd.x >= 0.0);
-    let hi = select(th, x.z, gd.x >= 0.0);
-    let n = select(th - gd.x / gd.y, th, gd.x == 0.0);
-    return vec3<real>(select(0.5 * (lo + hi), n, n >= lo && n <= hi), lo, hi);
+// a refinement's iterate, its bracket, converged
+struct Refine {
+    th: real,
+    lo: real,
+    hi: real,
+    done: bool,
 }
 
-// the cubic e0 + c1 θ + c2 θ² + c3 θ³ leaving [lo, up]: the guard of the
-// bound it leaves by, .y whether that is the lower one (events.rs)
-struct Exit {
-    g: Guard,
-    below: bool,
+// one safeguarded Newton iteration (events.rs), none once converged (no
+// early return: a block skipped where every lane has converged)
+fn newton_step(x: Refine, g: Guard) -> Refine {
+    var y = x;
+    if !x.done {
+        let gd = guard_at(g, x.th);
+        if abs(gd.x) <= g.tol {
+            y.done = true;
+        } else {
+            let lo = select(x.lo, x.th, gd.x > 0.0);
+            let hi = select(x.th, x.hi, gd.x > 0.0);
+            let n = x.th - gd.x / gd.y;
+            y = Refine(select(0.5 * (lo + hi), n, n > lo && n < hi), lo, hi, hi - lo <= 2.0 * REAL_EPSILON * hi);
+        }
+    }
+    return y;
 }
 
-fn first_exit(lo_b: real, up_b: real, e0: real, c1: real, c2: real, c3: real) -> Exit {
+// the root nearest t of G's quadratic Taylor polynomial at t (events.rs)
+fn taylor_root(g: Guard, t: real) -> real {
+    let gd = guard_at(g, t);
+    let q = 2.0 * g.d2 + 6.0 * g.d3 * t;
+    let disc = gd.y * gd.y - 2.0 * q * gd.x;
+    return t + 2.0 * gd.x / (sqrt(max(disc, 0.0)) - gd.y);
+}
+
+fn refine_start(g: Guard) -> real {
+    let g_lo = guard_at(g, g.lo).x;
+    let g_hi = guard_at(g, g.hi).x;
+    let ta = taylor_root(g, g.hi);
+    let tb = taylor_root(g, g.lo);
+    let oka = ta > g.lo && ta < g.hi;
+    let okb = tb > g.lo && tb < g.hi;
+    let va = abs(guard_at(g, ta).x);
+    let vb = abs(guard_at(g, tb).x);
+    let rf = g.lo + (g.hi - g.lo) * (g_lo / (g_lo - g_hi));
+    return select(select(rf, tb, okb), ta, oka && (!okb || va <= vb));
+}
+
+// the cubic's critical points (events.rs `critical_points`)
+struct Critical {
+    t1: real,
+    t2: real,
+    is_real: bool,
+}
+
+fn critical_points(c1: real, c2: real, c3: real) -> Critical {
     let none = real(NO_CROSSING);
-    let lo = min(lo_b, e0);
-    let up = max(up_b, e0);
     let qa = 3.0 * c3;
     let qb = 2.0 * c2;
     let disc = qb * qb - 4.0 * qa * c1;
@@ -51,38 +90,75 @@ fn first_exit(lo_b: real, up_b: real, e0: real, c1: real, c2: real, c3: real) ->
     let qa1 = select(1.0, qa, qa != 0.0);
     let qq1 = select(1.0, qq, qq != 0.0);
     let rr = 1.0 / (qa1 * qq1);
-    let t1 = select(none, qq * qq1 * rr, qa != 0.0);
-    let t2 = select(none, c1 * qa1 * rr, qq != 0.0);
+    return Critical(select(none, qq * qq1 * rr, qa != 0.0), select(none, c1 * qa1 * rr, qq != 0.0), disc >= 0.0);
+}
+
+// the cubic e0 + c1 θ + c2 θ² + c3 θ³ leaving [lo, up]: the guard of the
+// bound it leaves by, whether that is the lower one (events.rs)
+struct Exit {
+    g: Guard,
+    below: bool,
+}
+
+fn first_exit(lo_b: real, up_b: real, e0: real, c1: real, c2: real, c3: real) -> Exit {
+    let none = real(NO_CROSSING);
+    let cr = critical_points(c1, c2, c3);
+    let lo = min(lo_b, e0);
+    let up = max(up_b, e0);
     let e1 = e0 + 1.0 * (c1 + 1.0 * (c2 + 1.0 * c3));
     let out1 = e1 < lo || e1 > up;
     var hi = select(none, 1.0, out1);
     var below = out1 && e1 < lo;
-    let ea = e0 + t1 * (c1 + t1 * (c2 + t1 * c3));
-    let in_a = disc >= 0.0 && t1 > 0.0 && t1 < 1.0 && (ea < lo || ea > up) && t1 < hi;
-    hi = select(hi, t1, in_a);
+    let c1_in = cr.is_real && cr.t1 > 0.0 && cr.t1 < 1.0;
+    let c2_in = cr.is_real && cr.t2 > 0.0 && cr.t2 < 1.0;
+    let ea = e0 + cr.t1 * (c1 + cr.t1 * (c2 + cr.t1 * c3));
+    let in_a = c1_in && (ea < lo || ea > up) && cr.t1 < hi;
+    hi = select(hi, cr.t1, in_a);
     below = select(below, ea < lo, in_a);
-    let eb = e0 + t2 * (c1 + t2 * (c2 + t2 * c3));
-    let in_b = disc >= 0.0 && t2 > 0.0 && t2 < 1.0 && (eb < lo || eb > up) && t2 < hi;
-    hi = select(hi, t2, in_b);
+    let eb = e0 + cr.t2 * (c1 + cr.t2 * (c2 + cr.t2 * c3));
+    let in_b = c2_in && (eb < lo || eb > up) && cr.t2 < hi;
+    hi = select(hi, cr.t2, in_b);
     below = select(below, eb < lo, in_b);
+    // the last critical point before it: the monotone bracket's start
+    var a = real(0.0);
+    a = select(a, cr.t1, c1_in && cr.t1 < hi && cr.t1 > a);
+    a = select(a, cr.t2, c2_in && cr.t2 < hi && cr.t2 > a);
     let s = select(real(-1.0), real(1.0), below);
     let bound = select(up, lo, below);
-    return Exit(Guard(s * (e0 - bound), s * c1, s * c2, s * c3, hi), below);
+    let g0 = s * (e0 - bound);
+    let d1 = s * c1;
+    let d2 = s * c2;
+    let d3 = s * c3;
+    let tol = REAL_EPSILON * (abs(g0) + abs(d1) + abs(d2) + abs(d3));
+    return Exit(Guard(g0, d1, d2, d3, a, hi, tol), below);
 }
 
-// the first root in [0, hi] (unrolled: a loop would count against
-// lavapipe's loop cap)
+// the root in [lo, hi], to G's rounding: at most CROSSING_ITERATIONS
+// (12 f32, 16 f64) iterations, unrolled (a loop would count against
+// lavapipe's loop cap), each skipped once converged, none where the cubic
+// stays inside (hi > 1: the result is not used)
 fn exit_refine(g: Guard) -> real {
-    let g_hi = guard_at(g, g.hi).x;
-    var x = vec3<real>(g.hi * g.g0 / (g.g0 - g_hi), 0.0, g.hi);
-    // CROSSING_ITERATIONS of them: 3 in f32, 4 in f64
+    let at_lo = guard_at(g, g.lo).x <= g.tol;
+    var x = Refine(select(refine_start(g), g.lo, at_lo), g.lo, g.hi, at_lo || g.hi > 1.0);
+    x = newton_step(x, g);
+    x = newton_step(x, g);
+    x = newton_step(x, g);
+    x = newton_step(x, g);
+    x = newton_step(x, g);
+    x = newton_step(x, g);
+    x = newton_step(x, g);
+    x = newton_step(x, g);
+    x = newton_step(x, g);
     x = newton_step(x, g);
     x = newton_step(x, g);
     x = newton_step(x, g);
     if WIDE {
         x = newton_step(x, g);
+        x = newton_step(x, g);
+        x = newton_step(x, g);
+        x = newton_step(x, g);
     }
-    return x.x;
+    return x.th;
 }
 
 // the region of a state: its contact and the flanks whose film is saturated
@@ -138,7 +214,8 @@ fn crossing(p: Params, r: u32, e0: real, v0: real, e1: real, v1: real, h: real) 
     }
     let x = first_exit(b.x, b.z, e0, c1, c2, c3);
     let entered = select(b.w, b.y, x.below);
-    // refined whatever: lavapipe runs both sides of a branch
+    // refined whatever: lavapipe runs both sides of a branch (skipped where
+    // the cubic stays inside: exit_refine)
     let th = exit_refine(x.g);
     return vec2<real>(select(th, x.g.hi, x.g.hi > 1.0), entered);
 }
@@ -156,6 +233,8 @@ struct Frame {
     mesh_locked: bool,
     flags: u32,
     end_flags: u32,
+    // the shortest sub-leg of the film's near zone (events.rs)
+    sub_min: u32,
 }
 
 fn segment_regime_in(flags: u32, contact: u32) -> Regime {
@@ -216,6 +295,7 @@ fn begin_step(t: ptr<function, Traj>) {
     (*t).tau = 0.0;
     (*t).tgt = 0u;
     (*t).tgt_tau = 0.0;
+    (*t).next = 0u;
     (*t).n = 0u;
 }
 
@@ -229,6 +309,38 @@ struct LegOut {
     h: real,
     f: Forces,
     capped: bool,
+    zero_time: bool,
+}
+
+// what the legs count: steps that reached CROSSING_CAP, legs of no time
+fn count_leg(c: ptr<function, vec2<u32>>, lo: LegOut) {
+    *c = *c + vec2<u32>(select(0u, 1u, lo.capped), select(0u, 1u, lo.zero_time));
+}
+
+// where a located trial leg ends: the step's end, or a sub-leg's end in the
+// film's near zone (events.rs `film_leg_end`)
+struct LegEnd {
+    q: u32,
+    tau: real,
+}
+
+fn film_leg_end(p: Params, fr: Frame, t: Traj) -> LegEnd {
+    let r = t.region;
+    let film = (p.flags & FLAG_FILM) != 0u && (r & 3u) == CONTACT_APART;
+    let drive = film && (r & REGION_SAT_DRIVE) == 0u;
+    let back = film && (p.flags & FLAG_FILMS_BOTH) != 0u && (r & REGION_SAT_BACK) == 0u;
+    let on = drive || back;
+    let far = real(NO_BOUND);
+    let x_drive = select(far, -(t.e + p.delta_s), drive);
+    let x_back = select(far, t.e + p.delta_s + 2.0 * p.b, back);
+    let x = select(p.h_min, max(min(x_drive, x_back), p.h_min), on);
+    let per_unit = fr.h / real(fr.adv);
+    let len = max(FILM_LEG_FRACTION * x / max(abs(t.v), 1e-30), real(fr.sub_min) * per_unit);
+    let tau1 = t.tau + len;
+    let sub0 = on && tau1 < fr.h;
+    let q1 = max(u32(select(0.0, floor(tau1 / per_unit), sub0)), t.q + 1u);
+    let sub = sub0 && q1 < fr.adv;
+    return LegEnd(select(fr.adv, q1, sub), select(fr.h, tau1, sub));
 }
 
 // θ in a leg of a point rel units (frac below one) after its step's start
@@ -237,25 +349,29 @@ fn leg_theta(fr: Frame, lo: LegOut, rel: u32, frac: u32) -> real {
     if lo.q0 == 0u && lo.q1 == fr.adv {
         return units / real(fr.adv);
     }
-    return (units / real(fr.adv) * fr.h - lo.tau0) / lo.h;
+    return min((units / real(fr.adv) * fr.h - lo.tau0) / lo.h, 1.0);
 }
 
 fn leg(p: Params, fr: Frame, t: ptr<function, Traj>, located: bool) -> LegOut {
     let q0 = (*t).q;
-    let redo = (*t).tgt > q0;
-    let q1 = select(fr.adv, (*t).tgt, redo);
-    let tau0 = (*t).tau;
-    let tau1 = select(fr.h, (*t).tgt_tau, redo);
+    let redo = ((*t).next & PENDING) != 0u;
     let stepped = !located || (!redo && (*t).n >= CROSSING_CAP);
+    let tau0 = (*t).tau;
+    let fe = film_leg_end(p, fr, *t);
+    let q1 = select(select(fe.q, fr.adv, stepped), (*t).tgt, redo);
+    let tau1 = select(select(fe.tau, fr.h, stepped), (*t).tgt_tau, redo);
+    // a switch in place: the forces where it stands, in the region entered
+    let sw = redo && q1 == q0;
     let region = select((*t).region, REGION_FROM_STATE, stepped);
     let pm = fr.b + q0 + ((q1 - q0) >> 1u);
     let pe = fr.b + q1;
     let m_half = mesh_at(p, phase_real(pm), fr.omega);
     let m_end = mesh_at(p, phase_real(pe), fr.omega);
     let h = tau1 - tau0;
-    let y = rk4_leg(p, fr, pm, pe, m_half, m_end, h, (*t).e, (*t).v, (*t).a, region);
+    var y = rk4_leg(p, fr, pm, pe, m_half, m_end, h, (*t).e, (*t).v, (*t).a, region);
+    y = select(y, vec2<real>((*t).e, (*t).v), sw);
     var out: LegOut;
-    out.accepted = true;
+    out.accepted = !sw;
     out.q0 = q0;
     out.q1 = q1;
     out.e0 = (*t).e;
@@ -263,29 +379,32 @@ fn leg(p: Params, fr: Frame, t: ptr<function, Traj>, located: bool) -> LegOut {
     out.tau0 = tau0;
     out.h = h;
     out.capped = located && stepped;
+    out.zero_time = !sw && !(h > 0.0);
     var end_region = (*t).region;
     var end_flags = fr.end_flags;
     if redo {
-        end_region = (*t).next;
+        end_region = (*t).next & ~PENDING;
         end_flags = fr.flags;
     } else if stepped {
         end_region = region_of(p, y.x);
     } else {
         let c = crossing(p, (*t).region, (*t).e, (*t).v, y.x, y.y, h);
+        // no crossing where θ* is beyond the leg, or NaN (events.rs)
         if c.x <= 1.0 {
             (*t).n = (*t).n + 1u;
             let entered = u32(c.y);
-            // at the leg's very start: a leg of one phase unit (events.rs)
-            let qs = max(q0 + crossing_unit(c.x, q1 - q0), q0 + 1u);
-            if qs >= q1 {
-                end_region = entered;
-            } else {
+            let at = tau0 + c.x * h;
+            // at the leg's very start: the region switches where it stands
+            let qs = select(max(q0 + crossing_unit(c.x, q1 - q0), q0 + 1u), q0, !(at > tau0));
+            if qs < q1 {
                 out.accepted = false;
+                out.zero_time = false;
                 (*t).tgt = qs;
-                (*t).tgt_tau = tau0 + c.x * h;
-                (*t).next = entered;
+                (*t).tgt_tau = select(at, tau0, qs == q0);
+                (*t).next = entered | PENDING;
                 return out;
             }
+            end_region = entered;
         }
     }
     let f = forces_region(p, fr, end_flags, pe, m_end, end_region, y.x, y.y);
@@ -296,6 +415,7 @@ fn leg(p: Params, fr: Frame, t: ptr<function, Traj>, located: bool) -> LegOut {
     (*t).q = q1;
     (*t).tau = tau1;
     (*t).tgt = 0u;
+    (*t).next = 0u;
     out.f = f;
     return out;
 }

@@ -2,9 +2,9 @@
 
 // One leg of a substep; a cycle start inside an accepted leg goes to the
 // section ring when `record` (only for the instance: `section`).
-fn sl_leg(p: Params, fr: Frame, t: ptr<function, Traj>, capped: ptr<function, u32>, section: bool, record: bool, row: u32, sec_count: ptr<function, u32>) -> LegOut {
+fn sl_leg(p: Params, fr: Frame, t: ptr<function, Traj>, capped: ptr<function, vec2<u32>>, section: bool, record: bool, row: u32, sec_count: ptr<function, u32>) -> LegOut {
     let lo = leg(p, fr, t, EVENTS == 1u);
-    *capped = *capped + select(0u, 1u, lo.capped);
+    count_leg(capped, lo);
     if POINCARE && section {
         // (computed whatever the wrap: a branch would cost as much)
         let wrapped = fr.b + fr.adv < fr.b;
@@ -18,7 +18,7 @@ fn sl_leg(p: Params, fr: Frame, t: ptr<function, Traj>, capped: ptr<function, u3
 
 // A trajectory's substep: one leg stepped; located, legs until the step is
 // done (at most LEGS_PER_STEP, counted by the host). Its end forces.
-fn sl_step(p: Params, fr: Frame, t: ptr<function, Traj>, capped: ptr<function, u32>, section: bool, record: bool, row: u32, sec_count: ptr<function, u32>) -> Forces {
+fn sl_step(p: Params, fr: Frame, t: ptr<function, Traj>, capped: ptr<function, vec2<u32>>, section: bool, record: bool, row: u32, sec_count: ptr<function, u32>) -> Forces {
     var lo = sl_leg(p, fr, t, capped, section, record, row, sec_count);
     var f = lo.f;
     if EVENTS == 1u {
@@ -41,7 +41,7 @@ fn sl_step(p: Params, fr: Frame, t: ptr<function, Traj>, capped: ptr<function, u
 // A cycle start inside a step goes to the section ring when `record` (the
 // averaging window) and the section is compiled in. With `shadow` the
 // Lyapunov shadow takes the same steps, locating its own crossings.
-fn rk4_sample(p: Params, sp: Speed, substeps: u32, clock: ptr<function, Clock>, base: ptr<function, Traj>, record: bool, row: u32, sec_count: ptr<function, u32>, sh: ptr<function, Traj>, shadow: bool, capped: ptr<function, u32>) -> Forces {
+fn rk4_sample(p: Params, sp: Speed, substeps: u32, clock: ptr<function, Clock>, base: ptr<function, Traj>, record: bool, row: u32, sec_count: ptr<function, u32>, sh: ptr<function, Traj>, shadow: bool, capped: ptr<function, vec2<u32>>) -> Forces {
     var f: Forces;
     var carry = 0u;
     var frac = (*clock).frac;
@@ -52,7 +52,7 @@ fn rk4_sample(p: Params, sp: Speed, substeps: u32, clock: ptr<function, Clock>, 
         extra = 0u;
         let psi = (*clock).psi;
         let pe = psi + inc;
-        let fr = Frame(psi, inc, sp.h, sp.omega_p, false, 0u, 0u);
+        let fr = Frame(psi, inc, sp.h, sp.omega_p, false, 0u, 0u, sp.inc_whole / FILM_LEGS_PER_SAMPLE);
         begin_step(base);
         f = sl_step(p, fr, base, capped, true, record, row, sec_count);
         if LYAPUNOV && shadow {

@@ -22,7 +22,7 @@ pub(super) fn run_cpu_all(
     sim: &Simulation,
     progress: Progress,
     stop: &(dyn Fn() -> bool + Sync),
-) -> Result<(Vec<TaskOut>, u64)> {
+) -> Result<(Vec<TaskOut>, crate::stepping::events::LegCounts)> {
     let kept: Vec<Mutex<Option<TaskOut>>> = lanes.iter().map(|_| Mutex::default()).collect();
     let capped = run_cpu_each(lanes, substeps, sim, progress, stop, &|j, t| {
         *kept[j].lock().expect("no panic holds it") = Some(t);
@@ -37,8 +37,8 @@ pub(super) fn run_cpu_all(
 }
 /// The CPU path lane by lane: `each(j, out)` as lane j finishes, so a
 /// checkpoint keeps every finished lane; after `stop()` no further lane
-/// starts (the CPU's chunk is a lane). Returns the steps that reached the
-/// crossing cap (`stepping::events::CROSSING_CAP`).
+/// starts (the CPU's chunk is a lane). Returns what the legs counted (the
+/// steps that reached `stepping::events::CROSSING_CAP`, legs of no time).
 pub fn run_cpu_each(
     lanes: &[Lane],
     substeps: &[u32],
@@ -46,9 +46,9 @@ pub fn run_cpu_each(
     progress: Progress,
     stop: &(dyn Fn() -> bool + Sync),
     each: &(dyn Fn(usize, TaskOut) -> Result<()> + Sync),
-) -> Result<u64> {
+) -> Result<crate::stepping::events::LegCounts> {
     let done = AtomicU64::new(0);
-    let capped = AtomicU64::new(0);
+    let counts = Mutex::new(crate::stepping::events::LegCounts::default());
     let per = sim.samples_per_point();
     let total: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
     lanes
@@ -75,7 +75,7 @@ pub fn run_cpu_each(
                 lane.init,
                 None,
             );
-            capped.fetch_add(stepper.capped_steps(), Ordering::Relaxed);
+            *counts.lock().expect("no panic holds it") += stepper.counts();
             let d = done.fetch_add(lane.speeds.len() as u64 * per, Ordering::Relaxed);
             progress(d + lane.speeds.len() as u64 * per, total);
             // the state a diverged lane stopped at is not a state to go on from
@@ -88,5 +88,5 @@ pub fn run_cpu_each(
                 },
             )
         })?;
-    Ok(capped.into_inner())
+    Ok(counts.into_inner().expect("no panic holds it"))
 }

@@ -201,7 +201,7 @@ fn run_gpu_typed<R: Real>(
                 stop,
             )?;
             base += batch_total;
-            tally.capped_steps += res.capped_steps;
+            tally.legs += res.legs;
             for (j, &i) in idx[start..end].iter().enumerate() {
                 let p = &params[j];
                 out[i] = TaskOut {

@@ -149,10 +149,14 @@ pub struct RunInfo {
     pub instance_steps_per_s: f64,
     pub samples_per_s: f64,
     pub chunk_samples: Vec<u32>,
-    /// steps (of instances or their shadows) that met more contact
-    /// transitions than `stepping::events::CROSSING_CAP` and were finished
-    /// stepped, over the lanes this run integrated
-    pub capped_steps: u64,
+    /// over the lanes this run integrated: steps (of instances or their
+    /// shadows) that met more contact transitions than
+    /// `stepping::events::CROSSING_CAP` and were finished stepped, and legs
+    /// of no time (none is made: a check)
+    #[serde(flatten)]
+    pub legs: crate::stepping::events::LegCounts,
+    /// contact events located: the closing line says what the legs counted
+    pub located: bool,
 }
 impl RunInfo {
     /// The rows' reals were computed in f32 (on the GPU at `precision =
@@ -162,10 +166,12 @@ impl RunInfo {
     }
 
     /// "on <adapter> (<precision>) in <t> s, <r> instance-steps/s", for the
-    /// CLI's closing line.
+    /// CLI's closing line; with contact events located, what a reader needs
+    /// to trust the scheme: the steps finished stepped (the crossing cap)
+    /// and the legs of no time (none is made).
     pub fn summary(&self) -> String {
         format!(
-            "on {} ({}) in {:.2} s, {:.3e} instance-steps/s{}",
+            "on {} ({}) in {:.2} s, {:.3e} instance-steps/s{}{}",
             self.adapter
                 .as_ref()
                 .map(|a| a.name.as_str())
@@ -173,6 +179,14 @@ impl RunInfo {
             self.precision,
             self.wall_s,
             self.instance_steps_per_s,
+            if self.located {
+                format!(
+                    ", {} capped steps, {} zero-time legs",
+                    self.legs.capped_steps, self.legs.zero_time_legs
+                )
+            } else {
+                String::new()
+            },
             self.backend_choice
                 .as_ref()
                 .map(|w| format!(" [{w}]"))
@@ -404,7 +418,7 @@ pub fn execute_resumable(
                 // the pass needs the block whole: the lanes go to the
                 // checkpoint after it (a kill mid-block loses the block)
                 let got = Mutex::new(vec![None; sub.len()]);
-                tally.capped_steps += run_cpu_each(&sub, &subs, sim, &prog, stop, &|j, t| {
+                tally.legs += run_cpu_each(&sub, &subs, sim, &prog, stop, &|j, t| {
                     let end = t.end;
                     let r = to_rows(&sub[j], t.points, sim, false)?;
                     got.lock().expect("no panic holds it")[j] = Some((r, end));
@@ -430,7 +444,7 @@ pub fn execute_resumable(
                 // each finished lane into the checkpoint at once: a kill
                 // mid-block loses only the lanes still running
                 let kept = Mutex::new((&mut *res.sink, &mut rows));
-                tally.capped_steps += run_cpu_each(&sub, &subs, sim, &prog, stop, &|j, t| {
+                tally.legs += run_cpu_each(&sub, &subs, sim, &prog, stop, &|j, t| {
                     let r = to_rows(&sub[j], t.points, sim, false)?;
                     let mut k = kept.lock().expect("no panic holds it");
                     k.0.lane(block[j], &r)?;
@@ -462,10 +476,10 @@ pub fn execute_resumable(
     let mut chunks = tally.chunks;
     chunks.dedup();
     let mut warnings = warnings;
-    if tally.capped_steps > 0 {
+    if tally.legs.capped_steps > 0 {
         let w = format!(
             "{} steps met more than {} contact transitions (chatter) and were finished stepped (contact_events = \"located\"); more substeps make them rarer",
-            tally.capped_steps,
+            tally.legs.capped_steps,
             crate::stepping::events::CROSSING_CAP
         );
         // said where the run is watched, not only in the manifest
@@ -498,14 +512,16 @@ pub fn execute_resumable(
             instance_steps_per_s: run_steps as f64 / wall_s.max(1e-9),
             samples_per_s: run_samples as f64 / wall_s.max(1e-9),
             chunk_samples: chunks,
-            capped_steps: tally.capped_steps,
+            legs: tally.legs,
+            located: sim.contact_events == ContactEvents::Located,
         },
     })
 }
 /// What the GPU path counts while it runs: the samples per dispatch of each
-/// group, the steps that reached the crossing cap.
+/// group, what the legs counted (steps that reached the crossing cap, legs
+/// of no time).
 #[derive(Clone, Debug, Default)]
 pub struct Tally {
     pub chunks: Vec<u32>,
-    pub capped_steps: u64,
+    pub legs: crate::stepping::events::LegCounts,
 }

@@ -23,13 +23,12 @@ pub struct TaskOut {
 }
 
 /// A round integrated: the outputs in task order, the substeps warnings for
-/// the caller to show (nothing here prints), the steps that met the
-/// crossing cap.
+/// the caller to show (nothing here prints), what the legs counted.
 #[derive(Clone, Debug, Default)]
 pub struct Integrated {
     pub tasks: Vec<TaskOut>,
     pub warnings: Vec<String>,
-    pub capped_steps: u64,
+    pub legs: crate::stepping::events::LegCounts,
 }
 
 /// Integrates `tasks` under `sim` (window, stepping, diagnostics) on the
@@ -50,14 +49,14 @@ pub fn integrate(
             g, k, tasks, &substeps, sim, progress, stop, &mut tally, true,
         )?,
         None => {
-            let (out, capped) = run_cpu_all(tasks, &substeps, sim, progress, stop)?;
-            tally.capped_steps += capped;
+            let (out, legs) = run_cpu_all(tasks, &substeps, sim, progress, stop)?;
+            tally.legs += legs;
             out
         }
     };
     Ok(Integrated {
         tasks: out,
         warnings,
-        capped_steps: tally.capped_steps,
+        legs: tally.legs,
     })
 }

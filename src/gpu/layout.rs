@@ -130,6 +130,25 @@ pub struct Probe<R> {
 unsafe impl<R: Real> bytemuck::Zeroable for Probe<R> {}
 unsafe impl<R: Real> bytemuck::Pod for Probe<R> {}
 
+/// A step's Hermite data at which the `crossing_probe` entry point finds
+/// the first crossing out of `region` (`stepping::events::crossing`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default)]
+pub struct CrossingProbe<R> {
+    pub e0: R,
+    pub v0: R,
+    pub e1: R,
+    pub v1: R,
+    pub h: R,
+    pub region: u32,
+    pub instance: u32,
+}
+
+// SAFETY: f32: 5 × 4 + 8 = 28 bytes, align 4; f64: 5 × 8 + 8 = 48, align
+// 8: no padding.
+unsafe impl<R: Real> bytemuck::Zeroable for CrossingProbe<R> {}
+unsafe impl<R: Real> bytemuck::Pod for CrossingProbe<R> {}
+
 /// One sample fed to the `orders_probe` entry point: s = e − e_ref, the
 /// sample's phase and cycles.
 #[repr(C)]

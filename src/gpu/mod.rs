@@ -7,4 +7,6 @@ pub mod runner;
 pub mod shader;
 
 pub use context::{AdapterDesc, Gpu};
-pub use runner::{Batch, BatchOut, Kernel, Variant, orders_probe, probe, run_batch};
+pub use runner::{
+    Batch, BatchOut, Kernel, Variant, crossing_probe, orders_probe, probe, run_batch,
+};

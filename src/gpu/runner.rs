@@ -2,7 +2,7 @@
 //! as small as wgpu's own compute examples.
 
 use super::context::Gpu;
-use super::layout::{GpuState, LANE_RUNNING, OrderSample, Probe, RunUniform};
+use super::layout::{CrossingProbe, GpuState, LANE_RUNNING, OrderSample, Probe, RunUniform};
 use super::shader::{LoopShape, max_chunk, source};
 use crate::model::{Forces, Params, Real, Speed};
 use crate::observe::moments::{Acc, Metrics, acc_reset};
@@ -254,8 +254,9 @@ pub struct BatchOut<R> {
     pub amps: Vec<R>,
     pub lyap: Vec<R>,
     pub extra: Vec<R>,
-    /// steps that reached the crossing cap, over the batch
-    pub capped_steps: u64,
+    /// steps that reached the crossing cap and legs of no time, over the
+    /// batch
+    pub legs: crate::stepping::events::LegCounts,
     /// per lane, where it ended (None: it diverged), when the batch asked
     pub ends: Vec<Option<Start<R>>>,
 }
@@ -440,7 +441,8 @@ pub fn run_batch<R: Real>(
     };
     let plugin_lanes = zeroed::<R>(gpu, "plug-in states", pl_lanes);
     let plugin_rows = zeroed::<R>(gpu, "plug-in rows", pl_rows);
-    let capped = zeroed::<u32>(gpu, "capped steps", 1);
+    // [steps that reached the crossing cap, legs of no time]
+    let capped = zeroed::<u32>(gpu, "leg counts", 2);
     if let Some(e) = pollster::block_on(oom.pop()) {
         bail!("out of GPU memory for {n} instances: {e}");
     }
@@ -504,7 +506,13 @@ pub fn run_batch<R: Real>(
         amps: read_back::<R>(gpu, &amps, b.rows * no)?,
         lyap: read_back::<R>(gpu, &lyap, nl)?,
         extra: read_back::<R>(gpu, &plugin_rows, pl_rows)?,
-        capped_steps: read_back::<u32>(gpu, &capped, 1)?[0] as u64,
+        legs: {
+            let c = read_back::<u32>(gpu, &capped, 2)?;
+            crate::stepping::events::LegCounts {
+                capped_steps: c[0] as u64,
+                zero_time_legs: c[1] as u64,
+            }
+        },
         ends: if b.ends {
             read_back::<GpuState<R>>(gpu, &state_buf, n)?
                 .iter()
@@ -547,6 +555,49 @@ pub fn probe<R: Real>(
     }
     gpu.queue.submit([enc.finish()]);
     read_back(gpu, &out, probes.len())
+}
+
+/// The crossing search of the located contact events on given steps: for
+/// each, (θ*, the region entered) of the first crossing out of its region
+/// on its Hermite, as `stepping::events::crossing` finds it on the CPU (θ*
+/// above 1: none). The test of the kernel's crossing search on known cubics.
+pub fn crossing_probe<R: Real>(
+    gpu: &Gpu,
+    kernel: &Kernel<R>,
+    params: &[Params<R>],
+    steps: &[CrossingProbe<R>],
+) -> Result<Vec<[R; 2]>> {
+    let pl = pipeline(
+        gpu,
+        &kernel.module,
+        None,
+        "crossing_probe",
+        &[("WORKGROUP", gpu.workgroup as f64)],
+    );
+    let pbuf = storage(gpu, "params", params, false);
+    let qbuf = storage(gpu, "crossing probes", steps, false);
+    let out = storage(
+        gpu,
+        "crossing_out",
+        &vec![[R::zero(); 2]; steps.len()],
+        true,
+    );
+    let layout = pl.get_bind_group_layout(0);
+    let bind = gpu.device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("crossing_probe"),
+        layout: &layout,
+        entries: &[entry(1, &pbuf), entry(14, &qbuf), entry(15, &out)],
+    });
+    let (wx, wy) = workgroups(gpu, steps.len());
+    let mut enc = gpu.device.create_command_encoder(&Default::default());
+    {
+        let mut pass = enc.begin_compute_pass(&Default::default());
+        pass.set_pipeline(&pl);
+        pass.set_bind_group(0, &bind, &[]);
+        pass.dispatch_workgroups(wx, wy, 1);
+    }
+    gpu.queue.submit([enc.finish()]);
+    read_back(gpu, &out, steps.len())
 }
 
 /// The orders observer on given samples (one invocation, every sample in

@@ -86,25 +86,28 @@ pub fn shared_constants() -> Vec<(&'static str, u32)> {
         ("REGION_FROM_STATE", events::REGION_FROM_STATE),
         ("REGION_SAT_DRIVE", events::REGION_SAT_DRIVE),
         ("REGION_SAT_BACK", events::REGION_SAT_BACK),
+        ("PENDING", events::PENDING),
         ("CROSSING_CAP", events::CROSSING_CAP),
+        ("FILM_LEGS_PER_SAMPLE", events::FILM_LEGS_PER_SAMPLE),
     ]
 }
 
 /// The header: `real` (f32 or f64, and with it `WIDE` as `Real::WIDE`),
 /// REAL_MAX, the phase scale, the shared constants.
 pub fn header<R: Real>() -> String {
-    let max = if R::WGSL == "f32" {
-        "3.40282346638528859812e38"
+    let (max, eps) = if R::WGSL == "f32" {
+        ("3.40282346638528859812e38", "1.1920928955078125e-7")
     } else {
-        "1.7976931348623157e308"
+        ("1.7976931348623157e308", "2.220446049250313e-16")
     };
     let mut h = format!(
-        "alias real = {};\nconst REAL_MAX: real = {max};\nconst WIDE: bool = {};\n// 2^-32: a u32 phase unit in cycles\nconst PHASE_SCALE: real = {:e};\n// a θ beyond any step: no crossing\nconst NO_CROSSING: real = {:?};\n// a bound that is never crossed\nconst NO_BOUND: real = {:e};\n",
+        "alias real = {};\nconst REAL_MAX: real = {max};\n// the machine epsilon of `real` (Real::epsilon)\nconst REAL_EPSILON: real = {eps};\nconst WIDE: bool = {};\n// 2^-32: a u32 phase unit in cycles\nconst PHASE_SCALE: real = {:e};\n// a θ beyond any step: no crossing\nconst NO_CROSSING: real = {:?};\n// a bound that is never crossed\nconst NO_BOUND: real = {:e};\n// the gap a film's sub-leg may travel\nconst FILM_LEG_FRACTION: real = {:?};\n",
         R::WGSL,
         R::WIDE,
         ph::PHASE_SCALE,
         events::NO_CROSSING,
-        events::NO_BOUND
+        events::NO_BOUND,
+        events::FILM_LEG_FRACTION
     );
     for (name, value) in shared_constants() {
         h += &format!("const {name}: u32 = {value}u;\n");
@@ -225,17 +228,21 @@ pub struct LoopShape {
 /// cuts in it, one more for a piece cut short by a speed change), plus the
 /// loop's exit test: substeps + E + 2 (measured by capprobe, checked in
 /// tests/gpu_kernel.rs). Contact events located, the worst case: every step
-/// takes `LEGS_PER_STEP` legs, mesh-locked one iteration per leg (instance
-/// and shadow in the same iterations), sample-locked a loop of legs per
-/// substep and trajectory (an iteration per leg and its exit test).
+/// takes `LEGS_PER_STEP` legs and one more for a sub-leg it ends in, and
+/// a sample interval `FILM_LEGS_PER_SAMPLE` sub-legs of the film's near
+/// zone besides (each at least 1/64 of it: `events::film_leg_end`);
+/// mesh-locked one iteration per leg (instance and shadow in the same
+/// iterations), sample-locked a loop of legs per substep and trajectory (an
+/// iteration per leg and its exit test).
 pub fn loop_iterations_per_sample(shape: LoopShape) -> u64 {
-    let legs = events::LEGS_PER_STEP as u64;
+    let legs = events::LEGS_PER_STEP as u64 + 1;
+    let film = events::FILM_LEGS_PER_SAMPLE as u64;
     let n = shape.substeps as u64;
     match (shape.mesh_cuts, shape.located) {
         (None, false) => 2 + n,
         (Some(cuts), false) => n + cuts as u64 + 3,
-        (None, true) => 2 + n + n * (legs + 1) * (1 + shape.shadow as u64),
-        (Some(cuts), true) => (n + cuts as u64 + 1) * legs + 2,
+        (None, true) => 2 + n + (n * (legs + 1) + film) * (1 + shape.shadow as u64),
+        (Some(cuts), true) => (n + cuts as u64 + 1) * legs + film + 2,
     }
 }
 

@@ -75,6 +75,10 @@ pub struct Manifest {
     pub warnings: Vec<String>,
     pub chunk_samples: Vec<u32>,
     pub capped_steps: u64,
+    /// legs accepted with no time (0: none is made; a check a reader can
+    /// see)
+    #[serde(default)]
+    pub zero_time_legs: u64,
     pub wall_time_s: f64,
     pub instance_steps: u64,
     pub instance_steps_per_s: f64,
@@ -155,7 +159,8 @@ pub fn build(
         substeps: info.substeps.clone(),
         warnings: info.warnings.clone(),
         chunk_samples: info.chunk_samples.clone(),
-        capped_steps: info.capped_steps,
+        capped_steps: info.legs.capped_steps,
+        zero_time_legs: info.legs.zero_time_legs,
         wall_time_s: info.wall_s,
         instance_steps: info.instance_steps,
         instance_steps_per_s: info.instance_steps_per_s,

@@ -255,6 +255,7 @@ pub fn run(shards: &[PathBuf], output: &Path, force: bool) -> Result<(), Failure
     man.rows = parts.iter().map(|s| s.man.rows).sum();
     man.instances = total;
     man.capped_steps = parts.iter().map(|s| s.man.capped_steps).sum();
+    man.zero_time_legs = parts.iter().map(|s| s.man.zero_time_legs).sum();
     man.wall_time_s = parts.iter().map(|s| s.man.wall_time_s).sum();
     super::write_manifest(output, &man)?;
     eprintln!(

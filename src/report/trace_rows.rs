@@ -54,8 +54,9 @@ pub struct Trace {
     /// metrics of the recorded window (all recorded samples)
     pub window: Metrics<f64>,
     pub rows: Vec<TraceRow>,
-    /// steps that reached the crossing cap on the way and in the window
-    pub capped_steps: u64,
+    /// what the legs counted on the way and in the window (steps that
+    /// reached the crossing cap, legs of no time)
+    pub legs: crate::stepping::events::LegCounts,
 }
 
 /// What to trace, resolved from the config and the command line.

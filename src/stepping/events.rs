@@ -79,14 +79,21 @@ pub const CROSSING_CAP: u32 = 4;
 /// trial.
 pub const LEGS_PER_STEP: u32 = 1 + 2 * CROSSING_CAP;
 
-/// Safeguarded Newton iterations on the Hermite cubic, f32 and f64: from
-/// the regula-falsi point of a bracket that holds one root, a transversal
-/// crossing converges quadratically (e_{k+1} ≈ C e_k², C = G''/2G' ≲ 0.3
-/// on a leg, so from 0.3: 3e-2, 2e-4, 1.5e-8, 6e-17: 3 reach the rounding
-/// of f32, 4 that of f64); a graze, whose root is double, halves its
-/// bracket each time instead (a graze's crossing time is ill-conditioned
-/// anyway, its state at the crossing is not).
-pub const CROSSING_ITERATIONS: [u32; 2] = [3, 4];
+/// Iterations of the crossing's refinement at most, f32 and f64 (each one
+/// an early-exit block: the GPU's are unrolled, not a loop counted against
+/// the software driver's loop cap). The refinement works on a bracket where
+/// the guard is monotone (`first_exit`) from a start on the quadratic
+/// Taylor polynomial at one of its ends (`refine_start`), by safeguarded
+/// Newton to G's rounding. Measured on 100,000 synthetic cubics of each
+/// kind (`decelerating_crossings_meet_their_bound`): crossings approached
+/// while decelerating into the bound (G' → 0 at the bracket's end: the
+/// film's approach to the saturation band) take at most 4 (f32) and 5
+/// (f64) iterations; any crossing (transversal, grazes, re-exits through
+/// the bound just crossed) at most 8 and 10. The caps leave a margin above
+/// that. Before, 3 and 4 fixed Newton iterations from the regula-falsi
+/// point of [0, hi] missed the bound of 88% (f32) and 84% (f64) of the
+/// decelerating cubics by more than 1e-12 m, by up to 1.8e-8 and 2.8e-9 m.
+pub const CROSSING_ITERATIONS: [u32; 2] = [12, 16];
 
 /// A θ beyond any step: no crossing.
 pub const NO_CROSSING: f64 = 2.0;
@@ -105,18 +112,54 @@ fn guard_at<R: Real>(g: &Guard<R>, th: R) -> (R, R) {
 /// cubic: G(θ) = s (e(θ) − e_b), positive inside, s = +1 for the lower
 /// bound, −1 for the upper, the bound moved out to the start where the
 /// start lies a rounding beyond it (a trajectory just entered from there
-/// counts as inside). `hi`: the first θ found outside.
+/// counts as inside). The exit is the one root of G in [`lo`, `hi`], where
+/// G is monotone: `hi` the first θ found outside, `lo` the last critical
+/// point of the cubic before it (or 0). `tol`: G's rounding, the residual
+/// at which the root is found.
 #[derive(Clone, Copy, Debug)]
 pub struct Guard<R> {
     pub g0: R,
     pub d1: R,
     pub d2: R,
     pub d3: R,
+    pub lo: R,
     pub hi: R,
+    pub tol: R,
 }
 
 /// A bound that is never crossed.
 pub const NO_BOUND: f64 = 1e30;
+
+/// The roots of the cubic's derivative 3 c3 θ² + 2 c2 θ + c1 (the rate on
+/// the Hermite, times h): its critical points, `NO_CROSSING` for a root
+/// that is missing; `real`: the discriminant is not negative.
+#[derive(Clone, Copy, Debug)]
+pub struct Critical<R> {
+    pub t1: R,
+    pub t2: R,
+    pub real: bool,
+}
+
+pub fn critical_points<R: Real>(c1: R, c2: R, c3: R) -> Critical<R> {
+    let zero = R::zero();
+    let one = R::one();
+    let none = R::c(NO_CROSSING);
+    let qa = R::c(3.0) * c3;
+    let qb = R::c(2.0) * c2;
+    let disc = qb * qb - R::c(4.0) * qa * c1;
+    let sq = disc.max(zero).sqrt();
+    let qq = -R::c(0.5) * (qb + if qb >= zero { sq } else { -sq });
+    // qq / qa and c1 / qq from one division (a zero stands in by 1, its
+    // root is then none or at 0)
+    let qa1 = if qa != zero { qa } else { one };
+    let qq1 = if qq != zero { qq } else { one };
+    let rr = one / (qa1 * qq1);
+    Critical {
+        t1: if qa != zero { qq * qq1 * rr } else { none },
+        t2: if qq != zero { c1 * qa1 * rr } else { none },
+        real: disc >= zero,
+    }
+}
 
 /// Where the cubic e0 + c1 θ + c2 θ² + c3 θ³ first leaves the interval
 /// [lo, up] on θ in [0, 1]: the guard of the bound it leaves by (`hi` =
@@ -125,28 +168,21 @@ pub const NO_BOUND: f64 = 1e30;
 /// (0, 1) brackets the first exit alone: before it the cubic is inside at
 /// every extremum, so it cannot go out and back in; and it leaves by the
 /// bound that point lies beyond (leaving by the other one, it would have to
-/// turn back at an extremum outside first).
+/// turn back at an extremum outside first). Between the last critical
+/// point before it (inside) and it, the cubic is monotone: the exit's
+/// bracket. A start on the bound (G(0) = 0, the bound moved out to it)
+/// heading in turns at an extremum inside before it can leave, so the
+/// bracket starts there and its root is the exit, not the start; heading
+/// out, the bracket starts at 0 with G(0) = 0, a crossing at the start.
 pub fn first_exit<R: Real>(lo: R, up: R, e0: R, c1: R, c2: R, c3: R) -> (Guard<R>, bool) {
     let zero = R::zero();
     let one = R::one();
-    let half = R::c(0.5);
     let none = R::c(NO_CROSSING);
     let lo = lo.min(e0);
     let up = up.max(e0);
     let at = |t: R| e0 + t * (c1 + t * (c2 + t * c3));
-    // critical points: roots of 3 c3 θ² + 2 c2 θ + c1
-    let qa = R::c(3.0) * c3;
-    let qb = R::c(2.0) * c2;
-    let disc = qb * qb - R::c(4.0) * qa * c1;
-    let sq = disc.max(zero).sqrt();
-    let qq = -half * (qb + if qb >= zero { sq } else { -sq });
-    // qq / qa and c1 / qq from one division (a zero stands in by 1, its
-    // root is then none or at 0)
-    let qa1 = if qa != zero { qa } else { one };
-    let qq1 = if qq != zero { qq } else { one };
-    let rr = one / (qa1 * qq1);
-    let t1 = if qa != zero { qq * qq1 * rr } else { none };
-    let t2 = if qq != zero { c1 * qa1 * rr } else { none };
+    let cr = critical_points(c1, c2, c3);
+    let (t1, t2, disc_ok) = (cr.t1, cr.t2, cr.real);
     let mut hi = none;
     let mut below = false;
     let e1 = at(one);
@@ -154,48 +190,139 @@ pub fn first_exit<R: Real>(lo: R, up: R, e0: R, c1: R, c2: R, c3: R) -> (Guard<R
         hi = one;
         below = e1 < lo;
     }
-    for t in [t1, t2] {
+    let crit = [t1, t2].map(|t| disc_ok && t > zero && t < one);
+    for (t, c) in [t1, t2].into_iter().zip(crit) {
         let e = at(t);
-        if disc >= zero && t > zero && t < one && (e < lo || e > up) && t < hi {
+        if c && (e < lo || e > up) && t < hi {
             hi = t;
             below = e < lo;
         }
     }
+    // the last critical point before the first one outside: inside
+    let mut a = zero;
+    for (t, c) in [t1, t2].into_iter().zip(crit) {
+        if c && t < hi && t > a {
+            a = t;
+        }
+    }
     let (s, eb) = if below { (one, lo) } else { (-one, up) };
+    let (g0, d1, d2, d3) = (s * (e0 - eb), s * c1, s * c2, s * c3);
+    let tol = R::epsilon() * (g0.abs() + d1.abs() + d2.abs() + d3.abs());
     let g = Guard {
-        g0: s * (e0 - eb),
-        d1: s * c1,
-        d2: s * c2,
-        d3: s * c3,
+        g0,
+        d1,
+        d2,
+        d3,
+        lo: a,
         hi,
+        tol,
     };
     (g, below)
 }
 
-/// The first root of a guard with a bracket (`hi` ≤ 1): Newton from the
-/// regula-falsi point of [0, hi], kept inside the bracket by bisection.
+/// The root of a guard in its bracket (`hi` ≤ 1): Newton from the
+/// regula-falsi point of [lo, hi], kept inside the bracket by bisection,
+/// until |G| is at its rounding (`tol`) or the bracket at θ's.
 pub fn exit_refine<R: Real>(g: &Guard<R>) -> R {
-    let g_hi = guard_at(g, g.hi).0;
-    // G(0) = g0 >= 0 > G(hi)
-    let mut x = (g.hi * g.g0 / (g.g0 - g_hi), R::zero(), g.hi);
-    for _ in 0..CROSSING_ITERATIONS[R::WIDE as usize] {
-        x = newton_step(x, g);
-    }
-    x.0
+    exit_refine_counted(g).0
 }
 
-/// One safeguarded Newton iteration on (θ, lo, hi): the bracket shrinks to
-/// θ's side, and a Newton point outside it is replaced by the bisection.
-fn newton_step<R: Real>((th, lo, hi): (R, R, R), g: &Guard<R>) -> (R, R, R) {
-    let (v, dv) = guard_at(g, th);
-    let (lo, hi) = if v >= R::zero() { (th, hi) } else { (lo, th) };
-    let n = if v == R::zero() { th } else { th - v / dv };
-    let th = if n >= lo && n <= hi {
+/// `exit_refine` and the iterations it took.
+pub fn exit_refine_counted<R: Real>(g: &Guard<R>) -> (R, u32) {
+    // G(lo) at its rounding: the root is the bracket's start (a start on
+    // the bound heading out), which Newton would overshoot
+    let at_lo = guard_at(g, g.lo).0 <= g.tol;
+    let mut x = Refine {
+        th: if at_lo { g.lo } else { refine_start(g) },
+        lo: g.lo,
+        hi: g.hi,
+        done: at_lo,
+    };
+    let mut n = 0;
+    for _ in 0..CROSSING_ITERATIONS[R::WIDE as usize] {
+        if x.done {
+            break;
+        }
+        x = newton_step(x, g);
+        n += 1;
+    }
+    (x.th, n)
+}
+
+/// The root nearest t of G's quadratic Taylor polynomial at t, an end of
+/// the bracket, where G decreases (G' = d ≤ 0): g + d δ + q δ²/2 = 0,
+/// δ = 2 g / (√(d² − 2 q g) − d), the form without cancellation, which is
+/// also the root on the bracket's side of t (δ > 0 from the lower end,
+/// where g > 0; δ < 0 from the upper). A negative radicand is clipped at
+/// 0: twice Newton's step.
+fn taylor_root<R: Real>(g: &Guard<R>, t: R) -> R {
+    let two = R::c(2.0);
+    let (v, d) = guard_at(g, t);
+    let q = two * g.d2 + R::c(6.0) * g.d3 * t;
+    let disc = d * d - two * q * v;
+    t + two * v / (disc.max(R::zero()).sqrt() - d)
+}
+
+/// Where the refinement starts: of the roots of G's quadratic Taylor
+/// polynomials at the bracket's ends, the one inside it with the smaller
+/// |G|, else the regula-falsi point. At a transversal crossing that is
+/// Newton from an end with a curvature term; where an end is the cubic's
+/// extremum (G' = 0: a crossing approached while decelerating, a re-exit
+/// soon after a turn inside) and the root is nearly double, it is the root
+/// to the cubic term, where Newton and bisection would first halve the
+/// bracket a dozen times.
+fn refine_start<R: Real>(g: &Guard<R>) -> R {
+    let (g_lo, _) = guard_at(g, g.lo);
+    let (g_hi, _) = guard_at(g, g.hi);
+    let ta = taylor_root(g, g.hi);
+    let tb = taylor_root(g, g.lo);
+    let (oka, okb) = (ta > g.lo && ta < g.hi, tb > g.lo && tb < g.hi);
+    let (va, vb) = (guard_at(g, ta).0.abs(), guard_at(g, tb).0.abs());
+    if oka && (!okb || va <= vb) {
+        ta
+    } else if okb {
+        tb
+    } else {
+        // G(lo) >= 0 > G(hi)
+        g.lo + (g.hi - g.lo) * (g_lo / (g_lo - g_hi))
+    }
+}
+
+/// A refinement's iterate, its bracket, and whether it has converged.
+#[derive(Clone, Copy, Debug)]
+pub struct Refine<R> {
+    pub th: R,
+    pub lo: R,
+    pub hi: R,
+    pub done: bool,
+}
+
+/// One safeguarded Newton iteration: converged where |G(θ)| is at its
+/// rounding; else the bracket shrinks to θ's side, and a Newton point
+/// outside it is replaced by the bisection; converged too when the bracket
+/// is at θ's rounding.
+fn newton_step<R: Real>(x: Refine<R>, g: &Guard<R>) -> Refine<R> {
+    let (v, dv) = guard_at(g, x.th);
+    if v.abs() <= g.tol {
+        return Refine { done: true, ..x };
+    }
+    let (lo, hi) = if v > R::zero() {
+        (x.th, x.hi)
+    } else {
+        (x.lo, x.th)
+    };
+    let n = x.th - v / dv;
+    let th = if n > lo && n < hi {
         n
     } else {
         R::c(0.5) * (lo + hi)
     };
-    (th, lo, hi)
+    Refine {
+        th,
+        lo,
+        hi,
+        done: hi - lo <= R::c(2.0) * R::epsilon() * hi,
+    }
 }
 
 /// The first θ in [0, 1] at which the cubic goes past the boundary e = eb
@@ -327,6 +454,9 @@ pub struct Frame<R> {
     /// mesh-locked: the regime the step's end forces are taken in (the next
     /// segment's at a step that ends on a cut)
     pub end_flags: u32,
+    /// the shortest sub-leg of the film's near zone, in phase units: a
+    /// sample's advance over `FILM_LEGS_PER_SAMPLE` (`film_leg_end`)
+    pub sub_min: u32,
 }
 
 /// The regime of segment `flags` in the contact region `contact` (twin of
@@ -426,6 +556,72 @@ pub fn rk4_leg<R: Real>(
     )
 }
 
+/// `Traj::next`'s bit that marks a leg to come at a crossing found: a redo
+/// to it, or, where it lies at the leg's start, the region's switch in
+/// place.
+pub const PENDING: u32 = 1 << 16;
+
+/// The film's force grows like h^-3/2 toward saturation (MODEL.md §5): in
+/// the gap's last micrometres it changes on the length h_min, crossed in
+/// h_min/|DTE'| ≈ 2 µs at an impact (1 m/s), no longer than a step (8
+/// substeps: 1.25 µs). A trial leg in the film's near zone therefore ends
+/// where the trajectory has travelled at most this fraction of the gap at
+/// its start (a sub-leg), the rest of the step taken by the next legs.
+/// Measured on MWF 0.25 Pa s's period-1 orbit at 1250–1290 rpm (the upper
+/// branch's period doubling): without sub-legs |μ1| at 8 substeps jittered
+/// by ±0.07 from speed to speed (its map's error, 4.4e-10 m, falls as h⁴
+/// only from 256 substeps; at 8 substeps the Jacobian's e-entry is off by
+/// 3e-6, 3e-4, 3e-2 and 0.4 at h_min 8, 4, 2 and 1 µm: the film's length
+/// scale, unresolved). With sub-legs, |μ1| at 4 and 8 substeps is within
+/// 2e-4 (fraction 0.1), 1.3e-3 (0.15), 5.8e-3 (0.2) and 1.2e-2 (0.3) of 32
+/// substeps'; the legs they add cost throughput where the flanks impact
+/// (README, Speed).
+pub const FILM_LEG_FRACTION: f64 = 0.15;
+
+/// The sub-legs of the film's near zone take at least 1/this of a sample
+/// interval (dt/64: 0.16 µs at dt = 1e-5, resolving 0.15 of a gap of 1
+/// µm at 1 m/s), so a sample interval holds at most this many of them, a
+/// bound on the GPU's loop count (`gpu::shader::loop_iterations_per_sample`).
+pub const FILM_LEGS_PER_SAMPLE: u32 = 64;
+
+/// Where a located trial leg from the trajectory's state ends: the step's
+/// end, or, in the film's near zone (apart, a film acting on a flank whose
+/// film is not saturated), a sub-leg's end: where it has gone
+/// `FILM_LEG_FRACTION` of the gap at the rate it starts with, at least
+/// `Frame::sub_min` phase units on. In phase units (rounded down, as a
+/// crossing's, at least one on) and in seconds (not rounded: the legs'
+/// times are smooth in the state, so is the map).
+pub fn film_leg_end<R: Real>(p: &Params<R>, fr: &Frame<R>, t: &Traj<R>) -> (u32, R) {
+    let r = t.region;
+    let film = p.flags & FLAG_FILM != 0 && r & 3 == CONTACT_APART;
+    let drive = film && r & REGION_SAT_DRIVE == 0;
+    let back = film && p.flags & FLAG_FILMS_BOTH != 0 && r & REGION_SAT_BACK == 0;
+    let far = R::c(NO_BOUND);
+    let x_drive = if drive { -(t.e + p.delta_s) } else { far };
+    let x_back = if back {
+        t.e + p.delta_s + R::c(2.0) * p.b
+    } else {
+        far
+    };
+    if !(drive || back) {
+        return (fr.adv, fr.h);
+    }
+    let x = x_drive.min(x_back).max(p.h_min);
+    let per_unit = fr.h / R::c(fr.adv as f64);
+    // (a rate at rest: any length, the step's end)
+    let len = (R::c(FILM_LEG_FRACTION) * x / t.v.abs().max(R::c(1e-30)))
+        .max(R::c(fr.sub_min as f64) * per_unit);
+    let tau1 = t.tau + len;
+    if !(tau1 < fr.h) {
+        return (fr.adv, fr.h);
+    }
+    let q1 = (tau1 / per_unit).floor().to_u32().unwrap_or(0).max(t.q + 1);
+    if q1 >= fr.adv {
+        return (fr.adv, fr.h);
+    }
+    (q1, tau1)
+}
+
 /// A trajectory (an instance or its shadow) on its way through a step.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Traj<R> {
@@ -442,8 +638,9 @@ pub struct Traj<R> {
     /// f64's period floor)
     pub q: u32,
     pub tau: R,
-    /// a crossing found: the next leg is redone to `tgt` (> q) at `tgt_tau`
-    /// s, and `next` is entered there; 0: none
+    /// with `PENDING` in `next`: the next leg goes to `tgt` (≥ q) at
+    /// `tgt_tau` s and enters region `next` there; `tgt` = q: a switch in
+    /// place
     pub tgt: u32,
     pub tgt_tau: R,
     pub next: u32,
@@ -458,6 +655,7 @@ impl<R: Real> Traj<R> {
         self.tau = R::zero();
         self.tgt = 0;
         self.tgt_tau = R::zero();
+        self.next = 0;
         self.n = 0;
     }
 
@@ -469,7 +667,8 @@ impl<R: Real> Traj<R> {
 /// What one leg did: the state it was accepted from and to (phase units
 /// of the step, q0..q1, its start in seconds and its length h, for the
 /// Hermite of the samples inside it), and the forces at its end; not
-/// accepted: a crossing was found (the step goes on with a redo).
+/// accepted: a crossing was found (the step goes on with a redo), or the
+/// region was switched in place (the trajectory did not move).
 #[derive(Clone, Copy, Debug)]
 pub struct LegOut<R> {
     pub accepted: bool,
@@ -482,30 +681,68 @@ pub struct LegOut<R> {
     pub f: Forces<R>,
     /// a step that reached `CROSSING_CAP` and was finished stepped
     pub capped: bool,
+    /// accepted with no time (h ≤ 0): never, and counted to show it
+    pub zero_time: bool,
+}
+
+/// What a run counts of its legs, for a reader to trust its scheme: the
+/// steps that met more crossings than `CROSSING_CAP` (finished stepped,
+/// first-order there) and the legs accepted with no time (a sample inside
+/// one would divide by zero; none is made).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct LegCounts {
+    pub capped_steps: u64,
+    pub zero_time_legs: u64,
+}
+
+impl LegCounts {
+    pub fn add(&mut self, lo: &LegOut<impl Real>) {
+        self.capped_steps += lo.capped as u64;
+        self.zero_time_legs += lo.zero_time as u64;
+    }
+}
+
+impl std::ops::AddAssign for LegCounts {
+    fn add_assign(&mut self, o: LegCounts) {
+        self.capped_steps += o.capped_steps;
+        self.zero_time_legs += o.zero_time_legs;
+    }
 }
 
 /// Where in a leg a point `rel` phase units (and `frac` below one) after
 /// its step's start lies, as θ of the leg's Hermite: from the phase for a
-/// whole-step leg (the stepped scheme's, bit for bit), else from the time.
+/// whole-step leg (the stepped scheme's, bit for bit), else from the time,
+/// at most its end (a redo to a crossing inside a leg's first phase unit
+/// lasts less than the unit: a sample in the unit past it reads the
+/// crossing).
 pub fn leg_theta<R: Real>(fr: &Frame<R>, lo: &LegOut<R>, rel: u32, frac: u32) -> R {
     let units = R::c(rel as f64) + R::c(frac as f64 * crate::model::physics::PHASE_SCALE);
     if lo.q0 == 0 && lo.q1 == fr.adv {
         units / R::c(fr.adv as f64)
     } else {
-        (units / R::c(fr.adv as f64) * fr.h - lo.tau0) / lo.h
+        ((units / R::c(fr.adv as f64) * fr.h - lo.tau0) / lo.h).min(R::one())
     }
 }
 
-/// One leg of the trajectory's step: a redo to the crossing found before,
-/// or a trial to the step's end. `located`: false takes the whole step in
-/// one stepped leg.
+/// One leg of the trajectory's step: a redo to the crossing found before
+/// (or the switch of region there when it lay at the leg's start), or a
+/// trial to the step's end. `located`: false takes the whole step in one
+/// stepped leg.
 pub fn leg<R: Real>(p: &Params<R>, fr: &Frame<R>, t: &mut Traj<R>, located: bool) -> LegOut<R> {
     let q0 = t.q;
-    let redo = t.tgt > q0;
-    let q1 = if redo { t.tgt } else { fr.adv };
-    let tau0 = t.tau;
-    let tau1 = if redo { t.tgt_tau } else { fr.h };
+    let redo = t.next & PENDING != 0;
     let stepped = !located || (!redo && t.n >= CROSSING_CAP);
+    let tau0 = t.tau;
+    let (q1, tau1) = if redo {
+        (t.tgt, t.tgt_tau)
+    } else if stepped {
+        (fr.adv, fr.h)
+    } else {
+        film_leg_end(p, fr, t)
+    };
+    // a switch in place: the forces where the trajectory stands, in the
+    // region entered (its mesh is the leg's end's, at q0)
+    let switch = redo && q1 == q0;
     let region = if stepped { REGION_FROM_STATE } else { t.region };
     let pm = fr.b.wrapping_add(q0).wrapping_add((q1 - q0) >> 1);
     let pe = fr.b.wrapping_add(q1);
@@ -513,14 +750,18 @@ pub fn leg<R: Real>(p: &Params<R>, fr: &Frame<R>, t: &mut Traj<R>, located: bool
     let m_end = mesh_at(p, phase_real(pe), fr.omega);
     // a whole step: fr.h - 0, the stepped scheme's length exactly
     let h = tau1 - tau0;
-    let (e1, v1) = rk4_leg(p, fr, pm, pe, &m_half, &m_end, h, t.e, t.v, t.a, region);
+    let (e1, v1) = if switch {
+        (t.e, t.v)
+    } else {
+        rk4_leg(p, fr, pm, pe, &m_half, &m_end, h, t.e, t.v, t.a, region)
+    };
     let (mut th, mut entered) = (R::c(NO_CROSSING), t.region);
     if !stepped && !redo {
         (th, entered) = crossing(p, t.region, t.e, t.v, e1, v1, h);
     }
     let (e0, v0) = (t.e, t.v);
     let mut out = LegOut {
-        accepted: true,
+        accepted: !switch,
         q0,
         q1,
         e0,
@@ -529,31 +770,43 @@ pub fn leg<R: Real>(p: &Params<R>, fr: &Frame<R>, t: &mut Traj<R>, located: bool
         h,
         f: Forces::default(),
         capped: located && stepped,
+        zero_time: !switch && !(h > R::zero()),
     };
     // the region at the accepted end, and the regime bits there
     let (end_region, end_flags) = if redo {
-        (t.next, fr.flags)
+        (t.next & !PENDING, fr.flags)
     } else if stepped {
         (region_of(p, e1), fr.end_flags)
-    } else if th > R::one() {
+    } else if !(th <= R::one()) {
+        // no crossing (and a NaN θ, of a state gone non-finite, none: the
+        // rule of both backends)
         (t.region, fr.end_flags)
     } else {
         t.n += 1;
-        // a crossing at the leg's very start still takes a redo leg, of one
-        // phase unit and θ* h seconds (no separate path that computes DTE''
-        // anew where the trajectory stands, which every lane of a software
-        // GPU would pay for); within the last unit the trial stands
-        let qs = (q0 + crossing_unit(th, q1 - q0)).max(q0 + 1);
-        if qs >= q1 {
-            // at the very end: the trial stands, the next region starts there
-            (entered, fr.end_flags)
-        } else {
-            out.accepted = false;
-            t.tgt = qs;
-            t.tgt_tau = tau0 + th * h;
-            t.next = entered;
+        out.accepted = false;
+        out.zero_time = false;
+        t.next = entered | PENDING;
+        let at = tau0 + th * h;
+        if !(at > tau0) {
+            // at the leg's very start (a start on the bound heading out):
+            // no leg of no time, the region switches where it stands
+            t.tgt = q0;
+            t.tgt_tau = tau0;
             return out;
         }
+        // within the leg's first phase unit the redo still ends a unit on
+        // (its time is the crossing's); within the last the trial stands
+        let qs = (q0 + crossing_unit(th, q1 - q0)).max(q0 + 1);
+        if qs < q1 {
+            t.tgt = qs;
+            t.tgt_tau = at;
+            return out;
+        }
+        // at the very end: the trial stands, the next region starts there
+        t.next = 0;
+        out.accepted = true;
+        out.zero_time = !(h > R::zero());
+        (entered, fr.end_flags)
     };
     let f = forces_region(p, fr, end_flags, pe, &m_end, end_region, e1, v1);
     t.e = e1;
@@ -563,6 +816,7 @@ pub fn leg<R: Real>(p: &Params<R>, fr: &Frame<R>, t: &mut Traj<R>, located: bool
     t.q = q1;
     t.tau = tau1;
     t.tgt = 0;
+    t.next = 0;
     out.f = f;
     out
 }
@@ -648,6 +902,142 @@ mod tests {
         // the cubic 1 - 8θ + 8θ² has its first root at (1 - sqrt(1/2))/2
         let want = 0.5 * (1.0 - 0.5f64.sqrt());
         assert!((th - want).abs() < 1e-12, "{th} {want}");
+    }
+
+    #[test]
+    fn a_re_exit_through_the_bound_just_crossed_is_found() {
+        // entered at θ = 0 through the lower bound 0 (on it, or a rounding
+        // outside), heading in, turning at θ = 1/3 and leaving by the same
+        // bound at θ = 2/3: e = θ − 1.5 θ²
+        for e0 in [0.0, -1e-15] {
+            let (c1, c2, c3) = cubic(e0, 1.0, -0.5, -2.0, 1.0);
+            let th = exit_time(1.0, 0.0, e0, c1, c2, c3);
+            assert!((th - 2.0 / 3.0).abs() < 1e-9, "e0 {e0}: exit at {th}");
+            let th32 = exit_time(1.0f32, 0.0, e0 as f32, c1 as f32, c2 as f32, c3 as f32);
+            assert!(
+                (th32 - 2.0 / 3.0).abs() < 1e-5,
+                "f32, e0 {e0}: exit at {th32}"
+            );
+        }
+        // the same leg through a region's upper bound (mirrored)
+        let (c1, c2, c3) = cubic(0.0, -1.0, 0.5, 2.0, 1.0);
+        let th = exit_time(-1.0, 0.0, 0.0, c1, c2, c3);
+        assert!((th - 2.0 / 3.0).abs() < 1e-9, "upper: exit at {th}");
+    }
+
+    /// A small generator for the synthetic cubics (no dependency).
+    struct Lcg(u64);
+
+    impl Lcg {
+        fn next(&mut self) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    /// Steps that approach the drive flank's bound (e_b = −4.6e-6 m, the
+    /// reference gear's) while decelerating: the cubic's minimum lies a
+    /// little past the bound, at θ_m in (0.05, 1.3), by 1e-16 … 1e-8 m,
+    /// so G' → 0 at the bracket's end. The exit found must meet the bound
+    /// to G's rounding (f32: ~1e-13 m, f64: ~1e-21 m; the state's own
+    /// rounding is 4.5e-13 and 8.5e-22 m), and be the first root.
+    /// `any`: instead, any step that leaves the bound: random end values
+    /// and rates, the start inside by up to a step's travel or on the
+    /// bound (a redo's end): transversal crossings, grazes, re-exits.
+    fn crossings(prec_f32: bool, any: bool) -> (usize, f64, u32, usize) {
+        let mut rng = Lcg(0x5eed_2026_1223);
+        let eb = -4.6e-6;
+        let (mut cases, mut worst, mut iters, mut over) = (0, 0.0f64, 0, 0);
+        while cases < 100_000 {
+            let scale = 1e-7 * 10f64.powf(rng.next() - 0.5);
+            let (e0, v0, e1, v1) = if any {
+                let on = rng.next() < 0.3;
+                let e0 = if on {
+                    eb
+                } else {
+                    eb + scale * rng.next().powi(3)
+                };
+                let r = |rng: &mut Lcg| scale * 4.0 * (rng.next() - 0.5);
+                (e0, r(&mut rng), eb + r(&mut rng), r(&mut rng))
+            } else {
+                let tm = 0.05 + 1.25 * rng.next();
+                let depth = 10f64.powf(-16.0 + 8.0 * rng.next());
+                let k = scale * (0.3 + rng.next());
+                let l = scale * (rng.next() - 0.5) * 0.6;
+                // e(θ) = e_b − depth + k (θ − θm)² + l (θ − θm)³
+                let e = |t: f64| eb - depth + k * (t - tm).powi(2) + l * (t - tm).powi(3);
+                let de = |t: f64| 2.0 * k * (t - tm) + 3.0 * l * (t - tm).powi(2);
+                (e(0.0), de(0.0), e(1.0), de(1.0))
+            };
+            if e0 < eb {
+                continue;
+            }
+            let (c1, c2, c3) = cubic(e0, v0, e1, v1, 1.0);
+            // the first root, by bisection in f64 on the same coefficients
+            let (th, n, cf, tol) = if prec_f32 {
+                let c = [e0 as f32, c1 as f32, c2 as f32, c3 as f32];
+                let (g, _) = first_exit(eb as f32, NO_BOUND as f32, c[0], c[1], c[2], c[3]);
+                if g.hi > 1.0 {
+                    continue;
+                }
+                let (th, n) = exit_refine_counted(&g);
+                (th as f64, n, c.map(|x| x as f64), g.tol as f64)
+            } else {
+                let (g, _) = first_exit(eb, NO_BOUND, e0, c1, c2, c3);
+                if g.hi > 1.0 {
+                    continue;
+                }
+                let (th, n) = exit_refine_counted(&g);
+                (th, n, [e0, c1, c2, c3], g.tol)
+            };
+            let at = |t: f64| cf[0] + t * (cf[1] + t * (cf[2] + t * cf[3]));
+            // the bound as the refinement saw it
+            let eb = if prec_f32 { eb as f32 as f64 } else { eb };
+            let miss = (at(th) - eb).abs();
+            // to G's rounding (its tolerance, and as much again for the
+            // evaluation here of the rounded coefficients)
+            assert!(
+                miss <= 2.0 * tol,
+                "{:?}: θ* {th}, {n} iterations, misses by {miss:e}",
+                (e0, v0, e1, v1)
+            );
+            if miss > 1e-12 {
+                over += 1;
+            }
+            // no earlier root: the cubic stays inside before θ* (to the
+            // miss)
+            let before = (0..200)
+                .map(|i| at(th * i as f64 / 200.0))
+                .fold(f64::INFINITY, f64::min);
+            assert!(before >= eb - miss - 1e-22, "an earlier root: {th}");
+            worst = worst.max(miss);
+            iters = iters.max(n);
+            cases += 1;
+        }
+        (cases, worst, iters, over)
+    }
+
+    #[test]
+    fn decelerating_crossings_meet_their_bound() {
+        for any in [false, true] {
+            for f32_prec in [true, false] {
+                let (n, worst, iters, over) = crossings(f32_prec, any);
+                let what = format!(
+                    "{} {}: {n} cases, worst miss {worst:e} m, {over} over 1e-12 m, at most {iters} iterations",
+                    if f32_prec { "f32" } else { "f64" },
+                    if any { "any crossing" } else { "decelerating" }
+                );
+                eprintln!("{what}");
+                assert!(over == 0, "{what}");
+                assert!(
+                    iters < CROSSING_ITERATIONS[!f32_prec as usize],
+                    "the cap was reached: {what}"
+                );
+            }
+        }
     }
 
     #[test]

@@ -27,7 +27,9 @@
 //! with steps of the new speed.
 
 use super::clock::Clock;
-use super::events::{ContactEvents, Frame, Traj, leg, leg_theta, region_of, segment_regime_in};
+use super::events::{
+    ContactEvents, Frame, LegCounts, Traj, leg, leg_theta, region_of, segment_regime_in,
+};
 use super::hermite::hermite;
 use super::{StepOut, Stepper};
 use crate::model::physics::{Forces, Regime, contact_state, forces_in, mesh_at, phase_real};
@@ -154,8 +156,8 @@ pub struct MeshLocked<R> {
     mark: [R; 4],
     /// its Σ ln at the operating point's last sample
     shadow_sum: Option<R>,
-    /// steps that reached `CROSSING_CAP`
-    capped: u64,
+    /// steps that reached `CROSSING_CAP`, legs of no time
+    counts: LegCounts,
 }
 
 impl<R: Real> MeshLocked<R> {
@@ -176,7 +178,7 @@ impl<R: Real> MeshLocked<R> {
             sh: Traj::default(),
             mark: [R::zero(); 4],
             shadow_sum: None,
-            capped: 0,
+            counts: LegCounts::default(),
         }
     }
 
@@ -253,8 +255,8 @@ impl<R: Real> Stepper<R> for MeshLocked<R> {
         forces_locked(p, self.sample_flags, clock.psi, sp.omega_p, e, v)
     }
 
-    fn capped_steps(&self) -> u64 {
-        self.capped
+    fn counts(&self) -> LegCounts {
+        self.counts
     }
 
     fn sample(
@@ -320,13 +322,14 @@ impl<R: Real> Stepper<R> for MeshLocked<R> {
                 mesh_locked: true,
                 flags,
                 end_flags,
+                sub_min: sp.inc_whole / super::events::FILM_LEGS_PER_SAMPLE,
             };
             // the sample is ahead of the step's start by less than a cycle
             let rel = s.psi.wrapping_sub(b);
             let mut holds = false;
             if !self.base.step_done(adv) {
                 let lo = leg(p, &fr, &mut self.base, located);
-                self.capped += lo.capped as u64;
+                self.counts.add(&lo);
                 holds = lo.accepted && leg_holds(lo.q0, lo.q1, rel, s.frac);
                 if holds {
                     let th = leg_theta(&fr, &lo, rel, s.frac);
@@ -378,7 +381,7 @@ impl<R: Real> Stepper<R> for MeshLocked<R> {
             }
             if self.shadow.is_some() && !self.sh.step_done(adv) {
                 let lo = leg(p, &fr, &mut self.sh, located);
-                self.capped += lo.capped as u64;
+                self.counts.add(&lo);
             }
             let done =
                 self.base.step_done(adv) && (self.shadow.is_none() || self.sh.step_done(adv));

@@ -90,10 +90,11 @@ pub trait Stepper<R: Real> {
     /// Σ ln(|δ|/d0) over the window, at its last sample (e, v); None
     /// without a shadow.
     fn shadow_finish(&mut self, p: &Params<R>, e: R, v: R) -> Option<R>;
-    /// Steps (of the instance or its shadow) that reached
-    /// `events::CROSSING_CAP` and were finished stepped, so far.
-    fn capped_steps(&self) -> u64 {
-        0
+    /// What the legs so far (of the instance and its shadow) counted:
+    /// steps that reached `events::CROSSING_CAP` and were finished
+    /// stepped, legs of no time.
+    fn counts(&self) -> events::LegCounts {
+        events::LegCounts::default()
     }
     /// Whether the scheme locates contact entry and exit (the default
     /// Lyapunov offset depends on it).

@@ -5,7 +5,7 @@
 //! boundary inside it stepped to.
 
 use super::clock::Clock;
-use super::events::{ContactEvents, Frame, Traj, leg, leg_theta, region_of};
+use super::events::{ContactEvents, Frame, LegCounts, Traj, leg, leg_theta, region_of};
 use super::hermite::hermite;
 use super::{StepOut, Stepper};
 use crate::model::physics::{Forces, forces};
@@ -27,7 +27,8 @@ use crate::observe::lyapunov::{Shadow, shadow_finish, shadow_renormalize, shadow
 /// A step in which the phase wraps holds a cycle start: its state there,
 /// the Hermite interpolant of the leg that holds the wrap, goes to
 /// `section`. A Lyapunov `shadow` takes the same steps, locating its own
-/// crossings. `capped` counts the steps that reached the crossing cap.
+/// crossings. `counts` counts the steps that reached the crossing cap and
+/// the legs of no time.
 #[allow(clippy::too_many_arguments)]
 pub fn rk4_sample<R: Real>(
     p: &Params<R>,
@@ -38,7 +39,7 @@ pub fn rk4_sample<R: Real>(
     base: &mut Traj<R>,
     mut shadow: Option<&mut Traj<R>>,
     section: &mut dyn FnMut(R, R),
-    capped: &mut u64,
+    counts: &mut LegCounts,
 ) -> Forces<R> {
     let located = events == ContactEvents::Located;
     let mut f = Forces::default();
@@ -57,6 +58,7 @@ pub fn rk4_sample<R: Real>(
             mesh_locked: false,
             flags: 0,
             end_flags: 0,
+            sub_min: sp.inc_whole / super::events::FILM_LEGS_PER_SAMPLE,
         };
         // the wrap is 2^32 - psi units into the step
         let wrapped = pe < psi;
@@ -64,7 +66,7 @@ pub fn rk4_sample<R: Real>(
         base.begin_step();
         loop {
             let lo = leg(p, &fr, base, located);
-            *capped += lo.capped as u64;
+            counts.add(&lo);
             if lo.accepted {
                 f = lo.f;
                 if wrapped && w > lo.q0 && w <= lo.q1 {
@@ -80,7 +82,7 @@ pub fn rk4_sample<R: Real>(
         if let Some(sh) = shadow.as_deref_mut() {
             sh.begin_step();
             loop {
-                *capped += leg(p, &fr, sh, located).capped as u64;
+                counts.add(&leg(p, &fr, sh, located));
                 if sh.step_done(inc) {
                     break;
                 }
@@ -127,7 +129,7 @@ pub struct Rk4<R> {
     /// the Lyapunov shadow, renormalised at the end of a sample in which a
     /// cycle started
     shadow: Option<Shadow<R>>,
-    capped: u64,
+    counts: LegCounts,
 }
 
 impl<R> Rk4<R> {
@@ -138,7 +140,7 @@ impl<R> Rk4<R> {
             events,
             known: None,
             shadow: None,
-            capped: 0,
+            counts: LegCounts::default(),
         }
     }
 }
@@ -161,8 +163,8 @@ impl<R: Real> Stepper<R> for Rk4<R> {
         self.shadow.take().map(|sh| shadow_finish(&sh, e, v))
     }
 
-    fn capped_steps(&self) -> u64 {
-        self.capped
+    fn counts(&self) -> LegCounts {
+        self.counts
     }
 
     fn sample(
@@ -189,7 +191,7 @@ impl<R: Real> Stepper<R> for Rk4<R> {
             &mut base,
             sh.as_mut(),
             section,
-            &mut self.capped,
+            &mut self.counts,
         );
         (*e, *v) = (base.e, base.v);
         self.known = Some((base.a, base.region));

@@ -23,7 +23,7 @@ faults = [
  ("14-pitch-cut-dropped", "src/stepping/cuts.rs", "    if p.flags & FLAG_FRICTION != 0 {\n        for psi in reversals(p) {", "    if p.flags & FLAG_FRICTION != 0 && false {\n        for psi in reversals(p) {"),
  ("15-section-interval-wgsl", "shaders/integrate.wgsl", "                    poincare_add(row, &sec, base.e, base.v, cycle_start && averaged);", "                    poincare_add(row, &sec, base.e, base.v, cycle_start && i > run.n_discard);"),
  ("16-orders-mean-kept-wgsl", "shaders/observe/orders.wgsl", "    let re = (a.tot[0] + a.blk[0]) - mean_s * (a.tot[2] + a.blk[2]);", "    let re = (a.tot[0] + a.blk[0]);"),
- ("17-crossing-at-start-wgsl", "shaders/stepping/events.wgsl", "                (*t).tgt_tau = tau0 + c.x * h;", "                (*t).tgt_tau = tau0;"),
+ ("17-crossing-at-start-wgsl", "shaders/stepping/events.wgsl", "                (*t).tgt_tau = select(at, tau0, qs == q0);", "                (*t).tgt_tau = tau0;"),
  ("18-crossing-region-rust", "src/stepping/events.rs", "    let entered = if below { lower.1 } else { upper.1 };", "    let entered = if below { upper.1 } else { lower.1 };"),
  ("19-end-state-wrong-lane", "src/engine/gpu_path.rs", "                        .get(j)\n", "                        .get((j + 1) % (end - start))\n"),
  ("20-end-clock-fraction-dropped-rust", "src/solver/lane.rs", "        if k > 0 {\n            clock.frac = 0;", "        if k < usize::MAX {\n            clock.frac = 0;"),
@@ -31,6 +31,7 @@ faults = [
  ("22-plugin-window-length-rust", "src/solver/lane.rs", "            extra: extra.finish(win.average),", "            extra: extra.finish(total),"),
  ("23-frame-first-speed", "src/report/frame.rs", "values.push_cell(cell(c.source, &lanes[*i], k, row));", "values.push_cell(cell(c.source, &lanes[*i], 0, row));"),
  ("24-frame-f32-widened", "src/report/frame.rs", "        Kind::Real if f32 => Values::F32(vec![]),", "        Kind::Real if f32 && k != Kind::Real => Values::F32(vec![]),"),
+ ("25-re-exit-at-start-rust", "src/stepping/events.rs", "        if c && t < hi && t > a {", "        if c && t < hi && t > a && false {"),
 ]
 os.makedirs('tests/faults', exist_ok=True)
 for f in os.listdir('tests/faults'):
