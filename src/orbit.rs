@@ -65,10 +65,75 @@ const MAX_HALVINGS: u32 = 6;
 pub struct Newton {
     pub max_iterations: u32,
     /// converged when |F| ≤ this (m; the rate scaled by 1/ω_n, as the
-    /// section's tolerance is)
+    /// section's tolerance is), at least `tolerance_ulps` of the orbit's
+    /// magnitude (`Newton::at`)
     pub tolerance: f64,
-    /// the companions' offset along e (m; along ė: this times ω_n)
+    /// the companions' offset along e (m; along ė: this times ω_n), at
+    /// least `offset_ulps` of the orbit's magnitude
     pub offset: f64,
+    /// the maps are rounded to f32: the companions start from f32 states
+    pub f32_maps: bool,
+}
+
+/// A Newton iteration's tolerance and offsets at an iterate (`Newton::at`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Scaled {
+    pub tolerance: f64,
+    /// the offsets along e and ė (m, m/s)
+    pub de: f64,
+    pub dv: f64,
+}
+
+/// The f32 settings in ulps of the orbit's magnitude max(|e|, |ė|/ω_n)
+/// (the map's rounding is a number of ulps of the state, not of a metre).
+/// The absolute values were sized on orbits of a few µm, where an ulp is
+/// 4.5e-13 m: 1e-10 m is 220 ulps there, 3e-9 m 6600. At a back-flank orbit
+/// (|e| ≈ 4e-4 m, an ulp 2.9e-11 m) the absolute tolerance is 3 ulps, which
+/// a map of hundreds of f32 steps may never meet (the maps' own floor,
+/// measured: 5 ulps at a 33 µm orbit), and the offset 100 ulps, which the
+/// rounding of the companions' starts and maps spoils. Measured on DNF
+/// fourier30 0.25 Pa s, 4 substeps, the period-2 orbit: |μ1| in f32 on the
+/// GPU 0.602 (absolute offset), 0.673 (800 ulps), 0.605 (2000), 0.536
+/// (6600), 1.06 (20,000: the map's curvature) at 1600 rpm, where f64 gives
+/// 0.536; 0.552, 0.532, 0.536, 0.556 at 1560 rpm (f64 0.536). 3.5 rpm below
+/// its doubling (1620 rpm, f64 0.953) f32 gives 0.939 at 6600 ulps: near
+/// |μ| = 1, f32 multipliers are good to ~2%. f64's absolute values are 1e11
+/// ulps and more of any orbit: they stand.
+pub const F32_TOLERANCE_ULPS: f64 = 30.0;
+pub const F32_OFFSET_ULPS: f64 = 6600.0;
+
+/// The spacing of f32 values at x (an ulp).
+pub fn f32_ulp(x: f64) -> f64 {
+    let a = (x.abs() as f32).max(f32::MIN_POSITIVE);
+    (f32::from_bits(a.to_bits() + 1) - a) as f64
+}
+
+impl Newton {
+    /// The tolerance and the offsets at iterate x (e from static
+    /// equilibrium, ė): the precision's absolute values, raised in f32 to
+    /// its ulps of the orbit's magnitude.
+    pub fn at(&self, x: [f64; 2], omega_n: f64) -> Scaled {
+        let (tol, off) = if self.f32_maps {
+            let ulp = f32_ulp(x[0].abs().max(x[1].abs() / omega_n));
+            (
+                self.tolerance.max(F32_TOLERANCE_ULPS * ulp),
+                self.offset.max(F32_OFFSET_ULPS * ulp),
+            )
+        } else {
+            (self.tolerance, self.offset)
+        };
+        Scaled {
+            tolerance: tol,
+            de: off,
+            dv: off * omega_n,
+        }
+    }
+
+    /// A companion's start as the map sees it: rounded to f32 where the
+    /// maps are.
+    pub fn start(&self, x: f64) -> f64 {
+        if self.f32_maps { x as f32 as f64 } else { x }
+    }
 }
 
 impl Newton {
@@ -95,12 +160,14 @@ impl Newton {
                 max_iterations: 16,
                 tolerance: 1e-10,
                 offset: 3e-9,
+                f32_maps: true,
             }
         } else {
             Newton {
                 max_iterations: 16,
                 tolerance: 1e-12,
                 offset: 1e-10,
+                f32_maps: false,
             }
         }
     }
@@ -145,8 +212,54 @@ impl Orbit {
         modulus(self.multipliers[0]).ln() / (self.period as f64 * self.mesh_period)
     }
 
+    /// Converged, and both multipliers inside the unit circle (a Newton
+    /// that did not converge has no orbit to be stable).
     pub fn stable(&self) -> bool {
-        modulus(self.multipliers[0]) < 1.0
+        self.converged && modulus(self.multipliers[0]) < 1.0
+    }
+
+    /// How far the points can be from the exact orbit's (m, rate over ω_n):
+    /// `error_bound` of its residual and multipliers, capped at
+    /// `ERROR_CAP_REL` of its magnitude.
+    pub fn error(&self, omega_n: f64) -> f64 {
+        error_bound(
+            self.residual,
+            self.multipliers,
+            magnitude(&self.points, omega_n),
+        )
+    }
+}
+
+/// The largest of |e| and |ė|/ω_n over points: an orbit's magnitude.
+pub fn magnitude(points: &[[f64; 2]], omega_n: f64) -> f64 {
+    points
+        .iter()
+        .map(|x| x[0].abs().max(x[1].abs() / omega_n))
+        .fold(0.0, f64::max)
+}
+
+/// The cap of `error_bound`, a fraction of the orbit's magnitude: distinct
+/// orbits lie micrometres apart (the two points of a period-2 orbit 3.5
+/// rpm past its doubling, 1.2 µm), while a bound that divides by a
+/// multiplier's distance from 1 can grow without limit.
+pub const ERROR_CAP_REL: f64 = 1e-3;
+
+/// A fixed point refined to residual r lies within |(J − I)⁻¹| r of the
+/// exact one, about r / min_i |1 − μ_i| for the multipliers μ_i of J (not
+/// r / (1 − |μ1|): that is negative for an unstable orbit, and infinite for
+/// a period-2 orbit just past its doubling, where μ1 → +1 from a μ of the
+/// period-1 orbit's near −1); capped at `ERROR_CAP_REL` of `size`, the
+/// orbit's magnitude, where a multiplier is near 1.
+pub fn error_bound(residual: f64, multipliers: [[f64; 2]; 2], size: f64) -> f64 {
+    let near = multipliers
+        .iter()
+        .map(|z| (1.0 - z[0]).hypot(z[1]))
+        .fold(f64::INFINITY, f64::min);
+    let cap = ERROR_CAP_REL * size;
+    if near.is_finite() && near > 0.0 {
+        (residual / near).min(cap)
+    } else {
+        cap
     }
 }
 
@@ -307,14 +420,15 @@ pub fn refine_with(
                 let s = &seeds[i];
                 let o = &orbits[i];
                 let wn = s.lane.phys.derived().omega_n;
-                let (de, dv) = (newton.offset, newton.offset * wn);
+                let sc = newton.at(o.x, wn);
+                let (de, dv) = (sc.de, sc.dv);
                 for d in [[0.0, 0.0], [de, 0.0], [-de, 0.0], [0.0, dv], [0.0, -dv]] {
                     tasks.push(Lane {
                         speeds: vec![s.lane.speeds[0]],
                         direction: None,
                         init: Start {
-                            e: o.x[0] + d[0],
-                            v: o.x[1] + d[1],
+                            e: newton.start(o.x[0] + d[0]),
+                            v: newton.start(o.x[1] + d[1]),
                             psi: 0,
                             frac: 0,
                             cycles: 0,
@@ -352,14 +466,19 @@ pub fn refine_with(
                     continue;
                 };
                 let wn = seeds[i].lane.phys.derived().omega_n;
-                let f = [y[0][0] - o.x[0], y[0][1] - o.x[1]];
-                let (de2, dv2) = (2.0 * newton.offset, 2.0 * newton.offset * wn);
+                let sc = newton.at(o.x, wn);
+                // from the start the map saw (f32: rounded), and divided
+                // by the offsets as applied, not as asked
+                let x0 = [newton.start(o.x[0]), newton.start(o.x[1])];
+                let f = [y[0][0] - x0[0], y[0][1] - x0[1]];
+                let de2 = newton.start(o.x[0] + sc.de) - newton.start(o.x[0] - sc.de);
+                let dv2 = newton.start(o.x[1] + sc.dv) - newton.start(o.x[1] - sc.dv);
                 let j = [
                     [(y[1][0] - y[2][0]) / de2, (y[3][0] - y[4][0]) / dv2],
                     [(y[1][1] - y[2][1]) / de2, (y[3][1] - y[4][1]) / dv2],
                 ];
                 let residual = f[0].hypot(f[1] / wn);
-                if residual <= newton.tolerance {
+                if residual <= sc.tolerance {
                     o.points = out[COMPANIONS * k].points[0].sections[..n].to_vec();
                     o.residual = residual;
                     o.jacobian = j;
@@ -404,6 +523,49 @@ pub fn refine_with(
         active = next;
     }
     Ok(orbits)
+}
+
+/// Two refined orbits' points are the same to within this, whatever their
+/// bounds: above the maps' rounding (f32: ~1e-10 m), far below what parts
+/// distinct orbits.
+pub const REPEAT_FLOOR: f64 = 1e-9;
+
+/// Within what the points of `a` (and of `b`, a shorter orbit refined from
+/// it) are the same: four times their error bounds, at least
+/// `REPEAT_FLOOR`.
+fn repeat_tolerance(a: &Orbit, b: Option<&Orbit>, omega_n: f64) -> f64 {
+    let e = a.error(omega_n) + b.map_or(0.0, |b| b.error(omega_n));
+    (4.0 * e).max(REPEAT_FLOOR)
+}
+
+/// The orbit's own period: the smallest divisor d of its period with which
+/// its points repeat within their bounds (`repeat_tolerance`), its period
+/// where none does or it did not converge. (Before the bounds were capped, a
+/// tolerance of 4 r / (1 − |μ1|) took any period-N orbit with |μ1| ≥ 1, or
+/// with μ1 near +1, for period 1.)
+pub fn own_period(o: &Orbit, omega_n: f64) -> u32 {
+    let n = o.points.len();
+    if !o.converged || n != o.period as usize {
+        return o.period;
+    }
+    let tol = repeat_tolerance(o, None, omega_n);
+    crate::observe::poincare::repeat_divisor(&o.points, n, 1.0 / omega_n, tol) as u32
+}
+
+/// Whether the shorter orbit `b`, refined from `a`'s last point, is `a`:
+/// its points, repeated, are `a`'s within both orbits' bounds. (A period-2
+/// orbit just past its doubling, re-refined as period 1, converges to the
+/// unstable period-1 orbit between its two points.)
+pub fn coincide(a: &Orbit, b: &Orbit, omega_n: f64) -> bool {
+    let d = b.points.len();
+    if d == 0 || !a.points.len().is_multiple_of(d) {
+        return false;
+    }
+    let tol = repeat_tolerance(a, Some(b), omega_n);
+    a.points.iter().enumerate().all(|(i, x)| {
+        let y = b.points[i % d];
+        (x[0] - y[0]).abs().max((x[1] - y[1]).abs() / omega_n) <= tol
+    })
 }
 
 /// The pass a run with `[diagnostics] orbits` gives its blocks' rows
@@ -506,18 +668,12 @@ pub fn refine_rows(
     let mut shorter = vec![];
     let mut again = vec![];
     for (i, o) in orbits.iter().enumerate() {
-        if !o.converged || o.points.len() != o.period as usize {
-            continue;
-        }
-        let wn = seeds[i].lane.phys.derived().omega_n;
-        let tol = (4.0 * o.residual / (1.0 - modulus(o.multipliers[0])).max(1e-6)).max(1e-9);
-        let n = o.points.len();
-        let d = crate::observe::poincare::repeat_divisor(&o.points, n, 1.0 / wn, tol);
-        if d < n {
+        let d = own_period(o, seeds[i].lane.phys.derived().omega_n);
+        if d < o.period {
             shorter.push(i);
             again.push(Seed {
                 x: o.x,
-                period: d as u32,
+                period: d,
                 ..seeds[i].clone()
             });
         }
@@ -525,7 +681,8 @@ pub fn refine_rows(
     if !again.is_empty() {
         let redone = refine(&again, sim, gpu, &newton, stop)?;
         for (i, o) in shorter.into_iter().zip(redone) {
-            if o.converged {
+            let wn = seeds[i].lane.phys.derived().omega_n;
+            if o.converged && coincide(&orbits[i], &o, wn) {
                 orbits[i] = o;
             }
         }

@@ -358,3 +358,39 @@ fn basins_at_256_squared_starts_on_the_software_adapter() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("[grid] viscosity"));
 }
+
+/// Two periodic rows whose refined orbits lie 3 µm apart, weakly stable
+/// (|μ1| = 0.9999, as f32 knows |μ| near 1 to ~1e-3) with an f32 residual
+/// (1e-10 m): the old bound r / (1 − |μ1|) = 1e-6 m each merged them (four
+/// times the sum, 8e-6 m); capped at 1e-3 of the orbit's magnitude they are
+/// two attractors, and the same orbit from two starts is one.
+#[test]
+fn weakly_stable_orbits_micrometres_apart_are_two_attractors() {
+    use gearlube_gpu::engine::{Diag, OrbitCells, Status};
+    let wn = gearlube_gpu::model::Physical::default().derived().omega_n;
+    let row = |e: f64| Row {
+        m: Default::default(),
+        status: Status::Ok,
+        diag: Diag {
+            period: 1,
+            sections: vec![[e, 0.4]],
+            orbit: Some(OrbitCells {
+                dte: e,
+                rate: 0.4,
+                residual: 1e-10,
+                iterations: 2,
+                converged: true,
+                multipliers: [[0.9999, 0.0], [0.2, 0.0]],
+                floquet: -1.0,
+                period: 1,
+            }),
+            ..Diag::default()
+        },
+    };
+    let same = gearlube_gpu::report::census::same_attractor;
+    assert!(
+        !same(&row(3.0e-5), &row(3.3e-5), 1.0 / wn),
+        "distinct orbits 3 µm apart merged"
+    );
+    assert!(same(&row(3.0e-5), &row(3.0e-5 + 2e-10), 1.0 / wn));
+}

@@ -867,3 +867,140 @@ fn the_census_settles_members_and_finds_their_own_period() {
         assert_eq!(attractors.len(), 2, "{backend}");
     }
 }
+
+// ---------------------------------------------------------------------------
+// the bounds of a refined orbit (issue 28 B)
+// ---------------------------------------------------------------------------
+
+/// A refined orbit with the given points (the last is x), residual and
+/// leading multipliers.
+fn made(points: Vec<[f64; 2]>, residual: f64, mu: [f64; 2]) -> Orbit {
+    Orbit {
+        x: *points.last().expect("a point"),
+        residual,
+        iterations: 3,
+        converged: true,
+        multipliers: [[mu[0], 0.0], [mu[1], 0.0]],
+        jacobian: [[0.0; 2]; 2],
+        period: points.len() as u32,
+        mesh_period: 60.0 / (50.0 * 1620.0),
+        points,
+    }
+}
+
+/// DNF fourier30 0.25 Pa s, 4 substeps, the period-2 orbit 3.5 rpm below
+/// its doubling (1620 rpm): its two points 1.2 µm apart, the unstable
+/// period-1 orbit between them. Refined in f32 with |μ1| 1.029 (its error
+/// bound then 4 r / (1 − |μ1|) = 4e-4 m), or with μ1 = 0.9999 just past
+/// the doubling, the old re-refinement read its points as period 1 and put
+/// the period-1 orbit in its place. Now the bound is r / min|1 − μ_i|
+/// capped at 1e-3 of the orbit's magnitude: its own period is 2, and the
+/// period-1 orbit between its points does not coincide with it; a period-1
+/// orbit seen over two cycles still comes out period 1.
+#[test]
+fn a_period_two_orbit_is_not_taken_for_the_period_one_orbit_between_its_points() {
+    let wn = gearlube_gpu::model::Physical::default().derived().omega_n;
+    let a = [3.2589e-5, 0.41072];
+    let b = [3.3829e-5, 0.39514];
+    let mid = [3.3209e-5, 0.40293];
+    for mu1 in [1.029, 0.9999, 0.953] {
+        let two = made(vec![b, a], 1e-10, [mu1, 0.3]);
+        assert!(
+            gearlube_gpu::orbit::error_bound(two.residual, two.multipliers, 3.4e-5) <= 3.4e-8,
+            "the bound is capped"
+        );
+        assert_eq!(
+            gearlube_gpu::orbit::own_period(&two, wn),
+            2,
+            "|μ1| {mu1}: a period-2 orbit's own period"
+        );
+        let one = made(vec![mid], 1e-12, [-1.0145, 0.29]);
+        assert!(
+            !gearlube_gpu::orbit::coincide(&two, &one, wn),
+            "|μ1| {mu1}: the period-1 orbit between the points taken for the period-2 orbit"
+        );
+    }
+    // a period-1 orbit over two cycles: its own period is 1, and its
+    // period-1 refinement is it
+    let twice = made(vec![a, [a[0] + 2e-11, a[1]]], 1e-10, [0.5, 0.1]);
+    assert_eq!(gearlube_gpu::orbit::own_period(&twice, wn), 1);
+    let once = made(vec![[a[0] + 1e-11, a[1]]], 1e-11, [0.25, 0.01]);
+    assert!(gearlube_gpu::orbit::coincide(&twice, &once, wn));
+}
+
+/// `Orbit::stable` said "stable" for a Newton that did not converge (the
+/// `orbit` command printed it); an orbit is stable only where it is one.
+#[test]
+fn an_orbit_that_did_not_converge_is_not_stable() {
+    let mut o = made(vec![[1e-6, 0.01]], 1e-3, [0.5, 0.1]);
+    assert!(o.stable());
+    o.converged = false;
+    assert!(!o.stable(), "unconverged, yet stable");
+}
+
+/// The f32 maps' Newton at a 33–35 µm orbit (DNF fourier30 0.25 Pa s, 4
+/// substeps, the period-2 orbit at 1600 and 1560 rpm): with the absolute
+/// tolerance and offset (1e-10 and 3e-9 m, sized for few-µm orbits) the
+/// GPU's |μ1| was 0.602 and 0.533 where CPU f64 (and an independent
+/// shooting code) give 0.536; scaled by the orbit's magnitude in f32 ulps,
+/// and divided by the offsets as applied, 0.536 at both. Held to 0.01: the
+/// f32 map's rounding over the Jacobian's offsets (its ~1e-10 m at 2.4e-8
+/// m offsets, amplified by the map's stretching) is a few 1e-3.
+#[test]
+fn f32_multipliers_of_a_large_orbit_match_f64() {
+    let cfg = parse_str(
+        "model = \"DNF\"\n[simulation]\nsubsteps = 4\ncontact_profile = \"fourier30\"\n\
+         stepping = \"mesh-locked\"\ncontact_events = \"located\"\nprecision = \"f32\"\n",
+        "large.toml",
+    )
+    .expect("config");
+    let kernels = Kernels::new(gpu(), cfg.sim.precision).expect("kernels");
+    let ds = cfg.phys.derived().dte_static;
+    for rpm in [1600.0, 1560.0] {
+        let seed = Seed {
+            lane: Lane {
+                phys: cfg.phys.clone(),
+                opt: cfg.opt,
+                speeds: vec![rpm],
+                ..Lane::default()
+            },
+            x: [2.37195e-4 - ds, 0.411],
+            period: 2,
+        };
+        let sim64 = Simulation {
+            precision: gearlube_gpu::config::Precision::F64,
+            ..cfg.sim.clone()
+        };
+        let cpu = refine(
+            std::slice::from_ref(&seed),
+            &sim64,
+            None,
+            &Newton::for_precision(false),
+            &|| false,
+        )
+        .expect("cpu")
+        .remove(0);
+        let g = refine(
+            &[Seed { x: cpu.x, ..seed }],
+            &cfg.sim,
+            Some((gpu(), &kernels)),
+            &Newton::for_precision(true),
+            &|| false,
+        )
+        .expect("gpu")
+        .remove(0);
+        let m = |o: &Orbit| o.multipliers[0][0].hypot(o.multipliers[0][1]);
+        eprintln!(
+            "{rpm} rpm: |μ1| CPU f64 {:.4}, GPU f32 {:.4}",
+            m(&cpu),
+            m(&g)
+        );
+        assert!(cpu.converged && g.converged, "{rpm}: {cpu:?} {g:?}");
+        assert!(
+            (m(&cpu) - m(&g)).abs() <= 0.01,
+            "{rpm} rpm: |μ1| CPU f64 {}, GPU f32 {}",
+            m(&cpu),
+            m(&g)
+        );
+    }
+}

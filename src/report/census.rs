@@ -39,17 +39,24 @@ pub const ORBIT_REL: f64 = 1e-3;
 pub const ORBIT_ABS: f64 = 1e-9;
 /// Refined orbits (`[diagnostics] orbits`) are fixed points to their
 /// residual |F| (at most 1e-12 m in f64, 1e-10 m in f32), so to within
-/// |F| / (1 − |μ1|) of the exact one: two rows are one attractor exactly
-/// when their points coincide, up to a cyclic shift, within four times the
-/// sum of those bounds, and never less than this (measured: a weakly
-/// stable period-12 orbit, |μ1| = 0.96–0.98, reached from four starts in
-/// f32 agrees to ~1e-8 m, distinct attractors differ by micrometres).
+/// `orbit::error_bound` of the exact one (|F| / min|1 − μ_i|, capped at a
+/// thousandth of the orbit's magnitude where a multiplier is near 1: in
+/// f32 |μ| is known to ~1e-3, and an uncapped bound merged distinct
+/// attractors a few µm apart): two rows are one attractor exactly when
+/// their points coincide, up to a cyclic shift, within four times the sum
+/// of those bounds, and never less than this (measured: a weakly stable
+/// period-12 orbit, |μ1| = 0.96–0.98, reached from four starts in f32
+/// agrees to ~1e-8 m, distinct attractors differ by micrometres).
 pub const ORBIT_REFINED: f64 = 1e-9;
 
 /// How far a refined orbit's points can be from the exact orbit's (m).
-fn refined_error(r: &Row) -> f64 {
+fn refined_error(r: &Row, inv_wn: f64) -> f64 {
     r.diag.orbit.map_or(f64::INFINITY, |o| {
-        o.residual / (1.0 - o.leading()).max(1e-6)
+        crate::orbit::error_bound(
+            o.residual,
+            o.multipliers,
+            crate::orbit::magnitude(&r.diag.sections, 1.0 / inv_wn),
+        )
     })
 }
 /// Non-periodic attractors: a chaotic window's statistics scatter from one
@@ -132,7 +139,8 @@ pub fn same_attractor(a: &Row, b: &Row, inv_wn: f64) -> bool {
         let (pa, pb) = (period(a), period(b));
         let (sa, sb) = (&a.diag.sections, &b.diag.sections);
         if sa.len() == pa && sb.len() == pb {
-            let tol = (4.0 * (refined_error(a) + refined_error(b))).max(ORBIT_REFINED);
+            let tol =
+                (4.0 * (refined_error(a, inv_wn) + refined_error(b, inv_wn))).max(ORBIT_REFINED);
             return pa == pb && orbit_distance(sa, sb, pa, inv_wn) <= tol;
         }
     }
