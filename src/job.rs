@@ -111,30 +111,19 @@ impl Job<'_> {
             ),
         );
         let ck_path = output.map(report::checkpoint::path_for);
-        let (mut ck, mut done) = match (output, &ck_path) {
-            (Some(output), _) if self.resume => {
-                let (ck, done) = report::checkpoint::Checkpoint::resume(output, hash, lanes.len())?;
-                (Some(ck), done)
+        // refused before anything opens: a result or an interrupted run's
+        // checkpoint in the way of a run that was not told to replace it
+        if let (Some(output), Some(ck_path)) = (output, &ck_path)
+            && !self.resume
+        {
+            if ck_path.exists() && !force {
+                return Err(Failure::Input(format!(
+                    "{} holds an interrupted run; pass --resume to continue it or --force to start over",
+                    ck_path.display()
+                )));
             }
-            (Some(output), Some(ck_path)) => {
-                if ck_path.exists() && !force {
-                    return Err(Failure::Run(anyhow::anyhow!(
-                        "{} holds an interrupted run; pass --resume to continue it or --force to start over",
-                        ck_path.display()
-                    )));
-                }
-                report::check_writable(output, force)?;
-                (
-                    Some(report::checkpoint::Checkpoint::create(
-                        output,
-                        hash,
-                        lanes.len(),
-                    )?),
-                    Default::default(),
-                )
-            }
-            _ => (None, Default::default()),
-        };
+            report::check_writable(output, force)?;
+        }
         let t_backend = std::time::Instant::now();
         let gpu = crate::session::open_backend_warned(
             cfg,
@@ -158,6 +147,30 @@ impl Job<'_> {
             (_, g) => (g, None),
         };
         let backend_s = t_backend.elapsed().as_secs_f64();
+        // what a checkpoint's rows are: these lanes, on this backend, in
+        // this precision (known once `auto` has chosen)
+        let id = report::checkpoint::Identity {
+            config_hash: hash,
+            lanes: lanes.len(),
+            shard: self.shard,
+            backend: if gpu.is_some() { "gpu" } else { "cpu" },
+            precision: if gpu.is_some() && cfg.sim.precision == config::Precision::F32 {
+                "f32"
+            } else {
+                "f64"
+            },
+        };
+        let (mut ck, mut done) = match output {
+            Some(output) if self.resume => {
+                let (ck, done) = report::checkpoint::Checkpoint::resume(output, &id)?;
+                (Some(ck), done)
+            }
+            Some(output) => (
+                Some(report::checkpoint::Checkpoint::create(output, &id)?),
+                Default::default(),
+            ),
+            None => (None, Default::default()),
+        };
         let layout = report::csv_out::Layout::new(
             stream.map(|s| s.0).or(self.frame).unwrap_or(&[]),
             false,

@@ -50,6 +50,22 @@ impl Failure {
     }
 }
 
+/// A command line that does not fit what is on disk, found before
+/// anything runs: an output kept without `--force`, a checkpoint of another
+/// run given to `--resume`. Raised where the files are looked at (below
+/// `Failure`, as an `anyhow::Error`); a `Failure` made of it is `Input`,
+/// exit 2, as a config that does not fit.
+#[derive(Debug)]
+pub struct Refused(pub String);
+
+impl std::fmt::Display for Refused {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for Refused {}
+
 impl From<ConfigError> for Failure {
     fn from(e: ConfigError) -> Self {
         Failure::Config(e)
@@ -57,7 +73,10 @@ impl From<ConfigError> for Failure {
 }
 impl From<anyhow::Error> for Failure {
     fn from(e: anyhow::Error) -> Self {
-        Failure::Run(e)
+        match e.downcast::<Refused>() {
+            Ok(r) => Failure::Input(r.0),
+            Err(e) => Failure::Run(e),
+        }
     }
 }
 

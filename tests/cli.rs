@@ -545,3 +545,81 @@ fn substep_warnings_are_summarised() {
         m["warnings"]
     );
 }
+
+/// An output that is already there, kept without `--force`, and an
+/// interrupted run's checkpoint, kept without `--resume` or `--force`: a
+/// command line refused before anything runs, exit 2 as the README says of
+/// one, naming the option that would let it through; the file untouched.
+#[test]
+fn an_existing_output_is_a_refused_command_line() {
+    let d = tmp();
+    let cfg = write(
+        d.path(),
+        "tiny.toml",
+        "model = \"DNF\"\n[simulation]\ndiscard = 200\naverage = 200\n[grid]\nspeed_rpm = [3011.0]\n[sweep]\nspeed_rpm = { from = 3000.0, to = 3100.0, ratio = 1.1 }\n",
+    );
+    let shard = d.path().join("shard.csv");
+    ok(bin().arg("grid").arg(&cfg).arg("-o").arg(&shard).args([
+        "--backend",
+        "cpu",
+        "--shard",
+        "1/1",
+    ]));
+    let taken = d.path().join("taken.csv");
+    let refused = |args: &[&str], file: &Path, needle: &str| {
+        std::fs::write(file, "kept\n").unwrap();
+        let mut c = bin();
+        c.arg(args[0]);
+        if args[0] == "merge" {
+            c.arg(&shard);
+        } else {
+            c.arg(&cfg);
+        }
+        let o = c.args(&args[1..]).arg("-o").arg(&taken).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {needle:?} not in {err}");
+        assert_eq!(std::fs::read(file).unwrap(), b"kept\n", "{args:?}");
+        std::fs::remove_file(file).unwrap();
+    };
+    for args in [
+        &["grid", "--backend", "cpu"][..],
+        &["sweep", "--backend", "cpu"],
+        &["trace", "--speed", "3011"],
+        &[
+            "basins",
+            "--speed",
+            "3011",
+            "--resolution",
+            "2",
+            "--backend",
+            "cpu",
+        ],
+        &[
+            "orbit",
+            "--speed",
+            "3011",
+            "--backend",
+            "cpu",
+            "--period",
+            "1",
+        ],
+        &["merge"],
+    ] {
+        refused(args, &taken, "--force");
+    }
+    // a sweep's jumps file is one of its outputs too
+    refused(
+        &["sweep", "--backend", "cpu"],
+        &d.path().join("taken_jumps.csv"),
+        "--force",
+    );
+    // an interrupted run's checkpoint
+    for command in ["grid", "sweep"] {
+        refused(
+            &[command, "--backend", "cpu"],
+            &d.path().join("taken.checkpoint"),
+            "--resume",
+        );
+    }
+}

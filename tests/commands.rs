@@ -120,14 +120,15 @@ fn sweep_writes_rows_jumps_and_shards_through_the_cli() {
         std::fs::read(d.path().join("m_jumps.csv")).unwrap(),
         "merged jumps differ from one sweep's"
     );
-    // the outputs are protected, and --force overwrites them
+    // the outputs are protected (a refused command line: exit 2), and
+    // --force overwrites them
     let o = run(bin()
         .args(["sweep"])
         .arg(&cfg)
         .arg("-o")
         .arg(&out)
         .args(["--backend", "gpu"]));
-    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("--force"));
 }
 

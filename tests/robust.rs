@@ -418,3 +418,214 @@ fn streamed_rows_are_the_collected_rows() {
         }
     }
 }
+
+/// `grid CONFIG -o OUT ARGS`, stopped by SIGTERM once its checkpoint holds
+/// `lanes` finished lanes: the checkpoint's bytes.
+fn stopped_checkpoint(cfg: &Path, out: &Path, args: &[&str], lanes: usize) -> Vec<u8> {
+    let ck = out.with_extension("checkpoint");
+    let mut child = bin()
+        .args(["grid"])
+        .arg(cfg)
+        .arg("-o")
+        .arg(out)
+        .args(args)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while std::fs::read_to_string(&ck)
+        .map(|t| t.lines().count())
+        .unwrap_or(0)
+        < 1 + lanes
+    {
+        assert!(t0.elapsed() < Duration::from_secs(120), "no progress");
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the run finished before it could be stopped; make it longer"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let st = std::process::Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(143),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    std::fs::read(&ck).unwrap()
+}
+
+/// A checkpoint knows the run that wrote it: its shard, its backend and the
+/// precision of its rows, beside the config. `--resume` by another shard
+/// (whose lanes are other operating points: shard 1's rows would be
+/// written under shard 2's parameters), another backend or precision (rows
+/// of two computations in one file) is refused as a command line that does
+/// not fit (exit 2, naming what differs), the checkpoint left as it was;
+/// the right one resumes.
+#[test]
+fn a_checkpoint_is_resumed_only_by_the_run_that_wrote_it() {
+    let d = tempfile::tempdir().unwrap();
+    let text = GRID.replace("discard = 20000", "discard = 100000");
+    let cfg = write(d.path(), "g.toml", &text);
+    let f64_cfg = write(
+        d.path(),
+        "g64.toml",
+        &text.replace("[simulation]\n", "[simulation]\nprecision = \"f64\"\n"),
+    );
+    let refused = |cfg: &Path, out: &Path, args: &[&str], ck: &[u8], needles: &[&str]| {
+        let o = bin()
+            .args(["grid"])
+            .arg(cfg)
+            .arg("-o")
+            .arg(out)
+            .args(args)
+            .arg("--resume")
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "--resume {args:?}: {err}");
+        for n in needles {
+            assert!(err.contains(n), "--resume {args:?}: {n:?} not in {err}");
+        }
+        assert!(!out.exists(), "--resume {args:?} wrote a result");
+        assert_eq!(
+            std::fs::read(out.with_extension("checkpoint")).unwrap(),
+            ck,
+            "--resume {args:?} changed the checkpoint it refused"
+        );
+    };
+    for (backend, other) in [("cpu", "gpu"), ("gpu", "cpu")] {
+        let out = d.path().join(format!("{backend}.csv"));
+        let block = ["--backend", backend, "--block", "4"];
+        let ck = stopped_checkpoint(&cfg, &out, &[&block[..], &["--shard", "1/2"]].concat(), 4);
+        refused(
+            &cfg,
+            &out,
+            &[&block[..], &["--shard", "2/2"]].concat(),
+            &ck,
+            &["was written by --shard 1/2", "this run is --shard 2/2"],
+        );
+        refused(
+            &cfg,
+            &out,
+            &block,
+            &ck,
+            &["was written by --shard 1/2", "this run is without --shard"],
+        );
+        refused(
+            &cfg,
+            &out,
+            &["--backend", other, "--block", "4", "--shard", "1/2"],
+            &ck,
+            &[
+                &format!("was written on the {backend} backend"),
+                &format!("this run is on the {other}"),
+            ],
+        );
+        if backend == "gpu" {
+            refused(
+                &f64_cfg,
+                &out,
+                &[&block[..], &["--shard", "1/2"]].concat(),
+                &ck,
+                &["was written in f32", "this run computes in f64"],
+            );
+        }
+        // the run that wrote it resumes, to the bytes of its shard run whole
+        let whole = d.path().join(format!("{backend}-whole.csv"));
+        ok(bin()
+            .args(["grid"])
+            .arg(&cfg)
+            .arg("-o")
+            .arg(&whole)
+            .args(block)
+            .args(["--shard", "1/2"]));
+        ok(bin()
+            .args(["grid"])
+            .arg(&cfg)
+            .arg("-o")
+            .arg(&out)
+            .args(block)
+            .args(["--shard", "1/2", "--resume"]));
+        assert_eq!(
+            std::fs::read(&whole).unwrap(),
+            std::fs::read(&out).unwrap(),
+            "{backend}: the resumed shard differs from the shard run whole"
+        );
+    }
+}
+
+/// `--resume` rewrites the checkpoint without its torn tail. A kill while
+/// it does (here the file-size limit's SIGXFSZ, halfway through the
+/// rewrite) must leave the checkpoint as it was: every lane it held is
+/// still there and the run resumes to the uninterrupted bytes.
+#[test]
+fn a_kill_while_the_checkpoint_is_rewritten_loses_nothing() {
+    let d = tempfile::tempdir().unwrap();
+    let cfg = write(
+        d.path(),
+        "g.toml",
+        &GRID.replace("discard = 20000", "discard = 400000"),
+    );
+    let full = d.path().join("full.csv");
+    let args = ["--backend", "cpu", "--block", "4"];
+    ok(bin()
+        .args(["grid"])
+        .arg(&cfg)
+        .arg("-o")
+        .arg(&full)
+        .args(args));
+    let out = d.path().join("part.csv");
+    let ck_path = d.path().join("part.checkpoint");
+    let ck = stopped_checkpoint(&cfg, &out, &args, 16);
+    let lanes = |b: &[u8]| String::from_utf8_lossy(b).lines().count().saturating_sub(1);
+    let held = lanes(&ck);
+    // a limit below the checkpoint's size: the rewrite is killed once it
+    // has written that much (bash's ulimit -f counts 1024-byte blocks)
+    let limit_kb = (ck.len() / 2 / 1024).max(1);
+    assert!(ck.len() >= 4096, "a checkpoint of {} bytes", ck.len());
+    let mut c = std::process::Command::new("bash");
+    c.arg("-c")
+        .arg(format!("ulimit -f {limit_kb}; exec \"$0\" \"$@\""))
+        .arg(env!("CARGO_BIN_EXE_gearlube-gpu"))
+        .arg("grid")
+        .arg(&cfg)
+        .arg("-o")
+        .arg(&out)
+        .args(args)
+        .arg("--resume");
+    test_env(&mut c);
+    let o = c.output().unwrap();
+    assert!(
+        !o.status.success(),
+        "the resume was meant to be killed by the size limit: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let after = std::fs::read(&ck_path).unwrap_or_default();
+    assert_eq!(
+        lanes(&after).min(held),
+        held,
+        "a kill during the rewrite lost lanes: the checkpoint held {held}, {} after ({} of {} bytes)",
+        lanes(&after),
+        after.len(),
+        ck.len()
+    );
+    assert_eq!(after, ck, "the checkpoint changed under a killed rewrite");
+    ok(bin()
+        .args(["grid"])
+        .arg(&cfg)
+        .arg("-o")
+        .arg(&out)
+        .args(args)
+        .arg("--resume"));
+    assert_eq!(
+        std::fs::read(&full).unwrap(),
+        std::fs::read(&out).unwrap(),
+        "resumed CSV differs from the uninterrupted one"
+    );
+}

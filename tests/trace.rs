@@ -415,7 +415,7 @@ fn cli_errors_and_overwrite() {
         trace::outputs(&out, false)[0].exists(),
         "manifest beside the CSV"
     );
-    // refuses to overwrite without --force
+    // refuses to overwrite without --force: a refused command line, exit 2
     let o = bin()
         .arg("trace")
         .arg(&one)
@@ -424,7 +424,7 @@ fn cli_errors_and_overwrite() {
         .arg(&out)
         .output()
         .unwrap();
-    assert_eq!(o.status.code(), Some(1));
+    assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--force"));
     run_ok(
         bin()

@@ -1,16 +1,18 @@
 //! Finished lanes, appended as they complete, so an interrupted run (Ctrl-C,
 //! kill, power loss) resumes where it stopped and gives the same CSV.
 //!
-//! A text file beside the output: a JSON header line naming the format, the
-//! config (by hash) and the lane count, then one line per finished lane with
-//! its rows as tokens, reals as the hex bits of their f64 so a resumed CSV is
-//! byte-identical, and a checksum, so a torn last line (a kill or power loss
-//! mid-write) is found and dropped. Plain tokens, not JSON: a million-lane
-//! grid appends a million lines.
+//! A text file beside the output: a JSON header line naming the format and
+//! the run that wrote it (`Identity`: the config by hash, the lane count,
+//! the shard, the backend and the precision of the rows), then one line per
+//! finished lane with its rows as tokens, reals as the hex bits of their f64
+//! so a resumed CSV is byte-identical, and a checksum, so a torn last line
+//! (a kill or power loss mid-write) is found and dropped. Plain tokens, not
+//! JSON: a million-lane grid appends a million lines. It is only ever
+//! replaced by renaming a new file over it, never truncated.
 
 use crate::engine::{Diag, OrbitCells, Row, Status};
 use crate::solver::Metrics;
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use serde_json::{Value, json};
 use std::collections::HashMap;
 use std::io::Write;
@@ -236,36 +238,145 @@ pub fn path_for(output: &Path) -> PathBuf {
 /// long ago (a flush per lane would be a write per lane of a 1M-lane grid).
 const FLUSH_EVERY: std::time::Duration = std::time::Duration::from_millis(200);
 
-const VERSION: u64 = 2;
+/// 3: the header names the shard, the backend and the precision (a format
+/// 2 checkpoint cannot say which shard it holds, so it is not resumed)
+const VERSION: u64 = 3;
 
-impl Checkpoint {
-    /// Starts a new checkpoint (truncating any old one).
-    pub fn create(output: &Path, hash: u64, lanes: usize) -> Result<Self> {
-        let path = path_for(output);
-        let file = std::fs::File::create(&path)
-            .with_context(|| format!("cannot create {}", path.display()))?;
-        let mut file = std::io::BufWriter::with_capacity(1 << 20, file);
-        writeln!(
-            file,
-            "{}",
-            json!({"gearlube_checkpoint": VERSION, "config_hash": format!("{hash:016x}"), "lanes": lanes})
-        )?;
-        file.flush()?;
-        file.get_ref().sync_data()?;
-        Ok(Checkpoint {
-            path,
-            file,
-            line: Vec::with_capacity(4096),
-            flushed: std::time::Instant::now(),
+/// The run a checkpoint's lanes belong to. Lane i of a checkpoint is lane
+/// i of its shard, computed on its backend in its precision: resumed by
+/// another shard, its rows would be written under other operating points'
+/// parameters; by another backend or precision, the file would mix rows
+/// of two computations.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Identity {
+    /// the config and command (`job::config_hash`)
+    pub config_hash: u64,
+    /// the shard's lanes
+    pub lanes: usize,
+    /// `--shard I/N`
+    pub shard: Option<(usize, usize)>,
+    /// "gpu" or "cpu", as the run resolved it (`--backend auto` included)
+    pub backend: &'static str,
+    /// what the rows were computed in: "f32" (the GPU in f32) or "f64"
+    pub precision: &'static str,
+}
+
+impl Identity {
+    fn header(&self) -> Value {
+        json!({
+            "gearlube_checkpoint": VERSION,
+            "config_hash": format!("{:016x}", self.config_hash),
+            "lanes": self.lanes,
+            "shard": self.shard.map(|(i, n)| format!("{i}/{n}")),
+            "backend": self.backend,
+            "precision": self.precision,
         })
     }
+}
 
-    /// Reads a checkpoint and reopens it for appending.
-    pub fn resume(
-        output: &Path,
-        hash: u64,
-        lanes: usize,
-    ) -> Result<(Self, HashMap<usize, Vec<Row>>)> {
+fn shard_text(s: &Value) -> String {
+    match s.as_str() {
+        Some(s) => format!("--shard {s}"),
+        None => "without --shard".into(),
+    }
+}
+
+/// A `--resume` that does not fit the checkpoint: a command line refused
+/// before anything runs (exit 2), the checkpoint left as it is.
+fn refuse(path: &Path, what: &[String]) -> anyhow::Error {
+    crate::session::Refused(format!(
+        "{} {}; resume it with the command line that wrote it, or rerun without --resume (and with --force) to start over",
+        path.display(),
+        what.join("; it ")
+    ))
+    .into()
+}
+
+/// Every way the checkpoint's header differs from `id`, named as the
+/// command line names it (all of them: a user who fixes one learns of the
+/// others now, not on the next try).
+fn mismatch(head: &Value, id: &Identity, path: &Path) -> Option<anyhow::Error> {
+    let want = id.header();
+    if head["gearlube_checkpoint"] != want["gearlube_checkpoint"] {
+        // the other fields mean nothing in another format
+        return Some(refuse(
+            path,
+            &[format!(
+                "was written by another version of gearlube-gpu (checkpoint format {}, this one reads {VERSION})",
+                head["gearlube_checkpoint"]
+            )],
+        ));
+    }
+    let mut what = vec![];
+    if head["shard"] != want["shard"] {
+        what.push(format!(
+            "was written by {}, this run is {}",
+            shard_text(&head["shard"]),
+            shard_text(&want["shard"])
+        ));
+    }
+    if head["backend"] != want["backend"] {
+        what.push(format!(
+            "was written on the {} backend, this run is on the {} backend (--backend)",
+            head["backend"].as_str().unwrap_or("?"),
+            id.backend
+        ));
+    }
+    if head["precision"] != want["precision"] {
+        what.push(format!(
+            "was written in {}, this run computes in {} ([simulation] precision)",
+            head["precision"].as_str().unwrap_or("?"),
+            id.precision
+        ));
+    }
+    if head["config_hash"] != want["config_hash"] || head["lanes"] != want["lanes"] {
+        what.push("was written by a different config or command".into());
+    }
+    (!what.is_empty()).then(|| refuse(path, &what))
+}
+
+impl Checkpoint {
+    /// Starts a new checkpoint in place of any old one: written beside it
+    /// and renamed over it once its header is on disk, so that the old one
+    /// is whole until the new one is.
+    pub fn create(output: &Path, id: &Identity) -> Result<Self> {
+        Self::replace(output, id, &HashMap::new())
+    }
+
+    /// A checkpoint of `id` holding `done`, written to a temporary file and
+    /// renamed over the old one once durable: a kill or power loss before
+    /// the rename leaves the old file whole, after it the new one; never
+    /// a truncated one. The file stays open to append to.
+    fn replace(output: &Path, id: &Identity, done: &HashMap<usize, Vec<Row>>) -> Result<Self> {
+        let path = path_for(output);
+        let tmp = super::sibling(output, ".checkpoint.tmp");
+        let file = std::fs::File::create(&tmp)
+            .with_context(|| format!("cannot create {}", tmp.display()))?;
+        let mut ck = Checkpoint {
+            path: path.clone(),
+            file: std::io::BufWriter::with_capacity(1 << 20, file),
+            line: Vec::with_capacity(4096),
+            flushed: std::time::Instant::now(),
+        };
+        writeln!(ck.file, "{}", id.header())?;
+        let mut keys: Vec<_> = done.keys().copied().collect();
+        keys.sort();
+        for i in keys {
+            ck.append(i, &done[&i])?;
+        }
+        ck.sync()?;
+        std::fs::rename(&tmp, &path)
+            .with_context(|| format!("cannot move {} to {}", tmp.display(), path.display()))?;
+        // the rename itself made durable: the directory's entry
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::File::open(dir).and_then(|d| d.sync_all()).ok();
+        }
+        Ok(ck)
+    }
+
+    /// Reads a checkpoint of the run `id` and reopens it for appending; one
+    /// of another run is refused (`session::Refused`, naming what differs).
+    pub fn resume(output: &Path, id: &Identity) -> Result<(Self, HashMap<usize, Vec<Row>>)> {
         let path = path_for(output);
         let text = std::fs::read_to_string(&path)
             .with_context(|| format!("--resume: cannot read the checkpoint {}", path.display()))?;
@@ -274,18 +385,8 @@ impl Checkpoint {
             .next()
             .and_then(|l| serde_json::from_str(l).ok())
             .unwrap_or(Value::Null);
-        if head["gearlube_checkpoint"] != json!(VERSION) {
-            bail!(
-                "{} was written by another version of gearlube-gpu (checkpoint format {}, this one reads {VERSION}); rerun without --resume (and with --force) to start over",
-                path.display(),
-                head["gearlube_checkpoint"]
-            );
-        }
-        if head["config_hash"] != json!(format!("{hash:016x}")) || head["lanes"] != json!(lanes) {
-            bail!(
-                "{} was written by a different config or command; rerun without --resume (and with --force) to start over",
-                path.display()
-            );
+        if let Some(e) = mismatch(&head, id, &path) {
+            return Err(e);
         }
         let mut done = HashMap::new();
         for l in lines {
@@ -294,14 +395,8 @@ impl Checkpoint {
             };
             done.insert(i, rows);
         }
-        // rewrite without a torn tail, then append
-        let mut ck = Checkpoint::create(output, hash, lanes)?;
-        let mut keys: Vec<_> = done.keys().copied().collect();
-        keys.sort();
-        for i in keys {
-            ck.append(i, &done[&i])?;
-        }
-        ck.sync()?;
+        // rewritten without a torn tail, then appended to
+        let ck = Checkpoint::replace(output, id, &done)?;
         Ok((ck, done))
     }
 

@@ -18,7 +18,7 @@ pub mod stream;
 pub mod trace_plots;
 pub mod trace_rows;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
 
 /// `results.csv` -> `results.manifest.json` (and the like for other files).
@@ -38,10 +38,15 @@ pub fn write_manifest(output: &Path, man: &manifest::Manifest) -> Result<()> {
     )
 }
 
-/// Refuses to overwrite finished work unless asked to.
+/// Refuses to overwrite finished work unless asked to: a refused command
+/// line (`session::Refused`, exit 2), not a failed run.
 pub fn check_writable(path: &Path, force: bool) -> Result<()> {
     if path.exists() && !force {
-        bail!("{} exists; pass --force to overwrite it", path.display());
+        return Err(crate::session::Refused(format!(
+            "{} exists; pass --force to overwrite it",
+            path.display()
+        ))
+        .into());
     }
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;

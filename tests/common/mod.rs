@@ -209,8 +209,15 @@ pub fn gpu_batch<R: Real>(
 /// (it keeps the Vulkan loader quiet) and none of the developer knobs a test
 /// did not ask for (a test sets them after this).
 pub fn bin() -> std::process::Command {
-    quiet_loader();
     let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_gearlube-gpu"));
+    test_env(&mut c);
+    c
+}
+
+/// What `bin` sets, for a command that runs the binary through another
+/// (a shell that execs it).
+pub fn test_env(c: &mut std::process::Command) {
+    quiet_loader();
     c.env(
         "XDG_RUNTIME_DIR",
         std::env::var_os("XDG_RUNTIME_DIR").unwrap(),
@@ -223,7 +230,6 @@ pub fn bin() -> std::process::Command {
     if std::env::var("CI").as_deref() == Ok("true") {
         c.env("GEARLUBE_REQUIRE_GPU", "1");
     }
-    c
 }
 
 /// Writes `text` to `dir/name` and returns the path.
