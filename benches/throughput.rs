@@ -20,12 +20,19 @@ fn main() {
     {
         spec.samples = s;
     }
-    let report = gearlube_gpu::bench::run(&spec, &|e| {
-        eprintln!(
-            "{} N={} {} {}: {:.3e} instance-steps/s",
-            e.model, e.instances, e.backend, e.precision, e.steps_per_s
-        )
-    })
+    let report = gearlube_gpu::bench::run(
+        &spec,
+        &gearlube_gpu::bench::Hooks {
+            progress: &|e| {
+                eprintln!(
+                    "{} N={} {} {}: {:.3e} instance-steps/s",
+                    e.model, e.instances, e.backend, e.precision, e.steps_per_s
+                )
+            },
+            stop: &|| false,
+            warn: &|w| eprintln!("warning: {w}"),
+        },
+    )
     .expect("the benchmark runs");
     print!("{}", gearlube_gpu::bench::table(&report));
 }

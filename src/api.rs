@@ -194,11 +194,11 @@ pub fn trace(
     speed: f64,
     branch: Option<Branch>,
     cycles: u32,
-    progress: engine::Progress,
+    hooks: &Hooks,
 ) -> Result<Table, Failure> {
     let plan = crate::trace::plan(cfg, speed, branch, cycles)?;
     let t0 = std::time::Instant::now();
-    let traces = crate::trace::compute(cfg, &plan, progress)?;
+    let traces = crate::trace::compute(cfg, &plan, hooks.progress, hooks.stop)?;
     let wall_s = t0.elapsed().as_secs_f64();
     let man = crate::trace::manifest(
         cfg,
@@ -256,6 +256,7 @@ pub fn orbit(
         r.backend,
         r.adapter,
         r.knobs,
+        r.hooks.stop,
         r.hooks.warn,
     )?;
     let mut man = f.manifest(&cfg.file.display().to_string());
@@ -273,9 +274,9 @@ pub fn check(
     samples: usize,
     adapter: Option<&str>,
     knobs: &Knobs,
-    warn: &dyn Fn(&str),
+    hooks: &Hooks,
 ) -> Result<Table, Failure> {
-    let c = crate::check::compare(cfg, samples, adapter, knobs, warn)?;
+    let c = crate::check::compare(cfg, samples, adapter, knobs, hooks.stop, hooks.warn)?;
     let tol = |t: &[(&str, f64)]| {
         t.iter()
             .map(|(n, v)| (n.to_string(), serde_json::json!(v)))

@@ -166,6 +166,23 @@ pub struct Entry {
     pub vs_stepped: Option<f64>,
 }
 
+impl Entry {
+    /// What was measured, as the CLI names it: "DNF spread mesh-locked
+    /// located N=16384 gpu f32".
+    pub fn label(&self) -> String {
+        format!(
+            "{} {} {} {} N={} {} {}",
+            self.model,
+            self.grid,
+            self.stepping,
+            self.contact_events,
+            self.instances,
+            self.backend,
+            self.precision
+        )
+    }
+}
+
 #[derive(Clone, Debug, Serialize)]
 pub struct Report {
     pub tool: &'static str,
@@ -271,7 +288,17 @@ fn median(v: &mut [f64]) -> f64 {
     }
 }
 
+/// What a run of `bench` is told, and how it stops: `progress` hears each
+/// measurement as it finishes, `warn` each warning as it arises, `stop()`
+/// true ends the run after the chunk in flight (`stop::Interrupted`).
+pub struct Hooks<'a> {
+    pub progress: &'a dyn Fn(&Entry),
+    pub stop: &'a (dyn Fn() -> bool + Sync),
+    pub warn: &'a dyn Fn(&str),
+}
+
 /// Runs one configuration `repeat` times after a warm-up.
+#[allow(clippy::too_many_arguments)]
 fn measure(
     model: Model,
     n: usize,
@@ -280,6 +307,7 @@ fn measure(
     precision: Precision,
     events: ContactEvents,
     work: flops::Flops,
+    hooks: &Hooks,
 ) -> Result<Entry> {
     let run_n = if gpu.is_some() {
         n
@@ -289,19 +317,18 @@ fn measure(
     let l = lanes(model, run_n, spec.grid);
     let s = sim(spec.samples, precision, spec.stepping, events, spec.grid);
     // the warm-up compiles the pipeline into the driver's cache
-    let warn = |w: &str| eprintln!("warning: {w}");
     engine::execute_warned(
         &l[..l.len().min(64)],
         &sim(8, precision, spec.stepping, events, spec.grid),
         gpu,
         &|_, _| {},
-        &|| false,
-        &warn,
+        hooks.stop,
+        hooks.warn,
     )?;
     let mut walls = vec![];
     let mut steps = 0;
     for _ in 0..spec.repeat.max(1) {
-        let out = engine::execute_warned(&l, &s, gpu, &|_, _| {}, &|| false, &warn)?;
+        let out = engine::execute_warned(&l, &s, gpu, &|_, _| {}, hooks.stop, hooks.warn)?;
         walls.push(out.info.wall_s);
         steps = out.info.instance_steps;
     }
@@ -338,8 +365,8 @@ fn measure(
     })
 }
 
-/// Every measurement of `spec`; `progress` hears each as it finishes.
-pub fn run(spec: &Spec, progress: &dyn Fn(&Entry)) -> Result<Report> {
+/// Every measurement of `spec`, told and stopped through `hooks`.
+pub fn run(spec: &Spec, hooks: &Hooks) -> Result<Report> {
     let want_gpu = spec.backend != Backend::Cpu;
     let want_cpu = spec.backend != Backend::Gpu;
     let mut gpus: Vec<(Precision, Gpu)> = vec![];
@@ -358,7 +385,7 @@ pub fn run(spec: &Spec, progress: &dyn Fn(&Entry)) -> Result<Report> {
                 Ok((Some(g), _)) => gpus.push((p, g)),
                 Ok((None, w)) => {
                     if let Some(w) = w {
-                        eprintln!("warning: {w}");
+                        (hooks.warn)(&w);
                     }
                 }
                 // f64 where the adapter has none: measured where offered,
@@ -368,7 +395,7 @@ pub fn run(spec: &Spec, progress: &dyn Fn(&Entry)) -> Result<Report> {
                         && spec.precisions.len() > 1
                         && !spec.knobs.require_gpu =>
                 {
-                    eprintln!("bench: no f64 on the GPU ({e}); f32 only")
+                    (hooks.warn)(&format!("no f64 on the GPU ({e}); f32 only"))
                 }
                 Err(e) => return Err(e),
             }
@@ -386,13 +413,13 @@ pub fn run(spec: &Spec, progress: &dyn Fn(&Entry)) -> Result<Report> {
                 let mut gpu_entries = vec![];
                 for (p, g) in &gpus {
                     let w = if *p == Precision::F32 { work32 } else { work64 };
-                    let e = measure(model, n, spec, Some(g), *p, ev, w)?;
-                    progress(&e);
+                    let e = measure(model, n, spec, Some(g), *p, ev, w, hooks)?;
+                    (hooks.progress)(&e);
                     gpu_entries.push(e);
                 }
                 if want_cpu {
-                    let e = measure(model, n, spec, None, Precision::F64, ev, work64)?;
-                    progress(&e);
+                    let e = measure(model, n, spec, None, Precision::F64, ev, work64, hooks)?;
+                    (hooks.progress)(&e);
                     let cpu_rate = e.steps_per_s;
                     for g in &mut gpu_entries {
                         g.vs_cpu = Some(g.steps_per_s / cpu_rate);

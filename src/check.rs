@@ -21,7 +21,7 @@ use crate::observe::{Diagnostics, poincare};
 use crate::schedule::Lane;
 use crate::session::Failure;
 use crate::solver::rk45::Rk45;
-use crate::solver::{Metrics, Start, Window, run_lane_observed};
+use crate::solver::{Metrics, Start, Window, run_lane_stoppable};
 use rayon::prelude::*;
 use std::path::Path;
 
@@ -170,7 +170,8 @@ struct Reference {
     exponent: f64,
 }
 
-fn reference(cfg: &Config, lane: &Lane) -> Reference {
+/// The reference of one instance; None: `stop` said stop on the way.
+fn reference(cfg: &Config, lane: &Lane, stop: &(dyn Fn() -> bool + Sync)) -> Option<Reference> {
     let p: Params<f64> = Params::new(&lane.phys, &lane.opt);
     let sp = [Speed::new(
         lane.speeds[0],
@@ -187,7 +188,8 @@ fn reference(cfg: &Config, lane: &Lane) -> Reference {
         observers: vec![],
         orbits: false,
     };
-    let (pts, _) = run_lane_observed(
+    // RK45 in f64 is the slow half of a check: it stops within its window
+    let (pts, _) = run_lane_stoppable(
         &p,
         &sp,
         Window {
@@ -198,16 +200,17 @@ fn reference(cfg: &Config, lane: &Lane) -> Reference {
         &mut st,
         Start::default(),
         None,
-    );
+        stop,
+    )?;
     let omega_n = lane.phys.derived().omega_n;
     // RK45 at rtol 1e-9 steps every cycle differently: a periodic orbit
     // repeats in its section to ~1e-13 m, above the f64 floor of RK4
     let (period, _) = poincare::classify(&pts[0].sections, omega_n, 1e-11);
-    Reference {
+    Some(Reference {
         m: pts[0].m,
         period,
         exponent: pts[0].lyap.unwrap_or(f64::NAN) / (cfg.sim.average as f64 * cfg.sim.dt),
-    }
+    })
 }
 
 /// One sampled instance, GPU against the reference.
@@ -252,11 +255,14 @@ pub struct Comparison {
 }
 
 /// The sample on the GPU and on the reference, compared (nothing printed).
+/// `stop()` true ends it after the GPU's dispatch in flight or within a
+/// reference's window (`stop::Interrupted`).
 pub fn compare(
     cfg: &Config,
     samples: usize,
     adapter: Option<&str>,
     knobs: &Knobs,
+    stop: &(dyn Fn() -> bool + Sync),
     warn: &dyn Fn(&str),
 ) -> Result<Comparison, Failure> {
     let all = crate::schedule::grid_lanes(cfg)?;
@@ -288,11 +294,16 @@ pub fn compare(
         &sim,
         Some(&gpu),
         &|_, _| {},
-        &|| false,
+        stop,
         warn,
         crate::orbit::post_for(&sim),
     )?;
-    let refs: Vec<Reference> = lanes.par_iter().map(|l| reference(cfg, l)).collect();
+    let refs: Vec<Reference> = lanes
+        .par_iter()
+        .map(|l| reference(cfg, l, stop))
+        .collect::<Option<_>>()
+        .ok_or(crate::stop::Interrupted)
+        .map_err(|e| Failure::Run(e.into()))?;
     let title = format!(
         "GPU ({}, {}, {} stepping, contact {}) against CPU RK45 f64 (rtol {REFERENCE_RTOL:e}); relative differences:",
         gpu.desc.name,
@@ -375,7 +386,13 @@ pub fn compare(
     }
     let mut orbit_lines = vec![];
     if sim.diag.orbits {
-        fails.extend(compare_orbits(cfg, &lanes, &out.rows, &mut orbit_lines));
+        fails.extend(compare_orbits(
+            cfg,
+            &lanes,
+            &out.rows,
+            &mut orbit_lines,
+            stop,
+        )?);
     }
     if !motion_fails.is_empty() {
         fails.push(format!(
@@ -533,9 +550,15 @@ pub fn run(
     knobs: &Knobs,
 ) -> Result<(), Failure> {
     let cfg = config::load(path)?;
-    let c = compare(&cfg, samples, adapter, knobs, &|w| {
-        eprintln!("warning: {w}")
-    })?;
+    let stop = crate::session::stop_flag();
+    let c = compare(
+        &cfg,
+        samples,
+        adapter,
+        knobs,
+        &|| stop.load(std::sync::atomic::Ordering::SeqCst),
+        &|w| eprintln!("warning: {w}"),
+    )?;
     c.print();
     if c.failures.is_empty() {
         Ok(())
@@ -553,7 +576,8 @@ fn compare_orbits(
     lanes: &[Lane],
     rows: &[Vec<engine::Row>],
     lines: &mut Vec<String>,
-) -> Vec<String> {
+    stop: &(dyn Fn() -> bool + Sync),
+) -> Result<Vec<String>, Failure> {
     use crate::orbit::{Newton, Seed, refine_with, rk45_round};
     let mut seeds = vec![];
     let mut which = vec![];
@@ -577,11 +601,14 @@ fn compare_orbits(
         &seeds,
         &cfg.sim,
         &Newton::for_precision(false),
-        &|| false,
+        stop,
         &mut rk45_round(REFERENCE_RTOL),
     ) {
         Ok(r) => r,
-        Err(e) => return vec![format!("the reference's shooting failed: {e:#}")],
+        Err(e) if e.downcast_ref::<crate::stop::Interrupted>().is_some() => {
+            return Err(Failure::Run(e));
+        }
+        Err(e) => return Ok(vec![format!("the reference's shooting failed: {e:#}")]),
     };
     let mut fails = vec![];
     let (mut wx, mut wmu) = (0.0f64, 0.0f64);
@@ -634,5 +661,5 @@ fn compare_orbits(
     lines.push(format!(
         "orbits: worst |dx| {wx:.2e} m (tolerance {ORBIT_X:.0e}), |dmu| {wmu:.2e} (tolerance {ORBIT_MU})"
     ));
-    fails
+    Ok(fails)
 }

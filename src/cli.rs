@@ -576,19 +576,21 @@ fn bench(
         grid,
         knobs: b.knobs.clone(),
     };
-    let report = crate::bench::run(&spec, &|e| {
-        eprintln!(
-            "bench: {} {} {} {} N={} {} {}: {:.3e} instance-steps/s",
-            e.model,
-            e.grid,
-            e.stepping,
-            e.contact_events,
-            e.instances,
-            e.backend,
-            e.precision,
-            e.steps_per_s
-        )
-    })?;
+    let stop = stop_flag();
+    let report = crate::bench::run(
+        &spec,
+        &crate::bench::Hooks {
+            progress: &|e| {
+                eprintln!(
+                    "bench: {}: {:.3e} instance-steps/s",
+                    e.label(),
+                    e.steps_per_s
+                )
+            },
+            stop: &|| stop.load(Ordering::SeqCst),
+            warn: &|w| eprintln!("warning: {w}"),
+        },
+    )?;
     if json {
         // the JSON on stdout, the table of the same measurements on stderr
         println!(
@@ -624,6 +626,14 @@ fn devices() -> Result<(), Failure> {
 
 pub fn run(cli: Cli) -> i32 {
     crate::gpu::context::quiet_loader();
+    // every command that runs the engine takes SIGINT and SIGTERM as its
+    // stop from the start, whatever the signals' disposition it inherited:
+    // a job started with `&` by a script has SIGINT ignored, and would
+    // otherwise run to its end through Ctrl-C. merge and devices keep the
+    // default (a signal ends them at once: they have nothing to keep).
+    if !matches!(cli.command, Command::Merge { .. } | Command::Devices) {
+        stop_flag();
+    }
     let r = match &cli.command {
         Command::Grid {
             config,

@@ -143,7 +143,8 @@ pub struct Found {
 }
 
 /// Refines the orbit of `lane` from `start` (DTE, rate), or from the
-/// window's last section point.
+/// window's last section point. `stop()` true ends it after the chunk in
+/// flight of the window or between Newton iterations (`stop::Interrupted`).
 #[allow(clippy::too_many_arguments)]
 pub fn compute(
     cfg: &config::Config,
@@ -153,6 +154,7 @@ pub fn compute(
     backend: Backend,
     adapter: Option<&str>,
     knobs: &crate::knobs::Knobs,
+    stop: &(dyn Fn() -> bool + Sync),
     warn: &dyn Fn(&str),
 ) -> Result<Found, Failure> {
     let speed = lane.speeds[0];
@@ -181,7 +183,7 @@ pub fn compute(
             };
             let Integrated {
                 tasks, warnings, ..
-            } = engine::integrate(std::slice::from_ref(&lane), &sim, g, &|_, _| {}, &|| false)
+            } = engine::integrate(std::slice::from_ref(&lane), &sim, g, &|_, _| {}, stop)
                 .map_err(Failure::Run)?;
             for w in warnings {
                 warn(&w);
@@ -222,7 +224,7 @@ pub fn compute(
         x,
         period,
     };
-    let o = refine(std::slice::from_ref(&seed), &cfg.sim, g, &newton, &|| false)
+    let o = refine(std::slice::from_ref(&seed), &cfg.sim, g, &newton, stop)
         .map_err(Failure::Run)?
         .remove(0);
     let wall_s = t0.elapsed().as_secs_f64();
@@ -367,6 +369,7 @@ pub fn run(r: &Request) -> Result<(), Failure> {
     if r.plot {
         report::check_writable(&png, r.force)?;
     }
+    let stop = crate::session::stop_flag();
     let f = compute(
         &cfg,
         lane,
@@ -375,6 +378,7 @@ pub fn run(r: &Request) -> Result<(), Failure> {
         r.backend,
         r.adapter,
         r.knobs,
+        &|| stop.load(std::sync::atomic::Ordering::SeqCst),
         &|w| eprintln!("warning: {w}"),
     )?;
     f.print();

@@ -42,7 +42,7 @@ use crate::report;
 pub use crate::report::trace_rows::{Branch, Plan, Trace, TraceRow};
 use crate::schedule::substeps::{bound, choose};
 use crate::session::Failure;
-use crate::solver::{Start, Window, run_lane};
+use crate::solver::{Start, Window};
 use anyhow::anyhow;
 use rayon::prelude::*;
 use std::path::{Path, PathBuf};
@@ -208,11 +208,40 @@ fn diverged(m: Model, rpm: f64, at: &Metrics<f64>, what: &str) -> anyhow::Error 
     )
 }
 
-/// Integrates the plan, models in parallel. `progress(done, total)` in samples.
+/// `run_lane` at one speed that asks `stop` as it goes (a trace's window
+/// is one lane, as long as `--cycles` makes it): `Interrupted` when it says
+/// stop.
+fn lane_at(
+    p: &Params<f64>,
+    speed: Speed<f64>,
+    win: Window,
+    stepper: &mut dyn crate::solver::Stepper<f64>,
+    start: Start<f64>,
+    mut observe: impl FnMut(&crate::solver::lane::Sample<f64>),
+    stop: &(dyn Fn() -> bool + Sync),
+) -> anyhow::Result<(Vec<Metrics<f64>>, Start<f64>)> {
+    let (points, end) = crate::solver::run_lane_stoppable(
+        p,
+        &[speed],
+        win,
+        &crate::observe::Diagnostics::none(),
+        stepper,
+        start,
+        Some(&mut observe),
+        stop,
+    )
+    .ok_or(crate::stop::Interrupted)?;
+    Ok((points.into_iter().map(|x| x.m).collect(), end))
+}
+
+/// Integrates the plan, models in parallel. `progress(done, total)` in
+/// samples; `stop()` true ends it within a few thousand samples
+/// (`stop::Interrupted`).
 pub fn compute(
     cfg: &Config,
     plan: &Plan,
     progress: &(dyn Fn(u64, u64) + Sync),
+    stop: &(dyn Fn() -> bool + Sync),
 ) -> anyhow::Result<Vec<Trace>> {
     let sim = &cfg.sim;
     let per = sim.samples_per_point();
@@ -245,7 +274,7 @@ pub fn compute(
                     discard: sim.discard,
                     average: sim.average,
                 };
-                let (ms, s) = run_lane(&p, &[speed(r)], win, stepper.as_mut(), start, |_| {});
+                let (ms, s) = lane_at(&p, speed(r), win, stepper.as_mut(), start, |_| {}, stop)?;
                 if ms[0].status == STATUS_DIVERGED {
                     return Err(diverged(model, r, &ms[0], "on the way to the traced speed"));
                 }
@@ -259,9 +288,9 @@ pub fn compute(
                 discard: sim.discard,
                 average: plan.samples,
             };
-            let (ms, _) = run_lane(
+            let (ms, _) = lane_at(
                 &p,
-                &[speed(plan.speed)],
+                speed(plan.speed),
                 win,
                 stepper.as_mut(),
                 start,
@@ -277,7 +306,8 @@ pub fn compute(
                         forces: *s.forces,
                     });
                 },
-            );
+                stop,
+            )?;
             if ms[0].status == STATUS_DIVERGED {
                 return Err(diverged(model, plan.speed, &ms[0], "the traced speed"));
             }
@@ -474,10 +504,12 @@ pub fn run(
             + plan.samples as u64);
     let pb = crate::session::progress_bar(total, "trace");
     let progress = |d: u64, _t: u64| pb.set_position(d);
+    let stop = crate::session::stop_flag();
     let t0 = Instant::now();
-    let traces = compute(&cfg, &plan, &progress)?;
-    let wall_s = t0.elapsed().as_secs_f64();
+    let traces = compute(&cfg, &plan, &progress, &|| stop.load(Ordering::SeqCst));
     pb.finish_and_clear();
+    let traces = traces?;
+    let wall_s = t0.elapsed().as_secs_f64();
     report::write_atomic(output, &render_csv(&traces)?)?;
     let man = manifest(&cfg, &plan, cycles, output, &traces, wall_s);
     report::write_manifest(output, &man)?;

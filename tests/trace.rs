@@ -66,7 +66,7 @@ fn cfg(text: &str) -> Config {
 
 fn traces(c: &Config, rpm: f64, branch: Option<Branch>, cycles: u32) -> Vec<Trace> {
     let plan = trace::plan(c, rpm, branch, cycles).unwrap();
-    trace::compute(c, &plan, &|_, _| {}).unwrap()
+    trace::compute(c, &plan, &|_, _| {}, &|| false).unwrap()
 }
 
 #[test]

@@ -29,7 +29,10 @@ in f32 stay float32; ``period`` and ``diverged_sample`` are nullable
 integers; an empty CSV field is a missing value. Errors are
 ``ConfigError`` (a ``ValueError``: ``.key``, ``.value``, the CLI's message)
 and ``RunError``; Ctrl-C stops a run after its chunk in flight and raises
-``KeyboardInterrupt``. The GIL is released while the engine runs.
+``KeyboardInterrupt``. Every command takes ``stop=``, a callable returning
+true or a ``threading.Event``, which stops it the same way from code (from
+another thread too, where Ctrl-C never arrives) and raises ``Stopped``.
+The GIL is released while the engine runs.
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import threading
 import warnings
 from collections.abc import Mapping
 from typing import Any, Callable, Optional, Sequence, Tuple, Union
@@ -61,11 +65,13 @@ __all__ = [
     "Orbit",
     "ConfigError",
     "RunError",
+    "Stopped",
     "GearlubeWarning",
 ]
 
 Config = Union[str, "os.PathLike[str]", Mapping]
 Progress = Union[bool, Callable[[int, int], Any]]
+Stop = Union[None, Callable[[], Any], threading.Event]
 
 
 class ConfigError(ValueError):
@@ -89,6 +95,13 @@ class RunError(RuntimeError):
     """A run that failed after it started (a backend that would not open,
     a lane the driver stopped short, an I/O error): the command line's
     message, causes included."""
+
+
+class Stopped(RuntimeError):
+    """The run was stopped by its ``stop=`` (a callable that returned true,
+    an Event that was set) after its chunk in flight: nothing is returned,
+    the process goes on as before. Not a ``RunError``: nothing failed.
+    (Ctrl-C raises ``KeyboardInterrupt``, as Python does.)"""
 
 
 class GearlubeWarning(UserWarning):
@@ -292,10 +305,25 @@ def _progress(progress: Progress, what: str) -> Tuple[Optional[Callable], Callab
     raise TypeError("progress: True, False or a callable(done, total)")
 
 
-def _running(what: str, progress: Progress, fn: Callable, config: Any, *args: Any, flags=None):
+def _stop(stop: Stop) -> Optional[Callable[[], Any]]:
+    """``stop=`` as the native module asks it: a callable, polled between
+    the engine's waits (every 0.1 s) with the GIL held."""
+    if stop is None:
+        return None
+    is_set = getattr(stop, "is_set", None)
+    if callable(is_set):
+        return is_set
+    if callable(stop):
+        return stop
+    raise TypeError(f"stop: a callable returning bool or a threading.Event, not {type(stop).__name__}")
+
+
+def _running(
+    what: str, progress: Progress, stop: Stop, fn: Callable, config: Any, *args: Any, flags=None
+):
     cb, close = _progress(progress, what)
     try:
-        return _call(fn, config, *args, cb, flags=flags)
+        return _call(fn, config, *args, cb, _stop(stop), flags=flags)
     finally:
         close()
 
@@ -311,6 +339,7 @@ def grid(
     starts: Optional[int] = None,
     all_starts: bool = False,
     progress: Progress = True,
+    stop: Stop = None,
 ) -> pd.DataFrame:
     """Every combination of the config's ``[grid]`` axes, as ``gearlube-gpu
     grid`` runs it: one row per instance, from static equilibrium.
@@ -332,6 +361,10 @@ def grid(
         With ``starts``: one row per start, with its attractor.
     progress : bool or callable
         A tqdm bar where tqdm is installed; or ``callable(done, total)``.
+    stop : callable or threading.Event, optional
+        Asked every 0.1 s while the run goes (``stop()``, ``event.is_set()``):
+        true stops it after its chunk in flight, as Ctrl-C does, and raises
+        ``Stopped``; from any thread.
 
     Returns
     -------
@@ -347,7 +380,7 @@ def grid(
         kind, source, _ = _source(config)
     return _table(
         _running(
-            "grid", progress, _native.grid, config, kind, source, label, backend, adapter,
+            "grid", progress, stop, _native.grid, config, kind, source, label, backend, adapter,
             all_starts, flags={"backend": backend},
         )
     )
@@ -359,10 +392,12 @@ def sweep(
     backend: str = "auto",
     adapter: Optional[str] = None,
     progress: Progress = True,
+    stop: Stop = None,
 ) -> Tuple[pd.DataFrame, pd.DataFrame]:
     """Speed sweeps with continuation over the config's ``[sweep]``, as
     ``gearlube-gpu sweep``: each lane walks its speeds up or down carrying
-    its state and mesh phase.
+    its state and mesh phase. ``backend``, ``adapter``, ``progress`` and
+    ``stop`` as for ``grid``.
 
     Returns
     -------
@@ -373,7 +408,7 @@ def sweep(
         ``<name>_jumps.csv``).
     """
     rows, jumps, manifest, ws = _running(
-        "sweep", progress, _native.sweep, config, *_source(config), backend, adapter,
+        "sweep", progress, stop, _native.sweep, config, *_source(config), backend, adapter,
         flags={"backend": backend},
     )
     _warn(ws)
@@ -390,17 +425,19 @@ def trace(
     branch: Optional[str] = None,
     cycles: int = 20,
     progress: Progress = True,
+    stop: Stop = None,
 ) -> pd.DataFrame:
     """Every sample of ``cycles`` mesh cycles at ``speed`` (rpm), one model
     after another (the ``model`` column), as ``gearlube-gpu trace``: t, ψ,
     DTE, its rate, the drive-flank gap, the contact state, the forces.
 
     ``branch`` ("up" or "down") reaches the point along the ``[sweep]``
-    speeds, on that branch of a hysteresis loop.
+    speeds, on that branch of a hysteresis loop. ``progress`` and ``stop``
+    as for ``grid`` (a trace stops within its window, every 4096 samples).
     """
     return _table(
         _running(
-            "trace", progress, _native.trace, config, *_source(config), float(speed), branch,
+            "trace", progress, stop, _native.trace, config, *_source(config), float(speed), branch,
             int(cycles), flags={"--speed": speed, "branch": branch, "--cycles": cycles},
         )
     )
@@ -414,14 +451,16 @@ def basins(
     backend: str = "auto",
     adapter: Optional[str] = None,
     progress: Progress = True,
+    stop: Stop = None,
 ) -> pd.DataFrame:
     """The basins of attraction at ``speed`` (rpm): ``resolution`` ×
     ``resolution`` starts over the ``[starts]`` ranges, each with its
     attractor (``gearlube-gpu basins``); the attractors' legend in
-    ``df.attrs["manifest"]["basins"]["legend"]``."""
+    ``df.attrs["manifest"]["basins"]["legend"]``. ``backend``, ``adapter``,
+    ``progress`` and ``stop`` as for ``grid``."""
     return _table(
         _running(
-            "basins", progress, _native.basins, config, *_source(config), float(speed),
+            "basins", progress, stop, _native.basins, config, *_source(config), float(speed),
             int(resolution), backend, adapter,
             flags={"--speed": speed, "--resolution": resolution, "backend": backend},
         )
@@ -460,6 +499,7 @@ def orbit(
     period: Optional[int] = None,
     backend: str = "auto",
     adapter: Optional[str] = None,
+    stop: Stop = None,
 ) -> Orbit:
     """One periodic orbit at ``speed`` (rpm) refined by shooting from a
     guess at mesh phase 0, stable or not (``gearlube-gpu orbit``).
@@ -467,12 +507,14 @@ def orbit(
     ``start``: the guess ``(DTE in m, rate in m/s)``; by default the
     config's window from static equilibrium, its last section point and
     its period. ``period``: mesh cycles per period (default: the window's).
+    ``stop`` as for ``grid`` (between the window's chunks and the Newton
+    iterations).
     """
     t = _table(
         _call(
             _native.orbit, config, *_source(config), float(speed),
             None if start is None else (float(start[0]), float(start[1])),
-            None if period is None else int(period), backend, adapter,
+            None if period is None else int(period), backend, adapter, _stop(stop),
             flags={"--speed": speed, "--period": period, "--start": start, "backend": backend},
         )
     )
@@ -495,15 +537,20 @@ def orbit(
     )
 
 
-def check(config: Config, samples: int = 8, *, adapter: Optional[str] = None) -> pd.DataFrame:
+def check(
+    config: Config, samples: int = 8, *, adapter: Optional[str] = None, stop: Stop = None
+) -> pd.DataFrame:
     """``samples`` instances of the grid (stratified over every model and
     axis) on the GPU and on the CPU's adaptive RK45 in f64, side by side
     (``gearlube-gpu check``): a row per instance with the relative
     difference of each metric, both motions and exponents, and whether it
     is ``within`` the tolerances. The verdict is ``df.attrs["passed"]``,
     the reasons ``df.attrs["failures"]``, the tolerances in
-    ``df.attrs["manifest"]``. Needs a GPU adapter."""
-    df = _table(_call(_native.check, config, *_source(config), int(samples), adapter))
+    ``df.attrs["manifest"]``. Needs a GPU adapter. ``stop`` as for
+    ``grid``."""
+    df = _table(
+        _call(_native.check, config, *_source(config), int(samples), adapter, _stop(stop))
+    )
     df.attrs["passed"] = df.attrs["manifest"]["passed"]
     df.attrs["failures"] = df.attrs["manifest"]["failures"]
     return df
@@ -525,13 +572,16 @@ def bench(
     precisions: Sequence[str] = ("f32", "f64"),
     repeat: int = 3,
     adapter: Optional[str] = None,
+    stop: Stop = None,
 ) -> pd.DataFrame:
     """Instance-steps per second per backend and precision on this machine
     (``gearlube-gpu bench``), with the GPU/CPU ratio from the same run
-    (``vs_cpu``); the whole report in ``df.attrs["report"]``."""
+    (``vs_cpu``); the whole report in ``df.attrs["report"]``. A warning
+    (as a GearlubeWarning) comes once per measurement, not per repeat.
+    ``stop`` as for ``grid``."""
     report, ws = _call(
         _native.bench, None, list(models), [int(n) for n in instances], int(samples), backend,
-        list(precisions), int(repeat), adapter,
+        list(precisions), int(repeat), adapter, _stop(stop),
     )
     _warn(ws)
     r = json.loads(report)

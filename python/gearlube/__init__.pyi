@@ -2,6 +2,7 @@
 # checks that both name the same parameters).
 import dataclasses
 import os
+import threading
 from collections.abc import Mapping
 from typing import Any, Callable, Optional, Sequence, Tuple, Union
 
@@ -12,6 +13,7 @@ __all__: list[str]
 
 Config = Union[str, os.PathLike[str], Mapping[str, Any]]
 Progress = Union[bool, Callable[[int, int], Any]]
+Stop = Union[None, Callable[[], Any], threading.Event]
 
 class ConfigError(ValueError):
     key: Optional[str]
@@ -20,6 +22,7 @@ class ConfigError(ValueError):
     def __init__(self, message: str, key: str = ..., file: str = ..., value: Any = ...) -> None: ...
 
 class RunError(RuntimeError): ...
+class Stopped(RuntimeError): ...
 class GearlubeWarning(UserWarning): ...
 
 @dataclasses.dataclass
@@ -46,6 +49,7 @@ def grid(
     starts: Optional[int] = None,
     all_starts: bool = False,
     progress: Progress = True,
+    stop: Stop = None,
 ) -> pd.DataFrame: ...
 def sweep(
     config: Config,
@@ -53,6 +57,7 @@ def sweep(
     backend: str = "auto",
     adapter: Optional[str] = None,
     progress: Progress = True,
+    stop: Stop = None,
 ) -> Tuple[pd.DataFrame, pd.DataFrame]: ...
 def trace(
     config: Config,
@@ -61,6 +66,7 @@ def trace(
     branch: Optional[str] = None,
     cycles: int = 20,
     progress: Progress = True,
+    stop: Stop = None,
 ) -> pd.DataFrame: ...
 def basins(
     config: Config,
@@ -70,6 +76,7 @@ def basins(
     backend: str = "auto",
     adapter: Optional[str] = None,
     progress: Progress = True,
+    stop: Stop = None,
 ) -> pd.DataFrame: ...
 def orbit(
     config: Config,
@@ -79,8 +86,11 @@ def orbit(
     period: Optional[int] = None,
     backend: str = "auto",
     adapter: Optional[str] = None,
+    stop: Stop = None,
 ) -> Orbit: ...
-def check(config: Config, samples: int = 8, *, adapter: Optional[str] = None) -> pd.DataFrame: ...
+def check(
+    config: Config, samples: int = 8, *, adapter: Optional[str] = None, stop: Stop = None
+) -> pd.DataFrame: ...
 def devices() -> pd.DataFrame: ...
 def bench(
     *,
@@ -91,4 +101,5 @@ def bench(
     precisions: Sequence[str] = ("f32", "f64"),
     repeat: int = 3,
     adapter: Optional[str] = None,
+    stop: Stop = None,
 ) -> pd.DataFrame: ...

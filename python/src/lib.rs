@@ -3,9 +3,9 @@
 //! it reads the knobs from the environment, runs each command on a thread
 //! of its own while the caller's thread waits with the GIL released (a
 //! notebook stays responsive, other Python threads run), polls Ctrl-C and
-//! reports progress between waits, and hands the result over as columns
-//! of plain bytes that `gearlube/__init__.py` wraps into a DataFrame
-//! without copying them again.
+//! the caller's `stop` and reports progress between waits, and hands the
+//! result over as columns of plain bytes that `gearlube/__init__.py` wraps
+//! into a DataFrame without copying them again.
 
 use gearlube_gpu::api::{self, Run, Table};
 use gearlube_gpu::config::Config;
@@ -85,17 +85,34 @@ fn failure(py: Python, f: Failure) -> PyErr {
     }
 }
 
+/// The caller's `stop`, asked with the GIL held: true, or what it raised.
+fn asked(stop: Option<&Bound<PyAny>>) -> PyResult<bool> {
+    match stop {
+        Some(f) => f.call0()?.is_truthy(),
+        None => Ok(false),
+    }
+}
+
 /// Runs `work` on its own thread, the GIL released while it goes; between
-/// waits of `POLL`, calls `progress(done, total)` and checks for Ctrl-C,
-/// which stops the work after its chunk in flight and is raised once it
-/// has. Warnings are returned for the caller to issue.
+/// waits of `POLL`, calls `progress(done, total)`, asks the caller's
+/// `stop()` and checks for Ctrl-C. Ctrl-C, a stop that says true, and a
+/// callback that raises each stop the work after its chunk in flight;
+/// once it has, Ctrl-C and a callback's exception are raised, a stop as
+/// `gearlube.Stopped` (a run that ended before it saw the stop returns
+/// what it made). A stop already true stops the run before it starts.
+/// Warnings are returned for the caller to issue.
 fn drive<T: Send>(
     py: Python,
     progress: Option<&Bound<PyAny>>,
+    stop: Option<&Bound<PyAny>>,
     work: impl FnOnce(&Shared) -> Result<T, Failure> + Send,
 ) -> PyResult<(T, Vec<String>)> {
+    if asked(stop)? {
+        return Err(stopped(py));
+    }
     let shared = Shared::default();
     let mut raised: Option<PyErr> = None;
+    let mut told = false;
     let result = std::thread::scope(|s| {
         let handle = s.spawn(|| work(&shared));
         let mut last = (u64::MAX, u64::MAX);
@@ -119,6 +136,19 @@ fn drive<T: Send>(
                     last = now;
                 }
             }
+            if raised.is_none() && !told {
+                match asked(stop) {
+                    Ok(false) => {}
+                    Ok(true) => {
+                        shared.stop.store(true, Ordering::SeqCst);
+                        told = true;
+                    }
+                    Err(e) => {
+                        shared.stop.store(true, Ordering::SeqCst);
+                        raised = Some(e);
+                    }
+                }
+            }
             if raised.is_none()
                 && let Err(e) = py.check_signals()
             {
@@ -137,6 +167,13 @@ fn drive<T: Send>(
     }
     match result {
         Ok(Ok(t)) => Ok((t, warnings)),
+        Ok(Err(Failure::Run(e)))
+            if told
+                && e.downcast_ref::<gearlube_gpu::stop::Interrupted>()
+                    .is_some() =>
+        {
+            Err(stopped(py))
+        }
         Ok(Err(f)) => Err(failure(py, f)),
         Err(_) => Err(package_error(
             py,
@@ -144,6 +181,15 @@ fn drive<T: Send>(
             ("the engine's thread panicked",),
         )),
     }
+}
+
+/// `gearlube.Stopped`: the caller's `stop` ended the run.
+fn stopped(py: Python) -> PyErr {
+    package_error(
+        py,
+        "Stopped",
+        ("stopped by its stop= after the chunk in flight",),
+    )
 }
 
 /// The config from the package: a file's path, TOML text, or JSON of a
@@ -235,31 +281,39 @@ fn run_on<T: Send>(
     backend_name: &str,
     adapter: Option<String>,
     progress: Option<&Bound<PyAny>>,
+    stop: Option<&Bound<PyAny>>,
     work: impl FnOnce(&mut Config, &Run) -> Result<T, Failure> + Send,
 ) -> PyResult<(T, Vec<String>)> {
     let mut cfg = config(py, kind, source, label)?;
     let backend = backend(py, backend_name)?;
     let knobs = Knobs::from_env();
-    drive(py, progress, |s| {
-        let progress = |d: u64, t: u64| s.progress(d, t);
-        let stop = || s.stopped();
-        let warn = |w: &str| s.warn(w);
-        let run = Run {
-            backend,
-            adapter: adapter.as_deref(),
-            knobs: &knobs,
-            hooks: Hooks {
-                progress: &progress,
-                stop: &stop,
-                warn: &warn,
-            },
-        };
-        work(&mut cfg, &run)
+    drive(py, progress, stop, |s| {
+        with_hooks(s, |hooks| {
+            let run = Run {
+                backend,
+                adapter: adapter.as_deref(),
+                knobs: &knobs,
+                hooks,
+            };
+            work(&mut cfg, &run)
+        })
+    })
+}
+
+/// The hooks over what the engine's thread shares with the waiting one.
+fn with_hooks<T>(s: &Shared, f: impl FnOnce(Hooks) -> T) -> T {
+    let progress = |d: u64, t: u64| s.progress(d, t);
+    let stop = || s.stopped();
+    let warn = |w: &str| s.warn(w);
+    f(Hooks {
+        progress: &progress,
+        stop: &stop,
+        warn: &warn,
     })
 }
 
 #[pyfunction]
-#[pyo3(signature = (kind, source, label, backend_name, adapter, all_starts, progress))]
+#[pyo3(signature = (kind, source, label, backend_name, adapter, all_starts, progress, stop))]
 #[allow(clippy::too_many_arguments)]
 fn grid<'py>(
     py: Python<'py>,
@@ -270,6 +324,7 @@ fn grid<'py>(
     adapter: Option<String>,
     all_starts: bool,
     progress: Option<Bound<'py, PyAny>>,
+    stop: Option<Bound<'py, PyAny>>,
 ) -> PyResult<(Bound<'py, PyList>, String, Vec<String>)> {
     let (t, w) = run_on(
         py,
@@ -279,6 +334,7 @@ fn grid<'py>(
         backend_name,
         adapter,
         progress.as_ref(),
+        stop.as_ref(),
         |cfg, r| api::grid(cfg, all_starts, r),
     )?;
     table(py, t, w)
@@ -287,7 +343,8 @@ fn grid<'py>(
 type Two<'py> = (Bound<'py, PyList>, Bound<'py, PyList>, String, Vec<String>);
 
 #[pyfunction]
-#[pyo3(signature = (kind, source, label, backend_name, adapter, progress))]
+#[pyo3(signature = (kind, source, label, backend_name, adapter, progress, stop))]
+#[allow(clippy::too_many_arguments)]
 fn sweep<'py>(
     py: Python<'py>,
     kind: &str,
@@ -296,6 +353,7 @@ fn sweep<'py>(
     backend_name: &str,
     adapter: Option<String>,
     progress: Option<Bound<'py, PyAny>>,
+    stop: Option<Bound<'py, PyAny>>,
 ) -> PyResult<Two<'py>> {
     let ((t, jumps), w) = run_on(
         py,
@@ -305,6 +363,7 @@ fn sweep<'py>(
         backend_name,
         adapter,
         progress.as_ref(),
+        stop.as_ref(),
         api::sweep,
     )?;
     Ok((
@@ -316,7 +375,7 @@ fn sweep<'py>(
 }
 
 #[pyfunction]
-#[pyo3(signature = (kind, source, label, speed, branch, cycles, progress))]
+#[pyo3(signature = (kind, source, label, speed, branch, cycles, progress, stop))]
 #[allow(clippy::too_many_arguments)]
 fn trace<'py>(
     py: Python<'py>,
@@ -327,6 +386,7 @@ fn trace<'py>(
     branch: Option<String>,
     cycles: u32,
     progress: Option<Bound<'py, PyAny>>,
+    stop: Option<Bound<'py, PyAny>>,
 ) -> PyResult<(Bound<'py, PyList>, String, Vec<String>)> {
     let cfg = config(py, kind, source, label)?;
     let branch = match branch.as_deref() {
@@ -345,15 +405,14 @@ fn trace<'py>(
             ));
         }
     };
-    let (t, w) = drive(py, progress.as_ref(), |s| {
-        let p = |d: u64, t: u64| s.progress(d, t);
-        api::trace(&cfg, speed, branch, cycles, &p)
+    let (t, w) = drive(py, progress.as_ref(), stop.as_ref(), |s| {
+        with_hooks(s, |hooks| api::trace(&cfg, speed, branch, cycles, &hooks))
     })?;
     table(py, t, w)
 }
 
 #[pyfunction]
-#[pyo3(signature = (kind, source, label, speed, resolution, backend_name, adapter, progress))]
+#[pyo3(signature = (kind, source, label, speed, resolution, backend_name, adapter, progress, stop))]
 #[allow(clippy::too_many_arguments)]
 fn basins<'py>(
     py: Python<'py>,
@@ -365,6 +424,7 @@ fn basins<'py>(
     backend_name: &str,
     adapter: Option<String>,
     progress: Option<Bound<'py, PyAny>>,
+    stop: Option<Bound<'py, PyAny>>,
 ) -> PyResult<(Bound<'py, PyList>, String, Vec<String>)> {
     let (t, w) = run_on(
         py,
@@ -374,13 +434,14 @@ fn basins<'py>(
         backend_name,
         adapter,
         progress.as_ref(),
+        stop.as_ref(),
         |cfg, r| api::basins(cfg, speed, resolution, r),
     )?;
     table(py, t, w)
 }
 
 #[pyfunction]
-#[pyo3(signature = (kind, source, label, speed, start, period, backend_name, adapter))]
+#[pyo3(signature = (kind, source, label, speed, start, period, backend_name, adapter, stop))]
 #[allow(clippy::too_many_arguments)]
 fn orbit<'py>(
     py: Python<'py>,
@@ -392,6 +453,7 @@ fn orbit<'py>(
     period: Option<u32>,
     backend_name: &str,
     adapter: Option<String>,
+    stop: Option<Bound<'py, PyAny>>,
 ) -> PyResult<(Bound<'py, PyList>, String, Vec<String>)> {
     let (t, w) = run_on(
         py,
@@ -401,13 +463,14 @@ fn orbit<'py>(
         backend_name,
         adapter,
         None,
+        stop.as_ref(),
         |cfg, r| api::orbit(cfg, speed, start, period, r),
     )?;
     table(py, t, w)
 }
 
 #[pyfunction]
-#[pyo3(signature = (kind, source, label, samples, adapter))]
+#[pyo3(signature = (kind, source, label, samples, adapter, stop))]
 fn check<'py>(
     py: Python<'py>,
     kind: &str,
@@ -415,11 +478,14 @@ fn check<'py>(
     label: &str,
     samples: usize,
     adapter: Option<String>,
+    stop: Option<Bound<'py, PyAny>>,
 ) -> PyResult<(Bound<'py, PyList>, String, Vec<String>)> {
     let cfg = config(py, kind, source, label)?;
     let knobs = Knobs::from_env();
-    let (t, w) = drive(py, None, |s| {
-        api::check(&cfg, samples, adapter.as_deref(), &knobs, &|w| s.warn(w))
+    let (t, w) = drive(py, None, stop.as_ref(), |s| {
+        with_hooks(s, |hooks| {
+            api::check(&cfg, samples, adapter.as_deref(), &knobs, &hooks)
+        })
     })?;
     table(py, t, w)
 }
@@ -441,10 +507,10 @@ fn devices(py: Python) -> PyResult<String> {
 
 /// `bench`: the report as JSON.
 #[pyfunction]
-#[pyo3(name = "bench", signature = (models, instances, samples, backend_name, precisions, repeat, adapter))]
+#[pyo3(name = "bench", signature = (models, instances, samples, backend_name, precisions, repeat, adapter, stop))]
 #[allow(clippy::too_many_arguments)]
-fn run_bench(
-    py: Python,
+fn run_bench<'py>(
+    py: Python<'py>,
     models: Vec<String>,
     instances: Vec<usize>,
     samples: u32,
@@ -452,6 +518,7 @@ fn run_bench(
     precisions: Vec<String>,
     repeat: usize,
     adapter: Option<String>,
+    stop: Option<Bound<'py, PyAny>>,
 ) -> PyResult<(String, Vec<String>)> {
     use gearlube_gpu::bench::Arg;
     let (models, precisions) =
@@ -477,8 +544,16 @@ fn run_bench(
         knobs: Knobs::from_env(),
         ..Default::default()
     };
-    let (report, w) = drive(py, None, |_| {
-        gearlube_gpu::bench::run(&spec, &|_| {}).map_err(Failure::Run)
+    let (report, w) = drive(py, None, stop.as_ref(), |s| {
+        gearlube_gpu::bench::run(
+            &spec,
+            &gearlube_gpu::bench::Hooks {
+                progress: &|_| {},
+                stop: &|| s.stopped(),
+                warn: &|w| s.warn(w),
+            },
+        )
+        .map_err(Failure::Run)
     })?;
     Ok((
         serde_json::to_string(&report).map_err(|e| PyValueError::new_err(e.to_string()))?,

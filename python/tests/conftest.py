@@ -10,7 +10,9 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-CLI = ROOT / "target" / "release" / "gearlube-gpu"
+# where cargo put it: CARGO_TARGET_DIR when set (relative to the workspace,
+# as cargo reads it), else the workspace's target/
+CLI = ROOT / os.environ.get("CARGO_TARGET_DIR", "target") / "release" / "gearlube-gpu"
 
 # the paper's gear, short windows: a few seconds on the CPU path, every
 # model, periodic and impacting points both

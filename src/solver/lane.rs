@@ -121,8 +121,30 @@ pub fn run_lane_observed<R: Real, S: Stepper<R> + ?Sized>(
     diag: &Diagnostics,
     stepper: &mut S,
     start: Start<R>,
-    mut observe: Option<Observer<R>>,
+    observe: Option<Observer<R>>,
 ) -> (Vec<Point<R>>, Start<R>) {
+    run_lane_stoppable(p, speeds, win, diag, stepper, start, observe, &|| false)
+        .expect("a lane never asked to stop runs to its end")
+}
+
+/// Samples between two looks at a lane's stop: the stop comes within a
+/// few milliseconds of the CPU's time, and costs nothing beside a sample.
+pub const STOP_POLL: u32 = 4096;
+
+/// `run_lane_observed`, asking `stop` every `STOP_POLL` samples; true ends
+/// the lane there, `None`. For a window that is long on its own (a trace's,
+/// `check`'s reference): the engine's lanes stop between lanes instead.
+#[allow(clippy::too_many_arguments)]
+pub fn run_lane_stoppable<R: Real, S: Stepper<R> + ?Sized>(
+    p: &Params<R>,
+    speeds: &[Speed<R>],
+    win: Window,
+    diag: &Diagnostics,
+    stepper: &mut S,
+    start: Start<R>,
+    mut observe: Option<Observer<R>>,
+    stop: &dyn Fn() -> bool,
+) -> Option<(Vec<Point<R>>, Start<R>)> {
     let Start { mut e, mut v, .. } = start;
     let mut clock = Clock {
         psi: start.psi,
@@ -163,7 +185,10 @@ pub fn run_lane_observed<R: Real, S: Stepper<R> + ?Sized>(
             if !is_sane(p, e, v) {
                 out[k].m.status = STATUS_DIVERGED;
                 out[k].m.diverged_sample = i;
-                return (out, Start::at(e, v, &clock));
+                return Some((out, Start::at(e, v, &clock)));
+            }
+            if i % STOP_POLL == 0 && stop() {
+                return None;
             }
             if !averaging {
                 acc_start_average(&mut acc, e);
@@ -210,5 +235,5 @@ pub fn run_lane_observed<R: Real, S: Stepper<R> + ?Sized>(
             },
         };
     }
-    (out, Start::at(e, v, &clock))
+    Some((out, Start::at(e, v, &clock)))
 }

@@ -7,4 +7,4 @@ pub mod rk45;
 
 pub use crate::observe::moments::Metrics;
 pub use crate::stepping::Stepper;
-pub use lane::{Point, Start, Window, run_lane, run_lane_observed};
+pub use lane::{Point, Start, Window, run_lane, run_lane_observed, run_lane_stoppable};
