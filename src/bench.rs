@@ -289,8 +289,10 @@ fn median(v: &mut [f64]) -> f64 {
 }
 
 /// What a run of `bench` is told, and how it stops: `progress` hears each
-/// measurement as it finishes, `warn` each warning as it arises, `stop()`
-/// true ends the run after the chunk in flight (`stop::Interrupted`).
+/// measurement as it finishes, `warn` each warning once (a measurement's
+/// repeats meet the same ones: each is said once, with the measurement it
+/// belongs to), `stop()` true ends the run after the chunk in flight
+/// (`stop::Interrupted`).
 pub struct Hooks<'a> {
     pub progress: &'a dyn Fn(&Entry),
     pub stop: &'a (dyn Fn() -> bool + Sync),
@@ -316,26 +318,33 @@ fn measure(
     };
     let l = lanes(model, run_n, spec.grid);
     let s = sim(spec.samples, precision, spec.stepping, events, spec.grid);
-    // the warm-up compiles the pipeline into the driver's cache
+    // the warm-up compiles the pipeline into the driver's cache; what it
+    // warns of is its own 8 samples', not the measurement's
     engine::execute_warned(
         &l[..l.len().min(64)],
         &sim(8, precision, spec.stepping, events, spec.grid),
         gpu,
         &|_, _| {},
         hooks.stop,
-        hooks.warn,
+        &|_| {},
     )?;
     let mut walls = vec![];
     let mut steps = 0;
+    let mut warnings: Vec<String> = vec![];
     for _ in 0..spec.repeat.max(1) {
-        let out = engine::execute_warned(&l, &s, gpu, &|_, _| {}, hooks.stop, hooks.warn)?;
+        let out = engine::execute_warned(&l, &s, gpu, &|_, _| {}, hooks.stop, &|_| {})?;
         walls.push(out.info.wall_s);
         steps = out.info.instance_steps;
+        for w in out.info.warnings {
+            if !warnings.contains(&w) {
+                warnings.push(w);
+            }
+        }
     }
     let min = walls.iter().copied().fold(f64::INFINITY, f64::min);
     let med = median(&mut walls);
     let rate = steps as f64 / min.max(1e-12);
-    Ok(Entry {
+    let e = Entry {
         model: model.name().to_string(),
         stepping: spec.stepping.name().into(),
         contact_events: events.name().into(),
@@ -362,7 +371,11 @@ fn measure(
         gflops_max: rate * work.max as f64 / 1e9,
         vs_cpu: None,
         vs_stepped: None,
-    })
+    };
+    for w in warnings {
+        (hooks.warn)(&format!("{}: {w}", e.label()));
+    }
+    Ok(e)
 }
 
 /// Every measurement of `spec`, told and stopped through `hooks`.

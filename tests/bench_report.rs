@@ -257,3 +257,52 @@ fn gpu_report_script_runs_on_the_software_adapter() {
     let check = std::fs::read_to_string(out.join("check.txt")).unwrap();
     assert!(!check.is_empty());
 }
+
+/// A warning is said once per run: the crossing cap's of a measurement,
+/// which each of its repeats meets alike, is printed once, not once per
+/// repeat (nor for the warm-up), with the measurement it belongs to.
+#[test]
+fn a_warning_is_printed_once_per_run() {
+    for backend in ["cpu", "gpu"] {
+        // DNF over 1000-7000 rpm chatters at a few steps (located events)
+        let o = bin()
+            .args([
+                "bench",
+                "--model",
+                "DNF",
+                "--instances",
+                "512",
+                "--samples",
+                "4000",
+                "--precision",
+                "f32",
+                "--repeat",
+                "3",
+                "--backend",
+                backend,
+            ])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr).to_string();
+        assert!(o.status.success(), "{err}");
+        let warnings: Vec<&str> = err.lines().filter(|l| l.starts_with("warning:")).collect();
+        assert!(
+            warnings.iter().any(|w| w.contains("contact transitions")),
+            "{backend}: no crossing-cap warning to count (the grid no longer chatters?): {err}"
+        );
+        for w in &warnings {
+            let n = warnings.iter().filter(|x| x == &w).count();
+            assert_eq!(n, 1, "{backend}: printed {n} times: {w}");
+        }
+        assert_eq!(
+            warnings.len(),
+            1,
+            "{backend}: one measurement, one warning: {warnings:?}"
+        );
+        assert!(
+            warnings[0].contains(&format!("DNF spread mesh-locked located N=512 {backend}")),
+            "{backend}: the warning names its measurement: {}",
+            warnings[0]
+        );
+    }
+}
