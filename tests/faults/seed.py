@@ -31,6 +31,7 @@ faults = [
  ("22-plugin-window-length-rust", "src/solver/lane.rs", "            extra: extra.finish(win.average),", "            extra: extra.finish(total),"),
  ("23-frame-first-speed", "src/report/frame.rs", "values.push_cell(cell(c.source, &lanes[*i], k, row));", "values.push_cell(cell(c.source, &lanes[*i], 0, row));"),
  ("24-frame-f32-widened", "src/report/frame.rs", "        Kind::Real if f32 => Values::F32(vec![]),", "        Kind::Real if f32 && k != Kind::Real => Values::F32(vec![]),"),
+ ("26-shard-not-checked", "src/report/checkpoint.rs", "    if head[\"shard\"] != want[\"shard\"] {", "    if false && head[\"shard\"] != want[\"shard\"] {"),
 ]
 os.makedirs('tests/faults', exist_ok=True)
 for f in os.listdir('tests/faults'):
