@@ -32,6 +32,7 @@ faults = [
  ("23-frame-first-speed", "src/report/frame.rs", "values.push_cell(cell(c.source, &lanes[*i], k, row));", "values.push_cell(cell(c.source, &lanes[*i], 0, row));"),
  ("24-frame-f32-widened", "src/report/frame.rs", "        Kind::Real if f32 => Values::F32(vec![]),", "        Kind::Real if f32 && k != Kind::Real => Values::F32(vec![]),"),
  ("25-re-exit-at-start-rust", "src/stepping/events.rs", "        if c && t < hi && t > a {", "        if c && t < hi && t > a && false {"),
+ ("26-shard-not-checked", "src/report/checkpoint.rs", "    if head[\"shard\"] != want[\"shard\"] {", "    if false && head[\"shard\"] != want[\"shard\"] {"),
 ]
 os.makedirs('tests/faults', exist_ok=True)
 for f in os.listdir('tests/faults'):
