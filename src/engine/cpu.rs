@@ -66,7 +66,9 @@ pub fn run_cpu_each(
                 average: sim.average,
             };
             let mut stepper = stepping::fixed::<f64>(sim.stepping, sim.contact_events, sim.dt, n);
-            let (points, end) = run_lane_observed(
+            // a long lane (a trace's, an orbit's window) stops within its
+            // samples, not only between lanes; it is then not finished
+            let Some((points, end)) = run_lane_stoppable(
                 &p,
                 &speeds,
                 win,
@@ -74,7 +76,10 @@ pub fn run_cpu_each(
                 stepper.as_mut(),
                 lane.init,
                 None,
-            );
+                stop,
+            ) else {
+                return Ok(());
+            };
             *counts.lock().expect("no panic holds it") += stepper.counts();
             let d = done.fetch_add(lane.speeds.len() as u64 * per, Ordering::Relaxed);
             progress(d + lane.speeds.len() as u64 * per, total);

@@ -28,7 +28,7 @@ use crate::observe::moments::{Metrics, STATUS_DIVERGED, STATUS_NOT_RUN};
 use crate::observe::poincare;
 use crate::schedule::Lane;
 use crate::schedule::substeps::{Bound, bound, choose};
-use crate::solver::{Point, Start, Window, run_lane_observed};
+use crate::solver::{Point, Start, Window, run_lane_stoppable};
 use crate::stepping::{self, ContactEvents, Stepping, cuts};
 use anyhow::{Result, bail};
 use rayon::prelude::*;
