@@ -299,6 +299,16 @@ pub struct Hooks<'a> {
     pub warn: &'a dyn Fn(&str),
 }
 
+/// A measurement's warnings: its repeats meet the same ones, each is kept
+/// once, in the order first met.
+fn gather(into: &mut Vec<String>, from: Vec<String>) {
+    for w in from {
+        if !into.contains(&w) {
+            into.push(w);
+        }
+    }
+}
+
 /// Runs one configuration `repeat` times after a warm-up.
 #[allow(clippy::too_many_arguments)]
 fn measure(
@@ -335,11 +345,7 @@ fn measure(
         let out = engine::execute_warned(&l, &s, gpu, &|_, _| {}, hooks.stop, &|_| {})?;
         walls.push(out.info.wall_s);
         steps = out.info.instance_steps;
-        for w in out.info.warnings {
-            if !warnings.contains(&w) {
-                warnings.push(w);
-            }
-        }
+        gather(&mut warnings, out.info.warnings);
     }
     let min = walls.iter().copied().fold(f64::INFINITY, f64::min);
     let med = median(&mut walls);
@@ -521,4 +527,26 @@ pub fn table(r: &Report) -> String {
         r.flops_method
     ));
     t
+}
+
+#[cfg(test)]
+mod tests {
+    use super::gather;
+
+    /// Three repeats that meet the same two warnings (and one a third):
+    /// each said once, in the order first met (the crossing cap's warning
+    /// was printed once per repeat before; the located crossings no longer
+    /// reach the cap on bench's grids, so this is where it is held).
+    #[test]
+    fn a_measurements_warnings_are_said_once() {
+        let mut w = vec![];
+        for r in 0..3 {
+            let mut this = vec!["the cap".to_string(), "the substeps".to_string()];
+            if r == 1 {
+                this.push("a third".into());
+            }
+            gather(&mut w, this);
+        }
+        assert_eq!(w, ["the cap", "the substeps", "a third"]);
+    }
 }
