@@ -142,6 +142,27 @@ pub enum Command {
         #[command(flatten)]
         job: JobArgs,
     },
+    /// Every periodic branch of each [branches] family followed in speed, stable or not: folds, period doublings (switched onto up to max_period), tori and grazings located; the overlap where two stable orbits coexist
+    Branches {
+        config: PathBuf,
+        /// Output CSV, one row per continuation point; `<name>_events.csv`, `<name>_overlap.csv` and a manifest beside it
+        #[arg(short, long, default_value = "branches.csv")]
+        output: PathBuf,
+        #[command(flatten)]
+        backend: BackendArgs,
+        /// Draw ODTE against speed (`<name>_odte.png`), the multipliers (`<name>_multipliers.png`) and, over a swept axis, the bifurcation set (`<name>_set.png`)
+        #[arg(long)]
+        plot: bool,
+        /// Overwrite existing outputs
+        #[arg(long)]
+        force: bool,
+        /// A sweep's CSV of the same families: its rows on the ODTE plot, and how many of its periodic rows lie on a stable branch
+        #[arg(long)]
+        compare: Option<PathBuf>,
+        /// Follow only slice I of N (1-based) of the families, e.g. 3/8
+        #[arg(long, value_parser = parse_shard)]
+        shard: Option<(usize, usize)>,
+    },
     /// One periodic orbit refined by shooting from a guess (stable or not), printed with its Floquet multipliers; its one-period trace as CSV and, with --plot, the phase plane
     Orbit {
         config: PathBuf,
@@ -673,6 +694,25 @@ pub fn run(cli: Cli) -> i32 {
             svg,
             job,
         } => sweep(config, output, backend, *force, *plot, *svg, job),
+        Command::Branches {
+            config,
+            output,
+            backend,
+            plot,
+            force,
+            compare,
+            shard,
+        } => crate::branches_command::run(&crate::branches_command::Request {
+            config,
+            output,
+            backend: backend.backend,
+            adapter: backend.adapter.as_deref(),
+            knobs: &backend.knobs,
+            plot: *plot,
+            force: *force,
+            compare: compare.as_deref(),
+            shard: *shard,
+        }),
         Command::Orbit {
             config,
             speed,

@@ -220,6 +220,7 @@ pub static KEYS: &[(&str, &str)] = &[
     ("", "diagnostics"),
     ("", "grid"),
     ("", "sweep"),
+    ("", "branches"),
     ("", "starts"),
     ("gear", "pitch_point"),
     ("lubricant", "films"),
@@ -246,6 +247,8 @@ pub static KEYS: &[(&str, &str)] = &[
     ("starts", "seed"),
     ("sweep", "directions"),
     ("sweep", "overlap_tolerance"),
+    ("branches", "max_period"),
+    ("branches", "step_rpm"),
 ];
 
 /// The keys of one table: its physical scalars, then the rest, in the
@@ -379,6 +382,20 @@ pub struct SweepSpec {
     pub axes: Vec<Axis>,
 }
 
+/// `[branches]`: the speed range each family's branches are followed over,
+/// how deep period doublings are followed, the arclength steps (as speed
+/// steps: z's speed unit is 100 rpm), and the non-speed axes: every
+/// combination one family.
+#[derive(Clone, Debug)]
+pub struct BranchesSpec {
+    pub from: f64,
+    pub to: f64,
+    pub max_period: u32,
+    /// the smallest and largest arclength step, in rpm of speed
+    pub step_rpm: [f64; 2],
+    pub axes: Vec<Axis>,
+}
+
 #[derive(Clone, Debug)]
 pub struct Config {
     pub file: PathBuf,
@@ -388,6 +405,7 @@ pub struct Config {
     /// `[grid]` axes in file order, speed first
     pub grid: Option<Vec<Axis>>,
     pub sweep: Option<SweepSpec>,
+    pub branches: Option<BranchesSpec>,
     /// `[starts]`: the initial states of every grid point
     pub starts: Starts,
     /// the file as parsed, for the manifest
@@ -1032,6 +1050,10 @@ pub fn parse_str(text: &str, file: &str) -> Result<Config, ConfigError> {
             })
         }
     };
+    let branches = match sub_table(&c, &root, "branches")? {
+        None => None,
+        Some(t) => Some(parse_branches(&c, t)?),
+    };
     let cfg = Config {
         file: PathBuf::from(file),
         phys,
@@ -1039,11 +1061,79 @@ pub fn parse_str(text: &str, file: &str) -> Result<Config, ConfigError> {
         sim,
         grid,
         sweep,
+        branches,
         starts,
         raw: root,
     };
     validate_instance(&cfg, &cfg.phys, None)?;
     Ok(cfg)
+}
+
+fn parse_branches(c: &Ctx, t: &Table) -> Result<BranchesSpec, ConfigError> {
+    let tb = "branches";
+    let range_msg = "expected { from, to } in rpm, 0 < from < to";
+    let sv = t.get("speed_rpm").ok_or_else(|| {
+        c.err(
+            tb,
+            "speed_rpm",
+            "missing: branches need speed_rpm = { from, to }",
+        )
+    })?;
+    let st = sv
+        .as_table()
+        .filter(|st| st.len() == 2 && st.contains_key("from") && st.contains_key("to"))
+        .ok_or_else(|| c.err(tb, "speed_rpm", range_msg))?;
+    let from = number(c, tb, "speed_rpm", &st["from"])?;
+    let to = number(c, tb, "speed_rpm", &st["to"])?;
+    if !(from > 0.0 && to > from && to.is_finite()) {
+        return Err(c.err(
+            tb,
+            "speed_rpm",
+            format!("{{ from = {from}, to = {to} }}: {range_msg}"),
+        ));
+    }
+    let mut max_period = 4;
+    if let Some(v) = t.get("max_period") {
+        let x = number(c, tb, "max_period", v)?;
+        if !((1.0..=64.0).contains(&x) && x.fract() == 0.0) {
+            return Err(c.err(
+                tb,
+                "max_period",
+                format!("{x} is not allowed: a whole number of mesh cycles, 1 to 64"),
+            ));
+        }
+        max_period = x as u32;
+    }
+    let mut step_rpm = [0.01, 20.0];
+    if let Some(v) = t.get("step_rpm") {
+        let msg = "expected { min, max } in rpm, 0 < min <= max";
+        let st = v
+            .as_table()
+            .filter(|st| st.len() == 2 && st.contains_key("min") && st.contains_key("max"))
+            .ok_or_else(|| c.err(tb, "step_rpm", msg))?;
+        let (lo, hi) = (
+            number(c, tb, "step_rpm", &st["min"])?,
+            number(c, tb, "step_rpm", &st["max"])?,
+        );
+        if !(lo > 0.0 && hi >= lo && hi.is_finite()) {
+            return Err(c.err(
+                tb,
+                "step_rpm",
+                format!("{{ min = {lo}, max = {hi} }}: {msg}"),
+            ));
+        }
+        step_rpm = [lo, hi];
+    }
+    let mut own = vec!["speed_rpm"];
+    own.extend(keys_of(tb));
+    let axes = parse_axes(c, tb, t, &own)?;
+    Ok(BranchesSpec {
+        from,
+        to,
+        max_period,
+        step_rpm,
+        axes,
+    })
 }
 
 fn parse_starts(c: &Ctx, root: &Table) -> Result<Starts, ConfigError> {

@@ -12,6 +12,8 @@
 pub mod api;
 pub mod basins;
 pub mod bench;
+pub mod branches;
+pub mod branches_command;
 pub mod check;
 pub mod cli;
 pub mod config;

@@ -141,6 +141,33 @@ pub fn sweep_lanes(cfg: &Config) -> Result<Vec<Lane>, ConfigError> {
     Ok(lanes)
 }
 
+/// The families of `[branches]`: one lane per combination of its
+/// non-speed axes (its speeds left empty: a branch sets its own).
+pub fn branch_families(cfg: &Config) -> Result<Vec<Lane>, ConfigError> {
+    let br = cfg.branches.as_ref().ok_or_else(|| ConfigError {
+        file: cfg.file.display().to_string(),
+        key: "[branches]".into(),
+        message:
+            "missing: the branches command needs a [branches] table with speed_rpm = { from, to }"
+                .into(),
+    })?;
+    let refs: Vec<&Axis> = br.axes.iter().collect();
+    let mut lanes = vec![];
+    for (point, (phys, opt, _, coords)) in product(cfg, &refs, "branches")?.into_iter().enumerate()
+    {
+        validate_instance(cfg, &phys, Some(br.from))?;
+        validate_instance(cfg, &phys, Some(br.to))?;
+        lanes.push(Lane {
+            phys,
+            opt,
+            point,
+            coords,
+            ..Lane::default()
+        });
+    }
+    Ok(lanes)
+}
+
 /// Swept scalar parameters beyond viscosity and film width, in PARAMS order:
 /// the extra CSV columns.
 pub fn extra_columns(axes: &[Axis]) -> Vec<&'static str> {

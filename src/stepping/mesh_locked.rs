@@ -158,7 +158,15 @@ pub struct MeshLocked<R> {
     shadow_sum: Option<R>,
     /// steps that reached `CROSSING_CAP`, legs of no time
     counts: LegCounts,
+    /// told every accepted leg of the instance (`with_leg_hook`)
+    hook: Option<LegHook<R>>,
 }
+
+/// A leg's start (e, ė), end, length (s) and contact region before and
+/// after, as the instance takes it: what `branches::shape` reads an orbit's
+/// extremes and contact changes off (its Hermite's critical points), which
+/// a sample misses between its instants.
+pub type LegHook<R> = Box<dyn FnMut(R, R, R, R, R, u32, u32) + Send>;
 
 impl<R: Real> MeshLocked<R> {
     pub fn new(substeps: u32, events: ContactEvents) -> Self {
@@ -179,7 +187,14 @@ impl<R: Real> MeshLocked<R> {
             mark: [R::zero(); 4],
             shadow_sum: None,
             counts: LegCounts::default(),
+            hook: None,
         }
+    }
+
+    /// The stepper, telling `hook` every accepted leg of the instance.
+    pub fn with_leg_hook(mut self, hook: LegHook<R>) -> Self {
+        self.hook = Some(hook);
+        self
     }
 
     fn mark(&mut self) {
@@ -328,8 +343,20 @@ impl<R: Real> Stepper<R> for MeshLocked<R> {
             let rel = s.psi.wrapping_sub(b);
             let mut holds = false;
             if !self.base.step_done(adv) {
+                let r0 = self.base.region;
                 let lo = leg(p, &fr, &mut self.base, located);
                 self.counts.add(&lo);
+                if let (true, Some(hk)) = (lo.accepted, self.hook.as_mut()) {
+                    hk(
+                        lo.e0,
+                        lo.v0,
+                        self.base.e,
+                        self.base.v,
+                        lo.h,
+                        r0,
+                        self.base.region,
+                    );
+                }
                 holds = lo.accepted && leg_holds(lo.q0, lo.q1, rel, s.frac);
                 if holds {
                     let th = leg_theta(&fr, &lo, rel, s.frac);

@@ -33,6 +33,7 @@ faults = [
  ("24-frame-f32-widened", "src/report/frame.rs", "        Kind::Real if f32 => Values::F32(vec![]),", "        Kind::Real if f32 && k != Kind::Real => Values::F32(vec![]),"),
  ("25-re-exit-at-start-rust", "src/stepping/events.rs", "        if c && t < hi && t > a {", "        if c && t < hi && t > a && false {"),
  ("26-shard-not-checked", "src/report/checkpoint.rs", "    if head[\"shard\"] != want[\"shard\"] {", "    if false && head[\"shard\"] != want[\"shard\"] {"),
+ ("27-event-sign-test-never-fires", "src/branches/continuation.rs", "            if ta[k].is_finite() && tb[k].is_finite() && (ta[k] > 0.0) != (tb[k] > 0.0) {", "            if ta[k].is_finite() && tb[k].is_finite() && (ta[k] > 0.0) != (tb[k] > 0.0) && false {"),
 ]
 os.makedirs('tests/faults', exist_ok=True)
 for f in os.listdir('tests/faults'):

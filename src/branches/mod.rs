@@ -1,0 +1,366 @@
+//! Branches of periodic orbits followed in speed (MODEL.md §12): every
+//! family (one combination of the `[branches]` axes other than speed) from
+//! its settled attractors at the range's two ends, each branch continued by
+//! pseudo-arclength (`continuation`) on the run's own cycle map (`map`),
+//! its folds, period doublings, tori and grazings located on it, a period-
+//! doubled branch switched onto at every doubling up to `max_period`; the
+//! overlap where two stable orbits coexist read off the branches.
+//!
+//! All branches of all families ask the map in the same rounds, so a run
+//! of a hundred families costs about the rounds of one on a GPU.
+
+pub mod continuation;
+pub mod map;
+pub mod plots;
+pub mod run;
+pub mod shape;
+pub mod tables;
+
+use crate::schedule::Lane;
+use anyhow::Result;
+use continuation::{Branch, Control, Event, Kind, Point, Scales};
+use map::MapEval;
+
+/// One family: the parameters every branch of it shares (its lane's
+/// speeds unused), its index on each of the run's axes.
+#[derive(Clone, Debug)]
+pub struct Family {
+    pub lane: Lane,
+}
+
+impl Family {
+    /// z's scales for this gear: 1 µm, ω_n · 1 µm/s, 100 rpm.
+    pub fn scales(&self) -> Scales {
+        [1e-6, self.lane.phys.derived().omega_n * 1e-6, 100.0]
+    }
+}
+
+/// Where a branch starts: a guess of a period-`period` fixed point at rpm.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Seed {
+    pub family: usize,
+    pub period: u32,
+    pub x: [f64; 2],
+    pub rpm: f64,
+}
+
+/// A followed branch: its id (order of creation), the branch it was
+/// switched from, its family and period, its points and events.
+#[derive(Clone, Debug)]
+pub struct BranchOut {
+    pub id: usize,
+    pub parent: Option<usize>,
+    pub family: usize,
+    pub period: u32,
+    pub points: Vec<Point>,
+    pub events: Vec<Event>,
+}
+
+/// What a run followed.
+#[derive(Clone, Debug, Default)]
+pub struct Outcome {
+    pub branches: Vec<BranchOut>,
+    /// rounds of map evaluations, and the asks over them
+    pub rounds: u32,
+    pub asks: u64,
+}
+
+/// Rounds a run takes at most (a branch takes a few per point).
+pub const MAX_ROUNDS: u32 = 100_000;
+
+struct Live {
+    b: Branch,
+    id: usize,
+    parent: Option<usize>,
+    /// events already acted on
+    seen: usize,
+}
+
+/// Follows every seed's branch and the branches switched from them, all in
+/// the same rounds. `stop()` true ends it with `stop::Interrupted`;
+/// `progress(rounds, points so far)` after each round.
+pub fn follow(
+    families: &[Family],
+    seeds: &[Seed],
+    ctl: &dyn Fn(&Family) -> Control,
+    max_period: u32,
+    eval: &mut dyn MapEval,
+    stop: &(dyn Fn() -> bool + Sync),
+    progress: &dyn Fn(u32, usize),
+) -> Result<Outcome> {
+    let mut live: Vec<Live> = seeds
+        .iter()
+        .enumerate()
+        .map(|(id, s)| {
+            let f = &families[s.family];
+            Live {
+                b: Branch::new(s.family, s.period, s.x, s.rpm, f.scales(), ctl(f), None),
+                id,
+                parent: None,
+                seen: 0,
+            }
+        })
+        .collect();
+    let mut next_id = seeds.len();
+    let mut done: Vec<BranchOut> = vec![];
+    let mut out = Outcome::default();
+    while !live.is_empty() && out.rounds < MAX_ROUNDS {
+        if stop() {
+            return Err(crate::stop::Interrupted.into());
+        }
+        let asks: Vec<map::Ask> = live.iter().filter_map(|l| l.b.ask()).collect();
+        let answers = eval.eval(families, &asks)?;
+        out.rounds += 1;
+        out.asks += asks.len() as u64;
+        let mut k = 0;
+        let mut spawned = vec![];
+        for l in live.iter_mut() {
+            if l.b.done {
+                continue;
+            }
+            l.b.next(answers[k].clone());
+            k += 1;
+            // a switched branch's first step: on the period-2N orbit, not
+            // back on the period-N one it was switched from
+            if l.parent.is_some() && l.b.points.len() == 2 && !l.b.done {
+                let p = &l.b.points[1];
+                let half = (l.b.period / 2) as usize;
+                let sc = families[l.b.family].scales();
+                let y = p.orbit[half - 1];
+                let apart = ((y[0] - p.x[0]) / sc[0]).hypot((y[1] - p.x[1]) / sc[1]);
+                if apart < 1e-4 {
+                    l.b.finish(format!(
+                        "the switch landed on the period-{half} orbit (its P_{half} moves it {:.1e} µm)",
+                        apart
+                    ));
+                }
+            }
+            for e in &l.b.events[l.seen..] {
+                if e.kind == Kind::PeriodDoubling
+                    && 2 * l.b.period <= max_period
+                    && let Some(v) = e.flip
+                {
+                    let f = &families[l.b.family];
+                    spawned.push(Live {
+                        b: Branch::switched(
+                            l.b.family,
+                            &e.at,
+                            2 * l.b.period,
+                            v,
+                            f.scales(),
+                            ctl(f),
+                        ),
+                        id: 0,
+                        parent: Some(l.id),
+                        seen: 0,
+                    });
+                }
+                if e.kind == Kind::PeriodDoubling && 2 * l.b.period > max_period {
+                    // said where the doubled branch is not followed
+                }
+            }
+            l.seen = l.b.events.len();
+        }
+        for mut s in spawned {
+            s.id = next_id;
+            next_id += 1;
+            live.push(s);
+        }
+        let (finished, running): (Vec<Live>, Vec<Live>) = live.into_iter().partition(|l| l.b.done);
+        live = running;
+        for l in finished {
+            done.push(BranchOut {
+                id: l.id,
+                parent: l.parent,
+                family: l.b.family,
+                period: l.b.period,
+                points: l.b.points,
+                events: l.b.events,
+            });
+        }
+        let points: usize = done.iter().map(|b| b.points.len()).sum::<usize>()
+            + live.iter().map(|l| l.b.points.len()).sum::<usize>();
+        progress(out.rounds, points);
+    }
+    for l in live {
+        let mut b = l.b;
+        b.finish(format!("{MAX_ROUNDS} rounds, the most a run takes"));
+        done.push(BranchOut {
+            id: l.id,
+            parent: l.parent,
+            family: b.family,
+            period: b.period,
+            points: b.points,
+            events: b.events,
+        });
+    }
+    done.sort_by_key(|b| b.id);
+    out.branches = dedup(done, families);
+    Ok(out)
+}
+
+/// A branch started at one end of the range that another reached (followed
+/// across it, or switched onto at a doubling and followed to that end):
+/// reported once. The switched branches stand; a started one whose start
+/// lies on a branch already kept is dropped, with the branches switched
+/// from it (they would repeat the kept one's); ids stay.
+fn dedup(branches: Vec<BranchOut>, families: &[Family]) -> Vec<BranchOut> {
+    let on = |a: &BranchOut, b: &BranchOut| {
+        let Some(s) = b.points.first() else {
+            return false;
+        };
+        let sc = families[b.family].scales();
+        a.id != b.id
+            && a.family == b.family
+            && a.period == b.period
+            && a.points.iter().any(|p| {
+                // the same orbit, up to a cyclic shift of its points
+                (p.rpm - s.rpm).abs() <= 1e-6
+                    && p.orbit
+                        .iter()
+                        .chain([&p.x])
+                        .any(|y| ((y[0] - s.x[0]) / sc[0]).hypot((y[1] - s.x[1]) / sc[1]) <= 1e-2)
+            })
+    };
+    let mut dropped: Vec<usize> = vec![];
+    let mut kept: Vec<usize> = branches
+        .iter()
+        .enumerate()
+        .filter(|(_, b)| b.parent.is_some())
+        .map(|(i, _)| i)
+        .collect();
+    for (i, b) in branches.iter().enumerate() {
+        if b.parent.is_some() {
+            continue;
+        }
+        if kept.iter().any(|&k| on(&branches[k], b)) {
+            dropped.push(b.id);
+        } else {
+            kept.push(i);
+        }
+    }
+    // and what was switched from a dropped branch, down its line
+    loop {
+        let more: Vec<usize> = branches
+            .iter()
+            .filter(|b| b.parent.is_some_and(|p| dropped.contains(&p)) && !dropped.contains(&b.id))
+            .map(|b| b.id)
+            .collect();
+        if more.is_empty() {
+            break;
+        }
+        dropped.extend(more);
+    }
+    branches
+        .into_iter()
+        .filter(|b| !dropped.contains(&b.id))
+        .collect()
+}
+
+/// The overlap of one family: the speed intervals where two or more of its
+/// stable periodic orbits coexist, each end with the kind of the event (or
+/// the branch's end) that bounds it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Overlap {
+    pub family: usize,
+    pub from: f64,
+    pub to: f64,
+    pub from_kind: String,
+    pub to_kind: String,
+    /// the most stable orbits coexisting inside it
+    pub orbits: usize,
+}
+
+/// A branch's stable stretches as speed intervals, each end labelled by
+/// the nearest event of the branch there (or `end`).
+fn stable_intervals(b: &BranchOut) -> Vec<(f64, f64, String, String)> {
+    let label = |rpm: f64| -> String {
+        b.events
+            .iter()
+            .filter(|e| (e.at.rpm - rpm).abs() <= 1.0)
+            .min_by(|x, y| (x.at.rpm - rpm).abs().total_cmp(&(y.at.rpm - rpm).abs()))
+            .map(|e| e.kind.name().to_string())
+            .unwrap_or_else(|| Kind::End.name().to_string())
+    };
+    let mut out = vec![];
+    let mut run: Vec<&Point> = vec![];
+    let flush = |run: &mut Vec<&Point>, out: &mut Vec<(f64, f64, String, String)>| {
+        if run.len() >= 2 {
+            let lo = run.iter().map(|p| p.rpm).fold(f64::INFINITY, f64::min);
+            let hi = run.iter().map(|p| p.rpm).fold(f64::NEG_INFINITY, f64::max);
+            out.push((lo, hi, label(lo), label(hi)));
+        }
+        run.clear();
+    };
+    for p in &b.points {
+        if p.stable() {
+            run.push(p);
+        } else {
+            flush(&mut run, &mut out);
+        }
+    }
+    flush(&mut run, &mut out);
+    out
+}
+
+/// The overlap of every family: where the stable stretches of its branches
+/// (of any period followed) cover a speed twice or more.
+pub fn overlaps(out: &Outcome, families: usize) -> Vec<Overlap> {
+    let mut res = vec![];
+    for f in 0..families {
+        let ivs: Vec<(f64, f64, String, String)> = out
+            .branches
+            .iter()
+            .filter(|b| b.family == f)
+            .flat_map(stable_intervals)
+            .collect();
+        // sweep the interval ends
+        let mut ends: Vec<(f64, i32, String)> = vec![];
+        for (lo, hi, kl, kh) in &ivs {
+            ends.push((*lo, 1, kl.clone()));
+            ends.push((*hi, -1, kh.clone()));
+        }
+        ends.sort_by(|a, b| a.0.total_cmp(&b.0).then(b.1.cmp(&a.1)));
+        let mut depth = 0;
+        let mut open: Option<(f64, String, usize)> = None;
+        for (x, d, k) in ends {
+            depth += d;
+            match (&mut open, depth >= 2) {
+                (None, true) => open = Some((x, k, depth as usize)),
+                (Some(o), true) => o.2 = o.2.max(depth as usize),
+                (Some(_), false) => {
+                    let (from, fk, n) = open.take().expect("open");
+                    if x > from {
+                        res.push(Overlap {
+                            family: f,
+                            from,
+                            to: x,
+                            from_kind: fk,
+                            to_kind: k,
+                            orbits: n,
+                        });
+                    }
+                }
+                (None, false) => {}
+            }
+        }
+    }
+    // where one stable orbit gives way to another at the same speed (a
+    // doubling: the period-N orbit's stretch ends where the period-2N's
+    // begins) the coverage dips for a moment: one interval
+    let mut merged: Vec<Overlap> = vec![];
+    for o in res {
+        match merged.last_mut() {
+            Some(m) if m.family == o.family && o.from - m.to <= 1e-2 => {
+                m.to = o.to;
+                m.to_kind = o.to_kind;
+                m.orbits = m.orbits.max(o.orbits);
+            }
+            _ => merged.push(o),
+        }
+    }
+    merged
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,372 @@
+//! `branches`: periodic orbits followed in speed (MODEL.md §12), on small
+//! configs of the reference gear (DNF, fourier30, 0.25 Pa s, 4 substeps,
+//! contact located, f64), where an independent shooting code puts the
+//! upper branch's period doubling at 1623.5 rpm:
+//!
+//! 1. the doubling located, its multiplier at −1, the period-2 branch
+//!    switched onto (fixed points of P_2, not of P_1) and its own doubling;
+//! 2. the same doubling on the RK45 map (the reference shooting's) within
+//!    0.05% in speed;
+//! 3. the superharmonic's fold pair near 2000 rpm, a multiplier at +1;
+//! 4. grazings located where the orbit's extremum reaches the flank;
+//! 5. GPU f64 = CPU f64;
+//! 6. bad configs: exit 2 naming the key.
+
+mod common;
+
+use common::*;
+use gearlube_gpu::branches::continuation::Kind;
+use gearlube_gpu::branches::map::EngineMap;
+use gearlube_gpu::branches::run::{Computed, compute};
+use gearlube_gpu::branches::{BranchOut, Family, Seed, follow};
+use gearlube_gpu::config::{Config, parse_str};
+use gearlube_gpu::engine::Kernels;
+use gearlube_gpu::gpu::Gpu;
+use std::sync::OnceLock;
+
+fn gpu() -> &'static Gpu {
+    static G: OnceLock<Gpu> = OnceLock::new();
+    G.get_or_init(|| open_gpu(true))
+}
+
+fn config(range: (f64, f64), starts: u32) -> Config {
+    parse_str(
+        &format!(
+            "model = \"DNF\"\n[simulation]\ndiscard = 20000\naverage = 4000\nsubsteps = 4\n\
+             contact_profile = \"fourier30\"\nstepping = \"mesh-locked\"\ncontact_events = \"located\"\n\
+             precision = \"f64\"\n[starts]\ncount = {starts}\nseed = 1\n\
+             [branches]\nspeed_rpm = {{ from = {}, to = {} }}\nmax_period = 4\n",
+            range.0, range.1
+        ),
+        "branches.toml",
+    )
+    .expect("config")
+}
+
+fn run(cfg: &Config, on_gpu: bool) -> Computed {
+    let kernels = on_gpu.then(|| Kernels::new(gpu(), cfg.sim.precision).expect("kernels"));
+    let g = kernels.as_ref().map(|k| (gpu(), k));
+    compute(cfg, None, g, &|| false, &|_, _| {}).expect("branches")
+}
+
+fn events(c: &Computed, kind: Kind) -> Vec<(u32, f64, [[f64; 2]; 2], String)> {
+    c.out
+        .branches
+        .iter()
+        .flat_map(|b: &BranchOut| {
+            b.events
+                .iter()
+                .filter(|e| e.kind == kind)
+                .map(move |e| (b.period, e.at.rpm, e.at.multipliers, e.detail.clone()))
+        })
+        .collect()
+}
+
+fn near(m: [[f64; 2]; 2], t: f64) -> f64 {
+    (m[0][0] - t)
+        .hypot(m[0][1])
+        .min((m[1][0] - t).hypot(m[1][1]))
+}
+
+/// The period-doubling cascade of the upper branch: period 1 doubles at
+/// 1623.49 rpm (the shooting code: 1623.5), the switched period-2 branch
+/// is made of P_2's fixed points that P_1 moves, and doubles again.
+#[test]
+fn the_upper_branch_doubles_and_the_doubled_branch_is_followed() {
+    let c = run(&config((1550.0, 1800.0), 16), false);
+    let pd = events(&c, Kind::PeriodDoubling);
+    let p1: Vec<f64> = pd.iter().filter(|e| e.0 == 1).map(|e| e.1).collect();
+    assert_eq!(p1.len(), 1, "{pd:?}");
+    assert!((p1[0] - 1623.5).abs() <= 1e-3 * 1623.5, "{pd:?}");
+    for e in &pd {
+        assert!(near(e.2, -1.0) <= 1e-3, "a doubling's multiplier: {e:?}");
+    }
+    let two: Vec<&BranchOut> = c.out.branches.iter().filter(|b| b.period == 2).collect();
+    assert_eq!(two.len(), 1, "one period-2 branch");
+    assert!(two[0].parent.is_some(), "switched from the period-1 branch");
+    let sc = c.families[0].scales();
+    for p in &two[0].points[2..] {
+        let y = p.orbit[0];
+        let moved = ((y[0] - p.x[0]) / sc[0]).hypot((y[1] - p.x[1]) / sc[1]);
+        assert!(
+            moved > 1e-3,
+            "a period-2 point that P_1 leaves where it is: {p:?}"
+        );
+    }
+}
+
+/// The same doubling on the RK45 map (rtol 1e-10, the reference shooting's
+/// `orbit::rk45_round`): within 0.05% of RK4's at 4 substeps.
+#[test]
+fn the_doubling_on_the_rk45_map_is_the_rk4_maps() {
+    let cfg = config((1550.0, 1800.0), 16);
+    let rk4 = run(&cfg, false);
+    let pd4 = events(&rk4, Kind::PeriodDoubling);
+    let at4 = pd4.iter().find(|e| e.0 == 1).expect("a doubling on RK4").1;
+    // the RK45 map from RK4's branch's point nearest 1650 rpm, over
+    // 1600–1650 rpm (RK45 is the slow one)
+    let start = rk4
+        .out
+        .branches
+        .iter()
+        .find(|b| b.period == 1 && b.events.iter().any(|e| e.kind == Kind::PeriodDoubling))
+        .expect("the branch")
+        .points
+        .iter()
+        .min_by(|a, b| (a.rpm - 1650.0).abs().total_cmp(&(b.rpm - 1650.0).abs()))
+        .expect("a point")
+        .clone();
+    let fam = vec![Family {
+        lane: rk4.families[0].lane.clone(),
+    }];
+    let br = cfg.branches.clone().expect("branches");
+    let mut eval = EngineMap {
+        sim: cfg.sim.clone(),
+        round: Box::new(gearlube_gpu::orbit::rk45_round(1e-10)),
+        bucket: 1.25,
+        tol: 1e-12,
+    };
+    let out = follow(
+        &fam,
+        &[Seed {
+            family: 0,
+            period: 1,
+            x: start.x,
+            rpm: start.rpm,
+        }],
+        &|_| gearlube_gpu::branches::continuation::Control {
+            h_min: br.step_rpm[0] / 100.0,
+            h_max: br.step_rpm[1] / 100.0,
+            tol: 1e-12,
+            loc_tol: 1e-5,
+            max_newton: 8,
+            max_points: 400,
+            range: [1600.0, 1650.0],
+        },
+        1,
+        &mut eval,
+        &|| false,
+        &|_, _| {},
+    )
+    .expect("rk45 branch");
+    let at45 = out
+        .branches
+        .iter()
+        .flat_map(|b| b.events.iter())
+        .find(|e| e.kind == Kind::PeriodDoubling)
+        .expect("a doubling on RK45")
+        .at
+        .rpm;
+    eprintln!("period doubling: RK4 {at4:.4} rpm, RK45 {at45:.4} rpm");
+    assert!((at4 - at45).abs() <= 5e-4 * at45, "RK4 {at4}, RK45 {at45}");
+}
+
+/// The superharmonic's fold pair near half the resonance (DNF: 1936.6 and
+/// 1998.8 rpm on the lower branch from static equilibrium): a real
+/// multiplier within 1e-3 of +1 at each, stability changing across.
+#[test]
+fn the_superharmonic_folds_are_located() {
+    let c = run(&config((1900.0, 2050.0), 1), false);
+    let folds = events(&c, Kind::Fold);
+    assert!(folds.len() >= 2, "{folds:?}");
+    for f in &folds {
+        assert!(near(f.2, 1.0) <= 1e-3, "a fold's multiplier: {f:?}");
+    }
+    let mut at: Vec<f64> = folds.iter().map(|f| f.1).collect();
+    at.sort_by(f64::total_cmp);
+    assert!(
+        (at[0] - 1936.6).abs() < 1.0 && (at[at.len() - 1] - 1998.8).abs() < 1.0,
+        "{at:?}"
+    );
+}
+
+/// Grazings on the lower branch (DNF 1100–1400 rpm: permanent contact
+/// gives way to a brief separation and back): each where the orbit's
+/// extremum nearest a flank is at it, to 1e-9 m.
+#[test]
+fn grazings_are_located_where_the_orbit_touches_the_flank() {
+    let c = run(&config((1100.0, 1400.0), 1), false);
+    let g: Vec<f64> = c
+        .out
+        .branches
+        .iter()
+        .flat_map(|b| b.events.iter())
+        .filter(|e| e.kind == Kind::Grazing)
+        .map(|e| e.at.graze_gap)
+        .collect();
+    assert!(g.len() >= 2, "grazings: {g:?}");
+    for x in &g {
+        assert!(x.abs() <= 1e-9, "the grazing orbit {x:e} m from the flank");
+    }
+}
+
+/// GPU f64 and CPU f64 follow the same branches: the same events, at the
+/// same speeds to 1e-9 relative.
+#[test]
+fn gpu_f64_follows_the_cpus_branches() {
+    let cfg = config((1600.0, 1650.0), 16);
+    let (a, b) = (run(&cfg, false), run(&cfg, true));
+    let ev = |c: &Computed| {
+        let mut v: Vec<(u32, &'static str, f64)> = c
+            .out
+            .branches
+            .iter()
+            .flat_map(|b| {
+                b.events
+                    .iter()
+                    .map(move |e| (b.period, e.kind.name(), e.at.rpm))
+            })
+            .collect();
+        v.sort_by(|x, y| x.2.total_cmp(&y.2));
+        v
+    };
+    let (ea, eb) = (ev(&a), ev(&b));
+    assert_eq!(ea.len(), eb.len(), "CPU {ea:?}\nGPU {eb:?}");
+    for (x, y) in ea.iter().zip(&eb) {
+        assert_eq!((x.0, x.1), (y.0, y.1));
+        assert!((x.2 - y.2).abs() <= 1e-9 * x.2, "CPU {x:?} GPU {y:?}");
+    }
+}
+
+/// A config the command cannot run says which key, and exits 2.
+#[test]
+fn bad_branch_configs_exit_2_naming_the_key() {
+    let d = tempfile::tempdir().unwrap();
+    let base = "model = \"DNF\"\n[simulation]\nstepping = \"mesh-locked\"\nprecision = \"f64\"\n";
+    for (body, key) in [
+        ("[branches]\nmax_period = 2\n", "[branches] speed_rpm"),
+        (
+            "[branches]\nspeed_rpm = { from = 2000.0, to = 1000.0 }\n",
+            "[branches] speed_rpm",
+        ),
+        (
+            "[branches]\nspeed_rpm = [1000.0, 2000.0]\n",
+            "[branches] speed_rpm",
+        ),
+        (
+            "[branches]\nspeed_rpm = { from = 1000.0, to = 2000.0 }\nmax_period = 0\n",
+            "[branches] max_period",
+        ),
+        (
+            "[branches]\nspeed_rpm = { from = 1000.0, to = 2000.0 }\nstep_rpm = { min = 5.0, max = 1.0 }\n",
+            "[branches] step_rpm",
+        ),
+        (
+            "[branches]\nspeed_rpm = { from = 1000.0, to = 2000.0 }\nmax_periods = 2\n",
+            "max_periods",
+        ),
+    ] {
+        let c = write(d.path(), "bad.toml", &format!("{base}{body}"));
+        let o = bin()
+            .args(["branches"])
+            .arg(&c)
+            .arg("-o")
+            .arg(d.path().join("b.csv"))
+            .args(["--backend", "cpu", "--force"])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{body}: {err}");
+        assert!(err.contains(key), "{body}: {err}");
+    }
+    // the schemes a map needs
+    for (sim, key) in [
+        (
+            "stepping = \"sample-locked\"\nprecision = \"f64\"\n",
+            "[simulation] stepping",
+        ),
+        (
+            "stepping = \"mesh-locked\"\ncontact_events = \"stepped\"\nprecision = \"f64\"\n",
+            "[simulation] contact_events",
+        ),
+        (
+            "stepping = \"mesh-locked\"\nprecision = \"f32\"\n",
+            "[simulation] precision",
+        ),
+    ] {
+        let c = write(
+            d.path(),
+            "bad.toml",
+            &format!(
+                "model = \"DNF\"\n[simulation]\n{sim}[branches]\nspeed_rpm = {{ from = 1000.0, to = 2000.0 }}\n"
+            ),
+        );
+        let o = bin()
+            .args(["branches"])
+            .arg(&c)
+            .arg("-o")
+            .arg(d.path().join("b.csv"))
+            .args(["--backend", "gpu", "--force"])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{sim}: {err}");
+        assert!(err.contains(key), "{sim}: {err}");
+    }
+}
+
+/// The command's outputs: the three tables with their columns, the
+/// manifest, and the plots.
+#[test]
+fn the_command_writes_its_tables_and_plots() {
+    let d = tempfile::tempdir().unwrap();
+    let c = write(
+        d.path(),
+        "b.toml",
+        "model = \"DNF\"\n[lubricant]\nviscosity = 0.25\n[simulation]\ndiscard = 20000\naverage = 4000\nsubsteps = 4\n\
+         contact_profile = \"fourier30\"\nstepping = \"mesh-locked\"\ncontact_events = \"located\"\nprecision = \"f64\"\n\
+         [branches]\nspeed_rpm = { from = 1900.0, to = 2050.0 }\nviscosity = [0.2, 0.25]\n",
+    );
+    let out = d.path().join("b.csv");
+    let o = bin()
+        .args(["branches"])
+        .arg(&c)
+        .arg("-o")
+        .arg(&out)
+        .args(["--backend", "cpu", "--plot"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    let (h, rows) = records(&out);
+    for col in [
+        "model",
+        "viscosity",
+        "branch",
+        "parent",
+        "period",
+        "speed_rpm",
+        "stable",
+        "multiplier_1_re",
+        "floquet_exponent",
+        "odte",
+        "contact_changes",
+        "arclength",
+    ] {
+        assert!(h.iter().any(|x| x == col), "{col} in {h:?}");
+    }
+    assert!(rows.len() > 10);
+    let (eh, ev) = records(&d.path().join("b_events.csv"));
+    assert!(
+        eh.iter().any(|x| x == "kind")
+            && ev
+                .iter()
+                .any(|r| &r[eh.iter().position(|x| x == "kind").unwrap()] == "fold")
+    );
+    let (oh, _) = records(&d.path().join("b_overlap.csv"));
+    assert!(oh.iter().any(|x| x == "width_rpm"));
+    assert!(d.path().join("b.manifest.json").exists());
+    for p in ["b_odte.png", "b_multipliers.png", "b_set.png"] {
+        assert!(d.path().join(p).exists(), "{p}");
+    }
+    // an existing output without --force is refused
+    let o = bin()
+        .args(["branches"])
+        .arg(&c)
+        .arg("-o")
+        .arg(&out)
+        .args(["--backend", "cpu"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+}
