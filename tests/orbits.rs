@@ -656,7 +656,10 @@ fn two_attractors_and_the_saddle_between_them() {
         // (to an ulp: serde_json's default float parsing is not correctly
         // rounded, the CSV's is)
         let first = rows[0][1].parse::<f64>().unwrap();
-        assert!((first - dte).abs() <= 2.0 * f64::EPSILON * dte, "{backend}: {first} {dte}");
+        assert!(
+            (first - dte).abs() <= 2.0 * f64::EPSILON * dte,
+            "{backend}: {first} {dte}"
+        );
         assert!(
             dir.path()
                 .join(format!("saddle_{backend}_phase.png"))
