@@ -237,6 +237,36 @@ pub fn basins(cfg: &mut Config, speed: f64, resolution: u32, r: &Run) -> Result<
     })
 }
 
+/// `branches`: every family's periodic branches followed in speed, as
+/// three tables (the continuation points with the run's manifest, the
+/// events, the overlap), the CLI's three CSVs.
+pub fn branches(cfg: &mut Config, r: &Run) -> Result<(Table, Frame, Frame), Failure> {
+    let cfg = &*cfg;
+    let d = crate::branches_command::follow_all(
+        cfg,
+        None,
+        r.backend,
+        r.adapter,
+        r.knobs,
+        r.hooks.stop,
+        &|_, _| {},
+        r.hooks.warn,
+    )?;
+    let extra = crate::schedule::extra_columns(&cfg.branches.as_ref().expect("checked").axes);
+    let (pts, evs, ovl) =
+        crate::branches::tables::render(&d.c.out, &d.c.overlaps, &d.c.families, &extra);
+    let man =
+        crate::branches_command::manifest("(in memory)", None, cfg, &d.c, &d.backend, d.wall_s);
+    Ok((
+        Table {
+            frame: Frame::from_plain_csv(pts.as_bytes())?,
+            manifest: man,
+        },
+        Frame::from_plain_csv(evs.as_bytes())?,
+        Frame::from_plain_csv(ovl.as_bytes())?,
+    ))
+}
+
 /// `orbit`: one periodic orbit refined by shooting; its one-period trace,
 /// the orbit (fixed point, multipliers, stability) in the manifest's
 /// `orbit`.

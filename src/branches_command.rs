@@ -138,8 +138,74 @@ fn compare_summary(rows: &[(usize, f64, f64, bool)], c: &Computed) -> (usize, us
     (n, within, worst)
 }
 
-fn manifest(
-    r: &Request,
+/// A run computed: what was followed, on what, in how long.
+pub struct Done {
+    pub c: Computed,
+    pub backend: String,
+    pub wall_s: f64,
+}
+
+/// Opens the backend, checks the config against it and follows every
+/// family's branches (`shard`: the I-th of N blocks of them): the CLI's
+/// and the Python module's run, nothing printed or written.
+#[allow(clippy::too_many_arguments)]
+pub fn follow_all(
+    cfg: &config::Config,
+    shard: Option<(usize, usize)>,
+    backend: Backend,
+    adapter: Option<&str>,
+    knobs: &crate::knobs::Knobs,
+    stop: &(dyn Fn() -> bool + Sync),
+    progress: &dyn Fn(u32, usize),
+    warn: &dyn Fn(&str),
+) -> Result<Done, Failure> {
+    let fams = crate::schedule::branch_families(cfg)?;
+    if let Some((i, n)) = shard
+        && !(1 <= i && i <= n && n <= fams.len())
+    {
+        return Err(Failure::Config(config::ConfigError {
+            file: cfg.file.display().to_string(),
+            key: "--shard".into(),
+            message: format!(
+                "{i}/{n}: I in 1..=N, and N at most the {} families",
+                fams.len()
+            ),
+        }));
+    }
+    let gpu = crate::session::open_backend_warned(cfg, backend, adapter, knobs, warn)?;
+    check_config(cfg, gpu.is_some())?;
+    let kernels = match &gpu {
+        Some(g) => Some(Kernels::new(g, cfg.sim.precision).map_err(Failure::Run)?),
+        None => None,
+    };
+    let g = gpu.as_ref().zip(kernels.as_ref());
+    let backend = match &gpu {
+        Some(g) => format!("{} (f64)", g.desc.name),
+        None => "CPU (f64 RK4)".into(),
+    };
+    let t0 = std::time::Instant::now();
+    let c = compute(cfg, shard, g, stop, progress).map_err(Failure::Run)?;
+    for w in &c.warnings {
+        warn(w);
+    }
+    for &(f, rpm) in &c.no_start {
+        warn(&format!(
+            "family {} ({}) has no settled periodic attractor at {rpm} rpm from its starts: no branch starts there",
+            f,
+            plots::family_label(&c.families[f])
+        ));
+    }
+    Ok(Done {
+        c,
+        backend,
+        wall_s: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// The run's manifest.
+pub fn manifest(
+    config_file: &str,
+    shard: Option<(usize, usize)>,
     cfg: &config::Config,
     c: &Computed,
     backend: &str,
@@ -153,14 +219,14 @@ fn manifest(
         "version": env!("CARGO_PKG_VERSION"),
         "command": "branches",
         "argv": std::env::args().collect::<Vec<_>>(),
-        "config_file": r.config.display().to_string(),
+        "config_file": config_file,
         "config_as_written": cfg.raw.clone(),
         "backend": backend,
         "range_rpm": [br.from, br.to],
         "max_period": br.max_period,
         "step_rpm": br.step_rpm,
         "families": c.families.len(),
-        "shard": r.shard.map(|(i, n)| serde_json::json!({"index": i, "count": n})),
+        "shard": shard.map(|(i, n)| serde_json::json!({"index": i, "count": n})),
         "branches": c.out.branches.len(),
         "points": points,
         "events": events,
@@ -182,7 +248,7 @@ fn manifest(
 
 pub fn run(r: &Request) -> Result<(), Failure> {
     let cfg = config::load(r.config)?;
-    let fams = crate::schedule::branch_families(&cfg)?;
+    crate::schedule::branch_families(&cfg)?;
     let out = outputs(r.output, r.plot);
     for p in [&out.points, &out.events, &out.overlap]
         .into_iter()
@@ -190,30 +256,6 @@ pub fn run(r: &Request) -> Result<(), Failure> {
     {
         report::check_writable(p, r.force)?;
     }
-    if let Some((i, n)) = r.shard
-        && !(1 <= i && i <= n && n <= fams.len())
-    {
-        return Err(Failure::Config(config::ConfigError {
-            file: cfg.file.display().to_string(),
-            key: "--shard".into(),
-            message: format!(
-                "{i}/{n}: I in 1..=N, and N at most the {} families",
-                fams.len()
-            ),
-        }));
-    }
-    let warn = |w: &str| eprintln!("warning: {w}");
-    let gpu = crate::session::open_backend_warned(&cfg, r.backend, r.adapter, r.knobs, &warn)?;
-    check_config(&cfg, gpu.is_some())?;
-    let kernels = match &gpu {
-        Some(g) => Some(Kernels::new(g, cfg.sim.precision).map_err(Failure::Run)?),
-        None => None,
-    };
-    let g = gpu.as_ref().zip(kernels.as_ref());
-    let backend = match &gpu {
-        Some(g) => format!("{} (f64)", g.desc.name),
-        None => "CPU (f64 RK4)".into(),
-    };
     let stop = crate::session::stop_flag();
     let t0 = std::time::Instant::now();
     let last = std::sync::Mutex::new(std::time::Instant::now());
@@ -227,31 +269,33 @@ pub fn run(r: &Request) -> Result<(), Failure> {
             *l = std::time::Instant::now();
         }
     };
-    let c = compute(
+    let Done {
+        c,
+        backend,
+        wall_s: wall,
+    } = follow_all(
         &cfg,
         r.shard,
-        g,
+        r.backend,
+        r.adapter,
+        r.knobs,
         &|| stop.load(std::sync::atomic::Ordering::SeqCst),
         &progress,
-    )
-    .map_err(Failure::Run)?;
-    let wall = t0.elapsed().as_secs_f64();
-    for w in &c.warnings {
-        warn(w);
-    }
-    for &(f, rpm) in &c.no_start {
-        warn(&format!(
-            "family {} ({}) has no settled periodic attractor at {rpm} rpm from its starts: no branch starts there",
-            f,
-            plots::family_label(&c.families[f])
-        ));
-    }
+        &|w| eprintln!("warning: {w}"),
+    )?;
     let extra = crate::schedule::extra_columns(&cfg.branches.as_ref().expect("checked").axes);
     let (pts, evs, ovl) = tables::render(&c.out, &c.overlaps, &c.families, &extra);
     report::write_atomic(&out.points, pts.as_bytes()).map_err(Failure::Run)?;
     report::write_atomic(&out.events, evs.as_bytes()).map_err(Failure::Run)?;
     report::write_atomic(&out.overlap, ovl.as_bytes()).map_err(Failure::Run)?;
-    let man = manifest(r, &cfg, &c, &backend, wall);
+    let man = manifest(
+        &r.config.display().to_string(),
+        r.shard,
+        &cfg,
+        &c,
+        &backend,
+        wall,
+    );
     report::write_atomic(
         &out.manifest,
         serde_json::to_string_pretty(&man)

@@ -58,6 +58,7 @@ __all__ = [
     "trace",
     "basins",
     "orbit",
+    "branches",
     "check",
     "devices",
     "bench",
@@ -489,6 +490,42 @@ class Orbit:
     #: one period from the fixed point: t_s, dte, dte_rate
     trace: pd.DataFrame
     manifest: dict
+
+
+def branches(
+    config: Config,
+    *,
+    backend: str = "auto",
+    adapter: Optional[str] = None,
+    stop: Stop = None,
+) -> Tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
+    """Every periodic branch of each ``[branches]`` family followed in speed
+    by pseudo-arclength continuation, stable or not, as ``gearlube-gpu
+    branches``: folds, period doublings (switched onto up to
+    ``max_period``), tori and grazings located on them. The config needs
+    mesh-locked stepping, contact located and, on the GPU, f64. ``backend``,
+    ``adapter`` and ``stop`` as for ``grid``.
+
+    Returns
+    -------
+    (points, events, overlap) : three pandas.DataFrame
+        ``points``: one row per continuation point (``branch``, ``parent``,
+        ``period``, ``speed_rpm``, ``dte``, ``stable``, the multipliers,
+        ``odte`` …), the manifest in ``points.attrs["manifest"]``;
+        ``events``: one per event (``kind``: fold, period-doubling,
+        neimark-sacker, grazing, end); ``overlap``: per family the speed
+        intervals where two or more stable orbits coexist.
+    """
+    pts, evs, ovl, manifest, ws = _call(
+        _native.branches, config, *_source(config), backend, adapter, _stop(stop),
+        flags={"backend": backend},
+    )
+    _warn(ws)
+    p, e, o = _frame(pts), _frame(evs), _frame(ovl)
+    p.attrs["manifest"] = json.loads(manifest)
+    e.attrs["manifest"] = p.attrs["manifest"]
+    o.attrs["manifest"] = p.attrs["manifest"]
+    return p, e, o
 
 
 def orbit(

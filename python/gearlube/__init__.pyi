@@ -88,6 +88,13 @@ def orbit(
     adapter: Optional[str] = None,
     stop: Stop = None,
 ) -> Orbit: ...
+def branches(
+    config: Config,
+    *,
+    backend: str = "auto",
+    adapter: Optional[str] = None,
+    stop: Stop = None,
+) -> Tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]: ...
 def check(
     config: Config, samples: int = 8, *, adapter: Optional[str] = None, stop: Stop = None
 ) -> pd.DataFrame: ...

@@ -440,6 +440,45 @@ fn basins<'py>(
     table(py, t, w)
 }
 
+type Three<'py> = (
+    Bound<'py, PyList>,
+    Bound<'py, PyList>,
+    Bound<'py, PyList>,
+    String,
+    Vec<String>,
+);
+
+#[pyfunction]
+#[pyo3(signature = (kind, source, label, backend_name, adapter, stop))]
+fn branches<'py>(
+    py: Python<'py>,
+    kind: &str,
+    source: &str,
+    label: &str,
+    backend_name: &str,
+    adapter: Option<String>,
+    stop: Option<Bound<'py, PyAny>>,
+) -> PyResult<Three<'py>> {
+    let ((t, events, overlap), w) = run_on(
+        py,
+        kind,
+        source,
+        label,
+        backend_name,
+        adapter,
+        None,
+        stop.as_ref(),
+        api::branches,
+    )?;
+    Ok((
+        columns(py, t.frame)?,
+        columns(py, events)?,
+        columns(py, overlap)?,
+        t.manifest.to_string(),
+        w,
+    ))
+}
+
 #[pyfunction]
 #[pyo3(signature = (kind, source, label, speed, start, period, backend_name, adapter, stop))]
 #[allow(clippy::too_many_arguments)]
@@ -569,6 +608,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(trace, m)?)?;
     m.add_function(wrap_pyfunction!(basins, m)?)?;
     m.add_function(wrap_pyfunction!(orbit, m)?)?;
+    m.add_function(wrap_pyfunction!(branches, m)?)?;
     m.add_function(wrap_pyfunction!(check, m)?)?;
     m.add_function(wrap_pyfunction!(config_json, m)?)?;
     m.add_function(wrap_pyfunction!(devices, m)?)?;

@@ -232,3 +232,45 @@ def test_help_shows_the_parameters():
     text = pydoc.render_doc(gearlube.grid, renderer=pydoc.plaintext)
     for p in ("backend", "adapter", "starts", "all_starts", "progress", "manifest"):
         assert p in text, p
+
+
+BRANCHES = """
+model = "DNF"
+[simulation]
+discard = 20000
+average = 4000
+substeps = 4
+contact_profile = "fourier30"
+stepping = "mesh-locked"
+contact_events = "located"
+precision = "f64"
+[branches]
+speed_rpm = { from = 1900.0, to = 2050.0 }
+"""
+
+
+def test_branches_match_the_cli(cli, tmp_path):
+    cfg = tmp_path / "branches.toml"
+    cfg.write_text(BRANCHES)
+    out = tmp_path / "b.csv"
+    run_cli(cli, "branches", str(cfg), "--backend", "cpu", "-o", str(out))
+    pts, evs, ovl = gearlube.branches(cfg, backend="cpu")
+    csv = read_cli_csv(out)
+    assert len(pts) == len(csv) > 10
+    assert np.array_equal(pts["speed_rpm"].to_numpy(), csv["speed_rpm"].map(float).to_numpy())
+    # the superharmonic's fold pair, a multiplier at +1 at each
+    folds = evs[evs["kind"] == "fold"]
+    assert len(folds) >= 2
+    near = np.minimum(
+        np.hypot(folds["multiplier_1_re"] - 1, folds["multiplier_1_im"]),
+        np.hypot(folds["multiplier_2_re"] - 1, folds["multiplier_2_im"]),
+    )
+    assert (near <= 1e-3).all()
+    assert pts.attrs["manifest"]["command"] == "branches"
+    assert "width_rpm" in ovl.columns
+    # a config a continuation cannot run on names its key
+    bad = tmp_path / "bad.toml"
+    bad.write_text(BRANCHES.replace('stepping = "mesh-locked"', 'stepping = "sample-locked"'))
+    with pytest.raises(gearlube.ConfigError) as e:
+        gearlube.branches(bad, backend="cpu")
+    assert e.value.key == "[simulation] stepping"
