@@ -85,6 +85,14 @@ impl MapEval for EngineMap<'_> {
         // (period, window bucket) → the asks
         let mut groups: BTreeMap<(u32, i64), Vec<usize>> = BTreeMap::new();
         for (i, a) in asks.iter().enumerate() {
+            // a corrector gone astray (a speed of no sense, a state not a
+            // number) gets no answer: its step is halved, or it ends
+            if !(a.rpm > 2.0 * SPEED_OFFSET
+                && a.rpm.is_finite()
+                && a.x.iter().all(|v| v.is_finite()))
+            {
+                continue;
+            }
             let lane = &families[a.family].lane;
             let w = window_samples(lane, a.rpm - SPEED_OFFSET, a.period, dt);
             let b = if self.bucket > 1.0 {
