@@ -245,6 +245,7 @@ pub fn branches(cfg: &mut Config, r: &Run) -> Result<(Table, Frame, Frame), Fail
     let d = crate::branches_command::follow_all(
         cfg,
         None,
+        None,
         r.backend,
         r.adapter,
         r.knobs,

@@ -4,7 +4,7 @@
 //! manifest, with `--plot` the figures. The CLI's side: files, the stop,
 //! progress and the closing line.
 
-use crate::branches::run::{Computed, check_config, compute};
+use crate::branches::run::{Computed, Keep, check_config, compute};
 use crate::branches::{plots, tables};
 use crate::config::{self, AxisKey, AxisValues};
 use crate::engine::{Backend, Kernels};
@@ -25,6 +25,8 @@ pub struct Request<'a> {
     pub compare: Option<&'a Path>,
     /// (I, N): this run's share of the families, I in 1..=N
     pub shard: Option<(usize, usize)>,
+    /// go on from the checkpoint beside `output`
+    pub resume: bool,
 }
 
 /// The files a run writes beside its output.
@@ -146,12 +148,15 @@ pub struct Done {
 }
 
 /// Opens the backend, checks the config against it and follows every
-/// family's branches (`shard`: the I-th of N blocks of them): the CLI's
-/// and the Python module's run, nothing printed or written.
+/// family's branches (`shard`: the I-th of N blocks of them; `keep`: the
+/// output whose checkpoint keeps the finished families, and whether to
+/// resume it): the CLI's and the Python module's run, nothing printed and
+/// nothing written but the checkpoint.
 #[allow(clippy::too_many_arguments)]
 pub fn follow_all(
     cfg: &config::Config,
     shard: Option<(usize, usize)>,
+    keep: Option<(&Path, bool)>,
     backend: Backend,
     adapter: Option<&str>,
     knobs: &crate::knobs::Knobs,
@@ -184,14 +189,19 @@ pub fn follow_all(
         None => "CPU (f64 RK4)".into(),
     };
     let t0 = std::time::Instant::now();
-    let c = compute(cfg, shard, g, stop, progress).map_err(Failure::Run)?;
+    let keep = keep.map(|(output, resume)| Keep {
+        output,
+        resume,
+        backend: if g.is_some() { "gpu" } else { "cpu" },
+    });
+    let c = compute(cfg, shard, g, keep, stop, progress).map_err(Failure::from)?;
     for w in &c.warnings {
         warn(w);
     }
     for &(f, rpm) in &c.no_start {
         warn(&format!(
             "family {} ({}) has no settled periodic attractor at {rpm} rpm from its starts: no branch starts there",
-            f,
+            c.first + f,
             plots::family_label(&c.families[f])
         ));
     }
@@ -225,8 +235,17 @@ pub fn manifest(
         "range_rpm": [br.from, br.to],
         "max_period": br.max_period,
         "step_rpm": br.step_rpm,
+        "config_hash": format!("{:016x}", crate::job::config_hash(cfg, "branches")),
         "families": c.families.len(),
-        "shard": shard.map(|(i, n)| serde_json::json!({"index": i, "count": n})),
+        "families_total": crate::schedule::branch_families(cfg).map(|f| f.len()).unwrap_or(c.families.len()),
+        "resumed_families": c.resumed,
+        "shard": shard.map(|(i, n)| serde_json::json!({
+            "index": i,
+            "count": n,
+            "first_lane": c.first,
+            "lanes": c.families.len(),
+            "total_lanes": crate::schedule::branch_families(cfg).map(|f| f.len()).unwrap_or(0),
+        })),
         "branches": c.out.branches.len(),
         "points": points,
         "events": events,
@@ -240,7 +259,7 @@ pub fn manifest(
             "offset_m": crate::branches::map::OFFSET,
             "speed_offset_rpm": crate::branches::map::SPEED_OFFSET,
         },
-        "no_periodic_start": c.no_start.iter().map(|&(f, rpm)| serde_json::json!({"family": f, "speed_rpm": rpm})).collect::<Vec<_>>(),
+        "no_periodic_start": c.no_start.iter().map(|&(f, rpm)| serde_json::json!({"family": c.first + f, "speed_rpm": rpm})).collect::<Vec<_>>(),
         "warnings": c.warnings,
         "wall_time_s": wall,
     })
@@ -250,11 +269,22 @@ pub fn run(r: &Request) -> Result<(), Failure> {
     let cfg = config::load(r.config)?;
     crate::schedule::branch_families(&cfg)?;
     let out = outputs(r.output, r.plot);
-    for p in [&out.points, &out.events, &out.overlap]
-        .into_iter()
-        .chain(out.plots.iter())
-    {
-        report::check_writable(p, r.force)?;
+    // as `grid`: an interrupted run's checkpoint is continued (--resume)
+    // or replaced (--force), never overwritten by accident
+    let ck_path = report::checkpoint::path_for(r.output);
+    if !r.resume {
+        if ck_path.exists() && !r.force {
+            return Err(Failure::Input(format!(
+                "{} holds an interrupted run; pass --resume to continue it or --force to start over",
+                ck_path.display()
+            )));
+        }
+        for p in [&out.points, &out.events, &out.overlap]
+            .into_iter()
+            .chain(out.plots.iter())
+        {
+            report::check_writable(p, r.force)?;
+        }
     }
     let stop = crate::session::stop_flag();
     let t0 = std::time::Instant::now();
@@ -270,12 +300,13 @@ pub fn run(r: &Request) -> Result<(), Failure> {
         }
     };
     let Done {
-        c,
+        mut c,
         backend,
         wall_s: wall,
     } = follow_all(
         &cfg,
         r.shard,
+        Some((r.output, r.resume)),
         r.backend,
         r.adapter,
         r.knobs,
@@ -303,6 +334,9 @@ pub fn run(r: &Request) -> Result<(), Failure> {
             .as_bytes(),
     )
     .map_err(Failure::Run)?;
+    if let Some(ck) = c.checkpoint.take() {
+        ck.finish();
+    }
     let compare = match r.compare {
         Some(p) => {
             let rows = compare_rows(p, &c).map_err(Failure::Run)?;
@@ -342,8 +376,13 @@ pub fn run(r: &Request) -> Result<(), Failure> {
     }
     let events: usize = c.out.branches.iter().map(|b| b.events.len()).sum();
     let points: usize = c.out.branches.iter().map(|b| b.points.len()).sum();
+    let resumed = if c.resumed > 0 {
+        format!(" ({} of them from the checkpoint)", c.resumed)
+    } else {
+        String::new()
+    };
     eprintln!(
-        "{} families, {} branches ({points} points, {events} events, {} overlap intervals) on {backend} in {wall:.2} s ({} rounds, {} map evaluations) -> {}, {}, {}",
+        "{} families{resumed}, {} branches ({points} points, {events} events, {} overlap intervals) on {backend} in {wall:.2} s ({} rounds, {} map evaluations) -> {}, {}, {}",
         c.families.len(),
         c.out.branches.len(),
         c.overlaps.len(),

@@ -159,9 +159,12 @@ pub enum Command {
         /// A sweep's CSV of the same families: its rows on the ODTE plot, and how many of its periodic rows lie on a stable branch
         #[arg(long)]
         compare: Option<PathBuf>,
-        /// Follow only slice I of N (1-based) of the families, e.g. 3/8
+        /// Follow only slice I of N (1-based) of the families, e.g. 3/8; join with `merge`
         #[arg(long, value_parser = parse_shard)]
         shard: Option<(usize, usize)>,
+        /// Go on from the checkpoint an interrupted run left beside the output (its finished families are not followed again)
+        #[arg(long)]
+        resume: bool,
     },
     /// One periodic orbit refined by shooting from a guess (stable or not), printed with its Floquet multipliers; its one-period trace as CSV and, with --plot, the phase plane
     Orbit {
@@ -702,6 +705,7 @@ pub fn run(cli: Cli) -> i32 {
             force,
             compare,
             shard,
+            resume,
         } => crate::branches_command::run(&crate::branches_command::Request {
             config,
             output,
@@ -712,6 +716,7 @@ pub fn run(cli: Cli) -> i32 {
             force: *force,
             compare: compare.as_deref(),
             shard: *shard,
+            resume: *resume,
         }),
         Command::Orbit {
             config,

@@ -46,7 +46,7 @@ fn config(range: (f64, f64), starts: u32) -> Config {
 fn run(cfg: &Config, on_gpu: bool) -> Computed {
     let kernels = on_gpu.then(|| Kernels::new(gpu(), cfg.sim.precision).expect("kernels"));
     let g = kernels.as_ref().map(|k| (gpu(), k));
-    compute(cfg, None, g, &|| false, &|_, _| {}).expect("branches")
+    compute(cfg, None, g, None, &|| false, &|_, _| {}).expect("branches")
 }
 
 fn events(c: &Computed, kind: Kind) -> Vec<(u32, f64, [[f64; 2]; 2], String)> {
@@ -147,6 +147,7 @@ fn the_doubling_on_the_rk45_map_is_the_rk4_maps() {
         &mut eval,
         &|| false,
         &|_, _| {},
+        &mut |_, _| Ok(()),
     )
     .expect("rk45 branch");
     let at45 = out
@@ -369,4 +370,150 @@ fn the_command_writes_its_tables_and_plots() {
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
+}
+
+/// Three MWF families whose branches end in different rounds (the first
+/// finished family is in the checkpoint while the others still run).
+const THREE: &str = "model = \"MWF\"\n[simulation]\ndiscard = 20000\naverage = 4000\nsubsteps = 4\n\
+     contact_profile = \"exact\"\nstepping = \"mesh-locked\"\ncontact_events = \"located\"\nprecision = \"f64\"\n\
+     [branches]\nspeed_rpm = { from = 1200.0, to = 1400.0 }\nmax_period = 2\nviscosity = [0.25, 0.3, 0.35]\n";
+
+fn tables(c: &Computed) -> (String, String, String) {
+    let extra =
+        gearlube_gpu::schedule::extra_columns(&c_cfg().branches.as_ref().expect("branches").axes);
+    gearlube_gpu::branches::tables::render(&c.out, &c.overlaps, &c.families, &extra)
+}
+
+fn c_cfg() -> Config {
+    parse_str(THREE, "three.toml").expect("config")
+}
+
+/// A run stopped once a family is finished, resumed from its checkpoint,
+/// follows only the other families and writes the tables of a run never
+/// stopped, byte for byte.
+#[test]
+fn a_resumed_run_writes_the_tables_of_one_never_stopped() {
+    use gearlube_gpu::branches::run::Keep;
+    let cfg = c_cfg();
+    let whole = compute(&cfg, None, None, None, &|| false, &|_, _| {}).expect("whole");
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("b.csv");
+    let ck = d.path().join("b.checkpoint");
+    let families_in = || {
+        std::fs::read_to_string(&ck)
+            .map(|t| t.lines().count().saturating_sub(1))
+            .unwrap_or(0)
+    };
+    let keep = |resume| Keep {
+        output: &out,
+        resume,
+        backend: "cpu",
+    };
+    let stopped = compute(
+        &cfg,
+        None,
+        None,
+        Some(keep(false)),
+        &|| families_in() >= 1,
+        &|_, _| {},
+    );
+    let e = stopped.err().expect("stopped");
+    assert!(
+        e.downcast_ref::<gearlube_gpu::stop::Interrupted>()
+            .is_some(),
+        "{e}"
+    );
+    let kept = families_in();
+    assert!((1..3).contains(&kept), "{kept} of 3 families kept");
+    let resumed =
+        compute(&cfg, None, None, Some(keep(true)), &|| false, &|_, _| {}).expect("resumed");
+    assert_eq!(resumed.resumed, kept);
+    // the kept families are not followed again
+    assert!(
+        resumed.out.asks < whole.out.asks,
+        "{} of {}",
+        resumed.out.asks,
+        whole.out.asks
+    );
+    let (a, b) = (tables(&whole), tables(&resumed));
+    assert_eq!(a.0, b.0, "points");
+    assert_eq!(a.1, b.1, "events");
+    assert_eq!(a.2, b.2, "overlap");
+    assert!(a.0.lines().count() > 30);
+    // a checkpoint of another config is refused, naming why
+    let other = parse_str(&THREE.replace("0.35]", "0.4]"), "three.toml").unwrap();
+    let e = compute(&other, None, None, Some(keep(true)), &|| false, &|_, _| {})
+        .err()
+        .expect("refused");
+    assert!(e.to_string().contains("different config"), "{e}");
+}
+
+/// On the command line: shards merged are the whole run's tables; an
+/// interrupted run's checkpoint is neither overwritten nor ignored.
+#[test]
+fn branch_shards_merge_into_the_whole_runs_tables() {
+    let d = tempfile::tempdir().unwrap();
+    let c = write(d.path(), "three.toml", THREE);
+    let run = |out: &str, extra: &[&str]| {
+        bin()
+            .args(["branches"])
+            .arg(&c)
+            .arg("-o")
+            .arg(d.path().join(out))
+            .args(["--backend", "cpu"])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    assert!(run("whole.csv", &[]).status.success());
+    assert!(run("s2.csv", &["--shard", "2/2"]).status.success());
+    assert!(run("s1.csv", &["--shard", "1/2"]).status.success());
+    let o = bin()
+        .args(["merge"])
+        .arg(d.path().join("s2.csv"))
+        .arg(d.path().join("s1.csv"))
+        .arg("-o")
+        .arg(d.path().join("m.csv"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for k in [".csv", "_events.csv", "_overlap.csv"] {
+        let r = |n: &str| std::fs::read_to_string(d.path().join(format!("{n}{k}"))).unwrap();
+        assert_eq!(r("whole"), r("m"), "{k}");
+    }
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.path().join("m.manifest.json")).unwrap())
+            .unwrap();
+    assert_eq!(m["families"], 3);
+    assert!(m["shard"].is_null());
+    // one shard missing
+    let o = bin()
+        .args(["merge"])
+        .arg(d.path().join("s2.csv"))
+        .arg("-o")
+        .arg(d.path().join("m2.csv"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("shard 1 of 2 missing"));
+    // a checkpoint in the way: refused without --resume or --force
+    std::fs::write(d.path().join("x.checkpoint"), "{}\n").unwrap();
+    let o = run("x.csv", &[]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--resume to continue it"));
+    // --resume of a checkpoint no run of this gearlube-gpu wrote
+    let o = run("x.csv", &["--resume"]);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    // --force starts over, and a finished run leaves no checkpoint
+    assert!(run("x.csv", &["--force"]).status.success());
+    assert!(!d.path().join("x.checkpoint").exists());
+    assert_eq!(
+        std::fs::read_to_string(d.path().join("x.csv")).unwrap(),
+        std::fs::read_to_string(d.path().join("whole.csv")).unwrap()
+    );
 }

@@ -228,3 +228,17 @@ fn grid_sweep_and_basins_stop_on_a_signal() {
         LONG,
     );
 }
+
+#[test]
+fn branches_stops_on_a_signal() {
+    // the starts' window is the long one; the stop keeps the checkpoint
+    let cfg = format!(
+        "{}stepping = \"mesh-locked\"\nprecision = \"f64\"\n[branches]\nspeed_rpm = {{ from = 2000.0, to = 3000.0 }}\n",
+        LONG.replace("200000000", "30000000")
+    );
+    stops(&["branches", "--backend", "cpu"], &cfg);
+    stops(
+        &["branches", "--backend", "gpu"],
+        &cfg.replace("30000000", "200000000"),
+    );
+}

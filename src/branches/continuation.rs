@@ -65,6 +65,19 @@ impl Kind {
             Kind::End => "end",
         }
     }
+
+    /// The inverse of `name`.
+    pub fn from_name(s: &str) -> Option<Kind> {
+        [
+            Kind::Fold,
+            Kind::PeriodDoubling,
+            Kind::NeimarkSacker,
+            Kind::Grazing,
+            Kind::End,
+        ]
+        .into_iter()
+        .find(|k| k.name() == s)
+    }
 }
 
 /// A point of a branch: the fixed point, its speed, its map's Jacobian

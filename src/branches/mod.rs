@@ -9,6 +9,7 @@
 //! All branches of all families ask the map in the same rounds, so a run
 //! of a hundred families costs about the rounds of one on a GPU.
 
+pub mod checkpoint;
 pub mod continuation;
 pub mod map;
 pub mod plots;
@@ -78,7 +79,16 @@ struct Live {
 
 /// Follows every seed's branch and the branches switched from them, all in
 /// the same rounds. `stop()` true ends it with `stop::Interrupted`;
-/// `progress(rounds, points so far)` after each round.
+/// `progress(rounds, points so far)` after each round; `finished(family,
+/// its branches)` once a family has none left to follow (a checkpoint's
+/// line), its branches as the outcome holds them.
+///
+/// What a family's branches are depends on that family alone (each lane
+/// of a round is integrated by itself, a branch's steps are its own), so
+/// its branches carry ids of their own, in the order they were made in
+/// it: a family's tables are the same in a run of it alone, in any shard,
+/// and in a resumed run.
+#[allow(clippy::too_many_arguments)]
 pub fn follow(
     families: &[Family],
     seeds: &[Seed],
@@ -87,6 +97,7 @@ pub fn follow(
     eval: &mut dyn MapEval,
     stop: &(dyn Fn() -> bool + Sync),
     progress: &dyn Fn(u32, usize),
+    finished: &mut dyn FnMut(usize, &[BranchOut]) -> Result<()>,
 ) -> Result<Outcome> {
     let mut live: Vec<Live> = seeds
         .iter()
@@ -104,6 +115,9 @@ pub fn follow(
     let mut next_id = seeds.len();
     let mut done: Vec<BranchOut> = vec![];
     let mut out = Outcome::default();
+    // per family, its branches once it has none left to follow
+    let mut whole: Vec<Option<Vec<BranchOut>>> = vec![None; families.len()];
+    hand_over(&mut whole, &mut done, &live, families, finished)?;
     while !live.is_empty() && out.rounds < MAX_ROUNDS {
         if stop() {
             return Err(crate::stop::Interrupted.into());
@@ -166,9 +180,9 @@ pub fn follow(
             next_id += 1;
             live.push(s);
         }
-        let (finished, running): (Vec<Live>, Vec<Live>) = live.into_iter().partition(|l| l.b.done);
+        let (ended, running): (Vec<Live>, Vec<Live>) = live.into_iter().partition(|l| l.b.done);
         live = running;
-        for l in finished {
+        for l in ended {
             done.push(BranchOut {
                 id: l.id,
                 parent: l.parent,
@@ -178,11 +192,18 @@ pub fn follow(
                 events: l.b.events,
             });
         }
-        let points: usize = done.iter().map(|b| b.points.len()).sum::<usize>()
+        hand_over(&mut whole, &mut done, &live, families, finished)?;
+        let points: usize = whole
+            .iter()
+            .flatten()
+            .flatten()
+            .chain(done.iter())
+            .map(|b| b.points.len())
+            .sum::<usize>()
             + live.iter().map(|l| l.b.points.len()).sum::<usize>();
         progress(out.rounds, points);
     }
-    for l in live {
+    for l in live.drain(..) {
         let mut b = l.b;
         b.finish(format!("{MAX_ROUNDS} rounds, the most a run takes"));
         done.push(BranchOut {
@@ -194,9 +215,48 @@ pub fn follow(
             events: b.events,
         });
     }
-    done.sort_by_key(|b| b.id);
-    out.branches = dedup(done, families);
+    hand_over(&mut whole, &mut done, &live, families, finished)?;
+    out.branches = whole.into_iter().flatten().flatten().collect();
     Ok(out)
+}
+
+/// Every family with no branch left to follow and not yet handed over:
+/// its branches out of `done`, deduplicated, numbered in the family, given
+/// to `finished` and kept in `whole`.
+fn hand_over(
+    whole: &mut [Option<Vec<BranchOut>>],
+    done: &mut Vec<BranchOut>,
+    live: &[Live],
+    families: &[Family],
+    finished: &mut dyn FnMut(usize, &[BranchOut]) -> Result<()>,
+) -> Result<()> {
+    for (f, slot) in whole.iter_mut().enumerate() {
+        if slot.is_some() || live.iter().any(|l| l.b.family == f) {
+            continue;
+        }
+        let (mine, rest): (Vec<BranchOut>, Vec<BranchOut>) = std::mem::take(done)
+            .into_iter()
+            .partition(|b| b.family == f);
+        *done = rest;
+        let bs = renumber(dedup(mine, families));
+        finished(f, &bs)?;
+        *slot = Some(bs);
+    }
+    Ok(())
+}
+
+/// One family's branches, in the order they were made, numbered 0, 1, …
+/// in it (their parents too).
+fn renumber(mut bs: Vec<BranchOut>) -> Vec<BranchOut> {
+    bs.sort_by_key(|b| b.id);
+    let old: Vec<usize> = bs.iter().map(|b| b.id).collect();
+    for (i, b) in bs.iter_mut().enumerate() {
+        b.id = i;
+        // a parent is made before its children, and dedup drops a
+        // dropped branch's children with it: it is always found
+        b.parent = b.parent.and_then(|p| old.iter().position(|&o| o == p));
+    }
+    bs
 }
 
 /// A branch started at one end of the range that another reached (followed

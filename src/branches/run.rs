@@ -3,17 +3,21 @@
 //! on the engine's map (GPU or CPU path), and the stable points' metrics
 //! over the config's window. Nothing here prints or writes.
 
+use super::checkpoint::{FamilyCheckpoint, Saved};
 use super::continuation::Control;
 use super::map::EngineMap;
-use super::{Family, Outcome, Overlap, Seed, follow, overlaps};
+use super::{BranchOut, Family, Outcome, Overlap, Seed, follow, overlaps};
 use crate::config::{Config, ConfigError, Precision, Simulation};
 use crate::engine::{Kernels, integrate};
 use crate::gpu::Gpu;
 use crate::observe::{Diagnostics, poincare};
+use crate::report::checkpoint::Identity;
 use crate::schedule::{Lane, branch_families, starts};
 use crate::solver::Start;
 use crate::stepping::{ContactEvents, Stepping};
 use anyhow::Result;
+use std::collections::BTreeMap;
+use std::path::Path;
 
 /// A fixed point's residual the corrector converges to (m, the rate over
 /// ω_n): f64 maps (`orbit::Newton`'s).
@@ -58,14 +62,29 @@ pub fn check_config(cfg: &Config, on_gpu: bool) -> Result<(), ConfigError> {
     Ok(())
 }
 
-/// A computed run: its families, what was followed, the overlaps, and
-/// the warnings of its integrations.
+/// A computed run: its families, what was followed, the overlaps, the
+/// warnings of its integrations, and its checkpoint (to be finished once
+/// the tables are written).
 pub struct Computed {
     pub families: Vec<Family>,
     pub out: Outcome,
     pub overlaps: Vec<Overlap>,
     pub warnings: Vec<String>,
     pub no_start: NoStart,
+    /// the first family's index in the whole run (a shard's offset)
+    pub first: usize,
+    /// families read back from the checkpoint, not followed again
+    pub resumed: usize,
+    pub checkpoint: Option<FamilyCheckpoint>,
+}
+
+/// Where a run keeps its finished families: the checkpoint beside
+/// `output`, new or (`resume`) read back; `backend` "gpu" or "cpu".
+#[derive(Clone, Copy, Debug)]
+pub struct Keep<'a> {
+    pub output: &'a Path,
+    pub resume: bool,
+    pub backend: &'static str,
 }
 
 /// Families that had no periodic attractor at an end: (family, rpm).
@@ -146,12 +165,14 @@ fn end_seeds(
 
 /// Follows every family's branches (with `shard` (I, N) the I-th of N
 /// blocks of them) on the engine (`gpu`: the GPU and its kernels, else the
-/// CPU path). `progress(rounds, points)` after each
-/// round; `stop()` true ends it with `stop::Interrupted`.
+/// CPU path), with `keep` each finished family in the checkpoint (and
+/// those of a resumed one not followed again). `progress(rounds, points)`
+/// after each round; `stop()` true ends it with `stop::Interrupted`.
 pub fn compute(
     cfg: &Config,
     shard: Option<(usize, usize)>,
     gpu: Option<(&Gpu, &Kernels)>,
+    keep: Option<Keep>,
     stop: &(dyn Fn() -> bool + Sync),
     progress: &dyn Fn(u32, usize),
 ) -> Result<Computed> {
@@ -166,8 +187,38 @@ pub fn compute(
         .iter()
         .map(|lane| Family { lane: lane.clone() })
         .collect();
+    let (mut checkpoint, restored) = match keep {
+        Some(k) => {
+            let id = Identity {
+                config_hash: crate::job::config_hash(cfg, "branches"),
+                lanes: families.len(),
+                shard,
+                backend: k.backend,
+                precision: "f64",
+            };
+            if k.resume {
+                let (c, done) = FamilyCheckpoint::resume(k.output, &id)?;
+                (Some(c), done)
+            } else {
+                (
+                    Some(FamilyCheckpoint::create(k.output, &id)?),
+                    BTreeMap::new(),
+                )
+            }
+        }
+        None => (None, BTreeMap::new()),
+    };
+    // the families still to follow, by their index in `families`
+    let todo: Vec<usize> = (0..families.len())
+        .filter(|f| !restored.contains_key(f))
+        .collect();
+    let sub: Vec<Family> = todo.iter().map(|&f| families[f].clone()).collect();
     let mut warnings = vec![];
-    let (seeds, no_start) = end_seeds(cfg, &families, gpu, stop, &mut warnings)?;
+    let (seeds, sub_no_start) = if sub.is_empty() {
+        (vec![], vec![])
+    } else {
+        end_seeds(cfg, &sub, gpu, stop, &mut warnings)?
+    };
     let ctl = |_: &Family| Control {
         h_min: br.step_rpm[0] / 100.0,
         h_max: br.step_rpm[1] / 100.0,
@@ -188,15 +239,70 @@ pub fn compute(
         bucket: if gpu.is_some() { 0.0 } else { 1.25 },
         tol: TOL,
     };
-    let mut out = follow(
-        &families,
+    let ends = |f: usize| -> Vec<f64> {
+        sub_no_start
+            .iter()
+            .filter(|(g, _)| *g == f)
+            .map(|&(_, rpm)| rpm)
+            .collect()
+    };
+    let mut finished = |f: usize, bs: &[BranchOut]| -> Result<()> {
+        if let Some(ck) = checkpoint.as_mut() {
+            let branches = bs
+                .iter()
+                .map(|b| BranchOut {
+                    family: todo[f],
+                    ..b.clone()
+                })
+                .collect();
+            ck.append(
+                todo[f],
+                &Saved {
+                    branches,
+                    no_start: ends(f),
+                },
+            )?;
+        }
+        Ok(())
+    };
+    let followed = follow(
+        &sub,
         &seeds,
         &ctl,
         br.max_period,
         &mut eval,
         stop,
         progress,
+        &mut finished,
     )?;
+    // the restored and the followed families, in family order
+    let mut out = Outcome {
+        branches: vec![],
+        rounds: followed.rounds,
+        asks: followed.asks,
+    };
+    let mut no_start = vec![];
+    let mut followed_by: Vec<Vec<BranchOut>> = vec![vec![]; sub.len()];
+    for b in followed.branches {
+        let f = b.family;
+        followed_by[f].push(BranchOut {
+            family: todo[f],
+            ..b
+        });
+    }
+    for f in 0..families.len() {
+        match restored.get(&f) {
+            Some(s) => {
+                out.branches.extend(s.branches.iter().cloned());
+                no_start.extend(s.no_start.iter().map(|&rpm| (f, rpm)));
+            }
+            None => {
+                let k = todo.iter().position(|&t| t == f).expect("to follow");
+                out.branches.append(&mut followed_by[k]);
+                no_start.extend(ends(k).into_iter().map(|rpm| (f, rpm)));
+            }
+        }
+    }
     stable_metrics(cfg, &families, &mut out, gpu, stop)?;
     let ov = overlaps(&out, families.len());
     Ok(Computed {
@@ -205,6 +311,9 @@ pub fn compute(
         overlaps: ov,
         warnings,
         no_start,
+        first: lo,
+        resumed: restored.len(),
+        checkpoint,
     })
 }
 

@@ -112,6 +112,7 @@ fn a_fold_and_the_doublings_of_the_henon_map_are_located() {
         &mut Henon,
         &|| false,
         &|_, _| {},
+        &mut |_, _| Ok(()),
     )
     .expect("follows");
     let events: Vec<(usize, u32, Kind, f64)> = out

@@ -262,7 +262,7 @@ pub struct Identity {
 }
 
 impl Identity {
-    fn header(&self) -> Value {
+    pub fn header(&self) -> Value {
         json!({
             "gearlube_checkpoint": VERSION,
             "config_hash": format!("{:016x}", self.config_hash),
@@ -295,7 +295,7 @@ fn refuse(path: &Path, what: &[String]) -> anyhow::Error {
 /// Every way the checkpoint's header differs from `id`, named as the
 /// command line names it (all of them: a user who fixes one learns of the
 /// others now, not on the next try).
-fn mismatch(head: &Value, id: &Identity, path: &Path) -> Option<anyhow::Error> {
+pub fn mismatch(head: &Value, id: &Identity, path: &Path) -> Option<anyhow::Error> {
     let want = id.header();
     if head["gearlube_checkpoint"] != want["gearlube_checkpoint"] {
         // the other fields mean nothing in another format
