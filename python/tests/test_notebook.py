@@ -14,5 +14,6 @@ def test_the_notebook_runs():
                    resources={"metadata": {"path": str(ROOT / "examples")}}).execute()
     outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
     assert not [o for o in outputs if o.get("output_type") == "error"]
-    # the three figures were drawn
-    assert sum("image/png" in o.get("data", {}) for o in outputs) == 3
+    # the four figures were drawn (the map, the sweep, the traces, the
+    # bifurcation set)
+    assert sum("image/png" in o.get("data", {}) for o in outputs) == 4
