@@ -517,3 +517,57 @@ fn branch_shards_merge_into_the_whole_runs_tables() {
         std::fs::read_to_string(d.path().join("whole.csv")).unwrap()
     );
 }
+
+/// Wherever a test function changes sign between two consecutive points
+/// of a branch (det(J − I): a fold, det(J + I): a doubling, the contact
+/// regions' count: a grazing), an event of that kind, or a grazing (where
+/// the multipliers may jump), is located between them. The superharmonic
+/// of MWF at low viscosity, where a smooth fold lies 0.005 rpm from a
+/// grazing and the grazing's location once stepped over it.
+#[test]
+fn no_test_function_changes_sign_between_points_without_an_event() {
+    let cfg = parse_str(
+        "model = \"MWF\"\n[simulation]\ndiscard = 20000\naverage = 4000\nsubsteps = 4\n\
+         contact_profile = \"exact\"\nstepping = \"mesh-locked\"\ncontact_events = \"located\"\nprecision = \"f64\"\n\
+         [branches]\nspeed_rpm = { from = 1800.0, to = 2100.0 }\nmax_period = 2\nviscosity = [0.02, 0.05]\n",
+        "superharmonic.toml",
+    )
+    .unwrap();
+    let c = compute(&cfg, None, None, None, &|| false, &|_, _| {}).expect("branches");
+    let mut pairs = 0;
+    for b in &c.out.branches {
+        for w in b.points.windows(2) {
+            let (p, q) = (&w[0], &w[1]);
+            let (tp, tq) = (
+                gearlube_gpu::branches::continuation::tests(p.jacobian, p.multipliers),
+                gearlube_gpu::branches::continuation::tests(q.jacobian, q.multipliers),
+            );
+            let between = |k: Kind| {
+                b.events.iter().any(|e| {
+                    (e.kind == k || e.kind == Kind::Grazing)
+                        && e.at.s >= p.s.min(q.s) - 1e-9
+                        && e.at.s <= p.s.max(q.s) + 1e-9
+                })
+            };
+            for (i, k) in [(0, Kind::Fold), (1, Kind::PeriodDoubling)] {
+                if (tp[i] > 0.0) != (tq[i] > 0.0) {
+                    pairs += 1;
+                    assert!(
+                        between(k),
+                        "family {} branch {}: {k:?} test changes sign between {} and {} rpm, no event there",
+                        b.family,
+                        b.id,
+                        p.rpm,
+                        q.rpm
+                    );
+                }
+            }
+            if p.changes != q.changes {
+                pairs += 1;
+                assert!(between(Kind::Grazing), "a grazing between {} and {} rpm", p.rpm, q.rpm);
+            }
+        }
+    }
+    // the folds of both families, and their grazings
+    assert!(pairs >= 4, "{pairs}");
+}

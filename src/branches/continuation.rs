@@ -561,6 +561,19 @@ impl Branch {
                 };
                 let v = self.test_of(kind, &m);
                 let near = (v > 0.0) == (lo.1 > 0.0);
+                if near && let Some(k2) = self.crossed(&prev, &m) {
+                    // another event lies between the last point and m,
+                    // before this one: located first, from m the step
+                    // goes on and meets this one again
+                    self.goal = Goal::Locate {
+                        kind: k2,
+                        lo: (0.0, self.test_of(k2, &prev)),
+                        hi: (s_rel, self.test_of(k2, &m)),
+                        far: Box::new(m),
+                        side: 0,
+                    };
+                    return self.locate_next();
+                }
                 let (lo, hi, side) = if near {
                     // the event lies beyond m: m is the branch's, the
                     // bracket now from it
