@@ -564,10 +564,54 @@ fn no_test_function_changes_sign_between_points_without_an_event() {
             }
             if p.changes != q.changes {
                 pairs += 1;
-                assert!(between(Kind::Grazing), "a grazing between {} and {} rpm", p.rpm, q.rpm);
+                assert!(
+                    between(Kind::Grazing),
+                    "a grazing between {} and {} rpm",
+                    p.rpm,
+                    q.rpm
+                );
             }
         }
     }
     // the folds of both families, and their grazings
     assert!(pairs >= 4, "{pairs}");
+}
+
+/// The jump-up of MWF at 0.25 Pa s: the in-contact branch ends where its
+/// orbit first touches separation (3837.05 rpm); the fold test jumps
+/// through 0 there (the multipliers jump, 0.21 -> 3.4), which is a grazing,
+/// not a fold: every event called a fold or a doubling has a multiplier
+/// within 1e-3 of +1 or -1, and the grazing's orbit touches the flank to
+/// 1e-9 m.
+#[test]
+fn a_test_that_jumps_at_a_grazing_is_no_fold() {
+    let cfg = parse_str(
+        "model = \"MWF\"\n[simulation]\ndiscard = 100000\naverage = 20000\nsubsteps = 4\n\
+         contact_profile = \"exact\"\nstepping = \"mesh-locked\"\ncontact_events = \"located\"\nprecision = \"f64\"\n\
+         [branches]\nspeed_rpm = { from = 3500.0, to = 4300.0 }\nmax_period = 2\n",
+        "jump_up.toml",
+    )
+    .unwrap();
+    let c = compute(&cfg, None, None, None, &|| false, &|_, _| {}).expect("branches");
+    for (_, rpm, m, detail) in events(&c, Kind::Fold) {
+        assert!(near(m, 1.0) <= 1e-3, "a fold at {rpm} rpm: {m:?} {detail}");
+    }
+    for (_, rpm, m, detail) in events(&c, Kind::PeriodDoubling) {
+        assert!(
+            near(m, -1.0) <= 1e-3,
+            "a doubling at {rpm} rpm: {m:?} {detail}"
+        );
+    }
+    let g: Vec<_> = c
+        .out
+        .branches
+        .iter()
+        .flat_map(|b| b.events.iter())
+        .filter(|e| e.kind == Kind::Grazing && (e.at.rpm - 3837.05).abs() < 0.5)
+        .collect();
+    assert!(!g.is_empty(), "the jump-up's grazing");
+    assert!(
+        g.iter()
+            .all(|e| e.at.graze_gap.abs() <= 1e-9 && e.detail.contains("at grazing"))
+    );
 }

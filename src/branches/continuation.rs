@@ -233,7 +233,23 @@ enum Goal {
     },
     /// the branch's end at the range's edge (speed fixed there)
     Edge { rpm: f64 },
+    /// past a corner (`CORNER_TRIES`): a step from the last point along
+    /// its tangent, or with the tangent's speed reversed
+    Corner { reflect: bool },
 }
+
+/// The restarts tried where the corrector fails at the minimum step: (the
+/// tangent's speed reversed, the step in minimum steps). A branch through
+/// a grazing has a corner there (the map is only piecewise smooth: MODEL.md
+/// §12), and at a fold at grazing the speed turns at it: no step along the
+/// incoming tangent converges however small, one past the corner does.
+const CORNER_TRIES: [(bool, f64); 5] = [
+    (false, 8.0),
+    (true, 8.0),
+    (false, 64.0),
+    (true, 64.0),
+    (true, 512.0),
+];
 
 /// A branch being followed.
 #[derive(Clone, Debug)]
@@ -261,6 +277,8 @@ pub struct Branch {
     /// switched at a doubling: its first point is the bifurcation (a
     /// multiplier of P_2N at +1), not a change along it
     switched: bool,
+    /// restarts past a corner tried from the last point
+    corner: usize,
 }
 
 impl Branch {
@@ -294,6 +312,7 @@ impl Branch {
             last_residual: f64::INFINITY,
             t0,
             switched: false,
+            corner: 0,
         }
     }
 
@@ -378,14 +397,29 @@ impl Branch {
         self.last_residual = f64::INFINITY;
     }
 
-    /// The step failed: halved and predicted again, or the branch ends.
+    /// The step failed: halved and predicted again; below the minimum
+    /// step a restart past a corner; the branch ends when none converges.
     fn retry(&mut self) {
         self.h *= 0.5;
         if self.h < self.ctl.h_min {
-            self.finish(format!(
-                "the corrector failed at the minimum step ({:e} in z)",
-                self.ctl.h_min
-            ));
+            let Some(&(reflect, mult)) = CORNER_TRIES.get(self.corner) else {
+                self.finish(format!(
+                    "the corrector failed at the minimum step ({:e} in z), and past a corner ({} restarts)",
+                    self.ctl.h_min,
+                    CORNER_TRIES.len()
+                ));
+                return;
+            };
+            self.corner += 1;
+            let from = self.points.last().expect("a point").clone();
+            let mut t = from.t;
+            if reflect {
+                t[2] = -t[2];
+            }
+            let n = norm(t);
+            let t = [t[0] / n, t[1] / n, t[2] / n];
+            self.predict(&Point { t, ..from }, mult * self.ctl.h_min);
+            self.goal = Goal::Corner { reflect };
             return;
         }
         let from = self.points.last().expect("a point").clone();
@@ -403,7 +437,7 @@ impl Branch {
             match self.goal {
                 Goal::Start => self.finish("the start's window diverged".into()),
                 Goal::Locate { .. } | Goal::Edge { .. } => self.give_up_locating(),
-                Goal::Step => self.retry(),
+                Goal::Step | Goal::Corner { .. } => self.retry(),
             }
             return;
         };
@@ -460,15 +494,18 @@ impl Branch {
                     None => self.finish(format!("the range's edge, {rpm} rpm (not reached)")),
                 }
             }
-            Goal::Step | Goal::Locate { .. } => {
+            Goal::Step | Goal::Locate { .. } | Goal::Corner { .. } => {
                 if converged {
-                    return self.converged(a);
+                    return match self.goal {
+                        Goal::Corner { reflect } => self.past_corner(a, reflect),
+                        _ => self.converged(a),
+                    };
                 }
                 self.iter += 1;
                 if self.iter > self.ctl.max_newton || !(a.residual < 4.0 * self.last_residual) {
                     return match self.goal {
-                        Goal::Step => self.retry(),
-                        _ => self.give_up_locating(),
+                        Goal::Locate { .. } => self.give_up_locating(),
+                        _ => self.retry(),
                     };
                 }
                 self.last_residual = a.residual;
@@ -478,8 +515,8 @@ impl Branch {
                         self.z = axpy(self.z, 1.0, d);
                     }
                     None => match self.goal {
-                        Goal::Step => self.retry(),
-                        _ => self.give_up_locating(),
+                        Goal::Locate { .. } => self.give_up_locating(),
+                        _ => self.retry(),
                     },
                 }
             }
@@ -613,6 +650,49 @@ impl Branch {
         }
     }
 
+    /// A restart past a corner converged: kept where it is not back on
+    /// the incoming branch (its state moved along the incoming tangent's,
+    /// and its speed along it, or against it where the tangent's speed was
+    /// reversed), the corner a grazing event at the last point.
+    fn past_corner(&mut self, a: Answer, reflect: bool) {
+        let prev = self.points.last().expect("a point").clone();
+        let d = sub(self.z, scaled(prev.x, prev.rpm, &self.sc));
+        let ahead = d[0] * prev.t[0] + d[1] * prev.t[1] > 0.0;
+        let turned = d[2] * prev.t[2] < 0.0;
+        // the far side of a grazing has another sequence of contact
+        // regions; a restart with the last point's is the incoming branch
+        // found again (near a corner the last tangent is no guide to that)
+        if !ahead || turned != reflect || a.changes == prev.changes {
+            return self.retry();
+        }
+        let Some(p) = self.point(&a, self.t_pred, prev.s + norm(d)) else {
+            return self.retry();
+        };
+        let how = if reflect {
+            "a corner where the speed turns: the branch restarted on its far side"
+        } else {
+            "a corner: the branch restarted on its far side"
+        };
+        match self.events.last_mut() {
+            // the grazing located at the corner, now with its far side
+            Some(e) if e.kind == Kind::Grazing && (e.at.s - prev.s).abs() <= 1e-9 => {
+                if reflect && !e.detail.contains("fold at grazing") {
+                    e.detail += "; fold at grazing";
+                }
+                e.detail = format!("{} ({how})", e.detail);
+                e.stable_after = p.stable();
+            }
+            _ => {
+                let note = format!("({how})");
+                self.record(Kind::Grazing, &prev, &prev, &p, &note);
+            }
+        }
+        self.h = CORNER_TRIES[self.corner - 1].1 * self.ctl.h_min;
+        self.accept_point(p);
+        self.goal = Goal::Step;
+        self.take_step();
+    }
+
     /// The next trial of a location: the secant (Illinois) point of the
     /// bracket, bisection for the discrete signature.
     fn locate_next(&mut self) {
@@ -665,6 +745,7 @@ impl Branch {
     }
 
     fn accept_point(&mut self, p: Point) {
+        self.corner = 0;
         self.points.push(p);
     }
 
@@ -717,7 +798,27 @@ impl Branch {
         }
         let mut detail = String::new();
         let flip = (kind == Kind::PeriodDoubling).then(|| flip_vector(at.jacobian, &self.sc));
+        // a fold or doubling test that jumps through 0 rather than
+        // crossing it: the multipliers jump, at a grazing (MODEL.md §12),
+        // where no multiplier is at ±1
+        let target = if kind == Kind::Fold { 1.0 } else { -1.0 };
+        let jumped = matches!(kind, Kind::Fold | Kind::PeriodDoubling)
+            && (nearest(at, target) - target).abs() > JUMP;
+        let kind = if jumped { Kind::Grazing } else { kind };
+        if jumped {
+            let what = if target > 0.0 {
+                "fold"
+            } else {
+                "period doubling"
+            };
+            detail = format!(
+                "the {what} test jumps through 0 (the multiplier nearest {target:+} is {:.6}): the multipliers jump where the orbit touches a flank, the extremum nearest it {:.2e} m from it; {what} at grazing",
+                nearest(at, target),
+                at.graze_gap
+            );
+        }
         match kind {
+            _ if jumped => {}
             Kind::Fold => {
                 detail = format!("a real multiplier through +1 ({:.6})", nearest(at, 1.0));
             }
@@ -761,6 +862,11 @@ impl Branch {
         });
     }
 }
+
+/// How far from ±1 a located fold's or doubling's multiplier may be
+/// before the test is taken to have jumped (a smooth one is located to
+/// ~1e-6 of it).
+const JUMP: f64 = 1e-2;
 
 /// The real multiplier nearest `target`.
 fn nearest(p: &Point, target: f64) -> f64 {

@@ -150,7 +150,9 @@ pub fn follow(
                 }
             }
             for e in &l.b.events[l.seen..] {
-                if e.kind == Kind::PeriodDoubling
+                // a doubling, smooth or at grazing (a grazing event has a
+                // flip vector only where a doubling's test jumped there)
+                if matches!(e.kind, Kind::PeriodDoubling | Kind::Grazing)
                     && 2 * l.b.period <= max_period
                     && let Some(v) = e.flip
                 {
