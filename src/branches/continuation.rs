@@ -539,14 +539,24 @@ impl Branch {
         // reported where its bracket was left
         match self.goal.clone() {
             Goal::Locate { kind, far, .. } => {
+                // the event at the bracket's end nearer it: where the
+                // orbit comes nearer the flank (a grazing) or the test
+                // nearer 0
                 let before = self.points.last().expect("a point").clone();
-                self.record(
-                    kind,
-                    &before,
-                    &far,
-                    &far,
-                    "(located to its bracket only: the corrector failed inside it)",
+                let how_near = |p: &Point| match kind {
+                    Kind::Grazing => p.graze_gap.abs(),
+                    _ => self.test_of(kind, p).abs(),
+                };
+                let at = if how_near(&before) <= how_near(&far) {
+                    &before
+                } else {
+                    &far
+                };
+                let note = format!(
+                    "(located to its bracket only, {:.3e} rpm wide: the corrector failed inside it)",
+                    (far.rpm - before.rpm).abs()
                 );
+                self.record(kind, &before, at, &far, &note);
                 self.accept_point(*far);
             }
             Goal::Edge { rpm } => {
