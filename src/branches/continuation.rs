@@ -875,8 +875,8 @@ impl Branch {
 
 /// How far from ±1 a located fold's or doubling's multiplier may be
 /// before the test is taken to have jumped (a smooth one is located to
-/// ~1e-6 of it).
-const JUMP: f64 = 1e-2;
+/// ~1e-6 of it; the issue holds a fold's to 1e-3).
+const JUMP: f64 = 1e-3;
 
 /// The real multiplier nearest `target`.
 fn nearest(p: &Point, target: f64) -> f64 {
