@@ -242,6 +242,8 @@ pub fn basins(cfg: &mut Config, speed: f64, resolution: u32, r: &Run) -> Result<
 /// events, the overlap), the CLI's three CSVs.
 pub fn branches(cfg: &mut Config, r: &Run) -> Result<(Table, Frame, Frame), Failure> {
     let cfg = &*cfg;
+    // progress: the families whose branches are all followed
+    let families = crate::schedule::branch_families(cfg)?.len() as u64;
     let d = crate::branches_command::follow_all(
         cfg,
         None,
@@ -250,7 +252,7 @@ pub fn branches(cfg: &mut Config, r: &Run) -> Result<(Table, Frame, Frame), Fail
         r.adapter,
         r.knobs,
         r.hooks.stop,
-        &|_, _| {},
+        &|_, _, done| (r.hooks.progress)(done as u64, families),
         r.hooks.warn,
     )?;
     let extra = crate::schedule::extra_columns(&cfg.branches.as_ref().expect("checked").axes);

@@ -161,7 +161,7 @@ pub fn follow_all(
     adapter: Option<&str>,
     knobs: &crate::knobs::Knobs,
     stop: &(dyn Fn() -> bool + Sync),
-    progress: &dyn Fn(u32, usize),
+    progress: &dyn Fn(u32, usize, usize),
     warn: &dyn Fn(&str),
 ) -> Result<Done, Failure> {
     let fams = crate::schedule::branch_families(cfg)?;
@@ -267,7 +267,6 @@ pub fn manifest(
 
 pub fn run(r: &Request) -> Result<(), Failure> {
     let cfg = config::load(r.config)?;
-    crate::schedule::branch_families(&cfg)?;
     let out = outputs(r.output, r.plot);
     // as `grid`: an interrupted run's checkpoint is continued (--resume)
     // or replaced (--force), never overwritten by accident
@@ -289,11 +288,14 @@ pub fn run(r: &Request) -> Result<(), Failure> {
     let stop = crate::session::stop_flag();
     let t0 = std::time::Instant::now();
     let last = std::sync::Mutex::new(std::time::Instant::now());
-    let progress = |rounds: u32, points: usize| {
+    let total = crate::schedule::branch_families(&cfg)?.len();
+    let progress = |rounds: u32, points: usize, done: usize| {
         let mut l = last.lock().expect("no panic holds it");
         if l.elapsed().as_secs_f64() >= 10.0 {
             eprintln!(
-                "branches: round {rounds}, {points} points, {:.0} s",
+                "branches: round {rounds}, {points} points, {done} of {} families finished, {:.0} s",
+                r.shard
+                    .map_or(total, |(i, n)| i * total / n - (i - 1) * total / n),
                 t0.elapsed().as_secs_f64()
             );
             *l = std::time::Instant::now();

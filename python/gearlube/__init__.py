@@ -497,6 +497,7 @@ def branches(
     *,
     backend: str = "auto",
     adapter: Optional[str] = None,
+    progress: Progress = True,
     stop: Stop = None,
 ) -> Tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
     """Every periodic branch of each ``[branches]`` family followed in speed
@@ -504,7 +505,8 @@ def branches(
     branches``: folds, period doublings (switched onto up to
     ``max_period``), tori and grazings located on them. The config needs
     mesh-locked stepping, contact located and, on the GPU, f64. ``backend``,
-    ``adapter`` and ``stop`` as for ``grid``.
+    ``adapter``, ``progress`` and ``stop`` as for ``grid``; progress counts
+    the families whose branches are all followed.
 
     Returns
     -------
@@ -516,9 +518,9 @@ def branches(
         neimark-sacker, grazing, end); ``overlap``: per family the speed
         intervals where two or more stable orbits coexist.
     """
-    pts, evs, ovl, manifest, ws = _call(
-        _native.branches, config, *_source(config), backend, adapter, _stop(stop),
-        flags={"backend": backend},
+    pts, evs, ovl, manifest, ws = _running(
+        "branches", progress, stop, _native.branches, config, *_source(config), backend,
+        adapter, flags={"backend": backend},
     )
     _warn(ws)
     p, e, o = _frame(pts), _frame(evs), _frame(ovl)

@@ -93,6 +93,7 @@ def branches(
     *,
     backend: str = "auto",
     adapter: Optional[str] = None,
+    progress: Progress = True,
     stop: Stop = None,
 ) -> Tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]: ...
 def check(

@@ -449,7 +449,8 @@ type Three<'py> = (
 );
 
 #[pyfunction]
-#[pyo3(signature = (kind, source, label, backend_name, adapter, stop))]
+#[pyo3(signature = (kind, source, label, backend_name, adapter, progress, stop))]
+#[allow(clippy::too_many_arguments)]
 fn branches<'py>(
     py: Python<'py>,
     kind: &str,
@@ -457,6 +458,7 @@ fn branches<'py>(
     label: &str,
     backend_name: &str,
     adapter: Option<String>,
+    progress: Option<Bound<'py, PyAny>>,
     stop: Option<Bound<'py, PyAny>>,
 ) -> PyResult<Three<'py>> {
     let ((t, events, overlap), w) = run_on(
@@ -466,7 +468,7 @@ fn branches<'py>(
         label,
         backend_name,
         adapter,
-        None,
+        progress.as_ref(),
         stop.as_ref(),
         api::branches,
     )?;

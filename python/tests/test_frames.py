@@ -254,8 +254,11 @@ def test_branches_match_the_cli(cli, tmp_path):
     cfg.write_text(BRANCHES)
     out = tmp_path / "b.csv"
     run_cli(cli, "branches", str(cfg), "--backend", "cpu", "-o", str(out))
-    pts, evs, ovl = gearlube.branches(cfg, backend="cpu")
+    seen = []
+    pts, evs, ovl = gearlube.branches(cfg, backend="cpu", progress=lambda d, t: seen.append((d, t)))
     csv = read_cli_csv(out)
+    # progress: the families finished, of one
+    assert seen and seen[-1] == (1, 1) and all(t == 1 for _, t in seen)
     assert len(pts) == len(csv) > 10
     assert np.array_equal(pts["speed_rpm"].to_numpy(), csv["speed_rpm"].map(float).to_numpy())
     # the superharmonic's fold pair, a multiplier at +1 at each

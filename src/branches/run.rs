@@ -166,15 +166,16 @@ fn end_seeds(
 /// Follows every family's branches (with `shard` (I, N) the I-th of N
 /// blocks of them) on the engine (`gpu`: the GPU and its kernels, else the
 /// CPU path), with `keep` each finished family in the checkpoint (and
-/// those of a resumed one not followed again). `progress(rounds, points)`
-/// after each round; `stop()` true ends it with `stop::Interrupted`.
+/// those of a resumed one not followed again). `progress(rounds, points,
+/// families finished)` after each round (the families of the checkpoint
+/// among the finished); `stop()` true ends it with `stop::Interrupted`.
 pub fn compute(
     cfg: &Config,
     shard: Option<(usize, usize)>,
     gpu: Option<(&Gpu, &Kernels)>,
     keep: Option<Keep>,
     stop: &(dyn Fn() -> bool + Sync),
-    progress: &dyn Fn(u32, usize),
+    progress: &dyn Fn(u32, usize, usize),
 ) -> Result<Computed> {
     let br = cfg.branches.as_ref().expect("checked").clone();
     let all = branch_families(cfg)?;
@@ -246,7 +247,9 @@ pub fn compute(
             .map(|&(_, rpm)| rpm)
             .collect()
     };
+    let families_done = std::cell::Cell::new(restored.len());
     let mut finished = |f: usize, bs: &[BranchOut]| -> Result<()> {
+        families_done.set(families_done.get() + 1);
         if let Some(ck) = checkpoint.as_mut() {
             let branches = bs
                 .iter()
@@ -272,7 +275,7 @@ pub fn compute(
         br.max_period,
         &mut eval,
         stop,
-        progress,
+        &|rounds, points| progress(rounds, points, families_done.get()),
         &mut finished,
     )?;
     // the restored and the followed families, in family order
