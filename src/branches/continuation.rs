@@ -812,10 +812,22 @@ impl Branch {
         // crossing it: the multipliers jump, at a grazing (MODEL.md §12),
         // where no multiplier is at ±1
         let target = if kind == Kind::Fold { 1.0 } else { -1.0 };
-        let jumped = matches!(kind, Kind::Fold | Kind::PeriodDoubling)
-            && (nearest(at, target) - target).abs() > JUMP;
+        // a torus needs det J = 1, which no orbit touching a flank has
+        // (MODEL.md §12): one found is a jump of the test too
+        let torus = kind == Kind::NeimarkSacker;
+        let jumped = match kind {
+            Kind::Fold | Kind::PeriodDoubling => (nearest(at, target) - target).abs() > JUMP,
+            Kind::NeimarkSacker => (modulus(at.multipliers[0]) - 1.0).abs() > JUMP,
+            _ => false,
+        };
         let kind = if jumped { Kind::Grazing } else { kind };
-        if jumped {
+        if jumped && torus {
+            detail = format!(
+                "the torus test jumps through 0 (|mu| {:.6}): the multipliers jump where the orbit touches a flank, the extremum nearest it {:.2e} m from it",
+                modulus(at.multipliers[0]),
+                at.graze_gap
+            );
+        } else if jumped {
             let what = if target > 0.0 {
                 "fold"
             } else {
