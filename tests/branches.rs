@@ -637,3 +637,60 @@ fn a_test_that_jumps_at_a_grazing_is_no_fold() {
             .all(|e| e.at.graze_gap.abs() <= 1e-9 && e.detail.contains("at grazing"))
     );
 }
+
+/// MWF at 0.25 Pa s: the lower branch doubles at 2515.5 and again at
+/// 2103.2 rpm, and the period-2 orbit born at one dies at the other (a
+/// bubble). Past its far end every point of the period-1 branch is a fixed
+/// point of P_2 too: a switched branch that followed it would count the
+/// period-1 orbit twice and make an overlap of one orbit. It ends where it
+/// rejoins, and no point of a period-2N branch is a period-N orbit.
+#[test]
+fn a_period_doubling_bubble_ends_where_it_rejoins() {
+    let cfg = parse_str(
+        "model = \"MWF\"\n[simulation]\ndiscard = 100000\naverage = 20000\nsubsteps = 4\n\
+         contact_profile = \"exact\"\nstepping = \"mesh-locked\"\ncontact_events = \"located\"\nprecision = \"f64\"\n\
+         [branches]\nspeed_rpm = { from = 1000.0, to = 7000.0 }\n",
+        "bubble.toml",
+    )
+    .unwrap();
+    let c = compute(&cfg, None, None, None, &|| false, &|_, _, _| {}).expect("branches");
+    let sc = c.families[0].scales();
+    let mut rejoined = 0;
+    for b in c.out.branches.iter().filter(|b| b.parent.is_some()) {
+        let half = (b.period / 2) as usize;
+        for p in &b.points[1..] {
+            let y = p.orbit[half - 1];
+            let apart = ((y[0] - p.x[0]) / sc[0]).hypot((y[1] - p.x[1]) / sc[1]);
+            assert!(
+                apart >= 1e-4,
+                "branch {} (period {}) at {} rpm is a period-{half} orbit",
+                b.id,
+                b.period,
+                p.rpm
+            );
+        }
+        let end = b.events.last().expect("an end");
+        if end.detail.starts_with("rejoined") {
+            rejoined += 1;
+            // where a doubling of its parent is
+            let parent = c
+                .out
+                .branches
+                .iter()
+                .find(|q| Some(q.id) == b.parent && q.family == b.family)
+                .unwrap();
+            assert!(
+                parent
+                    .events
+                    .iter()
+                    .any(|e| e.kind == Kind::PeriodDoubling && (e.at.rpm - end.at.rpm).abs() < 1.0),
+                "rejoined at {} rpm, no doubling of its parent there",
+                end.at.rpm
+            );
+        }
+    }
+    assert!(rejoined >= 1);
+    // the overlap has at most three stable orbits anywhere (it had four
+    // with the period-1 orbit counted twice)
+    assert!(c.overlaps.iter().all(|o| o.orbits <= 3), "{:?}", c.overlaps);
+}

@@ -148,6 +148,9 @@ pub fn follow(
                         apart
                     ));
                 }
+            } else if l.parent.is_some() && l.b.points.len() > 2 && !l.b.done {
+                let f = &families[l.b.family];
+                rejoined(&mut l.b, f);
             }
             for e in &l.b.events[l.seen..] {
                 // a doubling, smooth or at grazing (a grazing event has a
@@ -220,6 +223,34 @@ pub fn follow(
     hand_over(&mut whole, &mut done, &live, families, finished)?;
     out.branches = whole.into_iter().flatten().flatten().collect();
     Ok(out)
+}
+
+/// A switched branch that has come back onto the period-N orbit it was
+/// switched from: the far end of a bubble of period doubling (the
+/// period-2N orbit is born at one doubling of the period-N branch and dies
+/// at another). Past it every fixed point of P_N is one of P_2N too, and
+/// the continuation would follow the period-N branch again as period 2N:
+/// a second stable orbit where there is one. The points on it are dropped
+/// and the branch ends at the last one off it.
+fn rejoined(b: &mut Branch, f: &Family) {
+    let half = (b.period / 2) as usize;
+    let sc = f.scales();
+    let on = |p: &Point| {
+        let y = p.orbit[half - 1];
+        ((y[0] - p.x[0]) / sc[0]).hypot((y[1] - p.x[1]) / sc[1]) < 1e-4
+    };
+    if !b.points.last().is_some_and(on) {
+        return;
+    }
+    while b.points.len() > 2 && b.points.last().is_some_and(on) {
+        b.points.pop();
+    }
+    let last = b.points.last().expect("two points").clone();
+    b.events.retain(|e| e.at.s <= last.s + 1e-12);
+    b.finish(format!(
+        "rejoined the period-{half} orbit near {:.3} rpm: the other end of a bubble of period doubling",
+        last.rpm
+    ));
 }
 
 /// Every family with no branch left to follow and not yet handed over:
