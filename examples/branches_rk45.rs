@@ -113,13 +113,29 @@ fn main() -> anyhow::Result<()> {
         out.rounds,
         t0.elapsed().as_secs_f64()
     );
+    let sc = fam[0].scales();
     for b in &out.branches {
+        // a switched branch: how near its points come to the orbit of
+        // half its period (P_N moving them less than 1e-4 µm ends it)
+        let apart = (b.parent.is_some() && b.period > 1).then(|| {
+            let half = (b.period / 2) as usize;
+            b.points[1..]
+                .iter()
+                .map(|p| {
+                    let y = p.orbit[half - 1];
+                    ((y[0] - p.x[0]) / sc[0]).hypot((y[1] - p.x[1]) / sc[1])
+                })
+                .fold(f64::INFINITY, f64::min)
+        });
         eprintln!(
-            "branch {} period {}: {} points, {}",
+            "branch {} period {}: {} points, {}{}",
             b.id,
             b.period,
             b.points.len(),
-            b.events.last().map_or("", |e| e.detail.as_str())
+            b.events.last().map_or("", |e| e.detail.as_str()),
+            apart.map_or(String::new(), |a| format!(
+                " (nearest its half period's orbit: {a:.1e} µm)"
+            ))
         );
     }
     // DIAG=lo,hi: both maps' points in [lo, hi] rpm with their orbit's
