@@ -17,7 +17,7 @@
 use super::BranchOut;
 use super::continuation::{Event, Kind, Point};
 use crate::observe::moments::Metrics;
-use crate::report::checkpoint::{Identity, mismatch, path_for};
+use crate::report::checkpoint::{Identity, path_for, read_body};
 use anyhow::{Context, Result, anyhow};
 use serde_json::{Value, json};
 use std::collections::BTreeMap;
@@ -218,18 +218,9 @@ impl FamilyCheckpoint {
     /// run is refused (`session::Refused`, naming what differs).
     pub fn resume(output: &Path, id: &Identity) -> Result<(Self, BTreeMap<usize, Saved>)> {
         let path = path_for(output);
-        let text = std::fs::read_to_string(&path)
-            .with_context(|| format!("--resume: cannot read the checkpoint {}", path.display()))?;
-        let mut lines = text.lines();
-        let head: Value = lines
-            .next()
-            .and_then(|l| serde_json::from_str(l).ok())
-            .unwrap_or(Value::Null);
-        if let Some(e) = mismatch(&head, id, &path) {
-            return Err(e);
-        }
+        let text = read_body(output, id)?;
         let mut done = BTreeMap::new();
-        for l in lines {
+        for l in text.lines().skip(1) {
             let Some((f, s)) = parse_line(l) else {
                 break;
             };

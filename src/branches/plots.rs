@@ -7,12 +7,31 @@
 
 use super::continuation::Kind;
 use super::{BranchOut, Family, Outcome, Overlap};
-use anyhow::{Result, anyhow};
+use crate::report::chart::e;
+use anyhow::Result;
+use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use std::path::Path;
 
-fn e<E: std::fmt::Debug>(x: E) -> anyhow::Error {
-    anyhow!("plot: {x:?}")
+type Chart<'a, 'b> =
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// The legend in its box, then the file written.
+fn legend_and_present<'a, 'b: 'a>(
+    chart: &mut Chart<'a, 'b>,
+    root: &DrawingArea<BitMapBackend<'b>, Shift>,
+    font: u32,
+) -> Result<()> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", font))
+        .draw()
+        .map_err(e)?;
+    root.present().map_err(e)?;
+    Ok(())
 }
 
 const PALETTE: [RGBColor; 8] = [
@@ -164,15 +183,7 @@ pub fn odte(
                 .map_err(e)?;
         }
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 15))
-        .draw()
-        .map_err(e)?;
-    root.present().map_err(e)?;
-    Ok(())
+    legend_and_present(&mut chart, &root, 15)
 }
 
 fn short(k: Kind) -> &'static str {
@@ -305,10 +316,16 @@ pub fn set(
     chart
         .configure_mesh()
         .x_desc("pinion speed (rpm)")
-        .y_desc(if log {
-            format!("log10 {name}")
-        } else {
-            name.to_string()
+        .y_desc({
+            let unit = crate::config::param_spec(name)
+                .map(|s| s.unit)
+                .filter(|u| !u.is_empty())
+                .map_or(String::new(), |u| format!(" ({u})"));
+            if log {
+                format!("log10 {name}{unit}")
+            } else {
+                format!("{name}{unit}")
+            }
         })
         .label_style(("sans-serif", 16))
         .axis_desc_style(("sans-serif", 18))
@@ -357,13 +374,5 @@ pub fn set(
             .label(kind.name())
             .legend(move |(x, y)| Circle::new((x + 10, y), 5, c.filled()));
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 16))
-        .draw()
-        .map_err(e)?;
-    root.present().map_err(e)?;
-    Ok(())
+    legend_and_present(&mut chart, &root, 16)
 }

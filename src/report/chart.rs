@@ -6,7 +6,7 @@ use anyhow::{Result, anyhow};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-pub(super) fn e<E: std::fmt::Debug>(x: E) -> anyhow::Error {
+pub(crate) fn e<E: std::fmt::Debug>(x: E) -> anyhow::Error {
     anyhow!("plot: {x:?}")
 }
 

@@ -295,7 +295,7 @@ fn refuse(path: &Path, what: &[String]) -> anyhow::Error {
 /// Every way the checkpoint's header differs from `id`, named as the
 /// command line names it (all of them: a user who fixes one learns of the
 /// others now, not on the next try).
-pub fn mismatch(head: &Value, id: &Identity, path: &Path) -> Option<anyhow::Error> {
+fn mismatch(head: &Value, id: &Identity, path: &Path) -> Option<anyhow::Error> {
     let want = id.header();
     if head["gearlube_checkpoint"] != want["gearlube_checkpoint"] {
         // the other fields mean nothing in another format
@@ -333,6 +333,24 @@ pub fn mismatch(head: &Value, id: &Identity, path: &Path) -> Option<anyhow::Erro
         what.push("was written by a different config or command".into());
     }
     (!what.is_empty()).then(|| refuse(path, &what))
+}
+
+/// The checkpoint beside `output` as text, its header checked against
+/// `id`: one of another run is refused (`session::Refused`, naming what
+/// differs). Its lines after the first are the caller's to read.
+pub fn read_body(output: &Path, id: &Identity) -> Result<String> {
+    let path = path_for(output);
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("--resume: cannot read the checkpoint {}", path.display()))?;
+    let head: Value = text
+        .lines()
+        .next()
+        .and_then(|l| serde_json::from_str(l).ok())
+        .unwrap_or(Value::Null);
+    match mismatch(&head, id, &path) {
+        Some(e) => Err(e),
+        None => Ok(text),
+    }
 }
 
 impl Checkpoint {
@@ -377,19 +395,9 @@ impl Checkpoint {
     /// Reads a checkpoint of the run `id` and reopens it for appending; one
     /// of another run is refused (`session::Refused`, naming what differs).
     pub fn resume(output: &Path, id: &Identity) -> Result<(Self, HashMap<usize, Vec<Row>>)> {
-        let path = path_for(output);
-        let text = std::fs::read_to_string(&path)
-            .with_context(|| format!("--resume: cannot read the checkpoint {}", path.display()))?;
-        let mut lines = text.lines();
-        let head: Value = lines
-            .next()
-            .and_then(|l| serde_json::from_str(l).ok())
-            .unwrap_or(Value::Null);
-        if let Some(e) = mismatch(&head, id, &path) {
-            return Err(e);
-        }
+        let text = read_body(output, id)?;
         let mut done = HashMap::new();
-        for l in lines {
+        for l in text.lines().skip(1) {
             let Some((i, rows)) = parse_line(l) else {
                 break;
             };

@@ -1,7 +1,7 @@
 //! What is written: CSV rows, the JSON manifest beside them, plots.
 
 pub mod census;
-mod chart;
+pub(crate) mod chart;
 pub mod checkpoint;
 pub mod columns;
 pub mod csv_out;
