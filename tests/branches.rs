@@ -694,3 +694,69 @@ fn a_period_doubling_bubble_ends_where_it_rejoins() {
     // with the period-1 orbit counted twice)
     assert!(c.overlaps.iter().all(|o| o.orbits <= 3), "{:?}", c.overlaps);
 }
+
+/// Whether p lies on branch b: b's orbit (any of its N points) linearly
+/// interpolated in speed between two of its points, within 0.01 in the
+/// continuation's scaled units (1e-8 m in DTE, 100 rpm in speed: a
+/// hundredth of the steps' 0.2 and far below the µm that separates two
+/// orbits at one speed).
+fn lies_on(p: &gearlube_gpu::branches::continuation::Point, b: &BranchOut, sc: [f64; 3]) -> bool {
+    b.points.windows(2).any(|w| {
+        let (a, c) = (&w[0], &w[1]);
+        if (c.rpm - a.rpm).abs() < 1e-9 || p.rpm < a.rpm.min(c.rpm) || p.rpm > a.rpm.max(c.rpm) {
+            return false;
+        }
+        let t = (p.rpm - a.rpm) / (c.rpm - a.rpm);
+        (0..b.period as usize).any(|k| {
+            let at = |q: &gearlube_gpu::branches::continuation::Point| {
+                if k == 0 { q.x } else { q.orbit[k - 1] }
+            };
+            let (ya, yc) = (at(a), at(c));
+            let y = [ya[0] + t * (yc[0] - ya[0]), ya[1] + t * (yc[1] - ya[1])];
+            ((y[0] - p.x[0]) / sc[0]).hypot((y[1] - p.x[1]) / sc[1]) < 1e-2
+        })
+    })
+}
+
+/// An orbit is reported once. MWF at 2.5 Pa s, 1250–1700 rpm: the lower
+/// branch's period-2 bubble (born at 1273, dying at 1651 rpm) is switched
+/// onto at both of its doublings, each switched branch doubles again along
+/// it, and a restart past a corner can land on a branch already followed.
+/// Followed to the end, each of those stretches was there twice (up to
+/// nine "stable orbits" where the branches' tables hold four). No two
+/// branches of a family share more than one point.
+#[test]
+fn no_orbit_is_reported_twice() {
+    let cfg = parse_str(
+        "model = \"MWF\"\n[lubricant]\nviscosity = 2.5\n[simulation]\ndiscard = 20000\naverage = 4000\n\
+         substeps = 4\ncontact_profile = \"exact\"\nstepping = \"mesh-locked\"\ncontact_events = \"located\"\n\
+         precision = \"f64\"\n[branches]\nspeed_rpm = { from = 1250.0, to = 1700.0 }\nmax_period = 4\n",
+        "once.toml",
+    )
+    .unwrap();
+    let c = run(&cfg, false);
+    let sc = c.families[0].scales();
+    let bs = &c.out.branches;
+    assert!(
+        bs.iter().any(|b| b.period == 4),
+        "the bubble's own doublings followed"
+    );
+    let mut shared = vec![];
+    for (i, a) in bs.iter().enumerate() {
+        for b in &bs[i + 1..] {
+            if a.period != b.period {
+                continue;
+            }
+            for (on, of) in [(a, b), (b, a)] {
+                let n = of.points.iter().filter(|p| lies_on(p, on, sc)).count();
+                if n > 1 {
+                    shared.push((of.id, on.id, of.period, n));
+                }
+            }
+        }
+    }
+    assert!(
+        shared.is_empty(),
+        "(branch, on branch, period, points shared): {shared:?}"
+    );
+}

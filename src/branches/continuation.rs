@@ -243,12 +243,18 @@ enum Goal {
 /// a grazing has a corner there (the map is only piecewise smooth: MODEL.md
 /// §12), and at a fold at grazing the speed turns at it: no step along the
 /// incoming tangent converges however small, one past the corner does.
-const CORNER_TRIES: [(bool, f64); 5] = [
+/// The last two reach across a corner whose far side starts a stretch away
+/// (at a doubling at grazing the far branch can be far from the near one's
+/// end); what they land on may be a branch already followed, which the
+/// run checks (`mod::joined`).
+const CORNER_TRIES: [(bool, f64); 7] = [
     (false, 8.0),
     (true, 8.0),
     (false, 64.0),
     (true, 64.0),
     (true, 512.0),
+    (false, 2048.0),
+    (false, 8192.0),
 ];
 
 /// A branch being followed.
@@ -279,6 +285,9 @@ pub struct Branch {
     switched: bool,
     /// restarts past a corner tried from the last point
     corner: usize,
+    /// the index of the first point reached past a corner, if one was:
+    /// from there the branch may run along one already followed
+    pub restarted_at: Option<usize>,
 }
 
 impl Branch {
@@ -313,6 +322,7 @@ impl Branch {
             t0,
             switched: false,
             corner: 0,
+            restarted_at: None,
         }
     }
 
@@ -678,6 +688,11 @@ impl Branch {
         let Some(p) = self.point(&a, self.t_pred, prev.s + norm(d)) else {
             return self.retry();
         };
+        // a period-2N branch landing on a period-N orbit is that orbit
+        // again, not this branch's far side
+        if self.period.is_multiple_of(2) && on_half_period(&p, self.period, &self.sc) {
+            return self.retry();
+        }
         let how = if reflect {
             "a corner where the speed turns: the branch restarted on its far side"
         } else {
@@ -698,6 +713,7 @@ impl Branch {
             }
         }
         self.h = CORNER_TRIES[self.corner - 1].1 * self.ctl.h_min;
+        self.restarted_at.get_or_insert(self.points.len());
         self.accept_point(p);
         self.goal = Goal::Step;
         self.take_step();
@@ -891,6 +907,19 @@ impl Branch {
 const JUMP: f64 = 1e-3;
 
 /// The real multiplier nearest `target`.
+/// How far a period-N point's half-period iterate lies from it (µm-scaled
+/// units: `Scales`); 0 on an orbit of period N/2.
+pub fn half_period_apart(p: &Point, period: u32, sc: &Scales) -> f64 {
+    let half = (period / 2) as usize;
+    let y = p.orbit[half - 1];
+    ((y[0] - p.x[0]) / sc[0]).hypot((y[1] - p.x[1]) / sc[1])
+}
+
+/// Whether a period-N point is a fixed point of P_(N/2) too, to 1e-4.
+pub fn on_half_period(p: &Point, period: u32, sc: &Scales) -> bool {
+    half_period_apart(p, period, sc) < 1e-4
+}
+
 fn nearest(p: &Point, target: f64) -> f64 {
     let m = p.multipliers;
     let d = |z: [f64; 2]| (z[0] - target).hypot(z[1]);

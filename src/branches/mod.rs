@@ -19,7 +19,9 @@ pub mod tables;
 
 use crate::schedule::Lane;
 use anyhow::Result;
-use continuation::{Branch, Control, Event, Kind, Point, Scales};
+use continuation::{
+    Branch, Control, Event, Kind, Point, Scales, half_period_apart, on_half_period,
+};
 use map::MapEval;
 
 /// One family: the parameters every branch of it shares (its lane's
@@ -75,6 +77,9 @@ struct Live {
     parent: Option<usize>,
     /// events already acted on
     seen: usize,
+    /// points already checked against the family's other branches
+    /// (`joined`)
+    checked: usize,
 }
 
 /// Follows every seed's branch and the branches switched from them, all in
@@ -109,6 +114,7 @@ pub fn follow(
                 id,
                 parent: None,
                 seen: 0,
+                checked: 0,
             }
         })
         .collect();
@@ -138,10 +144,8 @@ pub fn follow(
             // back on the period-N one it was switched from
             if l.parent.is_some() && l.b.points.len() == 2 && !l.b.done {
                 let p = &l.b.points[1];
-                let half = (l.b.period / 2) as usize;
-                let sc = families[l.b.family].scales();
-                let y = p.orbit[half - 1];
-                let apart = ((y[0] - p.x[0]) / sc[0]).hypot((y[1] - p.x[1]) / sc[1]);
+                let half = l.b.period / 2;
+                let apart = half_period_apart(p, l.b.period, &families[l.b.family].scales());
                 if apart < 1e-4 {
                     l.b.finish(format!(
                         "the switch landed on the period-{half} orbit (its P_{half} moves it {:.1e} µm)",
@@ -172,6 +176,7 @@ pub fn follow(
                         id: 0,
                         parent: Some(l.id),
                         seen: 0,
+                        checked: 0,
                     });
                 }
                 if e.kind == Kind::PeriodDoubling && 2 * l.b.period > max_period {
@@ -180,6 +185,7 @@ pub fn follow(
             }
             l.seen = l.b.events.len();
         }
+        joined(&mut live, &done, families);
         for mut s in spawned {
             s.id = next_id;
             next_id += 1;
@@ -233,12 +239,9 @@ pub fn follow(
 /// a second stable orbit where there is one. The points on it are dropped
 /// and the branch ends at the last one off it.
 fn rejoined(b: &mut Branch, f: &Family) {
-    let half = (b.period / 2) as usize;
+    let half = b.period / 2;
     let sc = f.scales();
-    let on = |p: &Point| {
-        let y = p.orbit[half - 1];
-        ((y[0] - p.x[0]) / sc[0]).hypot((y[1] - p.x[1]) / sc[1]) < 1e-4
-    };
+    let on = |p: &Point| on_half_period(p, b.period, &sc);
     if !b.points.last().is_some_and(on) {
         return;
     }
@@ -251,6 +254,125 @@ fn rejoined(b: &mut Branch, f: &Family) {
         "rejoined the period-{half} orbit near {:.3} rpm: the other end of a bubble of period doubling",
         last.rpm
     ));
+}
+
+/// A branch that has come onto a branch of its family that has ended (or,
+/// restarted past a corner, onto its own before the corner): the two ends
+/// of a bubble of period doubling each switch onto the same period-2N
+/// orbit, and a long restart (`continuation::CORNER_TRIES`) can land on an
+/// orbit another branch has followed. Followed on, the stretch would be
+/// reported twice (two stable orbits where there is one, and its doublings
+/// switched twice). The branch ends at its last point off the other, with
+/// that reason. Branches still being followed are not judged against each
+/// other here: where two meet head-on each goes on, so that nothing between
+/// them is lost, and `dedup` drops the one the other covers.
+fn joined(live: &mut [Live], done: &[BranchOut], families: &[Family]) {
+    for l in live.iter_mut() {
+        if l.b.done || l.checked >= l.b.points.len() {
+            continue;
+        }
+        let sc = families[l.b.family].scales();
+        let others: Vec<BranchView> = done
+            .iter()
+            .filter(|b| b.family == l.b.family && b.period == l.b.period)
+            .map(|b| BranchView {
+                period: b.period,
+                points: &b.points,
+            })
+            .collect();
+        let own = l.b.restarted_at.map(|from| {
+            let corner = l.b.points[from - 1].clone();
+            (from, corner)
+        });
+        let first_on = (l.checked..l.b.points.len()).find(|&k| {
+            let p = &l.b.points[k];
+            let on_own = own.as_ref().is_some_and(|(from, corner)| {
+                let far = |q: &Point| distance(q, corner, &sc) >= 1.0;
+                let v = BranchView {
+                    period: l.b.period,
+                    points: &l.b.points[..from - 1],
+                };
+                on_branch(p, &v, &sc, Some(&far))
+            });
+            on_own || others.iter().any(|v| on_branch(p, v, &sc, None))
+        });
+        l.checked = l.b.points.len();
+        let Some(k) = first_on else {
+            continue;
+        };
+        let at = l.b.points[k].rpm;
+        l.b.points.truncate(k.max(1));
+        let last_s = l.b.points.last().expect("a point").s;
+        l.b.events.retain(|e| e.at.s <= last_s + 1e-12);
+        l.seen = l.seen.min(l.b.events.len());
+        l.b.finish(format!(
+            "came onto a period-{} orbit already followed, near {:.3} rpm{}",
+            l.b.period,
+            at,
+            if own.is_some() {
+                " (past a corner)"
+            } else {
+                ""
+            }
+        ));
+    }
+}
+
+/// A branch's period and points, wherever it is held.
+struct BranchView<'a> {
+    period: u32,
+    points: &'a [Point],
+}
+
+/// The distance of two points in the continuation's scaled variables.
+fn distance(a: &Point, b: &Point, sc: &Scales) -> f64 {
+    let d = [
+        (a.x[0] - b.x[0]) / sc[0],
+        (a.x[1] - b.x[1]) / sc[1],
+        (a.rpm - b.rpm) / sc[2],
+    ];
+    (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
+}
+
+/// Whether p lies on the polyline of a branch's points (any of the orbit's
+/// N points: a period-N orbit has N fixed points of P_N), to 0.01 scaled
+/// units plus a twentieth of the segment's length (the chord's sag between
+/// two points of a curved branch). `keep` picks the segments looked at.
+fn on_branch(
+    p: &Point,
+    v: &BranchView,
+    sc: &Scales,
+    keep: Option<&dyn Fn(&Point) -> bool>,
+) -> bool {
+    let z = |y: [f64; 2], rpm: f64| [y[0] / sc[0], y[1] / sc[1], rpm / sc[2]];
+    let zp = z(p.x, p.rpm);
+    let n = v.period as usize;
+    v.points.windows(2).any(|w| {
+        if keep.is_some_and(|k| !k(&w[0]) || !k(&w[1])) {
+            return false;
+        }
+        let (lo, hi) = (w[0].rpm.min(w[1].rpm), w[0].rpm.max(w[1].rpm));
+        let reach = 0.01 * sc[2];
+        if p.rpm < lo - reach || p.rpm > hi + reach {
+            return false;
+        }
+        (0..n).any(|k| {
+            let at = |q: &Point| if k == 0 { q.x } else { q.orbit[k - 1] };
+            let a = z(at(&w[0]), w[0].rpm);
+            let b = z(at(&w[1]), w[1].rpm);
+            let ab = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+            let ap = [zp[0] - a[0], zp[1] - a[1], zp[2] - a[2]];
+            let len2 = ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2];
+            let t = if len2 > 0.0 {
+                ((ap[0] * ab[0] + ap[1] * ab[1] + ap[2] * ab[2]) / len2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let d = [ap[0] - t * ab[0], ap[1] - t * ab[1], ap[2] - t * ab[2]];
+            let dist = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            dist <= 0.01 + 0.05 * len2.sqrt()
+        })
+    })
 }
 
 /// Every family with no branch left to follow and not yet handed over:
@@ -330,6 +452,36 @@ fn dedup(branches: Vec<BranchOut>, families: &[Family]) -> Vec<BranchOut> {
             dropped.push(b.id);
         } else {
             kept.push(i);
+        }
+    }
+    // a branch whose points past its first all lie on another one kept
+    // (of two that covered each other, the one made first is kept): the
+    // second of two that met head-on (`joined`)
+    let mut gone: Vec<bool> = branches.iter().map(|b| dropped.contains(&b.id)).collect();
+    let mut order: Vec<usize> = (0..branches.len()).collect();
+    order.sort_by_key(|&i| std::cmp::Reverse(branches[i].id));
+    for i in order {
+        let b = &branches[i];
+        if gone[i] || b.points.len() < 2 {
+            continue;
+        }
+        let sc = families[b.family].scales();
+        let covered = branches.iter().enumerate().any(|(j, o)| {
+            j != i
+                && !gone[j]
+                && o.family == b.family
+                && o.period == b.period
+                && b.points[1..].iter().all(|p| {
+                    let v = BranchView {
+                        period: o.period,
+                        points: &o.points,
+                    };
+                    on_branch(p, &v, &sc, None)
+                })
+        });
+        if covered {
+            gone[i] = true;
+            dropped.push(b.id);
         }
     }
     // and what was switched from a dropped branch, down its line
