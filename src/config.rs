@@ -249,6 +249,7 @@ pub static KEYS: &[(&str, &str)] = &[
     ("sweep", "overlap_tolerance"),
     ("branches", "max_period"),
     ("branches", "step_rpm"),
+    ("branches", "metrics"),
 ];
 
 /// The keys of one table: its physical scalars, then the rest, in the
@@ -393,6 +394,10 @@ pub struct BranchesSpec {
     pub max_period: u32,
     /// the smallest and largest arclength step, in rpm of speed
     pub step_rpm: [f64; 2],
+    /// the stable points' metrics over the averaging window from the fixed
+    /// point (`metrics = "window"`, MODEL.md §12), or the orbit's own over
+    /// four periods (`"orbit"`, as the unstable points' are)
+    pub window_metrics: bool,
     pub axes: Vec<Axis>,
 }
 
@@ -1124,6 +1129,10 @@ fn parse_branches(c: &Ctx, t: &Table) -> Result<BranchesSpec, ConfigError> {
         }
         step_rpm = [lo, hi];
     }
+    let window_metrics = match t.get("metrics") {
+        Some(v) => string(c, tb, "metrics", v, &["window", "orbit"])? == "window",
+        None => true,
+    };
     let mut own = vec!["speed_rpm"];
     own.extend(keys_of(tb));
     let axes = parse_axes(c, tb, t, &own)?;
@@ -1132,6 +1141,7 @@ fn parse_branches(c: &Ctx, t: &Table) -> Result<BranchesSpec, ConfigError> {
         to,
         max_period,
         step_rpm,
+        window_metrics,
         axes,
     })
 }

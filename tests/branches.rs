@@ -696,13 +696,21 @@ fn a_period_doubling_bubble_ends_where_it_rejoins() {
 }
 
 /// Whether p lies on branch b: b's orbit (any of its N points) linearly
-/// interpolated in speed between two of its points, within 0.01 in the
-/// continuation's scaled units (1e-8 m in DTE, 100 rpm in speed: a
-/// hundredth of the steps' 0.2 and far below the µm that separates two
-/// orbits at one speed).
-fn lies_on(p: &gearlube_gpu::branches::continuation::Point, b: &BranchOut, sc: [f64; 3]) -> bool {
+/// interpolated in speed between two of its points (those `keep` takes),
+/// within 0.01 in the continuation's scaled units (1e-8 m in DTE, 1 rpm in
+/// speed: a twentieth of the largest step, far below the µm that separates
+/// two orbits at one speed).
+fn lies_on(
+    p: &gearlube_gpu::branches::continuation::Point,
+    b: &BranchOut,
+    sc: [f64; 3],
+    keep: &dyn Fn(&gearlube_gpu::branches::continuation::Point) -> bool,
+) -> bool {
     b.points.windows(2).any(|w| {
         let (a, c) = (&w[0], &w[1]);
+        if !keep(a) || !keep(c) {
+            return false;
+        }
         if (c.rpm - a.rpm).abs() < 1e-9 || p.rpm < a.rpm.min(c.rpm) || p.rpm > a.rpm.max(c.rpm) {
             return false;
         }
@@ -718,45 +726,75 @@ fn lies_on(p: &gearlube_gpu::branches::continuation::Point, b: &BranchOut, sc: [
     })
 }
 
-/// An orbit is reported once. MWF at 2.5 Pa s, 1250–1700 rpm: the lower
-/// branch's period-2 bubble (born at 1273, dying at 1651 rpm) is switched
-/// onto at both of its doublings, each switched branch doubles again along
-/// it, and a restart past a corner can land on a branch already followed.
-/// Followed to the end, each of those stretches was there twice (up to
-/// nine "stable orbits" where the branches' tables hold four). No two
-/// branches of a family share more than one point.
+/// An orbit is reported once, on two families where it was not:
+/// - MWF at 2.5 Pa s, 1250–1700 rpm: the lower branch's period-2 bubble
+///   (born at 1273, dying at 1651 rpm) is switched onto at both of its
+///   doublings, each switched branch doubles again along it, and a restart
+///   past a corner can land on a branch already followed; followed to the
+///   end, each of those stretches was there twice (130 pairs of branches
+///   shared up to 227 points);
+/// - MWF at 0.25 Pa s with a 400 µm film, 1000–7000 rpm: the period-2
+///   branch born at 1459 rpm passed its bubble's far end without rejoining
+///   and went round the bubble eight times (508 points where 59 hold it),
+///   switching its doublings each time (44 branches for 8).
+///
+/// No two branches of a family share more than one point, and no branch
+/// comes back onto its own stretch.
 #[test]
 fn no_orbit_is_reported_twice() {
-    let cfg = parse_str(
-        "model = \"MWF\"\n[lubricant]\nviscosity = 2.5\n[simulation]\ndiscard = 20000\naverage = 4000\n\
+    let head = "model = \"MWF\"\n[simulation]\ndiscard = 20000\naverage = 4000\n\
          substeps = 4\ncontact_profile = \"exact\"\nstepping = \"mesh-locked\"\ncontact_events = \"located\"\n\
-         precision = \"f64\"\n[branches]\nspeed_rpm = { from = 1250.0, to = 1700.0 }\nmax_period = 4\n",
-        "once.toml",
-    )
-    .unwrap();
-    let c = run(&cfg, false);
-    let sc = c.families[0].scales();
-    let bs = &c.out.branches;
-    assert!(
-        bs.iter().any(|b| b.period == 4),
-        "the bubble's own doublings followed"
-    );
-    let mut shared = vec![];
-    for (i, a) in bs.iter().enumerate() {
-        for b in &bs[i + 1..] {
-            if a.period != b.period {
-                continue;
+         precision = \"f64\"\n";
+    for (lub, range) in [
+        ("viscosity = 2.5", "from = 1250.0, to = 1700.0"),
+        (
+            "viscosity = 0.25\nfilm_width = 4e-4",
+            "from = 1000.0, to = 7000.0",
+        ),
+    ] {
+        let cfg = parse_str(
+            &format!(
+                "{head}[lubricant]\n{lub}\n[branches]\nspeed_rpm = {{ {range} }}\nmax_period = 4\nmetrics = \"orbit\"\n"
+            ),
+            "once.toml",
+        )
+        .unwrap();
+        let c = run(&cfg, false);
+        let sc = c.families[0].scales();
+        let bs = &c.out.branches;
+        assert!(
+            bs.iter().any(|b| b.period == 4),
+            "{lub}: the bubble's own doublings followed"
+        );
+        let mut shared = vec![];
+        for (i, a) in bs.iter().enumerate() {
+            let back = a
+                .points
+                .iter()
+                .filter(|p| lies_on(p, a, sc, &|q| q.s < p.s - 2.0))
+                .count();
+            if back > 0 {
+                shared.push((a.id, a.id, a.period, back));
             }
-            for (on, of) in [(a, b), (b, a)] {
-                let n = of.points.iter().filter(|p| lies_on(p, on, sc)).count();
-                if n > 1 {
-                    shared.push((of.id, on.id, of.period, n));
+            for b in &bs[i + 1..] {
+                if a.period != b.period {
+                    continue;
+                }
+                for (on, of) in [(a, b), (b, a)] {
+                    let n = of
+                        .points
+                        .iter()
+                        .filter(|p| lies_on(p, on, sc, &|_| true))
+                        .count();
+                    if n > 1 {
+                        shared.push((of.id, on.id, of.period, n));
+                    }
                 }
             }
         }
+        assert!(
+            shared.is_empty(),
+            "{lub}: (branch, on branch, period, points shared): {shared:?}"
+        );
     }
-    assert!(
-        shared.is_empty(),
-        "(branch, on branch, period, points shared): {shared:?}"
-    );
 }

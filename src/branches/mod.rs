@@ -256,16 +256,20 @@ fn rejoined(b: &mut Branch, f: &Family) {
     ));
 }
 
-/// A branch that has come onto a branch of its family that has ended (or,
-/// restarted past a corner, onto its own before the corner): the two ends
-/// of a bubble of period doubling each switch onto the same period-2N
-/// orbit, and a long restart (`continuation::CORNER_TRIES`) can land on an
-/// orbit another branch has followed. Followed on, the stretch would be
-/// reported twice (two stable orbits where there is one, and its doublings
-/// switched twice). The branch ends at its last point off the other, with
-/// that reason. Branches still being followed are not judged against each
-/// other here: where two meet head-on each goes on, so that nothing between
-/// them is lost, and `dedup` drops the one the other covers.
+/// A branch that has come onto a branch of its family that has ended, or
+/// back onto its own stretch: the two ends of a bubble of period doubling
+/// each switch onto the same period-2N orbit, a long restart
+/// (`continuation::CORNER_TRIES`) can land on an orbit another branch has
+/// followed, and a branch that passes its bubble's far end without
+/// rejoining there goes round the bubble again (on the orbit's other
+/// points). Followed on, the stretch would be reported twice or more (more
+/// stable orbits than there are, and its doublings switched each time).
+/// The branch ends at its last point off the other, with that reason; its
+/// own stretch counts from 2 z units of arclength back (a fold's two sides
+/// are apart by then). Branches still being followed are not judged
+/// against each other here: where two meet head-on each goes on, so that
+/// nothing between them is lost, and `dedup` drops the one the other
+/// covers.
 fn joined(live: &mut [Live], done: &[BranchOut], families: &[Family]) {
     for l in live.iter_mut() {
         if l.b.done || l.checked >= l.b.points.len() {
@@ -280,21 +284,16 @@ fn joined(live: &mut [Live], done: &[BranchOut], families: &[Family]) {
                 points: &b.points,
             })
             .collect();
-        let own = l.b.restarted_at.map(|from| {
-            let corner = l.b.points[from - 1].clone();
-            (from, corner)
-        });
+        let own = BranchView {
+            period: l.b.period,
+            points: &l.b.points,
+        };
+        let mut back_on_own = false;
         let first_on = (l.checked..l.b.points.len()).find(|&k| {
             let p = &l.b.points[k];
-            let on_own = own.as_ref().is_some_and(|(from, corner)| {
-                let far = |q: &Point| distance(q, corner, &sc) >= 1.0;
-                let v = BranchView {
-                    period: l.b.period,
-                    points: &l.b.points[..from - 1],
-                };
-                on_branch(p, &v, &sc, Some(&far))
-            });
-            on_own || others.iter().any(|v| on_branch(p, v, &sc, None))
+            let behind = |q: &Point| q.s < p.s - 2.0;
+            back_on_own = on_branch(p, &own, &sc, Some(&behind));
+            back_on_own || others.iter().any(|v| on_branch(p, v, &sc, None))
         });
         l.checked = l.b.points.len();
         let Some(k) = first_on else {
@@ -305,16 +304,15 @@ fn joined(live: &mut [Live], done: &[BranchOut], families: &[Family]) {
         let last_s = l.b.points.last().expect("a point").s;
         l.b.events.retain(|e| e.at.s <= last_s + 1e-12);
         l.seen = l.seen.min(l.b.events.len());
-        l.b.finish(format!(
-            "came onto a period-{} orbit already followed, near {:.3} rpm{}",
-            l.b.period,
-            at,
-            if own.is_some() {
-                " (past a corner)"
-            } else {
-                ""
-            }
-        ));
+        l.b.finish(if back_on_own {
+            format!("came back onto its own stretch near {at:.3} rpm: the period-{} orbit followed once", l.b.period)
+        } else {
+            format!(
+                "came onto a period-{} orbit already followed, near {at:.3} rpm{}",
+                l.b.period,
+                if l.b.restarted_at.is_some() { " (past a corner)" } else { "" }
+            )
+        });
     }
 }
 
@@ -322,16 +320,6 @@ fn joined(live: &mut [Live], done: &[BranchOut], families: &[Family]) {
 struct BranchView<'a> {
     period: u32,
     points: &'a [Point],
-}
-
-/// The distance of two points in the continuation's scaled variables.
-fn distance(a: &Point, b: &Point, sc: &Scales) -> f64 {
-    let d = [
-        (a.x[0] - b.x[0]) / sc[0],
-        (a.x[1] - b.x[1]) / sc[1],
-        (a.rpm - b.rpm) / sc[2],
-    ];
-    (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
 }
 
 /// Whether p lies on the polyline of a branch's points (any of the orbit's
@@ -456,22 +444,30 @@ fn dedup(branches: Vec<BranchOut>, families: &[Family]) -> Vec<BranchOut> {
     }
     // a branch whose points past its first all lie on another one kept
     // (of two that covered each other, the one made first is kept): the
-    // second of two that met head-on (`joined`)
+    // second of two that met head-on, or one that ended where it began
+    // (`joined`)
     let mut gone: Vec<bool> = branches.iter().map(|b| dropped.contains(&b.id)).collect();
     let mut order: Vec<usize> = (0..branches.len()).collect();
     order.sort_by_key(|&i| std::cmp::Reverse(branches[i].id));
     for i in order {
         let b = &branches[i];
-        if gone[i] || b.points.len() < 2 {
+        if gone[i] || b.points.is_empty() {
             continue;
         }
+        // a switched branch's first point is its parent's; one left with
+        // that point alone is judged by it
+        let own = if b.points.len() > 1 {
+            &b.points[1..]
+        } else {
+            &b.points[..]
+        };
         let sc = families[b.family].scales();
         let covered = branches.iter().enumerate().any(|(j, o)| {
             j != i
                 && !gone[j]
                 && o.family == b.family
                 && o.period == b.period
-                && b.points[1..].iter().all(|p| {
+                && own.iter().all(|p| {
                     let v = BranchView {
                         period: o.period,
                         points: &o.points,

@@ -306,7 +306,9 @@ pub fn compute(
             }
         }
     }
-    stable_metrics(cfg, &families, &mut out, gpu, stop)?;
+    if br.window_metrics {
+        stable_metrics(cfg, &families, &mut out, gpu, stop)?;
+    }
     let ov = overlaps(&out, families.len());
     Ok(Computed {
         families,
