@@ -442,10 +442,13 @@ fn dedup(branches: Vec<BranchOut>, families: &[Family]) -> Vec<BranchOut> {
             kept.push(i);
         }
     }
-    // a branch whose points past its first all lie on another one kept
-    // (of two that covered each other, the one made first is kept): the
-    // second of two that met head-on, or one that ended where it began
-    // (`joined`)
+    // a branch whose points past its first lie on another one kept, nine
+    // in ten of them or more (of two that cover each other, the one made
+    // first is kept): the second of two that met head-on, or one that
+    // ended where it began (`joined`). Not all: the other stops at its last
+    // point off a doubling where this one starts (`rejoined`), and near a
+    // doubling a new branch's state moves as the root of the speed's
+    // change, faster than a chord between two of its points follows
     let mut gone: Vec<bool> = branches.iter().map(|b| dropped.contains(&b.id)).collect();
     let mut order: Vec<usize> = (0..branches.len()).collect();
     order.sort_by_key(|&i| std::cmp::Reverse(branches[i].id));
@@ -467,13 +470,14 @@ fn dedup(branches: Vec<BranchOut>, families: &[Family]) -> Vec<BranchOut> {
                 && !gone[j]
                 && o.family == b.family
                 && o.period == b.period
-                && own.iter().all(|p| {
+                && {
                     let v = BranchView {
                         period: o.period,
                         points: &o.points,
                     };
-                    on_branch(p, &v, &sc, None)
-                })
+                    let on = own.iter().filter(|p| on_branch(p, &v, &sc, None)).count();
+                    on * 10 >= own.len() * 9
+                }
         });
         if covered {
             gone[i] = true;
