@@ -395,8 +395,8 @@ fn renumber(mut bs: Vec<BranchOut>) -> Vec<BranchOut> {
     let old: Vec<usize> = bs.iter().map(|b| b.id).collect();
     for (i, b) in bs.iter_mut().enumerate() {
         b.id = i;
-        // a parent is made before its children, and dedup drops a
-        // dropped branch's children with it: it is always found
+        // dedup drops a dropped branch's children with it, and a branch
+        // that adopts a parent takes a kept one: it is always found
         b.parent = b.parent.and_then(|p| old.iter().position(|&o| o == p));
     }
     bs
@@ -406,8 +406,9 @@ fn renumber(mut bs: Vec<BranchOut>) -> Vec<BranchOut> {
 /// across it, or switched onto at a doubling and followed to that end):
 /// reported once. The switched branches stand; a started one whose start
 /// lies on a branch already kept is dropped, with the branches switched
-/// from it (they would repeat the kept one's); ids stay.
-fn dedup(branches: Vec<BranchOut>, families: &[Family]) -> Vec<BranchOut> {
+/// from it (they would repeat the kept one's); then one that another
+/// covers (below); ids stay.
+fn dedup(mut branches: Vec<BranchOut>, families: &[Family]) -> Vec<BranchOut> {
     let on = |a: &BranchOut, b: &BranchOut| {
         let Some(s) = b.points.first() else {
             return false;
@@ -450,6 +451,7 @@ fn dedup(branches: Vec<BranchOut>, families: &[Family]) -> Vec<BranchOut> {
     // doubling a new branch's state moves as the root of the speed's
     // change, faster than a chord between two of its points follows
     let mut gone: Vec<bool> = branches.iter().map(|b| dropped.contains(&b.id)).collect();
+    let mut adopted: Vec<(usize, Option<usize>)> = vec![];
     let mut order: Vec<usize> = (0..branches.len()).collect();
     order.sort_by_key(|&i| std::cmp::Reverse(branches[i].id));
     for i in order {
@@ -465,23 +467,29 @@ fn dedup(branches: Vec<BranchOut>, families: &[Family]) -> Vec<BranchOut> {
             &b.points[..]
         };
         let sc = families[b.family].scales();
-        let covered = branches.iter().enumerate().any(|(j, o)| {
-            j != i
-                && !gone[j]
-                && o.family == b.family
-                && o.period == b.period
-                && {
-                    let v = BranchView {
-                        period: o.period,
-                        points: &o.points,
-                    };
-                    let on = own.iter().filter(|p| on_branch(p, &v, &sc, None)).count();
-                    on * 10 >= own.len() * 9
-                }
+        let covered = branches.iter().enumerate().position(|(j, o)| {
+            j != i && !gone[j] && o.family == b.family && o.period == b.period && {
+                let v = BranchView {
+                    period: o.period,
+                    points: &o.points,
+                };
+                let on = own.iter().filter(|p| on_branch(p, &v, &sc, None)).count();
+                on * 10 >= own.len() * 9
+            }
         });
-        if covered {
+        if let Some(j) = covered {
             gone[i] = true;
             dropped.push(b.id);
+            // a started branch that covers a switched one is the orbit
+            // born at that one's doubling: it is switched from its parent
+            if b.parent.is_some() && branches[j].parent.is_none() {
+                adopted.push((j, b.parent));
+            }
+        }
+    }
+    for (j, parent) in adopted {
+        if branches[j].parent.is_none() && parent.is_some_and(|p| !dropped.contains(&p)) {
+            branches[j].parent = parent;
         }
     }
     // and what was switched from a dropped branch, down its line
