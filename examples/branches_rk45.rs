@@ -143,8 +143,7 @@ fn main() -> anyhow::Result<()> {
     if let Ok(d) = std::env::var("DIAG") {
         let (lo, hi) = d.split_once(',').expect("DIAG=lo,hi");
         let (lo, hi): (f64, f64) = (lo.parse()?, hi.parse()?);
-        let rk4 =
-            gearlube_gpu::branches::run::compute(&cfg, None, None, None, &|| false, &|_, _, _| {})?;
+        let rk4 = gearlube_gpu::branches::run::compute(&cfg, None, None, None, &|| false, &|_| {})?;
         for (name, bs) in [("rk4", &rk4.out.branches), ("rk45", &out.branches)] {
             for b in bs.iter().filter(|b| b.family == 0) {
                 for p in b.points.iter().filter(|p| p.rpm >= lo && p.rpm <= hi) {

@@ -252,7 +252,11 @@ pub fn branches(cfg: &mut Config, r: &Run) -> Result<(Table, Frame, Frame), Fail
         r.adapter,
         r.knobs,
         r.hooks.stop,
-        &|_, _, done| (r.hooks.progress)(done as u64, families),
+        &|p| {
+            if let crate::branches::run::Progress::Round { families_done, .. } = p {
+                (r.hooks.progress)(families_done as u64, families)
+            }
+        },
         r.hooks.warn,
     )?;
     let extra = crate::schedule::extra_columns(&cfg.branches.as_ref().expect("checked").axes);

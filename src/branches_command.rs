@@ -161,7 +161,7 @@ pub fn follow_all(
     adapter: Option<&str>,
     knobs: &crate::knobs::Knobs,
     stop: &(dyn Fn() -> bool + Sync),
-    progress: &dyn Fn(u32, usize, usize),
+    progress: &(dyn Fn(crate::branches::run::Progress) + Sync),
     warn: &dyn Fn(&str),
 ) -> Result<Done, Failure> {
     let fams = crate::schedule::branch_families(cfg)?;
@@ -289,15 +289,26 @@ pub fn run(r: &Request) -> Result<(), Failure> {
     let t0 = std::time::Instant::now();
     let last = std::sync::Mutex::new(std::time::Instant::now());
     let total = crate::schedule::branch_families(&cfg)?.len();
-    let progress = |rounds: u32, points: usize, done: usize| {
+    let families = r
+        .shard
+        .map_or(total, |(i, n)| i * total / n - (i - 1) * total / n);
+    let progress = |p: crate::branches::run::Progress| {
         let mut l = last.lock().expect("no panic holds it");
         if l.elapsed().as_secs_f64() >= 10.0 {
-            eprintln!(
-                "branches: round {rounds}, {points} points, {done} of {} families finished, {:.0} s",
-                r.shard
-                    .map_or(total, |(i, n)| i * total / n - (i - 1) * total / n),
-                t0.elapsed().as_secs_f64()
-            );
+            let t = t0.elapsed().as_secs_f64();
+            match p {
+                crate::branches::run::Progress::Round {
+                    rounds,
+                    points,
+                    families_done,
+                } => eprintln!(
+                    "branches: round {rounds}, {points} points, {families_done} of {families} families finished, {t:.0} s"
+                ),
+                crate::branches::run::Progress::Windows { samples, total } => eprintln!(
+                    "branches: the stable points' windows, {:.0}% of {total} samples, {t:.0} s",
+                    100.0 * samples as f64 / total.max(1) as f64
+                ),
+            }
             *l = std::time::Instant::now();
         }
     };

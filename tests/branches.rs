@@ -17,7 +17,7 @@ mod common;
 use common::*;
 use gearlube_gpu::branches::continuation::Kind;
 use gearlube_gpu::branches::map::EngineMap;
-use gearlube_gpu::branches::run::{Computed, compute};
+use gearlube_gpu::branches::run::{Computed, Progress, compute};
 use gearlube_gpu::branches::{BranchOut, Family, Seed, follow};
 use gearlube_gpu::config::{Config, parse_str};
 use gearlube_gpu::engine::Kernels;
@@ -46,7 +46,7 @@ fn config(range: (f64, f64), starts: u32) -> Config {
 fn run(cfg: &Config, on_gpu: bool) -> Computed {
     let kernels = on_gpu.then(|| Kernels::new(gpu(), cfg.sim.precision).expect("kernels"));
     let g = kernels.as_ref().map(|k| (gpu(), k));
-    compute(cfg, None, g, None, &|| false, &|_, _, _| {}).expect("branches")
+    compute(cfg, None, g, None, &|| false, &|_| {}).expect("branches")
 }
 
 fn events(c: &Computed, kind: Kind) -> Vec<(u32, f64, [[f64; 2]; 2], String)> {
@@ -395,7 +395,7 @@ fn c_cfg() -> Config {
 fn a_resumed_run_writes_the_tables_of_one_never_stopped() {
     use gearlube_gpu::branches::run::Keep;
     let cfg = c_cfg();
-    let whole = compute(&cfg, None, None, None, &|| false, &|_, _, _| {}).expect("whole");
+    let whole = compute(&cfg, None, None, None, &|| false, &|_| {}).expect("whole");
     let d = tempfile::tempdir().unwrap();
     let out = d.path().join("b.csv");
     let ck = d.path().join("b.checkpoint");
@@ -415,7 +415,7 @@ fn a_resumed_run_writes_the_tables_of_one_never_stopped() {
         None,
         Some(keep(false)),
         &|| families_in() >= 1,
-        &|_, _, _| {},
+        &|_| {},
     );
     let e = stopped.err().expect("stopped");
     assert!(
@@ -426,22 +426,41 @@ fn a_resumed_run_writes_the_tables_of_one_never_stopped() {
     let kept = families_in();
     assert!((1..3).contains(&kept), "{kept} of 3 families kept");
     // progress counts the restored families among the finished
+    // and the stable points' windows, run after the rounds, to their end
     let first = std::sync::Mutex::new(None);
     let last = std::sync::Mutex::new(0);
+    let windows = std::sync::Mutex::new(None);
     let resumed = compute(
         &cfg,
         None,
         None,
         Some(keep(true)),
         &|| false,
-        &|_, _, done| {
-            first.lock().unwrap().get_or_insert(done);
-            *last.lock().unwrap() = done;
+        &|p| match p {
+            Progress::Round { families_done, .. } => {
+                assert!(
+                    windows.lock().unwrap().is_none(),
+                    "a round after the windows"
+                );
+                first.lock().unwrap().get_or_insert(families_done);
+                *last.lock().unwrap() = families_done;
+            }
+            Progress::Windows { samples, total } => {
+                *windows.lock().unwrap() = Some((samples, total))
+            }
         },
     )
     .expect("resumed");
     assert!(first.into_inner().unwrap().unwrap() >= kept);
     assert_eq!(last.into_inner().unwrap(), 3);
+    let (samples, total) = windows
+        .into_inner()
+        .unwrap()
+        .expect("the windows' progress");
+    assert!(
+        total > 0 && samples == total,
+        "{samples} of {total} samples"
+    );
     assert_eq!(resumed.resumed, kept);
     // the kept families are not followed again
     assert!(
@@ -457,16 +476,9 @@ fn a_resumed_run_writes_the_tables_of_one_never_stopped() {
     assert!(a.0.lines().count() > 30);
     // a checkpoint of another config is refused, naming why
     let other = parse_str(&THREE.replace("0.35]", "0.4]"), "three.toml").unwrap();
-    let e = compute(
-        &other,
-        None,
-        None,
-        Some(keep(true)),
-        &|| false,
-        &|_, _, _| {},
-    )
-    .err()
-    .expect("refused");
+    let e = compute(&other, None, None, Some(keep(true)), &|| false, &|_| {})
+        .err()
+        .expect("refused");
     assert!(e.to_string().contains("different config"), "{e}");
 }
 
@@ -555,7 +567,7 @@ fn no_test_function_changes_sign_between_points_without_an_event() {
         "superharmonic.toml",
     )
     .unwrap();
-    let c = compute(&cfg, None, None, None, &|| false, &|_, _, _| {}).expect("branches");
+    let c = compute(&cfg, None, None, None, &|| false, &|_| {}).expect("branches");
     let mut pairs = 0;
     for b in &c.out.branches {
         for w in b.points.windows(2) {
@@ -614,7 +626,7 @@ fn a_test_that_jumps_at_a_grazing_is_no_fold() {
         "jump_up.toml",
     )
     .unwrap();
-    let c = compute(&cfg, None, None, None, &|| false, &|_, _, _| {}).expect("branches");
+    let c = compute(&cfg, None, None, None, &|| false, &|_| {}).expect("branches");
     for (_, rpm, m, detail) in events(&c, Kind::Fold) {
         assert!(near(m, 1.0) <= 1e-3, "a fold at {rpm} rpm: {m:?} {detail}");
     }
@@ -653,7 +665,7 @@ fn a_period_doubling_bubble_ends_where_it_rejoins() {
         "bubble.toml",
     )
     .unwrap();
-    let c = compute(&cfg, None, None, None, &|| false, &|_, _, _| {}).expect("branches");
+    let c = compute(&cfg, None, None, None, &|| false, &|_| {}).expect("branches");
     let sc = c.families[0].scales();
     let mut rejoined = 0;
     for b in c.out.branches.iter().filter(|b| b.parent.is_some()) {

@@ -163,19 +163,34 @@ fn end_seeds(
     Ok((seeds, no_start))
 }
 
+/// How far a branches run is.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Progress {
+    /// after each round: the rounds, the points, the families finished
+    /// (those of the checkpoint among them)
+    Round {
+        rounds: u32,
+        points: usize,
+        families_done: usize,
+    },
+    /// the stable points' averaging windows (`metrics = "window"`), run
+    /// after the last round: samples done of the total
+    Windows { samples: u64, total: u64 },
+}
+
 /// Follows every family's branches (with `shard` (I, N) the I-th of N
 /// blocks of them) on the engine (`gpu`: the GPU and its kernels, else the
 /// CPU path), with `keep` each finished family in the checkpoint (and
-/// those of a resumed one not followed again). `progress(rounds, points,
-/// families finished)` after each round (the families of the checkpoint
-/// among the finished); `stop()` true ends it with `stop::Interrupted`.
+/// those of a resumed one not followed again). `progress` after each round
+/// and through the windows; `stop()` true ends it with
+/// `stop::Interrupted`.
 pub fn compute(
     cfg: &Config,
     shard: Option<(usize, usize)>,
     gpu: Option<(&Gpu, &Kernels)>,
     keep: Option<Keep>,
     stop: &(dyn Fn() -> bool + Sync),
-    progress: &dyn Fn(u32, usize, usize),
+    progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<Computed> {
     let br = cfg.branches.as_ref().expect("checked").clone();
     let all = branch_families(cfg)?;
@@ -275,7 +290,13 @@ pub fn compute(
         br.max_period,
         &mut eval,
         stop,
-        &|rounds, points| progress(rounds, points, families_done.get()),
+        &|rounds, points| {
+            progress(Progress::Round {
+                rounds,
+                points,
+                families_done: families_done.get(),
+            })
+        },
         &mut finished,
     )?;
     // the restored and the followed families, in family order
@@ -307,7 +328,7 @@ pub fn compute(
         }
     }
     if br.window_metrics {
-        stable_metrics(cfg, &families, &mut out, gpu, stop)?;
+        stable_metrics(cfg, &families, &mut out, gpu, stop, progress)?;
     }
     let ov = overlaps(&out, families.len());
     Ok(Computed {
@@ -332,6 +353,7 @@ fn stable_metrics(
     out: &mut Outcome,
     gpu: Option<(&Gpu, &Kernels)>,
     stop: &(dyn Fn() -> bool + Sync),
+    progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<()> {
     let mut tasks = vec![];
     let mut at = vec![];
@@ -359,7 +381,13 @@ fn stable_metrics(
         diag: Diagnostics::none(),
         ..cfg.sim.clone()
     };
-    let res = integrate(&tasks, &sim, gpu, &|_, _| {}, stop)?;
+    let res = integrate(
+        &tasks,
+        &sim,
+        gpu,
+        &|samples, total| progress(Progress::Windows { samples, total }),
+        stop,
+    )?;
     for ((bi, pi), t) in at.into_iter().zip(res.tasks) {
         if t.end.is_some() {
             out.branches[bi].points[pi].metrics = t.points[0].m;
