@@ -73,25 +73,93 @@ pub struct Done {
     pub frame: Option<report::frame::Frame>,
 }
 
+/// The shard's lanes, where they start among the run's, and how many the
+/// run has.
+struct Slice {
+    lanes: Vec<Lane>,
+    first: usize,
+    total: usize,
+}
+
+/// The backend a job runs on, why `auto` chose it, and how long opening
+/// it took.
+struct Opened {
+    gpu: Option<crate::gpu::Gpu>,
+    choice: Option<String>,
+    open_s: f64,
+}
+
 impl Job<'_> {
-    /// Runs `lanes` (all of the run's; the job takes its shard's slice).
+    /// Runs `lanes` (all of the run's; the job takes its shard's slice):
+    /// the slice, what may not be overwritten, the backend, the
+    /// checkpoint, the run, its rows counted, its manifest.
     pub fn run(&self, lanes: Vec<Lane>, hooks: &Hooks) -> Result<Done, Failure> {
-        let Job {
-            cfg,
-            command,
-            output,
-            force,
-            group,
-            stream,
-            ..
-        } = *self;
         // a streamed file is written beside the output: there must be one
-        debug_assert!(stream.is_none() || output.is_some());
-        let total_lanes = lanes.len();
-        // a group (an operating point's starts) never straddles a shard or a
-        // checkpoint block, so each point's census is whole in one of them
-        let group = group.max(1);
-        let points = total_lanes / group;
+        debug_assert!(self.stream.is_none() || self.output.is_some());
+        let slice = self.slice(lanes);
+        let hash = self.identity_hash();
+        let ck_path = self.output.map(report::checkpoint::path_for);
+        self.refuse_overwrites(ck_path.as_deref())?;
+        let opened = self.open_backend(&slice.lanes, hooks)?;
+        let on_gpu = opened.gpu.is_some();
+        let (mut ck, done) = self.open_checkpoint(hash, slice.lanes.len(), on_gpu)?;
+        let layout = report::csv_out::Layout::new(
+            self.stream.map(|s| s.0).or(self.frame).unwrap_or(&[]),
+            false,
+            &self.cfg.sim.diag,
+            on_gpu && self.cfg.sim.precision == config::Precision::F32,
+        );
+        let (mut rows_out, done) = self.open_stream(&slice.lanes, &layout, done)?;
+        let mut frame = self
+            .frame
+            .map(|_| report::frame::Frame::for_layout(&layout));
+        let t_run = std::time::Instant::now();
+        let out = {
+            let mut sink = Sinks {
+                ck: ck.as_mut(),
+                rows: rows_out.as_mut(),
+                frame: frame.as_mut().map(|f| (f, &layout)),
+                lanes: &slice.lanes,
+            };
+            self.execute(&slice.lanes, opened.gpu.as_ref(), done, &mut sink, hooks)
+        };
+        let run_s = t_run.elapsed().as_secs_f64();
+        let mut out = match out {
+            Ok(o) => o,
+            Err(e) => return Err(Self::failed(e, ck_path.as_deref(), ck.as_mut())),
+        };
+        out.info.backend_choice = opened.choice.clone();
+        let t_finish = std::time::Instant::now();
+        let (rows, not_ok) = Self::count_rows(rows_out, frame.as_ref(), &out, &slice.lanes)?;
+        let finish_s = t_finish.elapsed().as_secs_f64();
+        let manifest = self.manifest(
+            &slice,
+            &out,
+            (rows, not_ok),
+            hash,
+            opened.choice,
+            report::manifest::Timings {
+                open_backend: opened.open_s,
+                run: run_s,
+                finish_output: finish_s,
+                build_lanes: None,
+            },
+        );
+        Ok(Done {
+            lanes: slice.lanes,
+            outcome: out,
+            manifest,
+            frame,
+        })
+    }
+
+    /// The shard's slice of the lanes. A group (an operating point's
+    /// starts) never straddles a shard or a checkpoint block, so each
+    /// point's census is whole in one of them.
+    fn slice(&self, lanes: Vec<Lane>) -> Slice {
+        let total = lanes.len();
+        let group = self.group.max(1);
+        let points = total / group;
         let (first, lanes) = match self.shard {
             None => (0, lanes),
             Some((i, n)) => {
@@ -99,32 +167,51 @@ impl Job<'_> {
                 (a, lanes[a..z].to_vec())
             }
         };
-        let hash = config_hash(
-            cfg,
+        Slice {
+            lanes,
+            first,
+            total,
+        }
+    }
+
+    /// The config's and command's identity, with what changes a row's
+    /// content.
+    fn identity_hash(&self) -> u64 {
+        config_hash(
+            self.cfg,
             &format!(
-                "{command}{}",
-                if cfg.sim.keep_sections {
+                "{}{}",
+                self.command,
+                if self.cfg.sim.keep_sections {
                     " (section points kept)"
                 } else {
                     ""
                 }
             ),
-        );
-        let ck_path = output.map(report::checkpoint::path_for);
-        // refused before anything opens: a result or an interrupted run's
-        // checkpoint in the way of a run that was not told to replace it
-        if let (Some(output), Some(ck_path)) = (output, &ck_path)
+        )
+    }
+
+    /// Refused before anything opens: a result or an interrupted run's
+    /// checkpoint in the way of a run that was not told to replace it.
+    fn refuse_overwrites(&self, ck_path: Option<&Path>) -> Result<(), Failure> {
+        if let (Some(output), Some(ck_path)) = (self.output, ck_path)
             && !self.resume
         {
-            if ck_path.exists() && !force {
+            if ck_path.exists() && !self.force {
                 return Err(Failure::Input(format!(
                     "{} holds an interrupted run; pass --resume to continue it or --force to start over",
                     ck_path.display()
                 )));
             }
-            report::check_writable(output, force)?;
+            report::check_writable(output, self.force)?;
         }
-        let t_backend = std::time::Instant::now();
+        Ok(())
+    }
+
+    /// The backend, with `auto`'s choice by the work.
+    fn open_backend(&self, lanes: &[Lane], hooks: &Hooks) -> Result<Opened, Failure> {
+        let cfg = self.cfg;
+        let t = std::time::Instant::now();
         let gpu = crate::session::open_backend_warned(
             cfg,
             self.backend,
@@ -134,7 +221,7 @@ impl Job<'_> {
         )?;
         let (gpu, choice) = match (self.backend, gpu) {
             (engine::Backend::Auto, Some(g)) => {
-                let steps = engine::estimate_steps(&lanes, &cfg.sim);
+                let steps = engine::estimate_steps(lanes, &cfg.sim);
                 let (g, why) = engine::auto_by_work(
                     g,
                     lanes.len(),
@@ -146,21 +233,34 @@ impl Job<'_> {
             }
             (_, g) => (g, None),
         };
-        let backend_s = t_backend.elapsed().as_secs_f64();
-        // what a checkpoint's rows are: these lanes, on this backend, in
-        // this precision (known once `auto` has chosen)
+        Ok(Opened {
+            gpu,
+            choice,
+            open_s: t.elapsed().as_secs_f64(),
+        })
+    }
+
+    /// The checkpoint beside the output, resumed or new, and the lanes it
+    /// holds. What its rows are: these lanes, on this backend, in this
+    /// precision (known once `auto` has chosen).
+    fn open_checkpoint(
+        &self,
+        hash: u64,
+        lanes: usize,
+        on_gpu: bool,
+    ) -> Result<(Option<report::checkpoint::Checkpoint>, Kept), Failure> {
         let id = report::checkpoint::Identity {
             config_hash: hash,
-            lanes: lanes.len(),
+            lanes,
             shard: self.shard,
-            backend: if gpu.is_some() { "gpu" } else { "cpu" },
-            precision: if gpu.is_some() && cfg.sim.precision == config::Precision::F32 {
+            backend: if on_gpu { "gpu" } else { "cpu" },
+            precision: if on_gpu && self.cfg.sim.precision == config::Precision::F32 {
                 "f32"
             } else {
                 "f64"
             },
         };
-        let (mut ck, mut done) = match output {
+        Ok(match self.output {
             Some(output) if self.resume => {
                 let (ck, done) = report::checkpoint::Checkpoint::resume(output, &id)?;
                 (Some(ck), done)
@@ -170,94 +270,96 @@ impl Job<'_> {
                 Default::default(),
             ),
             None => (None, Default::default()),
-        };
-        let layout = report::csv_out::Layout::new(
-            stream.map(|s| s.0).or(self.frame).unwrap_or(&[]),
-            false,
-            &cfg.sim.diag,
-            gpu.is_some() && cfg.sim.precision == config::Precision::F32,
-        );
-        // streamed: the kept lanes go to the writer, the engine only learns
-        // which they are
-        let mut rows_out = match (stream, output) {
+        })
+    }
+
+    /// Streamed: the rows file, given the kept lanes' rows; the engine then
+    /// only learns which lanes are done.
+    fn open_stream<'w>(
+        &self,
+        lanes: &[Lane],
+        layout: &report::csv_out::Layout<'w>,
+        done: Kept,
+    ) -> Result<(Option<report::stream::RowStream<'w>>, Kept), Failure> {
+        match (self.stream, self.output) {
             (Some((_, format)), Some(output)) => {
-                let kept: std::collections::HashMap<usize, Vec<engine::Row>> =
-                    std::mem::take(&mut done);
-                done = kept.keys().map(|&i| (i, Vec::new())).collect();
-                Some(report::stream::RowStream::create(
+                let marks = done.keys().map(|&i| (i, Vec::new())).collect();
+                let w = report::stream::RowStream::create(
                     output,
                     lanes.len(),
                     layout.clone(),
-                    kept,
+                    done,
                     format,
-                )?)
+                )?;
+                Ok((Some(w), marks))
             }
-            _ => None,
-        };
-        let mut frame = self
-            .frame
-            .map(|_| report::frame::Frame::for_layout(&layout));
-        let mut sink = Sinks {
-            ck: ck.as_mut(),
-            rows: rows_out.as_mut(),
-            frame: frame.as_mut().map(|f| (f, &layout)),
-            lanes: &lanes,
-        };
+            _ => Ok((None, done)),
+        }
+    }
+
+    /// The engine's run of the lanes, the done ones skipped.
+    fn execute(
+        &self,
+        lanes: &[Lane],
+        gpu: Option<&crate::gpu::Gpu>,
+        done: Kept,
+        sink: &mut Sinks,
+        hooks: &Hooks,
+    ) -> anyhow::Result<engine::Outcome> {
         let res = engine::Resumable {
             done,
-            block: self.block.div_ceil(group) * group,
-            sink: &mut sink,
-            keep_rows: stream.is_none() && self.frame.is_none(),
+            block: self.block.div_ceil(self.group.max(1)) * self.group.max(1),
+            sink,
+            keep_rows: self.stream.is_none() && self.frame.is_none(),
             warn: hooks.warn,
-            post: crate::orbit::post_for(&cfg.sim),
+            post: crate::orbit::post_for(&self.cfg.sim),
         };
-        let t_run = std::time::Instant::now();
-        let out = engine::execute_resumable(
-            &lanes,
-            &cfg.sim,
-            gpu.as_ref(),
-            hooks.progress,
-            hooks.stop,
-            res,
-        );
-        let run_s = t_run.elapsed().as_secs_f64();
-        let out = out.map(|mut o| {
-            o.info.backend_choice = choice.clone();
-            o
-        });
-        let out = match out {
-            Ok(o) => o,
-            Err(e) => {
-                let Some(ck_path) = ck_path else {
-                    return Err(Failure::Run(e));
-                };
-                if let Some(ck) = ck.as_mut() {
-                    ck.sync().ok();
-                }
-                let interrupted = e.downcast_ref::<crate::stop::Interrupted>().is_some();
-                return Err(Failure::Run(if interrupted {
-                    // the context keeps the typed error underneath for the exit status
-                    e.context(format!(
-                    "finished lanes are kept in {}: rerun the same command with --resume to continue",
-                    ck_path.display()
-                ))
-                } else {
-                    e.context(format!(
-                    "finished lanes are kept in {}; --resume continues after the cause is fixed",
-                    ck_path.display()
-                ))
-                }));
-            }
+        engine::execute_resumable(lanes, &self.cfg.sim, gpu, hooks.progress, hooks.stop, res)
+    }
+
+    /// A run that failed: the checkpoint synced, and where the finished
+    /// lanes are said (an interrupt's typed error kept underneath for the
+    /// exit status).
+    fn failed(
+        e: anyhow::Error,
+        ck_path: Option<&Path>,
+        ck: Option<&mut report::checkpoint::Checkpoint>,
+    ) -> Failure {
+        let Some(ck_path) = ck_path else {
+            return Failure::Run(e);
         };
-        let t_finish = std::time::Instant::now();
-        let (rows, not_ok): (usize, u64) = match rows_out {
-            Some(w) => {
+        if let Some(ck) = ck {
+            ck.sync().ok();
+        }
+        let interrupted = e.downcast_ref::<crate::stop::Interrupted>().is_some();
+        Failure::Run(if interrupted {
+            e.context(format!(
+                "finished lanes are kept in {}: rerun the same command with --resume to continue",
+                ck_path.display()
+            ))
+        } else {
+            e.context(format!(
+                "finished lanes are kept in {}; --resume continues after the cause is fixed",
+                ck_path.display()
+            ))
+        })
+    }
+
+    /// The rows written and those not ok, wherever they went (the streamed
+    /// file finished here).
+    fn count_rows(
+        rows_out: Option<report::stream::RowStream>,
+        frame: Option<&report::frame::Frame>,
+        out: &engine::Outcome,
+        lanes: &[Lane],
+    ) -> Result<(usize, u64), Failure> {
+        Ok(match (rows_out, frame) {
+            (Some(w), _) => {
                 let n = (w.rows as usize, w.not_ok);
-                w.finish(&lanes)?;
+                w.finish(lanes)?;
                 n
             }
-            None if frame.is_some() => {
-                let f = frame.as_ref().expect("a frame");
+            (None, Some(f)) => {
                 let not_ok = match f.column("status") {
                     Some(report::frame::Values::Text {
                         codes, categories, ..
@@ -269,7 +371,7 @@ impl Job<'_> {
                 };
                 (f.rows(), not_ok)
             }
-            None => (
+            (None, None) => (
                 out.rows.iter().map(|r| r.len()).sum(),
                 out.rows
                     .iter()
@@ -277,13 +379,27 @@ impl Job<'_> {
                     .filter(|r| r.status != engine::Status::Ok)
                     .count() as u64,
             ),
-        };
-        let finish_s = t_finish.elapsed().as_secs_f64();
+        })
+    }
+
+    /// The manifest: the run's, with the job's identity, resume, shard and
+    /// timings.
+    fn manifest(
+        &self,
+        slice: &Slice,
+        out: &engine::Outcome,
+        (rows, not_ok): (usize, u64),
+        hash: u64,
+        choice: Option<String>,
+        timings: report::manifest::Timings,
+    ) -> Manifest {
         let mut man = report::manifest::build(
-            cfg,
-            command,
-            &output.map_or("(in memory)".into(), |o| o.display().to_string()),
-            lanes.len(),
+            self.cfg,
+            self.command,
+            &self
+                .output
+                .map_or("(in memory)".into(), |o| o.display().to_string()),
+            slice.lanes.len(),
             rows,
             &out.info,
         );
@@ -291,28 +407,25 @@ impl Job<'_> {
         man.resumed = Some(self.resume);
         man.rows_not_ok = Some(not_ok);
         man.backend_choice = Some(choice);
-        man.format = Some(stream.map(|s| s.1).unwrap_or(report::stream::Format::Csv));
-        man.timings_s = Some(report::manifest::Timings {
-            open_backend: backend_s,
-            run: run_s,
-            finish_output: finish_s,
-            build_lanes: None,
-        });
+        man.format = Some(
+            self.stream
+                .map(|s| s.1)
+                .unwrap_or(report::stream::Format::Csv),
+        );
+        man.timings_s = Some(timings);
         man.shard = Some(self.shard.map(|(i, n)| report::manifest::Shard {
             index: i as u64,
             count: n as u64,
-            first_lane: first as u64,
-            lanes: lanes.len() as u64,
-            total_lanes: total_lanes as u64,
+            first_lane: slice.first as u64,
+            lanes: slice.lanes.len() as u64,
+            total_lanes: slice.total as u64,
         }));
-        Ok(Done {
-            lanes,
-            outcome: out,
-            manifest: man,
-            frame,
-        })
+        man
     }
 }
+
+/// The lanes a checkpoint already holds, with their rows.
+type Kept = std::collections::HashMap<usize, Vec<engine::Row>>;
 
 /// The checkpoint (each lane) and, when streamed, the rows CSV (each block).
 struct Sinks<'c, 'w> {

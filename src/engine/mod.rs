@@ -356,6 +356,8 @@ pub fn execute_posted(
     };
     execute_resumable(lanes, sim, gpu, progress, stop, r)
 }
+/// Runs the lanes not done yet, block by block, each block's rows to the
+/// sinks (and through the pass, when there is one) as it finishes.
 pub fn execute_resumable(
     lanes: &[Lane],
     sim: &Simulation,
@@ -364,7 +366,7 @@ pub fn execute_resumable(
     stop: &(dyn Fn() -> bool + Sync),
     mut res: Resumable,
 ) -> Result<Outcome> {
-    let (substeps, groups, warnings) = plan_substeps(lanes, sim);
+    let (substeps, groups, mut warnings) = plan_substeps(lanes, sim);
     for w in &warnings {
         (res.warn)(w);
     }
@@ -391,70 +393,28 @@ pub fn execute_resumable(
         if stop() {
             return Err(crate::stop::Interrupted.into());
         }
-        let sub: Vec<Lane> = block.iter().map(|&i| lanes[i].clone()).collect();
-        let subs: Vec<u32> = block.iter().map(|&i| substeps[i]).collect();
-        let block_samples: u64 = sub.iter().map(|l| l.speeds.len() as u64 * per).sum();
+        let b = Block {
+            at: block,
+            lanes: block.iter().map(|&i| lanes[i].clone()).collect(),
+            substeps: block.iter().map(|&i| substeps[i]).collect(),
+        };
+        let block_samples: u64 = b.lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
         let prog = |d: u64, _t: u64| progress(base + d.min(block_samples), total);
         match (gpu, &kernels) {
-            (Some(g), Some(k)) => {
-                let ends_too = res.post.is_some();
-                let raw = run_gpu(g, k, &sub, &subs, sim, &prog, stop, &mut tally, ends_too)?;
-                let f32_precision = sim.precision == Precision::F32;
-                let ends: Vec<Option<Start<f64>>> = raw.iter().map(|t| t.end).collect();
-                let mut got = sub
-                    .iter()
-                    .zip(raw)
-                    .map(|(l, t)| to_rows(l, t.points, sim, f32_precision))
-                    .collect::<Result<Vec<_>>>()?;
-                if let Some(post) = res.post {
-                    post(&sub, &mut got, &ends, sim, Some((g, k)), stop)?;
-                }
-                for (&i, r) in block.iter().zip(got) {
-                    res.sink.lane(i, &r)?;
-                    rows[i] = Some(r);
-                }
-            }
+            (Some(g), Some(k)) => gpu_block(
+                &b,
+                (g, k),
+                sim,
+                &prog,
+                stop,
+                &mut tally,
+                &mut res,
+                &mut rows,
+            )?,
             _ if res.post.is_some() => {
-                // the pass needs the block whole: the lanes go to the
-                // checkpoint after it (a kill mid-block loses the block)
-                let got = Mutex::new(vec![None; sub.len()]);
-                tally.legs += run_cpu_each(&sub, &subs, sim, &prog, stop, &|j, t| {
-                    let end = t.end;
-                    let r = to_rows(&sub[j], t.points, sim, false)?;
-                    got.lock().expect("no panic holds it")[j] = Some((r, end));
-                    Ok(())
-                })?;
-                let got: Option<Vec<Finished>> = got
-                    .into_inner()
-                    .expect("no panic holds it")
-                    .into_iter()
-                    .collect();
-                let Some(got) = got else {
-                    return Err(crate::stop::Interrupted.into());
-                };
-                let (mut got, ends): (Vec<Vec<Row>>, Vec<Option<Start<f64>>>) =
-                    got.into_iter().unzip();
-                (res.post.expect("checked"))(&sub, &mut got, &ends, sim, None, stop)?;
-                for (&i, r) in block.iter().zip(got) {
-                    res.sink.lane(i, &r)?;
-                    rows[i] = Some(r);
-                }
+                cpu_block_whole(&b, sim, &prog, stop, &mut tally, &mut res, &mut rows)?
             }
-            _ => {
-                // each finished lane into the checkpoint at once: a kill
-                // mid-block loses only the lanes still running
-                let kept = Mutex::new((&mut *res.sink, &mut rows));
-                tally.legs += run_cpu_each(&sub, &subs, sim, &prog, stop, &|j, t| {
-                    let r = to_rows(&sub[j], t.points, sim, false)?;
-                    let mut k = kept.lock().expect("no panic holds it");
-                    k.0.lane(block[j], &r)?;
-                    k.1[block[j]] = Some(r);
-                    Ok(())
-                })?;
-                if block.iter().any(|&i| rows[i].is_none()) {
-                    return Err(crate::stop::Interrupted.into());
-                }
-            }
+            _ => cpu_block_each(&b, sim, &prog, stop, &mut tally, &mut res, &mut rows)?,
         }
         let of_block: Vec<&[Row]> = block
             .iter()
@@ -466,26 +426,20 @@ pub fn execute_resumable(
                 rows[i] = Some(Vec::new());
             }
         }
-        let (s, st) = total_steps(&sub, &subs, sim);
+        let (s, st) = total_steps(&b.lanes, &b.substeps, sim);
         run_samples += s;
         run_steps += st;
         base += block_samples;
         progress(base, total);
     }
     let wall_s = t0.elapsed().as_secs_f64();
-    let mut chunks = tally.chunks;
-    chunks.dedup();
-    let mut warnings = warnings;
-    if tally.legs.capped_steps > 0 {
-        let w = format!(
-            "{} steps met more than {} contact transitions (chatter) and were finished stepped (contact_events = \"located\"); more substeps make them rarer",
-            tally.legs.capped_steps,
-            crate::stepping::events::CROSSING_CAP
-        );
+    if let Some(w) = capped_warning(&tally) {
         // said where the run is watched, not only in the manifest
         (res.warn)(&w);
         warnings.push(w);
     }
+    let mut chunks = tally.chunks;
+    chunks.dedup();
     Ok(Outcome {
         rows: rows
             .into_iter()
@@ -517,6 +471,132 @@ pub fn execute_resumable(
         },
     })
 }
+
+/// A block of lanes to run: where they are in the run, the lanes, their
+/// substeps.
+struct Block<'b> {
+    at: &'b [usize],
+    lanes: Vec<Lane>,
+    substeps: Vec<u32>,
+}
+
+/// A block on the GPU: its rows through the pass, each lane to the sink.
+#[allow(clippy::too_many_arguments)]
+fn gpu_block(
+    b: &Block,
+    (g, k): (&Gpu, &Kernels),
+    sim: &Simulation,
+    prog: &(dyn Fn(u64, u64) + Sync),
+    stop: &(dyn Fn() -> bool + Sync),
+    tally: &mut Tally,
+    res: &mut Resumable,
+    rows: &mut [Option<Vec<Row>>],
+) -> Result<()> {
+    let ends_too = res.post.is_some();
+    let raw = run_gpu(
+        g,
+        k,
+        &b.lanes,
+        &b.substeps,
+        sim,
+        prog,
+        stop,
+        tally,
+        ends_too,
+    )?;
+    let f32_precision = sim.precision == Precision::F32;
+    let ends: Vec<Option<Start<f64>>> = raw.iter().map(|t| t.end).collect();
+    let mut got = b
+        .lanes
+        .iter()
+        .zip(raw)
+        .map(|(l, t)| to_rows(l, t.points, sim, f32_precision))
+        .collect::<Result<Vec<_>>>()?;
+    if let Some(post) = res.post {
+        post(&b.lanes, &mut got, &ends, sim, Some((g, k)), stop)?;
+    }
+    for (&i, r) in b.at.iter().zip(got) {
+        res.sink.lane(i, &r)?;
+        rows[i] = Some(r);
+    }
+    Ok(())
+}
+
+/// A block on the CPU that the pass needs whole: the lanes go to the
+/// checkpoint after it (a kill mid-block loses the block).
+#[allow(clippy::too_many_arguments)]
+fn cpu_block_whole(
+    b: &Block,
+    sim: &Simulation,
+    prog: &(dyn Fn(u64, u64) + Sync),
+    stop: &(dyn Fn() -> bool + Sync),
+    tally: &mut Tally,
+    res: &mut Resumable,
+    rows: &mut [Option<Vec<Row>>],
+) -> Result<()> {
+    let got = Mutex::new(vec![None; b.lanes.len()]);
+    tally.legs += run_cpu_each(&b.lanes, &b.substeps, sim, prog, stop, &|j, t| {
+        let end = t.end;
+        let r = to_rows(&b.lanes[j], t.points, sim, false)?;
+        got.lock().expect("no panic holds it")[j] = Some((r, end));
+        Ok(())
+    })?;
+    let got: Option<Vec<Finished>> = got
+        .into_inner()
+        .expect("no panic holds it")
+        .into_iter()
+        .collect();
+    let Some(got) = got else {
+        return Err(crate::stop::Interrupted.into());
+    };
+    let (mut got, ends): (Vec<Vec<Row>>, Vec<Option<Start<f64>>>) = got.into_iter().unzip();
+    (res.post.expect("checked"))(&b.lanes, &mut got, &ends, sim, None, stop)?;
+    for (&i, r) in b.at.iter().zip(got) {
+        res.sink.lane(i, &r)?;
+        rows[i] = Some(r);
+    }
+    Ok(())
+}
+
+/// A block on the CPU with no pass: each finished lane into the
+/// checkpoint at once (a kill mid-block loses only the lanes still
+/// running).
+#[allow(clippy::too_many_arguments)]
+fn cpu_block_each(
+    b: &Block,
+    sim: &Simulation,
+    prog: &(dyn Fn(u64, u64) + Sync),
+    stop: &(dyn Fn() -> bool + Sync),
+    tally: &mut Tally,
+    res: &mut Resumable,
+    rows: &mut [Option<Vec<Row>>],
+) -> Result<()> {
+    let kept = Mutex::new((&mut *res.sink, &mut *rows));
+    tally.legs += run_cpu_each(&b.lanes, &b.substeps, sim, prog, stop, &|j, t| {
+        let r = to_rows(&b.lanes[j], t.points, sim, false)?;
+        let mut k = kept.lock().expect("no panic holds it");
+        k.0.lane(b.at[j], &r)?;
+        k.1[b.at[j]] = Some(r);
+        Ok(())
+    })?;
+    if b.at.iter().any(|&i| rows[i].is_none()) {
+        return Err(crate::stop::Interrupted.into());
+    }
+    Ok(())
+}
+
+/// The warning for steps that met more contact transitions than the cap
+/// and were finished stepped, where any did.
+fn capped_warning(tally: &Tally) -> Option<String> {
+    (tally.legs.capped_steps > 0).then(|| {
+        format!(
+            "{} steps met more than {} contact transitions (chatter) and were finished stepped (contact_events = \"located\"); more substeps make them rarer",
+            tally.legs.capped_steps,
+            crate::stepping::events::CROSSING_CAP
+        )
+    })
+}
+
 /// What the GPU path counts while it runs: the samples per dispatch of each
 /// group, what the legs counted (steps that reached the crossing cap, legs
 /// of no time).
