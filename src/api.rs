@@ -266,11 +266,11 @@ pub fn branches(cfg: &mut Config, r: &Run) -> Result<(Table, Frame, Frame), Fail
         crate::branches_command::manifest("(in memory)", None, cfg, &d.c, &d.backend, d.wall_s);
     Ok((
         Table {
-            frame: Frame::from_plain_csv(pts.as_bytes())?,
+            frame: pts,
             manifest: man,
         },
-        Frame::from_plain_csv(evs.as_bytes())?,
-        Frame::from_plain_csv(ovl.as_bytes())?,
+        evs,
+        ovl,
     ))
 }
 

@@ -329,9 +329,9 @@ pub fn run(r: &Request) -> Result<(), Failure> {
     )?;
     let extra = crate::schedule::extra_columns(&cfg.branches.as_ref().expect("checked").axes);
     let (pts, evs, ovl) = tables::render(&c.out, &c.overlaps, &c.families, &extra);
-    report::write_atomic(&out.points, pts.as_bytes()).map_err(Failure::Run)?;
-    report::write_atomic(&out.events, evs.as_bytes()).map_err(Failure::Run)?;
-    report::write_atomic(&out.overlap, ovl.as_bytes()).map_err(Failure::Run)?;
+    report::write_atomic(&out.points, pts.csv().as_bytes()).map_err(Failure::Run)?;
+    report::write_atomic(&out.events, evs.csv().as_bytes()).map_err(Failure::Run)?;
+    report::write_atomic(&out.overlap, ovl.csv().as_bytes()).map_err(Failure::Run)?;
     let man = manifest(
         &r.config.display().to_string(),
         r.shard,

@@ -381,7 +381,9 @@ const THREE: &str = "model = \"MWF\"\n[simulation]\ndiscard = 20000\naverage = 4
 fn tables(c: &Computed) -> (String, String, String) {
     let extra =
         gearlube_gpu::schedule::extra_columns(&c_cfg().branches.as_ref().expect("branches").axes);
-    gearlube_gpu::branches::tables::render(&c.out, &c.overlaps, &c.families, &extra)
+    let (p, e, o) =
+        gearlube_gpu::branches::tables::render(&c.out, &c.overlaps, &c.families, &extra);
+    (p.csv(), e.csv(), o.csv())
 }
 
 fn c_cfg() -> Config {

@@ -5,12 +5,13 @@
 //! status names, not a million strings) and absent values as a mask.
 //!
 //! A plain grid's or sweep's rows become columns straight from the rows
-//! (`Frame::push`), block by block while the run goes; the other tables
-//! (census, jumps, traces, comparisons) are read back from the CSV the
-//! command renders (`Frame::from_csv`), so they hold exactly what the CSV
-//! says, each column typed as its Layout kind or, for the columns a
-//! Layout does not know, as its name says (`INTEGER_COLUMNS`) or its
-//! values read.
+//! (`Frame::push`), block by block while the run goes; the branches'
+//! tables are built cell by cell (`Frame::typed`, `push_row`) and their
+//! CSV written from the frame (`Frame::csv`); the other tables (census,
+//! jumps, traces, comparisons) are read back from the CSV the command
+//! renders (`Frame::from_csv`), so they hold exactly what the CSV says,
+//! each column typed as its Layout kind or, for the columns a Layout does
+//! not know, as its name says (`INTEGER_COLUMNS`) or its values read.
 
 use super::columns::{Cell, Kind, cell};
 use super::csv_out::Layout;
@@ -184,6 +185,17 @@ pub const INTEGER_COLUMNS: [&str; 11] = [
     "down_lane",
 ];
 
+/// A column's type in a table built cell by cell (`Frame::typed`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ColumnKind {
+    /// f64, NaN where absent
+    Real,
+    /// i64 with a mask
+    Int,
+    /// categories
+    Text,
+}
+
 /// A table: named columns of equal length.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Frame {
@@ -220,6 +232,78 @@ impl Frame {
                 }
             }
         }
+    }
+
+    /// An empty table of these columns, filled row by row (`push_row`) and
+    /// written as CSV from its own values (`csv`): what a program gets and
+    /// what the file says are the same cells.
+    pub fn typed(columns: &[(&str, ColumnKind)]) -> Self {
+        Frame {
+            columns: columns
+                .iter()
+                .map(|&(name, k)| {
+                    let v = match k {
+                        ColumnKind::Real => Values::F64(vec![]),
+                        ColumnKind::Int => Values::I64 {
+                            values: vec![],
+                            valid: vec![],
+                        },
+                        ColumnKind::Text => Values::text(),
+                    };
+                    (name.to_string(), v)
+                })
+                .collect(),
+        }
+    }
+
+    /// One row, a cell per column in order.
+    pub fn push_row(&mut self, cells: Vec<Cell>) {
+        assert_eq!(cells.len(), self.columns.len(), "a cell per column");
+        for ((_, v), c) in self.columns.iter_mut().zip(cells) {
+            v.push_cell(c);
+        }
+    }
+
+    /// The table as CSV: its header, then every row's values as the
+    /// library writes numbers (`csv_out::num`: the shortest text that
+    /// reads back to the value, `NaN` for none), an absent integer or text
+    /// as an empty field.
+    pub fn csv(&self) -> String {
+        let mut w = csv::WriterBuilder::new().from_writer(vec![]);
+        w.write_record(self.columns.iter().map(|c| c.0.as_str()))
+            .expect("to memory");
+        let mut rec: Vec<String> = Vec::with_capacity(self.columns.len());
+        for i in 0..self.rows() {
+            rec.clear();
+            for (_, v) in &self.columns {
+                rec.push(match v {
+                    Values::F64(x) => super::csv_out::num(x[i], false),
+                    Values::F32(x) => super::csv_out::num(x[i] as f64, true),
+                    Values::I32 { values, valid } => {
+                        if valid[i] {
+                            values[i].to_string()
+                        } else {
+                            String::new()
+                        }
+                    }
+                    Values::I64 { values, valid } => {
+                        if valid[i] {
+                            values[i].to_string()
+                        } else {
+                            String::new()
+                        }
+                    }
+                    Values::Text {
+                        codes, categories, ..
+                    } => match codes[i] {
+                        c if c < 0 => String::new(),
+                        c => categories[c as usize].clone(),
+                    },
+                });
+            }
+            w.write_record(&rec).expect("to memory");
+        }
+        String::from_utf8(w.into_inner().expect("to memory")).expect("UTF-8")
     }
 
     /// A CSV the library rendered: each column typed by `kind` (a Layout's
@@ -268,5 +352,51 @@ impl Frame {
     /// A CSV with no Layout behind it (a trace, the jumps), f64 throughout.
     pub fn from_plain_csv(bytes: &[u8]) -> Result<Self> {
         Frame::from_csv(bytes, &|_| None, false)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A table built cell by cell writes the CSV its cells say (the
+    /// shortest f64 text, `NaN`, empty fields for absent values, quoted
+    /// text), and that CSV read back with the same types is the same frame.
+    #[test]
+    fn a_typed_frame_is_the_csv_it_writes() {
+        let mut f = Frame::typed(&[
+            ("model", ColumnKind::Text),
+            ("speed_rpm", ColumnKind::Real),
+            ("parent", ColumnKind::Int),
+            ("detail", ColumnKind::Text),
+        ]);
+        f.push_row(vec![
+            Cell::Text("MWF"),
+            Cell::Real(1623.4891),
+            Cell::Empty,
+            Cell::Owned("a, b".into()),
+        ]);
+        f.push_row(vec![
+            Cell::Text("MWF"),
+            Cell::Real(f64::NAN),
+            Cell::Int(3),
+            Cell::Empty,
+        ]);
+        let text = f.csv();
+        assert_eq!(
+            text,
+            "model,speed_rpm,parent,detail\nMWF,1.6234891e3,,\"a, b\"\nMWF,NaN,3,\n"
+        );
+        let kinds = |name: &str| match name {
+            "model" | "detail" => Some(Kind::Text),
+            "speed_rpm" => Some(Kind::Param),
+            _ => Some(Kind::OptInt64),
+        };
+        let back = Frame::from_csv(text.as_bytes(), &kinds, false).unwrap();
+        assert_eq!(back.csv(), text);
+        assert_eq!(back.rows(), 2);
+        assert!(
+            matches!(back.column("parent"), Some(Values::I64 { valid, .. }) if valid == &[false, true])
+        );
     }
 }
