@@ -40,6 +40,7 @@ fn in_memory<'a>(
     r: &'a Run,
     group: usize,
     frame: Option<&'a [&'static str]>,
+    asks: engine::Asks,
 ) -> Job<'a> {
     Job {
         cfg,
@@ -55,6 +56,7 @@ fn in_memory<'a>(
         group,
         stream: None,
         frame,
+        asks,
     }
 }
 
@@ -108,13 +110,15 @@ pub fn all_starts_error(cfg: &Config) -> Failure {
 /// `grid`: every combination of the `[grid]` axes, one row per instance
 /// (with `[starts]` one per attractor, or every start with `all_starts`).
 pub fn grid(cfg: &mut Config, all_starts: bool, r: &Run) -> Result<Table, Failure> {
-    cfg.sim.keep_sections = false;
     let k = cfg.starts.count as usize;
     let census = k > 1;
     if all_starts && !census {
         return Err(all_starts_error(cfg));
     }
-    cfg.sim.keep_orbit = census;
+    let asks = engine::Asks {
+        sections: false,
+        orbits: census,
+    };
     let cfg = &*cfg;
     let axes = cfg.grid.clone().unwrap_or_default();
     let extra = crate::schedule::extra_columns(&axes);
@@ -125,7 +129,7 @@ pub fn grid(cfg: &mut Config, all_starts: bool, r: &Run) -> Result<Table, Failur
     // a plain grid's rows become columns as blocks finish: the rows are
     // never all held at once
     let done =
-        in_memory(cfg, "grid", r, k, (!census).then_some(&extra[..])).run(lanes, &r.hooks)?;
+        in_memory(cfg, "grid", r, k, (!census).then_some(&extra[..]), asks).run(lanes, &r.hooks)?;
     let mut man = done.manifest;
     let frame = match done.frame {
         Some(f) => f,
@@ -151,7 +155,6 @@ pub fn grid(cfg: &mut Config, all_starts: bool, r: &Run) -> Result<Table, Failur
 
 /// `sweep`: the rows of every lane (lane, speed) and the jumps summary.
 pub fn sweep(cfg: &mut Config, r: &Run) -> Result<(Table, Frame), Failure> {
-    cfg.sim.keep_sections = false;
     if cfg.sweep.is_some() && cfg.starts.count > 1 {
         (r.hooks.warn)(
             "[starts] is for grid and basins; a sweep continues one state per lane from static equilibrium",
@@ -163,7 +166,15 @@ pub fn sweep(cfg: &mut Config, r: &Run) -> Result<(Table, Frame), Failure> {
         engine::validate_chunk(cfg, &lanes)?;
     }
     let sw = cfg.sweep.as_ref().expect("sweep_lanes checked it");
-    let done = in_memory(cfg, "sweep", r, sw.directions.len(), None).run(lanes, &r.hooks)?;
+    let done = in_memory(
+        cfg,
+        "sweep",
+        r,
+        sw.directions.len(),
+        None,
+        engine::Asks::default(),
+    )
+    .run(lanes, &r.hooks)?;
     let extra = crate::schedule::extra_columns(&sw.axes);
     let layout =
         report::csv_out::Layout::new(&extra, true, &cfg.sim.diag, done.outcome.info.rows_f32());

@@ -90,9 +90,16 @@ pub fn lanes(cfg: &Config, speed: f64, n: u32) -> Result<Vec<Lane>, Failure> {
     Ok(out)
 }
 
+/// What a basins run asks beyond its config: the starts' orbits, which the
+/// census compares.
+const ASKS: engine::Asks = engine::Asks {
+    sections: false,
+    orbits: true,
+};
+
 /// The starts of one operating point, checked: the lanes `compute` runs.
 pub fn prepare(
-    cfg: &mut Config,
+    cfg: &Config,
     speed: f64,
     resolution: u32,
     knobs: &crate::knobs::Knobs,
@@ -104,7 +111,6 @@ pub fn prepare(
             message: format!("{resolution} is not allowed: 2..={MAX_RESOLUTION} cells a side"),
         }));
     }
-    cfg.sim.keep_orbit = true;
     let lanes = lanes(cfg, speed, resolution)?;
     if !knobs.unsafe_chunk {
         crate::engine::validate_chunk(cfg, &lanes)?;
@@ -134,16 +140,17 @@ pub fn compute(
     warn: &dyn Fn(&str),
 ) -> Result<Basins, Failure> {
     let gpu = crate::session::open_backend_warned(cfg, backend, adapter, knobs, warn)?;
-    // with `[diagnostics] orbits` every start's orbit is refined, and the
-    // census tells the attractors apart by them
+    // the census compares the starts' orbits; with `[diagnostics] orbits`
+    // every start's orbit is refined, and told apart by it
+    let sim = ASKS.apply(&cfg.sim);
     let out = engine::execute_posted(
         &lanes,
-        &cfg.sim,
+        &sim,
         gpu.as_ref(),
         progress,
         stop,
         warn,
-        crate::orbit::post_for(&cfg.sim),
+        crate::orbit::post_for(&sim),
     )?;
     let census = report::census::census(&lanes, &out.rows);
     let c = &census[0];
@@ -211,8 +218,13 @@ impl Basins {
         resolution: u32,
         output: &str,
     ) -> report::manifest::Manifest {
+        // the settings the run used (`compute`'s asks)
+        let run = Config {
+            sim: ASKS.apply(&cfg.sim),
+            ..cfg.clone()
+        };
         let mut man = report::manifest::build(
-            cfg,
+            &run,
             "basins",
             output,
             self.lanes.len(),
@@ -243,8 +255,8 @@ pub fn run(
     plot: bool,
     force: bool,
 ) -> Result<(), Failure> {
-    let mut cfg = config::load(config)?;
-    let lanes = prepare(&mut cfg, speed, resolution, knobs)?;
+    let cfg = config::load(config)?;
+    let lanes = prepare(&cfg, speed, resolution, knobs)?;
     report::check_writable(output, force)?;
     let png = output.with_extension("png");
     if plot {

@@ -312,6 +312,7 @@ fn run_job(
     job: &JobArgs,
     group: usize,
     stream: Option<(&[&'static str], report::stream::Format)>,
+    asks: engine::Asks,
 ) -> Result<
     (
         Vec<crate::schedule::Lane>,
@@ -340,6 +341,7 @@ fn run_job(
         group,
         stream,
         frame: None,
+        asks,
     };
     let done = j.run(
         lanes,
@@ -386,14 +388,16 @@ fn grid(
     format: report::stream::Format,
     job: &JobArgs,
 ) -> Result<(), Failure> {
-    let mut cfg = config::load(config)?;
-    cfg.sim.keep_sections = job.poincare;
+    let cfg = config::load(config)?;
     let k = cfg.starts.count as usize;
     let census = k > 1;
     if all_starts && !census {
         return Err(crate::api::all_starts_error(&cfg));
     }
-    cfg.sim.keep_orbit = census;
+    let asks = engine::Asks {
+        sections: job.poincare,
+        orbits: census,
+    };
     // rows straight to the file as blocks finish, unless something after
     // the run needs them all (the census, plots, section points)
     let streamed = !census && !plot && !job.poincare;
@@ -427,6 +431,7 @@ fn grid(
         job,
         k,
         streamed.then_some((&extra[..], format)),
+        asks,
     )?;
     if let Some(t) = man.timings_s.as_mut() {
         t.build_lanes = Some(lanes_s);
@@ -495,9 +500,12 @@ fn sweep(
     svg: bool,
     job: &JobArgs,
 ) -> Result<(), Failure> {
-    let mut cfg = config::load(config)?;
+    let cfg = config::load(config)?;
     // the bifurcation diagram is drawn from the section points
-    cfg.sim.keep_sections = job.poincare || (plot && cfg.sim.diag.poincare_points > 0);
+    let asks = engine::Asks {
+        sections: job.poincare || (plot && cfg.sim.diag.poincare_points > 0),
+        orbits: false,
+    };
     if cfg.sweep.is_some() && cfg.starts.count > 1 {
         eprintln!(
             "warning: [starts] is for grid and basins; a sweep continues one state per lane from static equilibrium"
@@ -528,6 +536,7 @@ fn sweep(
         job,
         group,
         None,
+        asks,
     )?;
     let extra = crate::schedule::extra_columns(&sw.axes);
     write_rows(&cfg, output, &lanes, &out, &extra, true, job)?;

@@ -291,10 +291,12 @@ pub struct Simulation {
     /// `[diagnostics]`
     pub diag: Diagnostics,
     /// keep every row's section points (`--poincare`), not only its period
-    /// and spread
+    /// and spread. A run's setting, never the file's: a loaded config has
+    /// it false, and a command asks for it (`engine::Asks`) on the
+    /// settings it passes to the engine, not on the user's config
     pub keep_sections: bool,
     /// keep a periodic row's orbit (its last `period` section points: the
-    /// attractor census compares orbits)
+    /// attractor census compares orbits); a run's setting, as above
     pub keep_orbit: bool,
 }
 

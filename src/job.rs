@@ -52,6 +52,9 @@ pub struct Job<'a> {
     /// the run goes, with these extra columns; the outcome then holds no
     /// rows
     pub frame: Option<&'a [&'static str]>,
+    /// what the command needs of the rows beyond the config (section
+    /// points, orbits): the run's settings, not the config's
+    pub asks: engine::Asks,
 }
 
 /// How a job shows itself and when it stops.
@@ -182,7 +185,7 @@ impl Job<'_> {
             &format!(
                 "{}{}",
                 self.command,
-                if self.cfg.sim.keep_sections {
+                if self.asks.sections {
                     " (section points kept)"
                 } else {
                     ""
@@ -306,15 +309,16 @@ impl Job<'_> {
         sink: &mut Sinks,
         hooks: &Hooks,
     ) -> anyhow::Result<engine::Outcome> {
+        let sim = self.asks.apply(&self.cfg.sim);
         let res = engine::Resumable {
             done,
             block: self.block.div_ceil(self.group.max(1)) * self.group.max(1),
             sink,
             keep_rows: self.stream.is_none() && self.frame.is_none(),
             warn: hooks.warn,
-            post: crate::orbit::post_for(&self.cfg.sim),
+            post: crate::orbit::post_for(&sim),
         };
-        engine::execute_resumable(lanes, &self.cfg.sim, gpu, hooks.progress, hooks.stop, res)
+        engine::execute_resumable(lanes, &sim, gpu, hooks.progress, hooks.stop, res)
     }
 
     /// A run that failed: the checkpoint synced, and where the finished
@@ -393,8 +397,13 @@ impl Job<'_> {
         choice: Option<String>,
         timings: report::manifest::Timings,
     ) -> Manifest {
+        // the settings the run used: the config with the command's asks
+        let run = config::Config {
+            sim: self.asks.apply(&self.cfg.sim),
+            ..self.cfg.clone()
+        };
         let mut man = report::manifest::build(
-            self.cfg,
+            &run,
             self.command,
             &self
                 .output

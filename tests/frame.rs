@@ -217,3 +217,24 @@ fn a_dict_config_is_the_toml_config() {
         .unwrap();
     assert!(e.message.starts_with("not a config"), "{e}");
 }
+
+/// A command asks the run for what it needs (a census: the orbits) and
+/// leaves the user's config as loaded (before, `api::grid` set
+/// `keep_orbit` on it, and a program reusing the object carried it into
+/// its next run); the census's manifest records the settings its run
+/// used.
+#[test]
+fn a_command_leaves_the_config_as_loaded() {
+    let knobs = Knobs::default();
+    let text = format!("{CONFIG}[starts]\ncount = 2\nseed = 1\n");
+    let mut cfg = api::config_from_toml(&text, "census.toml").unwrap();
+    let loaded = format!("{:?}", cfg.sim);
+    let t = api::grid(&mut cfg, false, &run(Backend::Cpu, &knobs)).unwrap();
+    assert_eq!(
+        format!("{:?}", cfg.sim),
+        loaded,
+        "the census changed the config"
+    );
+    assert!(!cfg.sim.keep_orbit && !cfg.sim.keep_sections);
+    assert_eq!(t.manifest["resolved"]["simulation"]["keep_orbit"], true);
+}

@@ -597,6 +597,28 @@ fn capped_warning(tally: &Tally) -> Option<String> {
     })
 }
 
+/// What a command asks of a run beyond its config (`job::Job::asks`): the
+/// config stays as the user's file gave it, and the run's settings carry
+/// these.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Asks {
+    /// every row's section points (`--poincare`, a sweep's bifurcation plot)
+    pub sections: bool,
+    /// a periodic row's orbit (the attractor census, basins)
+    pub orbits: bool,
+}
+
+impl Asks {
+    /// The run's settings: the config's simulation with these asks.
+    pub fn apply(self, sim: &Simulation) -> Simulation {
+        Simulation {
+            keep_sections: self.sections,
+            keep_orbit: self.orbits,
+            ..sim.clone()
+        }
+    }
+}
+
 /// What the GPU path counts while it runs: the samples per dispatch of each
 /// group, what the legs counted (steps that reached the crossing cap, legs
 /// of no time).
