@@ -745,7 +745,7 @@ fn lies_on(
 ///   (born at 1273, dying at 1651 rpm) is switched onto at both of its
 ///   doublings, each switched branch doubles again along it, and a restart
 ///   past a corner can land on a branch already followed; followed to the
-///   end, each of those stretches was there twice (130 pairs of branches
+///   end, each of those stretches was there twice (over a hundred pairs of branches
 ///   shared up to 227 points);
 /// - MWF at 0.25 Pa s with a 400 µm film, 1000–7000 rpm: the period-2
 ///   branch born at 1459 rpm passed its bubble's far end without rejoining
