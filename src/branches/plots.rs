@@ -134,6 +134,8 @@ pub fn odte(
         .axis_desc_style(("sans-serif", 18))
         .draw()
         .map_err(e)?;
+    // the event labels drawn, where (backend pixels)
+    let mut drawn: Vec<(i32, i32)> = vec![];
     for (fi, f) in families.iter().enumerate() {
         let col = PALETTE[fi % PALETTE.len()];
         let mut labelled = false;
@@ -160,6 +162,17 @@ pub fn odte(
                 chart
                     .draw_series([Circle::new(at, 6, c.filled())])
                     .map_err(e)?;
+                // a label where none is yet: in a cluster of events a few
+                // rpm apart the first speaks for the rest (each keeps its
+                // marker; the events table has them all)
+                let (px, py) = chart.backend_coord(&at);
+                if drawn
+                    .iter()
+                    .any(|&(qx, qy): &(i32, i32)| (px - qx).abs() < 90 && (py - qy).abs() < 15)
+                {
+                    continue;
+                }
+                drawn.push((px, py));
                 chart
                     .draw_series([Text::new(
                         format!("{} {:.1}", short(ev.kind), ev.at.rpm),
