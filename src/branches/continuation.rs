@@ -285,9 +285,9 @@ pub struct Branch {
     switched: bool,
     /// restarts past a corner tried from the last point
     corner: usize,
-    /// the index of the first point reached past a corner, if one was:
-    /// from there the branch may run along one already followed
-    pub restarted_at: Option<usize>,
+    /// whether the branch has been restarted past a corner (its end then
+    /// says so)
+    pub restarted: bool,
 }
 
 impl Branch {
@@ -322,7 +322,7 @@ impl Branch {
             t0,
             switched: false,
             corner: 0,
-            restarted_at: None,
+            restarted: false,
         }
     }
 
@@ -713,7 +713,7 @@ impl Branch {
             }
         }
         self.h = CORNER_TRIES[self.corner - 1].1 * self.ctl.h_min;
-        self.restarted_at.get_or_insert(self.points.len());
+        self.restarted = true;
         self.accept_point(p);
         self.goal = Goal::Step;
         self.take_step();

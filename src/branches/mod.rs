@@ -310,7 +310,7 @@ fn joined(live: &mut [Live], done: &[BranchOut], families: &[Family]) {
             format!(
                 "came onto a period-{} orbit already followed, near {at:.3} rpm{}",
                 l.b.period,
-                if l.b.restarted_at.is_some() { " (past a corner)" } else { "" }
+                if l.b.restarted { " (past a corner)" } else { "" }
             )
         });
     }

@@ -393,28 +393,21 @@ pub fn execute_resumable(
         if stop() {
             return Err(crate::stop::Interrupted.into());
         }
+        let sub: Vec<Lane> = block.iter().map(|&i| lanes[i].clone()).collect();
+        let block_samples: u64 = sub.iter().map(|l| l.speeds.len() as u64 * per).sum();
+        let prog = |d: u64, _t: u64| progress(base + d.min(block_samples), total);
         let b = Block {
             at: block,
-            lanes: block.iter().map(|&i| lanes[i].clone()).collect(),
+            lanes: sub,
             substeps: block.iter().map(|&i| substeps[i]).collect(),
+            sim,
+            prog: &prog,
+            stop,
         };
-        let block_samples: u64 = b.lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
-        let prog = |d: u64, _t: u64| progress(base + d.min(block_samples), total);
         match (gpu, &kernels) {
-            (Some(g), Some(k)) => gpu_block(
-                &b,
-                (g, k),
-                sim,
-                &prog,
-                stop,
-                &mut tally,
-                &mut res,
-                &mut rows,
-            )?,
-            _ if res.post.is_some() => {
-                cpu_block_whole(&b, sim, &prog, stop, &mut tally, &mut res, &mut rows)?
-            }
-            _ => cpu_block_each(&b, sim, &prog, stop, &mut tally, &mut res, &mut rows)?,
+            (Some(g), Some(k)) => gpu_block(&b, (g, k), &mut tally, &mut res, &mut rows)?,
+            _ if res.post.is_some() => cpu_block_whole(&b, &mut tally, &mut res, &mut rows)?,
+            _ => cpu_block_each(&b, &mut tally, &mut res, &mut rows)?,
         }
         let of_block: Vec<&[Row]> = block
             .iter()
@@ -473,21 +466,20 @@ pub fn execute_resumable(
 }
 
 /// A block of lanes to run: where they are in the run, the lanes, their
-/// substeps.
+/// substeps, and the run's settings, progress and stop.
 struct Block<'b> {
     at: &'b [usize],
     lanes: Vec<Lane>,
     substeps: Vec<u32>,
+    sim: &'b Simulation,
+    prog: &'b (dyn Fn(u64, u64) + Sync),
+    stop: &'b (dyn Fn() -> bool + Sync),
 }
 
 /// A block on the GPU: its rows through the pass, each lane to the sink.
-#[allow(clippy::too_many_arguments)]
 fn gpu_block(
     b: &Block,
     (g, k): (&Gpu, &Kernels),
-    sim: &Simulation,
-    prog: &(dyn Fn(u64, u64) + Sync),
-    stop: &(dyn Fn() -> bool + Sync),
     tally: &mut Tally,
     res: &mut Resumable,
     rows: &mut [Option<Vec<Row>>],
@@ -498,46 +490,35 @@ fn gpu_block(
         k,
         &b.lanes,
         &b.substeps,
-        sim,
-        prog,
-        stop,
+        b.sim,
+        b.prog,
+        b.stop,
         tally,
         ends_too,
     )?;
-    let f32_precision = sim.precision == Precision::F32;
+    let f32_precision = b.sim.precision == Precision::F32;
     let ends: Vec<Option<Start<f64>>> = raw.iter().map(|t| t.end).collect();
-    let mut got = b
+    let got = b
         .lanes
         .iter()
         .zip(raw)
-        .map(|(l, t)| to_rows(l, t.points, sim, f32_precision))
+        .map(|(l, t)| to_rows(l, t.points, b.sim, f32_precision))
         .collect::<Result<Vec<_>>>()?;
-    if let Some(post) = res.post {
-        post(&b.lanes, &mut got, &ends, sim, Some((g, k)), stop)?;
-    }
-    for (&i, r) in b.at.iter().zip(got) {
-        res.sink.lane(i, &r)?;
-        rows[i] = Some(r);
-    }
-    Ok(())
+    keep_block(b, got, &ends, Some((g, k)), res, rows)
 }
 
 /// A block on the CPU that the pass needs whole: the lanes go to the
 /// checkpoint after it (a kill mid-block loses the block).
-#[allow(clippy::too_many_arguments)]
 fn cpu_block_whole(
     b: &Block,
-    sim: &Simulation,
-    prog: &(dyn Fn(u64, u64) + Sync),
-    stop: &(dyn Fn() -> bool + Sync),
     tally: &mut Tally,
     res: &mut Resumable,
     rows: &mut [Option<Vec<Row>>],
 ) -> Result<()> {
     let got = Mutex::new(vec![None; b.lanes.len()]);
-    tally.legs += run_cpu_each(&b.lanes, &b.substeps, sim, prog, stop, &|j, t| {
+    tally.legs += run_cpu_each(&b.lanes, &b.substeps, b.sim, b.prog, b.stop, &|j, t| {
         let end = t.end;
-        let r = to_rows(&b.lanes[j], t.points, sim, false)?;
+        let r = to_rows(&b.lanes[j], t.points, b.sim, false)?;
         got.lock().expect("no panic holds it")[j] = Some((r, end));
         Ok(())
     })?;
@@ -549,8 +530,23 @@ fn cpu_block_whole(
     let Some(got) = got else {
         return Err(crate::stop::Interrupted.into());
     };
-    let (mut got, ends): (Vec<Vec<Row>>, Vec<Option<Start<f64>>>) = got.into_iter().unzip();
-    (res.post.expect("checked"))(&b.lanes, &mut got, &ends, sim, None, stop)?;
+    let (got, ends): (Vec<Vec<Row>>, Vec<Option<Start<f64>>>) = got.into_iter().unzip();
+    keep_block(b, got, &ends, None, res, rows)
+}
+
+/// A whole block's rows through the pass (where the run has one), then
+/// each lane to the sink and the run's rows.
+fn keep_block(
+    b: &Block,
+    mut got: Vec<Vec<Row>>,
+    ends: &[Option<Start<f64>>],
+    gpu: Option<(&Gpu, &Kernels)>,
+    res: &mut Resumable,
+    rows: &mut [Option<Vec<Row>>],
+) -> Result<()> {
+    if let Some(post) = res.post {
+        post(&b.lanes, &mut got, ends, b.sim, gpu, b.stop)?;
+    }
     for (&i, r) in b.at.iter().zip(got) {
         res.sink.lane(i, &r)?;
         rows[i] = Some(r);
@@ -561,19 +557,15 @@ fn cpu_block_whole(
 /// A block on the CPU with no pass: each finished lane into the
 /// checkpoint at once (a kill mid-block loses only the lanes still
 /// running).
-#[allow(clippy::too_many_arguments)]
 fn cpu_block_each(
     b: &Block,
-    sim: &Simulation,
-    prog: &(dyn Fn(u64, u64) + Sync),
-    stop: &(dyn Fn() -> bool + Sync),
     tally: &mut Tally,
     res: &mut Resumable,
     rows: &mut [Option<Vec<Row>>],
 ) -> Result<()> {
     let kept = Mutex::new((&mut *res.sink, &mut *rows));
-    tally.legs += run_cpu_each(&b.lanes, &b.substeps, sim, prog, stop, &|j, t| {
-        let r = to_rows(&b.lanes[j], t.points, sim, false)?;
+    tally.legs += run_cpu_each(&b.lanes, &b.substeps, b.sim, b.prog, b.stop, &|j, t| {
+        let r = to_rows(&b.lanes[j], t.points, b.sim, false)?;
         let mut k = kept.lock().expect("no panic holds it");
         k.0.lane(b.at[j], &r)?;
         k.1[b.at[j]] = Some(r);
