@@ -812,3 +812,69 @@ fn no_orbit_is_reported_twice() {
         );
     }
 }
+
+/// The stable points' windows on the CPU path are read off one period of
+/// each orbit (`MeshLocked::with_replay`); integrated through from the same
+/// fixed points they give the same metrics, to what the fixed point itself
+/// is known to. A converged x0 leaves P_N(x0) − x0 = r (the point's
+/// residual, ~1e-12 m here): the window integrated through drifts by it
+/// every period, towards the true fixed point |r| / (1 − |μ|) away, and a
+/// drift at a cycle's start can grow several times within the cycle; the
+/// replay repeats x0's period. Measured: at most 1.9e-10 m on a DTE metric
+/// (the window's minimum at 1623.7 rpm, |μ| = 0.9988 next to the
+/// doubling), 3e-8 relative on the others. Held to 1e-9 m and 1e-7: RK4 at these settings is itself
+/// ~1e-9 m off an accurate solver on RDTE (MODEL.md §8: 1e-5 relative),
+/// and a replay that handed out the wrong legs, or one period's legs for
+/// an orbit of another period, moves the metrics by percents.
+#[test]
+fn a_window_read_off_one_period_is_the_window_integrated_through() {
+    use gearlube_gpu::engine::{integrate, integrate_orbit_windows};
+    use gearlube_gpu::observe::Diagnostics;
+    use gearlube_gpu::schedule::Lane;
+    use gearlube_gpu::solver::Start;
+    let cfg = config((1550.0, 1800.0), 16);
+    let c = run(&cfg, false);
+    let (mut tasks, mut periods, mut got) = (vec![], vec![], vec![]);
+    for b in &c.out.branches {
+        for p in b.points.iter().filter(|p| p.stable()) {
+            tasks.push(Lane {
+                speeds: vec![p.rpm],
+                init: Start {
+                    e: p.x[0],
+                    v: p.x[1],
+                    ..Start::default()
+                },
+                ..c.families[b.family].lane.clone()
+            });
+            periods.push(b.period);
+            got.push(p.metrics);
+        }
+    }
+    assert!(periods.contains(&1) && periods.contains(&2), "{periods:?}");
+    let sim = gearlube_gpu::config::Simulation {
+        discard: 0,
+        diag: Diagnostics::none(),
+        ..cfg.sim.clone()
+    };
+    let through = integrate(&tasks, &sim, None, &|_, _| {}, &|| false).expect("windows");
+    let replayed = integrate_orbit_windows(&tasks, &periods, &sim, None, &|_, _| {}, &|| false)
+        .expect("replay");
+    let (mut dte, mut rest) = (0f64, 0f64);
+    for ((t, r), g) in through.tasks.iter().zip(&replayed.tasks).zip(&got) {
+        let (a, b) = (t.points[0].m, r.points[0].m);
+        assert_eq!(b, *g, "the run's metrics are the replayed windows'");
+        for (k, (x, y)) in a.reals().iter().zip(b.reals()).enumerate() {
+            if k < 6 {
+                dte = dte.max((x - y).abs());
+            } else {
+                rest = rest.max((x - y).abs() / x.abs().max(1e-300));
+            }
+        }
+    }
+    eprintln!(
+        "{} windows: DTE metrics within {dte:e} m, the rest {rest:e} relative",
+        tasks.len()
+    );
+    assert!(dte <= 1e-9, "the DTE metrics {dte:e} m apart");
+    assert!(rest <= 1e-7, "the other metrics {rest:e} relative");
+}

@@ -8,7 +8,7 @@ use super::continuation::Control;
 use super::map::EngineMap;
 use super::{BranchOut, Family, Outcome, Overlap, Seed, follow, overlaps};
 use crate::config::{Config, ConfigError, Precision, Simulation};
-use crate::engine::{Kernels, integrate};
+use crate::engine::{Kernels, integrate, integrate_orbit_windows};
 use crate::gpu::Gpu;
 use crate::observe::{Diagnostics, poincare};
 use crate::report::checkpoint::Identity;
@@ -356,6 +356,7 @@ fn stable_metrics(
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<()> {
     let mut tasks = vec![];
+    let mut periods = vec![];
     let mut at = vec![];
     for (bi, b) in out.branches.iter().enumerate() {
         for (pi, p) in b.points.iter().enumerate() {
@@ -369,6 +370,7 @@ fn stable_metrics(
                     },
                     ..families[b.family].lane.clone()
                 });
+                periods.push(b.period);
                 at.push((bi, pi));
             }
         }
@@ -381,8 +383,9 @@ fn stable_metrics(
         diag: Diagnostics::none(),
         ..cfg.sim.clone()
     };
-    let res = integrate(
+    let res = integrate_orbit_windows(
         &tasks,
+        &periods,
         &sim,
         gpu,
         &|samples, total| progress(Progress::Windows { samples, total }),

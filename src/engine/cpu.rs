@@ -23,8 +23,20 @@ pub(super) fn run_cpu_all(
     progress: Progress,
     stop: &(dyn Fn() -> bool + Sync),
 ) -> Result<(Vec<TaskOut>, crate::stepping::events::LegCounts)> {
+    collect(lanes, |each| {
+        run_cpu_each(lanes, substeps, sim, progress, stop, each)
+    })
+}
+
+/// What `run(each)` hands to `each`, in lane order.
+fn collect(
+    lanes: &[Lane],
+    run: impl FnOnce(
+        &(dyn Fn(usize, TaskOut) -> Result<()> + Sync),
+    ) -> Result<crate::stepping::events::LegCounts>,
+) -> Result<(Vec<TaskOut>, crate::stepping::events::LegCounts)> {
     let kept: Vec<Mutex<Option<TaskOut>>> = lanes.iter().map(|_| Mutex::default()).collect();
-    let capped = run_cpu_each(lanes, substeps, sim, progress, stop, &|j, t| {
+    let capped = run(&|j, t| {
         *kept[j].lock().expect("no panic holds it") = Some(t);
         Ok(())
     })?;
@@ -47,6 +59,49 @@ pub fn run_cpu_each(
     stop: &(dyn Fn() -> bool + Sync),
     each: &(dyn Fn(usize, TaskOut) -> Result<()> + Sync),
 ) -> Result<crate::stepping::events::LegCounts> {
+    let stepper =
+        |_: usize, n: u32| stepping::fixed::<f64>(sim.stepping, sim.contact_events, sim.dt, n);
+    run_cpu_stepped(lanes, substeps, sim, progress, stop, each, &stepper)
+}
+
+/// The windows of periodic orbits, each task started at its fixed point at
+/// ψ = 0 on one speed, `periods[j]` cycles long: mesh-locked, each lane's
+/// first period integrated and the rest of its window read off those legs
+/// (`stepping::mesh_locked::MeshLocked::with_replay`); sample-locked, the
+/// windows integrated through (a cycle there is not stepped alike).
+pub(super) fn run_cpu_orbit_windows(
+    lanes: &[Lane],
+    periods: &[u32],
+    substeps: &[u32],
+    sim: &Simulation,
+    progress: Progress,
+    stop: &(dyn Fn() -> bool + Sync),
+) -> Result<(Vec<TaskOut>, crate::stepping::events::LegCounts)> {
+    let stepper = |j: usize, n: u32| -> Box<dyn stepping::Stepper<f64>> {
+        match sim.stepping {
+            stepping::Stepping::MeshLocked => Box::new(
+                stepping::mesh_locked::MeshLocked::new(n, sim.contact_events)
+                    .with_replay(periods[j]),
+            ),
+            _ => stepping::fixed::<f64>(sim.stepping, sim.contact_events, sim.dt, n),
+        }
+    };
+    collect(lanes, |each| {
+        run_cpu_stepped(lanes, substeps, sim, progress, stop, each, &stepper)
+    })
+}
+
+/// `run_cpu_each` with each lane's stepper from `stepper(lane, substeps)`.
+#[allow(clippy::too_many_arguments)]
+fn run_cpu_stepped(
+    lanes: &[Lane],
+    substeps: &[u32],
+    sim: &Simulation,
+    progress: Progress,
+    stop: &(dyn Fn() -> bool + Sync),
+    each: &(dyn Fn(usize, TaskOut) -> Result<()> + Sync),
+    stepper: &(dyn Fn(usize, u32) -> Box<dyn stepping::Stepper<f64>> + Sync),
+) -> Result<crate::stepping::events::LegCounts> {
     let done = AtomicU64::new(0);
     let counts = Mutex::new(crate::stepping::events::LegCounts::default());
     let per = sim.samples_per_point();
@@ -65,7 +120,7 @@ pub fn run_cpu_each(
                 discard: sim.discard,
                 average: sim.average,
             };
-            let mut stepper = stepping::fixed::<f64>(sim.stepping, sim.contact_events, sim.dt, n);
+            let mut stepper = stepper(j, n);
             // a long lane (a trace's, an orbit's window) stops within its
             // samples, not only between lanes; it is then not finished
             let Some((points, end)) = run_lane_stoppable(

@@ -18,7 +18,7 @@ pub use gpu_path::{Kernels, layout, run_gpu};
 pub use plan::{
     estimate_steps, lane_cuts, lane_speeds, loop_shape, plan_substeps, validate_chunk, worst_shape,
 };
-pub use task::{Integrated, TaskOut, integrate};
+pub use task::{Integrated, TaskOut, integrate, integrate_orbit_windows};
 
 use crate::config::{Precision, Simulation};
 use crate::gpu::shader::LoopShape;

@@ -4,7 +4,7 @@
 //! second window from where the first ended) calls this once per round with
 //! the kernels compiled once.
 
-use super::cpu::run_cpu_all;
+use super::cpu::{run_cpu_all, run_cpu_orbit_windows};
 use super::*;
 
 /// What one task (a lane) hands back: a point per speed and where it ended,
@@ -58,5 +58,32 @@ pub fn integrate(
         tasks: out,
         warnings,
         legs: tally.legs,
+    })
+}
+
+/// The averaging windows of periodic orbits (`branches`' stable points),
+/// task j started at its fixed point at ψ = 0 on one speed, its orbit
+/// `periods[j]` cycles long. The GPU integrates each window through; the
+/// CPU path integrates one period and reads the rest of the window off its
+/// legs (`stepping::mesh_locked::MeshLocked::with_replay`), which the
+/// map's exact periodicity makes the same window to the orbit's residual.
+pub fn integrate_orbit_windows(
+    tasks: &[Lane],
+    periods: &[u32],
+    sim: &Simulation,
+    gpu: Option<(&Gpu, &Kernels)>,
+    progress: Progress,
+    stop: &(dyn Fn() -> bool + Sync),
+) -> Result<Integrated> {
+    assert_eq!(tasks.len(), periods.len(), "a period per task");
+    if gpu.is_some() {
+        return integrate(tasks, sim, gpu, progress, stop);
+    }
+    let (substeps, _, warnings) = plan_substeps(tasks, sim);
+    let (out, legs) = run_cpu_orbit_windows(tasks, periods, &substeps, sim, progress, stop)?;
+    Ok(Integrated {
+        tasks: out,
+        warnings,
+        legs,
     })
 }

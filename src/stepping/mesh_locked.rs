@@ -28,7 +28,7 @@
 
 use super::clock::Clock;
 use super::events::{
-    ContactEvents, Frame, LegCounts, Traj, leg, leg_theta, region_of, segment_regime_in,
+    ContactEvents, Frame, LegCounts, LegOut, Traj, leg, leg_theta, region_of, segment_regime_in,
 };
 use super::hermite::hermite;
 use super::{StepOut, Stepper};
@@ -160,6 +160,26 @@ pub struct MeshLocked<R> {
     counts: LegCounts,
     /// told every accepted leg of the instance (`with_leg_hook`)
     hook: Option<LegHook<R>>,
+    /// a periodic orbit's window read off its first period (`with_replay`)
+    replay: Option<Replay<R>>,
+}
+
+/// The legs of a period-N orbit's first N cycles from its fixed point at
+/// ψ = 0, handed out again in order for every later period. The map's
+/// orbit is periodic in the numbers (every cycle is stepped alike), so
+/// each later period would take the same legs from the same states up to
+/// the fixed point's residual, which a stable orbit damps: the window's
+/// samples, read off these legs, differ from a window integrated through by
+/// about that residual (`branches`' stable metrics: each point's window at
+/// the cost of one period).
+struct Replay<R> {
+    cycles: u32,
+    /// the cycle count where the recording started
+    from: u32,
+    /// every leg the instance took (rejected ones too), with its end state
+    legs: Vec<(LegOut<R>, Traj<R>)>,
+    /// the next leg to hand out, once the first period is recorded
+    next: Option<usize>,
 }
 
 /// A leg's start (e, ė), end, length (s) and contact region before and
@@ -188,6 +208,40 @@ impl<R: Real> MeshLocked<R> {
             shadow_sum: None,
             counts: LegCounts::default(),
             hook: None,
+            replay: None,
+        }
+    }
+
+    /// The stepper for the window of a period-`cycles` orbit started at its
+    /// fixed point at ψ = 0 (`Replay`): the first period integrated, the
+    /// rest read off its legs. No shadow; one speed.
+    pub fn with_replay(mut self, cycles: u32) -> Self {
+        self.replay = Some(Replay {
+            cycles: cycles.max(1),
+            from: 0,
+            legs: vec![],
+            next: None,
+        });
+        self
+    }
+
+    /// The instance's next leg: integrated, or the recorded period's.
+    fn base_leg(&mut self, p: &Params<R>, fr: &Frame<R>, located: bool) -> LegOut<R> {
+        match self.replay.as_mut() {
+            Some(r) => match r.next {
+                Some(i) => {
+                    let (lo, t) = r.legs[i];
+                    r.next = Some((i + 1) % r.legs.len());
+                    self.base = t;
+                    lo
+                }
+                None => {
+                    let lo = leg(p, fr, &mut self.base, located);
+                    r.legs.push((lo, self.base));
+                    lo
+                }
+            },
+            None => leg(p, fr, &mut self.base, located),
         }
     }
 
@@ -303,6 +357,13 @@ impl<R: Real> Stepper<R> for MeshLocked<R> {
             self.pending_peaks = None;
             self.running = true;
             self.mark();
+            if let Some(r) = self.replay.as_mut() {
+                assert!(
+                    clock.psi == 0 && clock.frac == 0 && self.shadow.is_none() && r.next.is_none(),
+                    "a replayed window starts at a fixed point at psi = 0, once, with no shadow"
+                );
+                r.from = self.cycles;
+            }
         }
         if let Some((se, sv)) = self.pending_section.take() {
             section(se, sv);
@@ -344,7 +405,7 @@ impl<R: Real> Stepper<R> for MeshLocked<R> {
             let mut holds = false;
             if !self.base.step_done(adv) {
                 let r0 = self.base.region;
-                let lo = leg(p, &fr, &mut self.base, located);
+                let lo = self.base_leg(p, &fr, located);
                 self.counts.add(&lo);
                 if let (true, Some(hk)) = (lo.accepted, self.hook.as_mut()) {
                     hk(
@@ -422,6 +483,11 @@ impl<R: Real> Stepper<R> for MeshLocked<R> {
                     self.piece = None;
                     if pc.end == 0 {
                         self.cycles = self.cycles.wrapping_add(1);
+                        if let Some(r) = self.replay.as_mut() {
+                            if r.next.is_none() && self.cycles.wrapping_sub(r.from) == r.cycles {
+                                r.next = Some(0);
+                            }
+                        }
                         if let Some(sh) = self.shadow.as_mut() {
                             sh.e = self.sh.e;
                             sh.v = self.sh.v;
