@@ -878,3 +878,52 @@ fn a_window_read_off_one_period_is_the_window_integrated_through() {
     assert!(dte <= 1e-9, "the DTE metrics {dte:e} m apart");
     assert!(rest <= 1e-7, "the other metrics {rest:e} relative");
 }
+
+/// MWF at 0.7075 Pa s: the upper branch, followed down from 5100 rpm,
+/// doubles at grazing at 4920.09 rpm, where its orbit's extremum is
+/// 5.6e-11 m from the flank. Every restart's corrector two-cycled across
+/// the corner (1.7e-7 → 3.8e-9 → 1.7e-7 m): before Newton's update past a
+/// corner was halved until |F| falls (`continuation::DAMPINGS`) the branch
+/// ended at 4920.08 rpm "past a corner (7 restarts)"; now it goes on,
+/// unstable, to the range's edge.
+#[test]
+fn the_upper_branch_passes_its_doubling_at_grazing() {
+    let cfg = parse_str(
+        "model = \"MWF\"\n[lubricant]\nviscosity = 0.7075\n[simulation]\ndiscard = 100000\naverage = 20000\n\
+         substeps = 4\ncontact_profile = \"exact\"\nstepping = \"mesh-locked\"\ncontact_events = \"located\"\n\
+         precision = \"f64\"\n[branches]\nspeed_rpm = { from = 4500.0, to = 5100.0 }\nmax_period = 2\n\
+         metrics = \"orbit\"\n",
+        "corner.toml",
+    )
+    .unwrap();
+    let c = compute(&cfg, None, None, None, &|| false, &|_| {}).expect("branches");
+    let upper = c
+        .out
+        .branches
+        .iter()
+        .find(|b| b.period == 1 && b.points[0].rpm > 5000.0)
+        .expect("the upper branch");
+    let graze = upper
+        .events
+        .iter()
+        .find(|e| e.kind == Kind::Grazing && e.detail.contains("restarted on its far side"))
+        .unwrap_or_else(|| panic!("no restart past the corner: {:#?}", upper.events));
+    assert!((graze.at.rpm - 4920.09).abs() < 0.1, "{}", graze.at.rpm);
+    assert!(
+        graze.detail.contains("period doubling at grazing"),
+        "{}",
+        graze.detail
+    );
+    assert!(!graze.stable_after, "the far side unstable");
+    assert!(
+        upper.points.iter().any(|p| p.rpm < 4900.0),
+        "followed past it"
+    );
+    let end = upper.events.last().unwrap();
+    assert!(
+        end.kind == Kind::End && end.detail.contains("edge") && end.at.rpm == 4500.0,
+        "{} at {}",
+        end.detail,
+        end.at.rpm
+    );
+}

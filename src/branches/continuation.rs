@@ -257,6 +257,22 @@ const CORNER_TRIES: [(bool, f64); 7] = [
     (false, 8192.0),
 ];
 
+/// How often a Newton update past a corner is halved before the restart
+/// is given up (`Branch::next`), in the second round of `CORNER_TRIES`
+/// (`CORNER_RESTARTS`). MWF 0.7075 Pa s, the upper branch's doubling at
+/// grazing at 4920.09 rpm: undamped, every restart's corrector went
+/// 1.7e-7 → 3.8e-9 → 1.7e-7 m (to the far side and back to the near one)
+/// and the branch ended there; with each update that raises |F| halved
+/// until it lowers it (up to six times) a restart converges on the far
+/// side. The first round is undamped, so that a corner it passes is passed
+/// as before: damped from the first try, the lower branch at 2.156 Pa s
+/// ended at a corner at 2510 rpm it had passed.
+const DAMPINGS: u32 = 6;
+
+/// The restarts past a corner in all: `CORNER_TRIES` undamped, then again
+/// damped.
+const CORNER_RESTARTS: usize = 2 * CORNER_TRIES.len();
+
 /// A branch being followed.
 #[derive(Clone, Debug)]
 pub struct Branch {
@@ -277,6 +293,11 @@ pub struct Branch {
     t_pred: [f64; 3],
     iter: u32,
     last_residual: f64,
+    /// past a corner: the iterate the last Newton update left, that update,
+    /// and how often it has been halved (`DAMPINGS`)
+    z_from: [f64; 3],
+    update: [f64; 3],
+    damped: u32,
     /// the tangent the first step must follow (a start inside the range:
     /// toward its inside; a switched branch: along the flip vector)
     t0: Option<[f64; 3]>,
@@ -319,6 +340,9 @@ impl Branch {
             t_pred: [0.0, 0.0, 1.0],
             iter: 0,
             last_residual: f64::INFINITY,
+            z_from: [0.0; 3],
+            update: [0.0; 3],
+            damped: 0,
             t0,
             switched: false,
             corner: 0,
@@ -405,6 +429,7 @@ impl Branch {
         self.z = self.z_pred;
         self.iter = 0;
         self.last_residual = f64::INFINITY;
+        self.damped = 0;
     }
 
     /// The step failed: halved and predicted again; below the minimum
@@ -412,14 +437,16 @@ impl Branch {
     fn retry(&mut self) {
         self.h *= 0.5;
         if self.h < self.ctl.h_min {
-            let Some(&(reflect, mult)) = CORNER_TRIES.get(self.corner) else {
+            if self.corner >= CORNER_RESTARTS {
                 self.finish(format!(
-                    "the corrector failed at the minimum step ({:e} in z), and past a corner ({} restarts)",
+                    "the corrector failed at the minimum step ({:e} in z), and past a corner ({} restarts, {} of them damped)",
                     self.ctl.h_min,
+                    CORNER_RESTARTS,
                     CORNER_TRIES.len()
                 ));
                 return;
-            };
+            }
+            let (reflect, mult) = CORNER_TRIES[self.corner % CORNER_TRIES.len()];
             self.corner += 1;
             let from = self.points.last().expect("a point").clone();
             let mut t = from.t;
@@ -511,6 +538,23 @@ impl Branch {
                         _ => self.converged(a),
                     };
                 }
+                // past a corner the map is two smooth pieces, and a full
+                // Newton update from one can land on the other and come
+                // back (a two-cycle about the far side's fixed point, which
+                // lies by the kink): in the second round of restarts an
+                // update that raises |F| is halved until it lowers it
+                if matches!(self.goal, Goal::Corner { .. })
+                    && self.corner > CORNER_TRIES.len()
+                    && self.iter > 0
+                    && !(a.residual < self.last_residual)
+                    && self.damped < DAMPINGS
+                {
+                    self.damped += 1;
+                    let k = 0.5f64.powi(self.damped as i32);
+                    self.z = axpy(self.z_from, k, self.update);
+                    return;
+                }
+                self.damped = 0;
                 self.iter += 1;
                 if self.iter > self.ctl.max_newton || !(a.residual < 4.0 * self.last_residual) {
                     return match self.goal {
@@ -522,6 +566,8 @@ impl Branch {
                 let c = dot(self.t_pred, sub(self.z, self.z_pred));
                 match newton_step(&m, self.t_pred, f, c) {
                     Some(d) => {
+                        self.z_from = self.z;
+                        self.update = d;
                         self.z = axpy(self.z, 1.0, d);
                     }
                     None => match self.goal {
@@ -712,7 +758,7 @@ impl Branch {
                 self.record(Kind::Grazing, &prev, &prev, &p, &note);
             }
         }
-        self.h = CORNER_TRIES[self.corner - 1].1 * self.ctl.h_min;
+        self.h = CORNER_TRIES[(self.corner - 1) % CORNER_TRIES.len()].1 * self.ctl.h_min;
         self.restarted = true;
         self.accept_point(p);
         self.goal = Goal::Step;
