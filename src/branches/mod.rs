@@ -487,6 +487,7 @@ fn dedup(mut branches: Vec<BranchOut>, families: &[Family]) -> Vec<BranchOut> {
             }
         }
     }
+    trim_tails(&mut branches, &gone, families);
     for (j, parent) in adopted {
         if branches[j].parent.is_none() && parent.is_some_and(|p| !dropped.contains(&p)) {
             branches[j].parent = parent;
@@ -508,6 +509,60 @@ fn dedup(mut branches: Vec<BranchOut>, families: &[Family]) -> Vec<BranchOut> {
         .into_iter()
         .filter(|b| !dropped.contains(&b.id))
         .collect()
+}
+
+/// A branch whose last stretch (two points or more) lies on another kept
+/// one ends at its first point on it, as `joined` would have ended it had
+/// the other ended first: two branches followed in the same rounds are
+/// not judged against each other there, and a restart past a corner can
+/// land on the other's orbit while both are live (MWF 0.8 Pa s: the upper
+/// branch, back up from its fold, comes onto the in-contact branch at
+/// 3820 rpm and follows it to its end at 3837.06 rpm, which the overlap
+/// counted as two stable orbits). Of two, the one made later is cut; what
+/// it had before its first point on the other stays, so nothing is lost
+/// where two met head-on.
+fn trim_tails(branches: &mut [BranchOut], gone: &[bool], families: &[Family]) {
+    let mut order: Vec<usize> = (0..branches.len()).filter(|&i| !gone[i]).collect();
+    order.sort_by_key(|&i| std::cmp::Reverse(branches[i].id));
+    for i in order {
+        let sc = families[branches[i].family].scales();
+        let mut cut: Option<(usize, usize)> = None;
+        for (j, o) in branches.iter().enumerate() {
+            let b = &branches[i];
+            if j == i || gone[j] || o.family != b.family || o.period != b.period {
+                continue;
+            }
+            let v = BranchView {
+                period: o.period,
+                points: &o.points,
+            };
+            let mut k = b.points.len();
+            while k > 1 && on_branch(&b.points[k - 1], &v, &sc, None) {
+                k -= 1;
+            }
+            if b.points.len() - k >= 2 && cut.is_none_or(|(c, _)| k < c) {
+                cut = Some((k, j));
+            }
+        }
+        let Some((k, _)) = cut else {
+            continue;
+        };
+        let b = &mut branches[i];
+        b.points.truncate(k + 1);
+        let last = b.points.last().expect("a point").clone();
+        b.events.retain(|e| e.at.s <= last.s + 1e-12);
+        b.events.push(continuation::Event {
+            kind: Kind::End,
+            stable_before: last.stable(),
+            stable_after: last.stable(),
+            detail: format!(
+                "came onto a period-{} orbit already followed, near {:.3} rpm",
+                b.period, last.rpm
+            ),
+            at: last,
+            flip: None,
+        });
+    }
 }
 
 /// The overlap of one family: the speed intervals where two or more of its

@@ -196,3 +196,77 @@ fn a_fold_and_the_doublings_of_the_henon_map_are_located() {
         .collect();
     assert!(ends.iter().any(|d| d.contains("edge")), "{ends:?}");
 }
+
+/// A branch whose last stretch lies on another (two branches followed in
+/// the same rounds, which `joined` does not judge against each other) ends
+/// at its first point on it, with that reason; the other is left whole.
+/// Before `trim_tails`, MWF at 0.8 Pa s counted the in-contact branch's
+/// last 17 rpm (3820–3837 rpm) as two stable orbits.
+#[test]
+fn a_tail_on_another_branch_is_cut_at_its_first_point_on_it() {
+    let fam = vec![Family {
+        lane: Lane::default(),
+    }];
+    let sc = fam[0].scales();
+    let z = upper(1.0);
+    let seed = Seed {
+        family: 0,
+        period: 1,
+        x: [z[0] * sc[0], z[1] * sc[1]],
+        rpm: 2000.0,
+    };
+    let out = follow(
+        &fam,
+        &[seed],
+        &|_| control(),
+        1,
+        &mut Henon,
+        &|| false,
+        &|_, _| {},
+        &mut |_, _| Ok(()),
+    )
+    .expect("follows");
+    let a = out.branches[0].clone();
+    assert!(a.points.len() > 30, "{}", a.points.len());
+    // b: ten points a unit off a's, then ten of a's own
+    let mut pts: Vec<Point> = a.points[..10]
+        .iter()
+        .map(|p| Point {
+            x: [p.x[0] + sc[0], p.x[1]],
+            ..p.clone()
+        })
+        .collect();
+    pts.extend(a.points[10..20].iter().cloned());
+    let last = pts.last().unwrap().clone();
+    let b = BranchOut {
+        id: a.id + 1,
+        parent: None,
+        family: 0,
+        period: 1,
+        events: vec![Event {
+            kind: Kind::End,
+            at: last.clone(),
+            stable_before: last.stable(),
+            stable_after: last.stable(),
+            detail: "the range's edge".into(),
+            flip: None,
+        }],
+        points: pts,
+    };
+    let mut both = vec![a.clone(), b];
+    trim_tails(&mut both, &[false, false], &fam);
+    assert_eq!(
+        both[0].points.len(),
+        a.points.len(),
+        "the first made is whole"
+    );
+    assert_eq!(
+        both[1].points.len(),
+        11,
+        "cut at its first point on the other"
+    );
+    let end = both[1].events.last().unwrap();
+    assert_eq!(end.kind, Kind::End);
+    assert!(end.detail.contains("already followed"), "{}", end.detail);
+    assert_eq!(both[1].events.len(), 1, "{:?}", both[1].events);
+}
