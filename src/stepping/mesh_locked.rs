@@ -483,10 +483,11 @@ impl<R: Real> Stepper<R> for MeshLocked<R> {
                     self.piece = None;
                     if pc.end == 0 {
                         self.cycles = self.cycles.wrapping_add(1);
-                        if let Some(r) = self.replay.as_mut() {
-                            if r.next.is_none() && self.cycles.wrapping_sub(r.from) == r.cycles {
-                                r.next = Some(0);
-                            }
+                        if let Some(r) = self.replay.as_mut()
+                            && r.next.is_none()
+                            && self.cycles.wrapping_sub(r.from) == r.cycles
+                        {
+                            r.next = Some(0);
                         }
                         if let Some(sh) = self.shadow.as_mut() {
                             sh.e = self.sh.e;
