@@ -487,7 +487,6 @@ fn dedup(mut branches: Vec<BranchOut>, families: &[Family]) -> Vec<BranchOut> {
             }
         }
     }
-    trim_tails(&mut branches, &gone, families);
     for (j, parent) in adopted {
         if branches[j].parent.is_none() && parent.is_some_and(|p| !dropped.contains(&p)) {
             branches[j].parent = parent;
@@ -505,6 +504,8 @@ fn dedup(mut branches: Vec<BranchOut>, families: &[Family]) -> Vec<BranchOut> {
         }
         dropped.extend(more);
     }
+    let gone: Vec<bool> = branches.iter().map(|b| dropped.contains(&b.id)).collect();
+    trim_tails(&mut branches, &gone, families);
     branches
         .into_iter()
         .filter(|b| !dropped.contains(&b.id))
