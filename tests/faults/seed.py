@@ -34,10 +34,14 @@ faults = [
  ("25-re-exit-at-start-rust", "src/stepping/events.rs", "        if c && t < hi && t > a {", "        if c && t < hi && t > a && false {"),
  ("26-shard-not-checked", "src/report/checkpoint.rs", "    if head[\"shard\"] != want[\"shard\"] {", "    if false && head[\"shard\"] != want[\"shard\"] {"),
  ("27-event-sign-test-never-fires", "src/branches/continuation.rs", "            if ta[k].is_finite() && tb[k].is_finite() && (ta[k] > 0.0) != (tb[k] > 0.0) {", "            if ta[k].is_finite() && tb[k].is_finite() && (ta[k] > 0.0) != (tb[k] > 0.0) && false {"),
+ ("29-replay-wrong-period", "src/stepping/mesh_locked.rs", "            cycles: cycles.max(1),", "            cycles: cycles.max(1) + 1,"),
+ ("30-corner-never-damped", "src/branches/continuation.rs", "const DAMPINGS: u32 = 6;", "const DAMPINGS: u32 = 0;"),
+ ("31-tail-never-trimmed", "src/branches/mod.rs", "        let Some((k, _)) = cut else {", "        let Some((k, _)) = cut.filter(|_| false) else {"),
 ]
 os.makedirs('tests/faults', exist_ok=True)
-for f in os.listdir('tests/faults'):
-    if f.endswith('.patch'): os.remove('tests/faults/'+f)
+# only the patches made here: 28 (two hunks) is kept by hand
+for name, *_ in faults:
+    if os.path.exists(f'tests/faults/{name}.patch'): os.remove(f'tests/faults/{name}.patch')
 for name, path, old, new in faults:
     s = open(path).read()
     n = s.count(old)
