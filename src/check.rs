@@ -307,7 +307,7 @@ pub fn compare(
     let title = format!(
         "GPU ({}, {}, {} stepping, contact {}) against CPU RK45 f64 (rtol {REFERENCE_RTOL:e}); relative differences:",
         gpu.desc.name,
-        out.info.precision,
+        out.info.precision.label(),
         cfg.sim.stepping.name(),
         cfg.sim.contact_events.name()
     );

@@ -425,7 +425,7 @@ pub fn manifest(
     let info = crate::engine::RunInfo {
         backend: "cpu".into(),
         adapter: None,
-        precision: "f64 (CPU RK4)".into(),
+        precision: crate::config::Arithmetic::Cpu,
         substeps: groups,
         warnings,
         wall_s,

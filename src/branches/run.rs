@@ -7,7 +7,7 @@ use super::checkpoint::{FamilyCheckpoint, Saved};
 use super::continuation::Control;
 use super::map::EngineMap;
 use super::{BranchOut, Family, Outcome, Overlap, Seed, follow, overlaps};
-use crate::config::{Config, ConfigError, Precision, Simulation};
+use crate::config::{Arithmetic, Config, ConfigError, Simulation};
 use crate::engine::{Kernels, integrate, integrate_orbit_windows};
 use crate::gpu::Gpu;
 use crate::observe::{Diagnostics, poincare};
@@ -47,7 +47,7 @@ pub fn check_config(cfg: &Config, on_gpu: bool) -> Result<(), ConfigError> {
             "\"sample-locked\": branches need stepping = \"mesh-locked\" (the cycle map is taken at ψ = 0, a step boundary only when the steps are locked to the mesh cycle)".into(),
         ));
     }
-    if on_gpu && cfg.sim.precision == Precision::F32 {
+    if Arithmetic::of(on_gpu, cfg.sim.precision).is_f32() {
         return Err(err(
             "[simulation] precision",
             "\"f32\": branches need precision = \"f64\" on the GPU (in f32 the multipliers near |μ| = 1 are good to ~2%, too coarse to locate a fold or a doubling to 1e-3 rpm); the CPU path is f64".into(),

@@ -135,7 +135,7 @@ pub struct SubstepGroup {
 pub struct RunInfo {
     pub backend: String,
     pub adapter: Option<AdapterDesc>,
-    pub precision: String,
+    pub precision: crate::config::Arithmetic,
     pub substeps: Vec<SubstepGroup>,
     pub warnings: Vec<String>,
     /// from the compiled pipeline to the last row (the compile excluded)
@@ -162,7 +162,7 @@ impl RunInfo {
     /// The rows' reals were computed in f32 (on the GPU at `precision =
     /// "f32"`): what the writers round them as.
     pub fn rows_f32(&self) -> bool {
-        self.backend == "gpu" && self.precision == "f32"
+        self.precision.is_f32()
     }
 
     /// "on <adapter> (<precision>) in <t> s, <r> instance-steps/s", for the
@@ -176,7 +176,7 @@ impl RunInfo {
                 .as_ref()
                 .map(|a| a.name.as_str())
                 .unwrap_or("CPU"),
-            self.precision,
+            self.precision.label(),
             self.wall_s,
             self.instance_steps_per_s,
             if self.located {
@@ -445,11 +445,7 @@ pub fn execute_resumable(
                 "cpu".into()
             },
             adapter: gpu.map(|g| g.desc.clone()),
-            precision: match (gpu, sim.precision) {
-                (None, _) => "f64 (CPU RK4)".into(),
-                (Some(_), Precision::F32) => "f32".into(),
-                (Some(_), Precision::F64) => "f64".into(),
-            },
+            precision: crate::config::Arithmetic::of(gpu.is_some(), sim.precision),
             substeps: groups,
             warnings,
             wall_s,

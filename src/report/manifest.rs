@@ -155,7 +155,7 @@ pub fn build(
         rows: rows as u64,
         backend: info.backend.clone(),
         adapter: info.adapter.clone(),
-        precision: info.precision.clone(),
+        precision: info.precision.label().into(),
         substeps: info.substeps.clone(),
         warnings: info.warnings.clone(),
         chunk_samples: info.chunk_samples.clone(),
