@@ -110,7 +110,7 @@ impl Job<'_> {
             self.stream.map(|s| s.0).or(self.frame).unwrap_or(&[]),
             false,
             &self.cfg.sim.diag,
-            config::Arithmetic::of(on_gpu, self.cfg.sim.precision).is_f32(),
+            crate::engine::Arithmetic::of(on_gpu, self.cfg.sim.precision).is_f32(),
         );
         let (mut rows_out, done) = self.open_stream(&slice.lanes, &layout, done)?;
         let mut frame = self
@@ -257,7 +257,7 @@ impl Job<'_> {
             lanes,
             shard: self.shard,
             backend: if on_gpu { "gpu" } else { "cpu" },
-            precision: config::Arithmetic::of(on_gpu, self.cfg.sim.precision).rows(),
+            precision: crate::engine::Arithmetic::of(on_gpu, self.cfg.sim.precision).rows(),
         };
         Ok(match self.output {
             Some(output) if self.resume => {

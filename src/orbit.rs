@@ -607,7 +607,7 @@ fn settle(
         })
         .collect();
     let out = integrate(&tasks, sim, gpu, &|_, _| {}, stop)?;
-    let f32_rows = crate::config::Arithmetic::of(gpu.is_some(), sim.precision).is_f32();
+    let f32_rows = crate::engine::Arithmetic::of(gpu.is_some(), sim.precision).is_f32();
     for ((&j, t), l) in again.iter().zip(out.tasks).zip(&tasks) {
         rows[j] = crate::engine::to_rows(l, t.points, sim, f32_rows)?;
     }
@@ -658,7 +658,7 @@ pub fn refine_rows(
             at.push((j, k));
         }
     }
-    let f32_maps = crate::config::Arithmetic::of(gpu.is_some(), sim.precision).is_f32();
+    let f32_maps = crate::engine::Arithmetic::of(gpu.is_some(), sim.precision).is_f32();
     let newton = Newton::for_precision(f32_maps);
     let mut orbits = refine(&seeds, sim, gpu, &newton, stop)?;
     // a window's section can take a period-1 orbit that is still settling

@@ -196,7 +196,7 @@ pub fn compute(
                 )));
             }
             let floor = poincare::period_floor(
-                config::Arithmetic::of(gpu.is_some(), cfg.sim.precision).is_f32(),
+                crate::engine::Arithmetic::of(gpu.is_some(), cfg.sim.precision).is_f32(),
                 cfg.sim.contact_events == crate::stepping::ContactEvents::Located,
             );
             let (found, _) = poincare::classify(&pt.sections, derived.omega_n, floor);
@@ -217,7 +217,7 @@ pub fn compute(
             )
         }
     };
-    let f32_maps = config::Arithmetic::of(gpu.is_some(), cfg.sim.precision).is_f32();
+    let f32_maps = crate::engine::Arithmetic::of(gpu.is_some(), cfg.sim.precision).is_f32();
     let newton = Newton::for_precision(f32_maps);
     let seed = Seed {
         lane: lane.clone(),
@@ -232,7 +232,7 @@ pub fn compute(
         Some(g) => format!(
             "{} ({})",
             g.desc.name,
-            config::Arithmetic::of(true, cfg.sim.precision).rows()
+            crate::engine::Arithmetic::of(true, cfg.sim.precision).rows()
         ),
         None => "CPU (f64 RK4)".into(),
     };

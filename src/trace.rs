@@ -425,7 +425,7 @@ pub fn manifest(
     let info = crate::engine::RunInfo {
         backend: "cpu".into(),
         adapter: None,
-        precision: crate::config::Arithmetic::Cpu,
+        precision: crate::engine::Arithmetic::Cpu,
         substeps: groups,
         warnings,
         wall_s,

@@ -6,12 +6,14 @@
 //! (batches and dispatches), `backend` (auto's choice); this file: the rows
 //! and their status, and the resumable loop over blocks that uses them.
 
+mod arithmetic;
 mod backend;
 mod cpu;
 mod gpu_path;
 mod plan;
 mod task;
 
+pub use arithmetic::Arithmetic;
 pub use backend::{auto_by_work, open_backend};
 pub use cpu::{run_cpu, run_cpu_each};
 pub use gpu_path::{Kernels, layout, run_gpu};
@@ -135,7 +137,7 @@ pub struct SubstepGroup {
 pub struct RunInfo {
     pub backend: String,
     pub adapter: Option<AdapterDesc>,
-    pub precision: crate::config::Arithmetic,
+    pub precision: Arithmetic,
     pub substeps: Vec<SubstepGroup>,
     pub warnings: Vec<String>,
     /// from the compiled pipeline to the last row (the compile excluded)
@@ -445,7 +447,7 @@ pub fn execute_resumable(
                 "cpu".into()
             },
             adapter: gpu.map(|g| g.desc.clone()),
-            precision: crate::config::Arithmetic::of(gpu.is_some(), sim.precision),
+            precision: Arithmetic::of(gpu.is_some(), sim.precision),
             substeps: groups,
             warnings,
             wall_s,
