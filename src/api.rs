@@ -253,8 +253,14 @@ pub fn basins(cfg: &mut Config, speed: f64, resolution: u32, r: &Run) -> Result<
 /// events, the overlap), the CLI's three CSVs.
 pub fn branches(cfg: &mut Config, r: &Run) -> Result<(Table, Frame, Frame), Failure> {
     let cfg = &*cfg;
-    // progress: the families whose branches are all followed
+    // progress in thousandths: one unit per family whose branches are all
+    // followed, and one more for the stable points' windows where they run
+    // (`metrics = "window"`), so that it reads full only with the tables
+    use crate::branches::run::Progress;
+    const K: u64 = 1000;
     let families = crate::schedule::branch_families(cfg)?.len() as u64;
+    let windows = cfg.branches.as_ref().is_some_and(|b| b.window_metrics);
+    let total = (families + u64::from(windows)) * K;
     let d = crate::branches_command::follow_all(
         cfg,
         None,
@@ -263,13 +269,18 @@ pub fn branches(cfg: &mut Config, r: &Run) -> Result<(Table, Frame, Frame), Fail
         r.adapter,
         r.knobs,
         r.hooks.stop,
-        &|p| {
-            if let crate::branches::run::Progress::Round { families_done, .. } = p {
-                (r.hooks.progress)(families_done as u64, families)
+        &|p| match p {
+            Progress::Round { families_done, .. } => {
+                (r.hooks.progress)(families_done as u64 * K, total)
+            }
+            Progress::Windows { samples, total: n } => {
+                (r.hooks.progress)(families * K + samples * K / n.max(1), total)
             }
         },
         r.hooks.warn,
     )?;
+    // a run with no stable point has no windows to report
+    (r.hooks.progress)(total, total);
     let extra = crate::schedule::extra_columns(&cfg.branches.as_ref().expect("checked").axes);
     let (pts, evs, ovl) =
         crate::branches::tables::render(&d.c.out, &d.c.overlaps, &d.c.families, &extra);

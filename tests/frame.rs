@@ -238,3 +238,40 @@ fn a_command_leaves_the_config_as_loaded() {
     assert!(!cfg.sim.keep_orbit && !cfg.sim.keep_sections);
     assert_eq!(t.manifest["resolved"]["simulation"]["keep_orbit"], true);
 }
+
+/// `api::branches`' progress (the Python package's bar) counts a thousand
+/// per family whose branches are all followed and a thousand more for the
+/// stable points' windows, which run after the last family: before, it
+/// counted families only and read full through the windows, most of a CPU
+/// run's time.
+#[test]
+fn branches_progress_reads_full_only_after_the_windows() {
+    let knobs = Knobs::default();
+    let text = "model = \"DNF\"\n[simulation]\ndiscard = 20000\naverage = 4000\nsubsteps = 4\n\
+                contact_profile = \"fourier30\"\nstepping = \"mesh-locked\"\ncontact_events = \"located\"\n\
+                precision = \"f64\"\n[branches]\nspeed_rpm = { from = 1900.0, to = 2050.0 }\n";
+    let mut cfg = api::config_from_toml(text, "branches.toml").unwrap();
+    let seen = std::sync::Mutex::new(vec![]);
+    let r = Run {
+        backend: Backend::Cpu,
+        adapter: None,
+        knobs: &knobs,
+        hooks: Hooks {
+            progress: &|d, t| seen.lock().unwrap().push((d, t)),
+            stop: &|| false,
+            warn: &|_| {},
+        },
+    };
+    api::branches(&mut cfg, &r).unwrap();
+    let seen = seen.into_inner().unwrap();
+    assert!(seen.iter().all(|&(_, t)| t == 2000), "{seen:?}");
+    assert!(seen.windows(2).all(|w| w[0].0 <= w[1].0), "{seen:?}");
+    let first_window = seen.iter().position(|&(d, _)| d > 1000);
+    let family_done = seen.iter().position(|&(d, _)| d == 1000);
+    assert!(
+        family_done.is_some() && family_done < first_window,
+        "{seen:?}"
+    );
+    assert!(seen.iter().any(|&(d, _)| d > 1000 && d < 2000), "{seen:?}");
+    assert_eq!(seen.last(), Some(&(2000, 2000)));
+}

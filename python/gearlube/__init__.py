@@ -506,7 +506,9 @@ def branches(
     ``max_period``), tori and grazings located on them. The config needs
     mesh-locked stepping, contact located and, on the GPU, f64. ``backend``,
     ``adapter``, ``progress`` and ``stop`` as for ``grid``; progress counts
-    the families whose branches are all followed.
+    in thousandths: a unit per family whose branches are all followed, and
+    one more for the stable points' averaging windows where they run
+    (``metrics = "window"``, the default), so it reads full only at the end.
 
     Returns
     -------

@@ -257,8 +257,14 @@ def test_branches_match_the_cli(cli, tmp_path):
     seen = []
     pts, evs, ovl = gearlube.branches(cfg, backend="cpu", progress=lambda d, t: seen.append((d, t)))
     csv = read_cli_csv(out)
-    # progress: the families finished, of one
-    assert seen and seen[-1] == (1, 1) and all(t == 1 for _, t in seen)
+    # progress in thousandths: the one family followed, then the stable
+    # points' windows (metrics = "window"); full only at the end, never
+    # back (what comes between, the bar's rate limit may leave out:
+    # tests/frame.rs checks every step)
+    assert seen and all(t == 2000 for _, t in seen), seen[-3:]
+    assert seen[-1] == (2000, 2000)
+    assert all(a[0] <= b[0] for a, b in zip(seen, seen[1:]))
+
     assert len(pts) == len(csv) > 10
     assert np.array_equal(pts["speed_rpm"].to_numpy(), csv["speed_rpm"].map(float).to_numpy())
     # the superharmonic's fold pair, a multiplier at +1 at each

@@ -102,7 +102,10 @@ fn run_cpu_stepped(
     each: &(dyn Fn(usize, TaskOut) -> Result<()> + Sync),
     stepper: &(dyn Fn(usize, u32) -> Box<dyn stepping::Stepper<f64>> + Sync),
 ) -> Result<crate::stepping::events::LegCounts> {
-    let done = AtomicU64::new(0);
+    // the samples done, counted and reported under one lock: two lanes
+    // finishing together would otherwise report out of order (a bar going
+    // back)
+    let done = Mutex::new(0u64);
     let counts = Mutex::new(crate::stepping::events::LegCounts::default());
     let per = sim.samples_per_point();
     let total: u64 = lanes.iter().map(|l| l.speeds.len() as u64 * per).sum();
@@ -136,8 +139,11 @@ fn run_cpu_stepped(
                 return Ok(());
             };
             *counts.lock().expect("no panic holds it") += stepper.counts();
-            let d = done.fetch_add(lane.speeds.len() as u64 * per, Ordering::Relaxed);
-            progress(d + lane.speeds.len() as u64 * per, total);
+            {
+                let mut d = done.lock().expect("no panic holds it");
+                *d += lane.speeds.len() as u64 * per;
+                progress(*d, total);
+            }
             // the state a diverged lane stopped at is not a state to go on from
             let diverged = points.iter().any(|x| x.m.status == STATUS_DIVERGED);
             each(
