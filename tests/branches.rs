@@ -828,24 +828,15 @@ fn no_orbit_is_reported_twice() {
 /// an orbit of another period, moves the metrics by percents.
 #[test]
 fn a_window_read_off_one_period_is_the_window_integrated_through() {
+    use gearlube_gpu::branches::run::window_task;
     use gearlube_gpu::engine::{integrate, integrate_orbit_windows};
     use gearlube_gpu::observe::Diagnostics;
-    use gearlube_gpu::schedule::Lane;
-    use gearlube_gpu::solver::Start;
     let cfg = config((1550.0, 1800.0), 16);
     let c = run(&cfg, false);
     let (mut tasks, mut periods, mut got) = (vec![], vec![], vec![]);
     for b in &c.out.branches {
         for p in b.points.iter().filter(|p| p.stable()) {
-            tasks.push(Lane {
-                speeds: vec![p.rpm],
-                init: Start {
-                    e: p.x[0],
-                    v: p.x[1],
-                    ..Start::default()
-                },
-                ..c.families[b.family].lane.clone()
-            });
+            tasks.push(window_task(&c.families[b.family], p));
             periods.push(b.period);
             got.push(p.metrics);
         }

@@ -527,7 +527,8 @@ fn trim_tails(branches: &mut [BranchOut], gone: &[bool], families: &[Family]) {
     order.sort_by_key(|&i| std::cmp::Reverse(branches[i].id));
     for i in order {
         let sc = families[branches[i].family].scales();
-        let mut cut: Option<(usize, usize)> = None;
+        // the earliest point of the tail on any other branch
+        let mut cut: Option<usize> = None;
         for (j, o) in branches.iter().enumerate() {
             let b = &branches[i];
             if j == i || gone[j] || o.family != b.family || o.period != b.period {
@@ -541,11 +542,11 @@ fn trim_tails(branches: &mut [BranchOut], gone: &[bool], families: &[Family]) {
             while k > 1 && on_branch(&b.points[k - 1], &v, &sc, None) {
                 k -= 1;
             }
-            if b.points.len() - k >= 2 && cut.is_none_or(|(c, _)| k < c) {
-                cut = Some((k, j));
+            if b.points.len() - k >= 2 && cut.is_none_or(|c| k < c) {
+                cut = Some(k);
             }
         }
-        let Some((k, _)) = cut else {
+        let Some(k) = cut else {
             continue;
         };
         let b = &mut branches[i];

@@ -343,6 +343,20 @@ pub fn compute(
     })
 }
 
+/// The task of a point's window: its family's lane at its speed, from its
+/// fixed point at ψ = 0.
+pub fn window_task(family: &Family, p: &super::continuation::Point) -> Lane {
+    Lane {
+        speeds: vec![p.rpm],
+        init: Start {
+            e: p.x[0],
+            v: p.x[1],
+            ..Start::default()
+        },
+        ..family.lane.clone()
+    }
+}
+
 /// The stable points' metrics over the config's averaging window from
 /// their fixed points (MODEL.md §12: a settled grid row's); the unstable
 /// keep their orbit's own (`shape`: four periods; a window would leave an
@@ -361,15 +375,7 @@ fn stable_metrics(
     for (bi, b) in out.branches.iter().enumerate() {
         for (pi, p) in b.points.iter().enumerate() {
             if p.stable() {
-                tasks.push(Lane {
-                    speeds: vec![p.rpm],
-                    init: Start {
-                        e: p.x[0],
-                        v: p.x[1],
-                        ..Start::default()
-                    },
-                    ..families[b.family].lane.clone()
-                });
+                tasks.push(window_task(&families[b.family], p));
                 periods.push(b.period);
                 at.push((bi, pi));
             }

@@ -90,6 +90,22 @@ fn upper(a: f64) -> [f64; 2] {
     [x, B * x]
 }
 
+/// The branches of the Hénon map from `seed`, doublings followed up to
+/// `max_period`.
+fn follow_henon(fam: &[Family], seed: Seed, max_period: u32) -> Outcome {
+    follow(
+        fam,
+        &[seed],
+        &|_| control(),
+        max_period,
+        &mut Henon,
+        &|| false,
+        &|_, _| {},
+        &mut |_, _| Ok(()),
+    )
+    .expect("follows")
+}
+
 #[test]
 fn a_fold_and_the_doublings_of_the_henon_map_are_located() {
     let fam = vec![Family {
@@ -104,17 +120,7 @@ fn a_fold_and_the_doublings_of_the_henon_map_are_located() {
         x: [(z[0] + 1e-3) * sc[0], z[1] * sc[1]],
         rpm: 2000.0,
     };
-    let out = follow(
-        &fam,
-        &[seed],
-        &|_| control(),
-        4,
-        &mut Henon,
-        &|| false,
-        &|_, _| {},
-        &mut |_, _| Ok(()),
-    )
-    .expect("follows");
+    let out = follow_henon(&fam, seed, 4);
     let events: Vec<(usize, u32, Kind, f64)> = out
         .branches
         .iter()
@@ -215,17 +221,7 @@ fn a_tail_on_another_branch_is_cut_at_its_first_point_on_it() {
         x: [z[0] * sc[0], z[1] * sc[1]],
         rpm: 2000.0,
     };
-    let out = follow(
-        &fam,
-        &[seed],
-        &|_| control(),
-        1,
-        &mut Henon,
-        &|| false,
-        &|_, _| {},
-        &mut |_, _| Ok(()),
-    )
-    .expect("follows");
+    let out = follow_henon(&fam, seed, 1);
     let a = out.branches[0].clone();
     assert!(a.points.len() > 30, "{}", a.points.len());
     // b: ten points a unit off a's, then ten of a's own

@@ -11,32 +11,22 @@ pub fn run_cpu(
     sim: &Simulation,
     progress: Progress,
 ) -> Result<Vec<Vec<Point<f64>>>> {
-    let (out, _) = run_cpu_all(lanes, substeps, sim, progress, &|| false)?;
+    let (out, _) = run_cpu_all(lanes, substeps, sim, None, progress, &|| false)?;
     Ok(out.into_iter().map(|t| t.points).collect())
 }
 /// Every lane's output in lane order and the steps that met the crossing
-/// cap; a stop before every lane ran is `stop::Interrupted`.
+/// cap; a stop before every lane ran is `stop::Interrupted`. `periods`: the
+/// lanes are periodic orbits' windows (`run_cpu_stepped`).
 pub(super) fn run_cpu_all(
     lanes: &[Lane],
     substeps: &[u32],
     sim: &Simulation,
+    periods: Option<&[u32]>,
     progress: Progress,
     stop: &(dyn Fn() -> bool + Sync),
 ) -> Result<(Vec<TaskOut>, crate::stepping::events::LegCounts)> {
-    collect(lanes, |each| {
-        run_cpu_each(lanes, substeps, sim, progress, stop, each)
-    })
-}
-
-/// What `run(each)` hands to `each`, in lane order.
-fn collect(
-    lanes: &[Lane],
-    run: impl FnOnce(
-        &(dyn Fn(usize, TaskOut) -> Result<()> + Sync),
-    ) -> Result<crate::stepping::events::LegCounts>,
-) -> Result<(Vec<TaskOut>, crate::stepping::events::LegCounts)> {
     let kept: Vec<Mutex<Option<TaskOut>>> = lanes.iter().map(|_| Mutex::default()).collect();
-    let capped = run(&|j, t| {
+    let capped = run_cpu_stepped(lanes, substeps, sim, periods, progress, stop, &|j, t| {
         *kept[j].lock().expect("no panic holds it") = Some(t);
         Ok(())
     })?;
@@ -59,48 +49,38 @@ pub fn run_cpu_each(
     stop: &(dyn Fn() -> bool + Sync),
     each: &(dyn Fn(usize, TaskOut) -> Result<()> + Sync),
 ) -> Result<crate::stepping::events::LegCounts> {
-    let stepper =
-        |_: usize, n: u32| stepping::fixed::<f64>(sim.stepping, sim.contact_events, sim.dt, n);
-    run_cpu_stepped(lanes, substeps, sim, progress, stop, each, &stepper)
+    run_cpu_stepped(lanes, substeps, sim, None, progress, stop, each)
 }
 
-/// The windows of periodic orbits, each task started at its fixed point at
-/// ψ = 0 on one speed, `periods[j]` cycles long: mesh-locked, each lane's
-/// first period integrated and the rest of its window read off those legs
-/// (`stepping::mesh_locked::MeshLocked::with_replay`); sample-locked, the
-/// windows integrated through (a cycle there is not stepped alike).
-pub(super) fn run_cpu_orbit_windows(
-    lanes: &[Lane],
-    periods: &[u32],
-    substeps: &[u32],
+/// A lane's stepper: the configured scheme; for the window of a
+/// period-`cycles` orbit from its fixed point at ψ = 0, mesh-locked, the
+/// first period integrated and the rest of the window read off its legs
+/// (`stepping::mesh_locked::MeshLocked::with_replay`). Sample-locked such a
+/// window is integrated through (a cycle there is not stepped alike).
+fn stepper(
     sim: &Simulation,
-    progress: Progress,
-    stop: &(dyn Fn() -> bool + Sync),
-) -> Result<(Vec<TaskOut>, crate::stepping::events::LegCounts)> {
-    let stepper = |j: usize, n: u32| -> Box<dyn stepping::Stepper<f64>> {
-        match sim.stepping {
-            stepping::Stepping::MeshLocked => Box::new(
-                stepping::mesh_locked::MeshLocked::new(n, sim.contact_events)
-                    .with_replay(periods[j]),
-            ),
-            _ => stepping::fixed::<f64>(sim.stepping, sim.contact_events, sim.dt, n),
-        }
-    };
-    collect(lanes, |each| {
-        run_cpu_stepped(lanes, substeps, sim, progress, stop, each, &stepper)
-    })
+    cycles: Option<u32>,
+    substeps: u32,
+) -> Box<dyn stepping::Stepper<f64>> {
+    match (sim.stepping, cycles) {
+        (stepping::Stepping::MeshLocked, Some(c)) => Box::new(
+            stepping::mesh_locked::MeshLocked::new(substeps, sim.contact_events).with_replay(c),
+        ),
+        _ => stepping::fixed::<f64>(sim.stepping, sim.contact_events, sim.dt, substeps),
+    }
 }
 
-/// `run_cpu_each` with each lane's stepper from `stepper(lane, substeps)`.
+/// `run_cpu_each`, lane j a periodic orbit's window of `periods[j]` cycles
+/// where `periods` is given (`stepper`).
 #[allow(clippy::too_many_arguments)]
 fn run_cpu_stepped(
     lanes: &[Lane],
     substeps: &[u32],
     sim: &Simulation,
+    periods: Option<&[u32]>,
     progress: Progress,
     stop: &(dyn Fn() -> bool + Sync),
     each: &(dyn Fn(usize, TaskOut) -> Result<()> + Sync),
-    stepper: &(dyn Fn(usize, u32) -> Box<dyn stepping::Stepper<f64>> + Sync),
 ) -> Result<crate::stepping::events::LegCounts> {
     // the samples done, counted and reported under one lock: two lanes
     // finishing together would otherwise report out of order (a bar going
@@ -123,7 +103,7 @@ fn run_cpu_stepped(
                 discard: sim.discard,
                 average: sim.average,
             };
-            let mut stepper = stepper(j, n);
+            let mut stepper = stepper(sim, periods.map(|p| p[j]), n);
             // a long lane (a trace's, an orbit's window) stops within its
             // samples, not only between lanes; it is then not finished
             let Some((points, end)) = run_lane_stoppable(

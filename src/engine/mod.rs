@@ -493,7 +493,7 @@ fn gpu_block(
         tally,
         ends_too,
     )?;
-    let f32_precision = b.sim.precision == Precision::F32;
+    let f32_precision = Arithmetic::of(true, b.sim.precision).is_f32();
     let ends: Vec<Option<Start<f64>>> = raw.iter().map(|t| t.end).collect();
     let got = b
         .lanes

@@ -4,7 +4,7 @@
 //! second window from where the first ended) calls this once per round with
 //! the kernels compiled once.
 
-use super::cpu::{run_cpu_all, run_cpu_orbit_windows};
+use super::cpu::run_cpu_all;
 use super::*;
 
 /// What one task (a lane) hands back: a point per speed and where it ended,
@@ -42,23 +42,7 @@ pub fn integrate(
     progress: Progress,
     stop: &(dyn Fn() -> bool + Sync),
 ) -> Result<Integrated> {
-    let (substeps, _, warnings) = plan_substeps(tasks, sim);
-    let mut tally = Tally::default();
-    let out = match gpu {
-        Some((g, k)) => run_gpu(
-            g, k, tasks, &substeps, sim, progress, stop, &mut tally, true,
-        )?,
-        None => {
-            let (out, legs) = run_cpu_all(tasks, &substeps, sim, progress, stop)?;
-            tally.legs += legs;
-            out
-        }
-    };
-    Ok(Integrated {
-        tasks: out,
-        warnings,
-        legs: tally.legs,
-    })
+    integrate_with(tasks, None, sim, gpu, progress, stop)
 }
 
 /// The averaging windows of periodic orbits (`branches`' stable points),
@@ -76,14 +60,32 @@ pub fn integrate_orbit_windows(
     stop: &(dyn Fn() -> bool + Sync),
 ) -> Result<Integrated> {
     assert_eq!(tasks.len(), periods.len(), "a period per task");
-    if gpu.is_some() {
-        return integrate(tasks, sim, gpu, progress, stop);
-    }
+    integrate_with(tasks, Some(periods), sim, gpu, progress, stop)
+}
+
+fn integrate_with(
+    tasks: &[Lane],
+    periods: Option<&[u32]>,
+    sim: &Simulation,
+    gpu: Option<(&Gpu, &Kernels)>,
+    progress: Progress,
+    stop: &(dyn Fn() -> bool + Sync),
+) -> Result<Integrated> {
     let (substeps, _, warnings) = plan_substeps(tasks, sim);
-    let (out, legs) = run_cpu_orbit_windows(tasks, periods, &substeps, sim, progress, stop)?;
+    let mut tally = Tally::default();
+    let out = match gpu {
+        Some((g, k)) => run_gpu(
+            g, k, tasks, &substeps, sim, progress, stop, &mut tally, true,
+        )?,
+        None => {
+            let (out, legs) = run_cpu_all(tasks, &substeps, sim, periods, progress, stop)?;
+            tally.legs += legs;
+            out
+        }
+    };
     Ok(Integrated {
         tasks: out,
         warnings,
-        legs,
+        legs: tally.legs,
     })
 }
