@@ -36,7 +36,7 @@ faults = [
  ("27-event-sign-test-never-fires", "src/branches/continuation.rs", "            if ta[k].is_finite() && tb[k].is_finite() && (ta[k] > 0.0) != (tb[k] > 0.0) {", "            if ta[k].is_finite() && tb[k].is_finite() && (ta[k] > 0.0) != (tb[k] > 0.0) && false {"),
  ("29-replay-wrong-period", "src/stepping/mesh_locked.rs", "            cycles: cycles.max(1),", "            cycles: cycles.max(1) + 1,"),
  ("30-corner-never-damped", "src/branches/continuation.rs", "const DAMPINGS: u32 = 6;", "const DAMPINGS: u32 = 0;"),
- ("31-tail-never-trimmed", "src/branches/mod.rs", "        let Some((k, _)) = cut else {", "        let Some((k, _)) = cut.filter(|_| false) else {"),
+ ("31-tail-never-trimmed", "src/branches/mod.rs", "        let Some(k) = cut else {", "        let Some(k) = cut.filter(|_| false) else {"),
 ]
 os.makedirs('tests/faults', exist_ok=True)
 # only the patches made here: 28 (two hunks) is kept by hand
