@@ -115,8 +115,44 @@ fn diverged_row() -> Metrics {
     return Metrics(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, STATUS_DIVERGED, 0u);
 }
 
+// What the stepping schemes carry of a lane beside its trajectories (the
+// instance `base` and its shadow `sh`, Traj) and the sample clock, which
+// the lane loop holds as variables of their own (a pointer argument must be
+// to a whole variable: WGSL without unrestricted pointer parameters, and
+// naga's SPIR-V writer fails on one to a member): the state and contact at
+// the last sample; `a_valid`: `base.a` and `base.region` hold; whether the
+// shadow runs; the first sample that went bad (0: none). Mesh-locked also:
+// the integration's phase and cycles, the piece of a segment it is in and
+// the state where instance and shadow were last known at one time (for the
+// window's last partial cycle).
+struct Track {
+    es: real,
+    vs: real,
+    contact: u32,
+    a_valid: bool,
+    sh_on: bool,
+    bad: u32,
+    u: u32,
+    cyc: u32,
+    pc: Piece,
+    planned: bool,
+    mk: vec4<real>,
+}
+
+fn track_load(st: ptr<function, State>) -> Track {
+    var t: Track;
+    t.a_valid = ((*st).planned & 2u) != 0u;
+    t.sh_on = (*st).sh_on != 0u;
+    t.u = (*st).psi;
+    t.cyc = (*st).cycles;
+    t.pc = Piece((*st).pc_k, (*st).pc_u0, (*st).pc_end, (*st).pc_n, (*st).pc_inc, (*st).pc_j);
+    t.planned = ((*st).planned & 1u) != 0u;
+    t.mk = vec4<real>((*st).mk_e, (*st).mk_v, (*st).mk_sh_e, (*st).mk_sh_v);
+    return t;
+}
+
 // The operating point's observers finish into its row; (e, v): where the
-// instance is, beside the shadow.
+// instance is, beside the shadow at (she, shv).
 fn finish_point(p: Params, row: u32, acc: Acc, ord: OrderSet, pl: Plugins, sec: u32, sum: real, she: real, shv: real, e: real, v: real) {
     if LYAPUNOV {
         lyap_sums[row] = shadow_finish(sum, she, shv, e, v, inv_omega_n(p));
@@ -133,178 +169,57 @@ fn finish_point(p: Params, row: u32, acc: Acc, ord: OrderSet, pl: Plugins, sec: 
     }
 }
 
-// The samples of a dispatch run in segments that end where the phase changes
-// (end of discard, end of an operating point), so the hot loops have no exits
-// and no stores: lavapipe runs a loop with a conditional break and store about
-// 3x slower. Divergence is tracked branch-free (first bad sample) and acted on
-// at the segment's end; the results equal the per-sample CPU twin's.
-fn sample_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
-    var sp = speeds[p.speed_first + (*st).speed_k];
-    let total = run.n_discard + run.n_average;
-    var base = Traj((*st).e, (*st).v, 0.0, 0.0, 0.0, (*st).region, 0u, 0u, 0u, 0u);
-    var known = ((*st).planned & 2u) != 0u;
-    var clock = Clock((*st).psi, (*st).psi_frac, (*st).cycles);
-    var acc = (*st).acc;
-    var ord = orders_load(inst);
-    var pl = plugins_load(inst);
-    var sec = (*st).sec_count;
-    var sh = Traj((*st).sh_e, (*st).sh_v, (*st).sh_a, 0.0, 0.0, (*st).sh_region, 0u, 0u, 0u, 0u);
-    var sum = (*st).sh_sum;
-    var sh_on = (*st).sh_on != 0u;
-    var capped = vec2<u32>(0u);
-    let inv_wn = inv_omega_n(p);
-    var left = run.chunk;
-    var bad = 0u;
-    loop {
-        if left == 0u {
-            break;
+// The sample the scheme took (the Track's last, at `clock`): sample i of
+// the point, in the averaging window or not. Divergence is tracked
+// branch-free (the first bad sample) and acted on at the segment's end.
+fn lane_sample(p: Params, t: ptr<function, Track>, clock: Clock, acc: ptr<function, Acc>, ord: ptr<function, OrderSet>, pl: ptr<function, Plugins>, i: u32, averaged: bool) {
+    let es = (*t).es;
+    let vs = (*t).vs;
+    (*t).bad = select((*t).bad, i, (*t).bad == 0u && !is_sane(p, es, vs));
+    if averaged {
+        let j = i - run.n_discard;
+        acc_add_sample(acc, p, j, es, (*t).contact);
+        if ORDER_COUNT > 0u {
+            orders_add(ord, j, es - (*acc).e_ref, clock.cycles, clock.psi);
         }
-        let in_discard = (*st).sample < run.n_discard;
-        let seg = min(left, select(total, run.n_discard, in_discard) - (*st).sample);
-        let row = p.out_first + (*st).speed_k;
-        // k counts the samples actually done: should a driver cut a loop
-        // short, the point stays unfinished and the host reports it
-        var k = 1u;
-        // the first stage of a segment's first step (in the region the
-        // trajectory is in); later ones come from the step before
-        if !known {
-            base.region = region_of(p, base.e);
-            known = true;
+        if PLUGINS != 0u {
+            plugins_add(pl, Seen(j, es, vs, clock.psi, clock.cycles, (*t).contact));
         }
-        let fr0 = Frame(clock.psi, 0u, 0.0, sp.omega_p, false, 0u, 0u, 0u);
-        base.a = forces_region(p, fr0, 0u, clock.psi, mesh_at(p, phase_real(clock.psi), sp.omega_p), base.region, base.e, base.v).accel;
-        if in_discard {
-            for (; k <= seg; k++) {
-                rk4_sample(p, sp, run.substeps, &clock, &base, false, row, &sec, &sh, false, &capped);
-                bad = select(bad, (*st).sample + k, bad == 0u && !is_sane(p, base.e, base.v));
-            }
-            acc_start_average(&acc, base.e);
-        } else {
-            if LYAPUNOV && !sh_on {
-                // the averaging window starts here
-                sh = shadow_start(base.e, base.v);
-                sum = 0.0;
-                sh.region = region_of(p, sh.e);
-                sh.a = forces(p, clock.psi, sp.omega_p, sh.e, sh.v).accel;
-                sh_on = true;
-            }
-            for (; k <= seg; k++) {
-                let c0 = clock.cycles;
-                let f = rk4_sample(p, sp, run.substeps, &clock, &base, true, row, &sec, &sh, true, &capped);
-                if LYAPUNOV && clock.cycles != c0 {
-                    shadow_renormalize(&sh, &sum, base.e, base.v, inv_wn);
-                    sh.region = region_of(p, sh.e);
-                    sh.a = forces(p, clock.psi, sp.omega_p, sh.e, sh.v).accel;
-                }
-                let j = (*st).sample + k;
-                bad = select(bad, j, bad == 0u && !is_sane(p, base.e, base.v));
-                acc_add(&acc, p, j - run.n_discard, base.e, f);
-                if ORDER_COUNT > 0u {
-                    orders_add(&ord, j - run.n_discard, base.e - acc.e_ref, clock.cycles, clock.psi);
-                }
-                if PLUGINS != 0u {
-                    plugins_add(&pl, Seen(j - run.n_discard, base.e, base.v, clock.psi, clock.cycles, f.contact));
-                }
-            }
-        }
-        (*st).sample = (*st).sample + (k - 1u);
-        left = left - seg;
-        if bad != 0u {
-            var m = diverged_row();
-            m.diverged_sample = bad;
-            metrics[row] = m;
-            (*st).lane = LANE_DIVERGED;
-            break;
-        }
-        if (*st).sample == total {
-            finish_point(p, row, acc, ord, pl, sec, sum, sh.e, sh.v, base.e, base.v);
-            sh_on = false;
-            known = false;
-            (*st).speed_k = (*st).speed_k + 1u;
-            (*st).sample = 0u;
-            if (*st).speed_k == p.speed_count {
-                (*st).lane = LANE_DONE;
-                break;
-            }
-            sp = speeds[p.speed_first + (*st).speed_k];
-            acc_reset(&acc, base.e);
-            ord = orders_clear();
-            sec = 0u;
-            clock.frac = 0u;
-        }
-    }
-    (*st).e = base.e;
-    (*st).v = base.v;
-    (*st).region = base.region;
-    (*st).planned = select(0u, 2u, known);
-    (*st).psi = clock.psi;
-    (*st).psi_frac = clock.frac;
-    (*st).cycles = clock.cycles;
-    (*st).acc = acc;
-    (*st).sec_count = sec;
-    store_shadow(st, sh, sum, sh_on);
-    if ORDER_COUNT > 0u {
-        orders_store(inst, ord);
-    }
-    if PLUGINS != 0u {
-        plugins_store(inst, pl);
-    }
-    if capped.x > 0u {
-        atomicAdd(&capped_steps[0], capped.x);
-    }
-    if capped.y > 0u {
-        atomicAdd(&capped_steps[1], capped.y);
     }
 }
 
-fn store_shadow(st: ptr<function, State>, sh: Traj, sum: real, on: bool) {
-    (*st).sh_e = sh.e;
-    (*st).sh_v = sh.v;
-    (*st).sh_a = sh.a;
-    (*st).sh_sum = sum;
-    (*st).sh_region = sh.region;
-    (*st).sh_q = sh.q;
-    (*st).sh_tau = sh.tau;
-    (*st).sh_tgt_tau = sh.tgt_tau;
-    (*st).sh_tgt = sh.tgt;
-    (*st).sh_next = sh.next;
-    (*st).sh_n = sh.n;
-    (*st).sh_on = select(0u, 1u, on);
-}
-
-// Segmented like the sample-locked loop (discard, average, the point's
-// end), so finishing a point and changing speed stay out of the hot loop.
-// Inside a segment one iteration is one leg (stepping/events.wgsl) of the
-// instance and one of its shadow: a whole step where nothing crosses, a
-// trial or a redo where something does. The legs of a sample interval vary
-// from lane to lane (a cut adds a step, a crossing two legs), and a
-// lockstep loop over samples would pay each lane's extra legs for all of
-// them. The leg that holds a sample reads it off its Hermite interpolant
-// (cheap: the force peaks are taken at the leg ends, so a sample needs no
-// force evaluation). The same legs in the same order as the CPU twin.
-fn mesh_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
+// The lane loop (twin of solver/lane.rs `run_lane_stoppable`), one for both
+// steppings: `mesh` picks the scheme's segment start and leg step
+// (stepping/sample_locked.wgsl, stepping/mesh_locked.wgsl), a literal at
+// each entry point. The samples of a dispatch run in segments that end
+// where the phase changes (end of discard, end of an operating point), so
+// the hot loop has no exits and no stores: lavapipe runs a loop with a
+// conditional break and store about 3x slower. One iteration of the hot
+// loop is one leg of the instance and one of its shadow: a whole step
+// where nothing crosses, a trial or a redo where something does. The legs
+// of a sample interval vary from lane to lane (a cut adds a step, a
+// crossing two legs), and a loop over samples with a loop of legs inside
+// would make every lane of a SIMD group wait for the one with most legs.
+// The same legs in the same order as the CPU twin.
+fn lane_run(inst: u32, st: ptr<function, State>, p: Params, mesh: bool) {
     var sp = speeds[p.speed_first + (*st).speed_k];
     let total = run.n_discard + run.n_average;
-    let located = EVENTS == 1u;
     var base = Traj((*st).e, (*st).v, (*st).a, (*st).tau, (*st).tgt_tau, (*st).region, (*st).q, (*st).tgt, (*st).next, (*st).n);
     var sh = Traj((*st).sh_e, (*st).sh_v, (*st).sh_a, (*st).sh_tau, (*st).sh_tgt_tau, (*st).sh_region, (*st).sh_q, (*st).sh_tgt, (*st).sh_next, (*st).sh_n);
-    var sum = (*st).sh_sum;
-    var mk = vec4<real>((*st).mk_e, (*st).mk_v, (*st).mk_sh_e, (*st).mk_sh_v);
-    var u = (*st).psi;
-    var cyc = (*st).cycles;
-    var clock = Clock((*st).s_psi, (*st).psi_frac, (*st).s_cycles);
-    var pc = Piece((*st).pc_k, (*st).pc_u0, (*st).pc_end, (*st).pc_n, (*st).pc_inc, (*st).pc_j);
-    var planned = ((*st).planned & 1u) != 0u;
-    var a_valid = ((*st).planned & 2u) != 0u;
+    // sample-locked, the integration's clock is the sample clock
+    var clock = Clock(select((*st).psi, (*st).s_psi, mesh), (*st).psi_frac, select((*st).cycles, (*st).s_cycles, mesh));
+    // the next sample's clock (mesh-locked), the substep (sample-locked)
+    var next = clock;
+    var sub: Substep;
     var acc = (*st).acc;
     var ord = orders_load(inst);
     var pl = plugins_load(inst);
     var sec = (*st).sec_count;
-    var sh_on = (*st).sh_on != 0u;
+    var sum = (*st).sh_sum;
     var capped = vec2<u32>(0u);
+    var t = track_load(st);
     let inv_wn = inv_omega_n(p);
     var left = run.chunk;
-    var bad = 0u;
     loop {
         if left == 0u {
             break;
@@ -312,129 +227,52 @@ fn mesh_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
         let in_discard = (*st).sample < run.n_discard;
         let seg = min(left, select(total, run.n_discard, in_discard) - (*st).sample);
         let row = p.out_first + (*st).speed_k;
-        if !a_valid {
-            base.region = region_of(p, base.e);
-            base.a = forces_locked(p, sp.seg_regime[segment_of(sp, u)], u, sp.omega_p, base.e, base.v).accel;
-            a_valid = true;
-            mk = vec4<real>(base.e, base.v, sh.e, sh.v);
+        if mesh {
+            ml_segment_start(p, sp, &t, &base, &sh, &clock, &next, &sum, in_discard);
+        } else {
+            sl_segment_start(p, sp, &t, &base, &sh, &clock, &sub, &sum, in_discard);
         }
-        if LYAPUNOV && !in_discard && !sh_on {
-            // the averaging window starts here, at the integration's state
-            // (ahead of its first sample by less than a step, inside a step
-            // a crossing split)
-            let b = select(u, piece_step(pc).x, planned);
-            sh = shadow_start(base.e, base.v);
-            sum = 0.0;
-            sh.region = region_of(p, sh.e);
-            sh.q = base.q;
-            sh.tau = base.tau;
-            sh.a = forces_locked(p, sp.seg_regime[segment_of(sp, b)], b + base.q, sp.omega_p, sh.e, sh.v).accel;
-            sh_on = true;
-            mk = vec4<real>(base.e, base.v, sh.e, sh.v);
-        }
-        // the last sample's state (where the next speed starts)
-        var es = base.e;
-        var vs = base.v;
-        // samples done in this segment, and the next one's clock
+        // k counts the samples actually done: should a driver cut a loop
+        // short, the point stays unfinished and the host reports it
         var k = 0u;
-        var s = clock;
-        clock_advance(sp, &s);
         loop {
             if k == seg {
                 break;
             }
             let i = (*st).sample + k + 1u;
-            if !planned {
-                pc = plan_piece(sp, run.substeps, u);
-                planned = true;
+            var took = false;
+            if mesh {
+                took = ml_leg_step(p, &sp, &t, &base, &sh, &clock, &next, &acc, &sec, &sum, &capped, i, total, row, inv_wn);
+            } else {
+                took = sl_leg_step(p, sp, &t, &base, &sh, &clock, &sub, &acc, &sec, &sum, &capped, i, total, row, inv_wn);
             }
-            let flags = sp.seg_regime[pc.k];
-            let ba = piece_step(pc);
-            let end_flags = select(flags, sp.seg_regime[(pc.k + 1u) % sp.n_seg], pc.j + 1u == pc.n);
-            let fr = Frame(ba.x, ba.y, real(ba.y) * sp.h_unit, sp.omega_p, true, flags, end_flags, sp.inc_whole / FILM_LEGS_PER_SAMPLE);
-            // the sample is ahead of the step's start by less than a cycle
-            let rel = s.psi - ba.x;
-            var keep = false;
-            if base.q != ba.y {
-                let lo = leg(p, fr, &base, located);
-                count_leg(&capped, lo);
-                let holds = lo.accepted && leg_holds(lo.q0, lo.q1, rel, s.frac);
-                keep = holds && i == total;
-                if holds {
-                    let th = leg_theta(fr, lo, rel, s.frac);
-                    let x = hermite(lo.e0, lo.v0, base.e, base.v, lo.h, th);
-                    es = x.x;
-                    vs = x.y;
-                    bad = select(bad, i, bad == 0u && !is_sane(p, es, vs));
-                    if !in_discard {
-                        acc_add_sample(&acc, p, i - run.n_discard, es, contact_state(p, es));
-                        if ORDER_COUNT > 0u {
-                            orders_add(&ord, i - run.n_discard, es - acc.e_ref, s.cycles, s.psi);
-                        }
-                        if PLUGINS != 0u {
-                            plugins_add(&pl, Seen(i - run.n_discard, es, vs, s.psi, s.cycles, contact_state(p, es)));
-                        }
-                    }
-                    clock = s;
-                    clock_advance(sp, &s);
-                    k = k + 1u;
-                }
-                // a leg's end belongs to the interval of the next sample
-                // after it: averaged or not
-                let averaged = select(i > run.n_discard, i >= run.n_discard && i < total, holds);
-                if lo.accepted && !keep && averaged {
-                    acc_add_peaks(&acc, abs(lo.f.f_en), abs(lo.f.f_hn), abs(lo.f.t_mp));
-                }
-                if POINCARE {
-                    let cycle_start = lo.accepted && !keep && lo.q1 == ba.y && pc.j + 1u == pc.n && pc.end == 0u;
-                    poincare_add(row, &sec, base.e, base.v, cycle_start && averaged);
-                }
-            }
-            if LYAPUNOV && sh_on && !keep && sh.q != ba.y {
-                // the shadow takes the instance's step, its own legs
-                let lo = leg(p, fr, &sh, located);
-                count_leg(&capped, lo);
-            }
-            if !keep && base.q == ba.y && (!(LYAPUNOV && sh_on) || sh.q == ba.y) {
-                pc.j = pc.j + 1u;
-                begin_step(&base);
-                begin_step(&sh);
-                if pc.j == pc.n {
-                    u = pc.end;
-                    planned = false;
-                    cyc = cyc + select(0u, 1u, pc.end == 0u);
-                    if LYAPUNOV && sh_on && pc.end == 0u {
-                        shadow_renormalize(&sh, &sum, base.e, base.v, inv_wn);
-                        sh.region = region_of(p, sh.e);
-                        sh.a = forces_locked(p, end_flags, 0u, sp.omega_p, sh.e, sh.v).accel;
-                    }
-                }
-                mk = vec4<real>(base.e, base.v, sh.e, sh.v);
+            if took {
+                lane_sample(p, &t, clock, &acc, &ord, &pl, i, !in_discard);
+                k = k + 1u;
             }
         }
         (*st).sample = (*st).sample + k;
         left = left - seg;
         if in_discard {
-            acc_start_average(&acc, es);
+            acc_start_average(&acc, t.es);
         }
-        if bad != 0u {
+        if t.bad != 0u {
             var m = diverged_row();
-            m.diverged_sample = bad;
+            m.diverged_sample = t.bad;
             metrics[row] = m;
             (*st).lane = LANE_DIVERGED;
             break;
         }
         if (*st).sample == total {
-            // the window's last partial cycle from where instance and
-            // shadow were last known together
-            finish_point(p, row, acc, ord, pl, sec, sum, mk.z, mk.w, mk.x, mk.y);
-            sh_on = false;
+            let at = select(vec4<real>(base.e, base.v, sh.e, sh.v), t.mk, mesh);
+            finish_point(p, row, acc, ord, pl, sec, sum, at.z, at.w, at.x, at.y);
+            t.sh_on = false;
             // the next speed starts at this sample
-            base = Traj(es, vs, 0.0, 0.0, 0.0, 0u, 0u, 0u, 0u, 0u);
-            u = clock.psi;
-            cyc = clock.cycles;
-            planned = false;
-            a_valid = false;
+            base = Traj(t.es, t.vs, 0.0, 0.0, 0.0, 0u, 0u, 0u, 0u, 0u);
+            t.u = clock.psi;
+            t.cyc = clock.cycles;
+            t.planned = false;
+            t.a_valid = false;
             (*st).speed_k = (*st).speed_k + 1u;
             (*st).sample = 0u;
             if (*st).speed_k == p.speed_count {
@@ -448,35 +286,17 @@ fn mesh_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
             clock.frac = 0u;
         }
     }
-    (*st).e = base.e;
-    (*st).v = base.v;
-    (*st).a = base.a;
-    (*st).region = base.region;
-    (*st).q = base.q;
-    (*st).tau = base.tau;
-    (*st).tgt_tau = base.tgt_tau;
-    (*st).tgt = base.tgt;
-    (*st).next = base.next;
-    (*st).n = base.n;
-    (*st).mk_e = mk.x;
-    (*st).mk_v = mk.y;
-    (*st).mk_sh_e = mk.z;
-    (*st).mk_sh_v = mk.w;
-    (*st).psi = u;
-    (*st).cycles = cyc;
+    store_trajectories(st, base, sh);
+    (*st).psi = select(clock.psi, t.u, mesh);
+    (*st).cycles = select(clock.cycles, t.cyc, mesh);
     (*st).s_psi = clock.psi;
     (*st).psi_frac = clock.frac;
     (*st).s_cycles = clock.cycles;
-    (*st).pc_k = pc.k;
-    (*st).pc_u0 = pc.u0;
-    (*st).pc_end = pc.end;
-    (*st).pc_n = pc.n;
-    (*st).pc_inc = pc.inc;
-    (*st).pc_j = pc.j;
-    (*st).planned = select(0u, 1u, planned) | select(0u, 2u, a_valid);
     (*st).acc = acc;
     (*st).sec_count = sec;
-    store_shadow(st, sh, sum, sh_on);
+    track_store(st, t);
+    (*st).sh_sum = sum;
+    (*st).sh_on = select(0u, 1u, t.sh_on);
     if ORDER_COUNT > 0u {
         orders_store(inst, ord);
     }
@@ -491,45 +311,69 @@ fn mesh_locked_run(inst: u32, st: ptr<function, State>, p: Params) {
     }
 }
 
-// One entry point per stepping (src/stepping), so that a pipeline compiles
-// only its own loop: software drivers inline every call of an entry point
-// before they fold the constants that make the other one dead.
-fn lane_start(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
-    let i = instance_index(gid, nwg);
-    if i >= run.n_instances || states[i].lane != LANE_RUNNING {
-        return 0xFFFFFFFFu;
-    }
-    return i;
+fn track_store(st: ptr<function, State>, t: Track) {
+    (*st).mk_e = t.mk.x;
+    (*st).mk_v = t.mk.y;
+    (*st).mk_sh_e = t.mk.z;
+    (*st).mk_sh_v = t.mk.w;
+    (*st).pc_k = t.pc.k;
+    (*st).pc_u0 = t.pc.u0;
+    (*st).pc_end = t.pc.end;
+    (*st).pc_n = t.pc.n;
+    (*st).pc_inc = t.pc.inc;
+    (*st).pc_j = t.pc.j;
+    (*st).planned = select(0u, 1u, t.planned) | select(0u, 2u, t.a_valid);
 }
 
-fn lane_params(i: u32) -> Params {
+// the instance's trajectory and its shadow's, field by field
+fn store_trajectories(st: ptr<function, State>, base: Traj, sh: Traj) {
+    (*st).e = base.e;
+    (*st).sh_e = sh.e;
+    (*st).v = base.v;
+    (*st).sh_v = sh.v;
+    (*st).a = base.a;
+    (*st).sh_a = sh.a;
+    (*st).region = base.region;
+    (*st).sh_region = sh.region;
+    (*st).q = base.q;
+    (*st).sh_q = sh.q;
+    (*st).tau = base.tau;
+    (*st).sh_tau = sh.tau;
+    (*st).tgt_tau = base.tgt_tau;
+    (*st).sh_tgt_tau = sh.tgt_tau;
+    (*st).tgt = base.tgt;
+    (*st).sh_tgt = sh.tgt;
+    (*st).next = base.next;
+    (*st).sh_next = sh.next;
+    (*st).n = base.n;
+    (*st).sh_n = sh.n;
+}
+
+// One entry point per stepping (src/stepping), so that a pipeline compiles
+// only its own scheme: software drivers inline every call of an entry point
+// before they fold the constants (here `mesh`) that make the other one dead.
+fn lane_entry(gid: vec3<u32>, nwg: vec3<u32>, mesh: bool) {
+    let i = instance_index(gid, nwg);
+    if i >= run.n_instances || states[i].lane != LANE_RUNNING {
+        return;
+    }
     var p = params[i];
     if FLAGS != 0xFFFFFFFFu {
         p.flags = FLAGS;
     }
-    return p;
+    var st = states[i];
+    lane_run(i, &st, p, mesh);
+    states[i] = st;
 }
 
 @compute @workgroup_size(WORKGROUP)
 fn integrate_sample_locked(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = lane_start(gid, nwg);
-    if i == 0xFFFFFFFFu {
-        return;
-    }
-    var st = states[i];
-    sample_locked_run(i, &st, lane_params(i));
-    states[i] = st;
+    lane_entry(gid, nwg, false);
 }
 
 @compute @workgroup_size(WORKGROUP)
 fn integrate_mesh_locked(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = lane_start(gid, nwg);
-    if i == 0xFFFFFFFFu {
-        return;
-    }
-    var st = states[i];
-    mesh_locked_run(i, &st, lane_params(i));
-    states[i] = st;
+    lane_entry(gid, nwg, true);
 }
 
 // ---- term-by-term probe: forces at given states -----------------------------
@@ -548,11 +392,10 @@ struct Probe {
 @compute @workgroup_size(WORKGROUP)
 fn probe(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = instance_index(gid, nwg);
-    if i >= arrayLength(&probes) {
-        return;
+    if i < arrayLength(&probes) {
+        let q = probes[i];
+        probe_out[i] = forces(params[q.instance], q.psi, q.omega_p, q.e, q.v);
     }
-    let q = probes[i];
-    probe_out[i] = forces(params[q.instance], q.psi, q.omega_p, q.e, q.v);
 }
 
 // ---- the crossing search fed given steps (stepping/events.wgsl) -------------

@@ -30,32 +30,29 @@ fn atan_pos(x: real) -> real {
     return select(a, real(1.57079632679489661923) - a, big);
 }
 
+// k[0] z^8 + k[1] z^7 + ... + k[8] by Horner's rule, unrolled (a loop
+// would count against lavapipe's loop cap)
+fn horner8(z: real, k: array<real, 9>) -> real {
+    var s = k[0];
+    s = s * z + k[1];
+    s = s * z + k[2];
+    s = s * z + k[3];
+    s = s * z + k[4];
+    s = s * z + k[5];
+    s = s * z + k[6];
+    s = s * z + k[7];
+    s = s * z + k[8];
+    return s;
+}
+
 // (sin, cos) of 2 pi psi, psi in [0, 1]
 fn sincos_2pi(psi: real) -> vec2<real> {
     let qi = u32(4.0 * psi + 0.5);
     let q = real(qi);
     let th = real(6.28318530717958647692) * (psi - q * 0.25);
     let z = th * th;
-    var s = real(1.0 / 355687428096000.0);
-    s = s * z - (1.0 / 1307674368000.0);
-    s = s * z + (1.0 / 6227020800.0);
-    s = s * z - (1.0 / 39916800.0);
-    s = s * z + (1.0 / 362880.0);
-    s = s * z - (1.0 / 5040.0);
-    s = s * z + (1.0 / 120.0);
-    s = s * z - (1.0 / 6.0);
-    s = s * z + 1.0;
-    s = s * th;
-    var c = real(1.0 / 6402373705728000.0);
-    c = c * z - (1.0 / 20922789888000.0);
-    c = c * z + (1.0 / 87178291200.0);
-    c = c * z - (1.0 / 479001600.0);
-    c = c * z + (1.0 / 3628800.0);
-    c = c * z - (1.0 / 40320.0);
-    c = c * z + (1.0 / 720.0);
-    c = c * z - (1.0 / 24.0);
-    c = c * z + 0.5;
-    c = 1.0 - c * z;
+    let s = th * horner8(z, array<real, 9>(1.0 / 355687428096000.0, -1.0 / 1307674368000.0, 1.0 / 6227020800.0, -1.0 / 39916800.0, 1.0 / 362880.0, -1.0 / 5040.0, 1.0 / 120.0, -1.0 / 6.0, 1.0));
+    let c = 1.0 - horner8(z, array<real, 9>(1.0 / 6402373705728000.0, -1.0 / 20922789888000.0, 1.0 / 87178291200.0, -1.0 / 479001600.0, 1.0 / 3628800.0, -1.0 / 40320.0, 1.0 / 720.0, -1.0 / 24.0, 0.5)) * z;
     // quadrant q: odd swaps (s, c) -> (c, -s), q >= 2 negates; no switch,
     // which naga may lower to a loop that lavapipe's loop cap would count
     let r = select(vec2<real>(s, c), vec2<real>(c, -s), (qi & 1u) == 1u);
@@ -302,9 +299,7 @@ fn film_phi_poly(z: real) -> real {
         let p1 = real(6.857002963856228697950295) + real(-8.884315002361225096858985) * z;
         let p2 = real(10.83456537718000368002309) + real(-12.24755155708685770335287) * z;
         let p3 = real(11.37990751963445499863378) + real(-6.091378394435833668714497) * z;
-        let q0 = p0 + p1 * z2;
-        let q1 = p2 + p3 * z2;
-        q = q0 + q1 * z4;
+        q = (p0 + p1 * z2) + (p2 + p3 * z2) * z4;
     }
     return q;
 }

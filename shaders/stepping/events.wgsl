@@ -133,6 +133,10 @@ fn first_exit(lo_b: real, up_b: real, e0: real, c1: real, c2: real, c3: real) ->
     return Exit(Guard(g0, d1, d2, d3, a, hi, tol), below);
 }
 
+fn newton_steps4(x: Refine, g: Guard) -> Refine {
+    return newton_step(newton_step(newton_step(newton_step(x, g), g), g), g);
+}
+
 // the root in [lo, hi], to G's rounding: at most CROSSING_ITERATIONS
 // (12 f32, 16 f64) iterations, unrolled (a loop would count against
 // lavapipe's loop cap), each skipped once converged, none where the cubic
@@ -140,23 +144,11 @@ fn first_exit(lo_b: real, up_b: real, e0: real, c1: real, c2: real, c3: real) ->
 fn exit_refine(g: Guard) -> real {
     let at_lo = guard_at(g, g.lo).x <= g.tol;
     var x = Refine(select(refine_start(g), g.lo, at_lo), g.lo, g.hi, at_lo || g.hi > 1.0);
-    x = newton_step(x, g);
-    x = newton_step(x, g);
-    x = newton_step(x, g);
-    x = newton_step(x, g);
-    x = newton_step(x, g);
-    x = newton_step(x, g);
-    x = newton_step(x, g);
-    x = newton_step(x, g);
-    x = newton_step(x, g);
-    x = newton_step(x, g);
-    x = newton_step(x, g);
-    x = newton_step(x, g);
+    x = newton_steps4(x, g);
+    x = newton_steps4(x, g);
+    x = newton_steps4(x, g);
     if WIDE {
-        x = newton_step(x, g);
-        x = newton_step(x, g);
-        x = newton_step(x, g);
-        x = newton_step(x, g);
+        x = newton_steps4(x, g);
     }
     return x.th;
 }

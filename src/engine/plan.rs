@@ -85,7 +85,6 @@ pub fn loop_shape(lane: &Lane, sim: &Simulation, substeps: u32) -> LoopShape {
     LoopShape {
         substeps,
         located: sim.contact_events == ContactEvents::Located,
-        shadow: sim.diag.lyapunov,
         mesh_cuts: lane_cuts(lane, sim.stepping).map(|c| {
             lane.speeds
                 .iter()
@@ -103,7 +102,6 @@ pub fn worst_shape(a: LoopShape, b: LoopShape) -> LoopShape {
     LoopShape {
         substeps: a.substeps.max(b.substeps),
         located: a.located || b.located,
-        shadow: a.shadow || b.shadow,
         mesh_cuts: match (a.mesh_cuts, b.mesh_cuts) {
             (Some(x), Some(y)) => Some(x.max(y)),
             (x, y) => x.or(y),

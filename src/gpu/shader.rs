@@ -213,35 +213,28 @@ pub struct LoopShape {
     /// contact events located: a step takes up to `events::LEGS_PER_STEP`
     /// legs
     pub located: bool,
-    /// the Lyapunov shadow runs (sample-locked located: its legs are a loop
-    /// of their own)
-    pub shadow: bool,
 }
 
-/// Loop iterations one sample costs in `integrate`, as lavapipe counts them.
-/// Sample-locked, measured by bisecting the largest chunk that still
-/// completes (examples/capprobe.rs, Mesa 22.3.6): every loop costs its
-/// iterations plus one for the exit test, so the sample loop and the
-/// substep loop cost 2 + substeps (exactly 3.000 and 4.000 at 1 and 2
-/// substeps); the fourier30 series is unrolled. Mesh-locked, one iteration
-/// per step: a sample interval holds at most substeps + E + 1 steps (E the
-/// cuts in it, one more for a piece cut short by a speed change), plus the
-/// loop's exit test: substeps + E + 2 (measured by capprobe, checked in
-/// tests/gpu_kernel.rs). Contact events located, the worst case: every step
-/// takes `LEGS_PER_STEP` legs and one more for a sub-leg it ends in, and
-/// a sample interval `FILM_LEGS_PER_SAMPLE` sub-legs of the film's near
-/// zone besides (each at least 1/64 of it: `events::film_leg_end`);
-/// mesh-locked one iteration per leg (instance and shadow in the same
-/// iterations), sample-locked a loop of legs per substep and trajectory (an
-/// iteration per leg and its exit test).
+/// Loop iterations one sample costs in `integrate`, as lavapipe counts them
+/// (every loop costs its iterations plus one for the exit test: examples/
+/// capprobe.rs, Mesa 22.3.6). The lane loop takes one leg per iteration,
+/// the shadow's in the same iterations as the instance's. Sample-locked,
+/// contact events stepped: a leg is a substep, `substeps` per sample.
+/// Mesh-locked: a sample interval holds at most substeps + E + 1 steps (E
+/// the cuts in it, one more for a piece cut short by a speed change), plus
+/// the loop's exit test: substeps + E + 2 (measured by capprobe, checked in
+/// tests/gpu_kernel.rs). Contact events located, the worst case: every
+/// step takes `LEGS_PER_STEP` legs and one more for a sub-leg it ends in,
+/// and a sample interval `FILM_LEGS_PER_SAMPLE` sub-legs of the film's near
+/// zone besides (each at least 1/64 of it: `events::film_leg_end`).
 pub fn loop_iterations_per_sample(shape: LoopShape) -> u64 {
     let legs = events::LEGS_PER_STEP as u64 + 1;
     let film = events::FILM_LEGS_PER_SAMPLE as u64;
     let n = shape.substeps as u64;
     match (shape.mesh_cuts, shape.located) {
-        (None, false) => 2 + n,
+        (None, false) => n,
         (Some(cuts), false) => n + cuts as u64 + 3,
-        (None, true) => 2 + n + (n * (legs + 1) + film) * (1 + shape.shadow as u64),
+        (None, true) => n * legs + film + 2,
         (Some(cuts), true) => (n + cuts as u64 + 1) * legs + film + 2,
     }
 }
@@ -271,6 +264,5 @@ pub fn sample_locked(substeps: u32) -> LoopShape {
         substeps,
         mesh_cuts: None,
         located: false,
-        shadow: false,
     }
 }
