@@ -61,33 +61,29 @@ fn in_memory<'a>(
 }
 
 /// The census's rows and its entry in the manifest: one row per (point,
-/// attractor), or with `all_starts` every instance (the CLI's grid CSV).
-pub fn census_csv(
+/// attractor), or with `all_starts` every instance (the CLI's grid CSV,
+/// written from this table).
+pub fn census_table(
     lanes: &[crate::schedule::Lane],
     rows: &[Vec<engine::Row>],
     starts: usize,
     all_starts: bool,
     layout: &report::csv_out::Layout,
-) -> anyhow::Result<(
-    Vec<u8>,
+) -> (
+    Frame,
     Vec<report::census::PointCensus>,
     usize,
     serde_json::Value,
-)> {
+) {
     let t0 = std::time::Instant::now();
     let c = report::census::census(lanes, rows);
     let classify_s = t0.elapsed().as_secs_f64();
-    let (bytes, n) = if all_starts {
-        (
-            report::csv_out::render_all_starts(lanes, rows, &c, layout)?,
-            lanes.len(),
-        )
+    let frame = if all_starts {
+        report::csv_out::all_starts_table(lanes, rows, &c, layout)
     } else {
-        (
-            report::csv_out::render_census(lanes, rows, &c, layout)?,
-            c.iter().map(|p| p.attractors.len()).sum(),
-        )
+        report::csv_out::census_table(lanes, rows, &c, layout)
     };
+    let n = frame.rows();
     let json = serde_json::json!({
         "starts_per_point": starts,
         "points": c.len(),
@@ -95,7 +91,7 @@ pub fn census_csv(
         "classification_s": classify_s,
         "rows": if all_starts { "every instance (--all-starts)" } else { "one per (point, attractor)" },
     });
-    Ok((bytes, c, n, json))
+    (frame, c, n, json)
 }
 
 /// `--all-starts` without a census to show.
@@ -140,11 +136,11 @@ pub fn grid(cfg: &mut Config, all_starts: bool, r: &Run) -> Result<Table, Failur
                 &cfg.sim.diag,
                 done.outcome.info.rows_f32(),
             );
-            let (bytes, _, n, json) =
-                census_csv(&done.lanes, &done.outcome.rows, k, all_starts, &layout)?;
+            let (frame, _, n, json) =
+                census_table(&done.lanes, &done.outcome.rows, k, all_starts, &layout);
             man.rows = n as u64;
             man.rest.insert("census".into(), json);
-            Frame::from_layout_csv(&bytes, &layout)?
+            frame
         }
     };
     Ok(Table {
@@ -188,7 +184,7 @@ pub fn sweep(cfg: &mut Config, r: &Run) -> Result<(Table, Frame), Failure> {
         .collect();
     frame.push(&done.lanes, &items, &layout);
     let jumps = report::jumps::summarize(&done.lanes, &done.outcome.rows, sw.overlap_tolerance);
-    let jumps = Frame::from_plain_csv(&report::jumps::render(&jumps, &done.lanes, &extra, 0)?)?;
+    let jumps = report::jumps::table(&jumps, &done.lanes, &extra, 0);
     Ok((
         Table {
             frame,
@@ -220,7 +216,7 @@ pub fn trace(
         wall_s,
     );
     Ok(Table {
-        frame: Frame::from_plain_csv(&crate::trace::render_csv(&traces)?)?,
+        frame: crate::trace::table(&traces),
         manifest: man.to_json(),
     })
 }
@@ -243,7 +239,7 @@ pub fn basins(cfg: &mut Config, speed: f64, resolution: u32, r: &Run) -> Result<
     let mut man = b.manifest(cfg, speed, resolution, "(in memory)").to_json();
     man["basins"]["legend"] = serde_json::json!(b.legend);
     Ok(Table {
-        frame: Frame::from_layout_csv(&b.csv(cfg)?, &b.layout(cfg))?,
+        frame: b.table(cfg),
         manifest: man,
     })
 }
@@ -321,7 +317,7 @@ pub fn orbit(
     let mut man = f.manifest(&cfg.file.display().to_string());
     man["orbit"]["kind"] = serde_json::json!(f.kind());
     Ok(Table {
-        frame: Frame::from_plain_csv(f.csv().as_bytes())?,
+        frame: f.table(),
         manifest: man,
     })
 }
@@ -354,7 +350,7 @@ pub fn check(
         "orbits": c.orbit_lines,
     });
     Ok(Table {
-        frame: Frame::from_plain_csv(&c.csv()?)?,
+        frame: c.table(),
         manifest: man,
     })
 }

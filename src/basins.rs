@@ -197,9 +197,9 @@ pub fn compute(
 }
 
 impl Basins {
-    /// Every start with its attractor (the CLI's CSV).
-    pub fn csv(&self, cfg: &Config) -> anyhow::Result<Vec<u8>> {
-        report::csv_out::render_all_starts(
+    /// Every start with its attractor (the CLI's CSV is written from it).
+    pub fn table(&self, cfg: &Config) -> report::frame::Frame {
+        report::csv_out::all_starts_table(
             &self.lanes,
             &self.out.rows,
             &self.census,
@@ -277,7 +277,7 @@ pub fn run(
     );
     pb.finish_and_clear();
     let b = b?;
-    report::write_atomic(output, &b.csv(&cfg)?)?;
+    report::write_atomic(output, b.table(&cfg).csv().as_bytes())?;
     let man = b.manifest(&cfg, speed, resolution, &output.display().to_string());
     report::write_manifest(output, &man)?;
     let (c, lanes, legend) = (&b.census[0], &b.lanes, &b.legend);

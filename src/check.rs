@@ -481,65 +481,80 @@ impl Comparison {
         }
     }
 
-    /// The table as CSV: a row per sample, its axes, the differences, the
-    /// two motions and exponents, `chaotic`, `within` (every difference
-    /// within its tolerance, the motion where the reference is periodic).
-    pub fn csv(&self) -> anyhow::Result<Vec<u8>> {
-        let mut w = csv::Writer::from_writer(vec![]);
-        let mut h: Vec<String> = ["model", "speed_rpm", "viscosity"]
-            .map(String::from)
-            .to_vec();
-        h.extend(self.extra.iter().map(|k| k.to_string()));
-        h.extend(TOLERANCES.iter().map(|(n, _)| format!("{n}_rel_diff")));
+    /// The table: a row per sample, its axes, the differences, the two
+    /// motions and exponents, `chaotic`, `within` (every difference within
+    /// its tolerance, the motion where the reference is periodic); a sample
+    /// not comparable has its axes, `within` false and why.
+    pub fn table(&self) -> crate::report::frame::Frame {
+        use crate::report::columns::Cell;
+        use crate::report::frame::{ColumnKind, Frame};
+        use ColumnKind::{Exp, Plain, Text};
+        let mut h: Vec<(String, ColumnKind)> =
+            [("model", Text), ("speed_rpm", Plain), ("viscosity", Plain)]
+                .map(|(n, k)| (n.to_string(), k))
+                .to_vec();
+        h.extend(self.extra.iter().map(|k| (k.to_string(), Plain)));
+        h.extend(
+            TOLERANCES
+                .iter()
+                .map(|(n, _)| (format!("{n}_rel_diff"), Exp)),
+        );
         h.extend(
             [
-                "gpu_motion",
-                "gpu_exponent",
-                "reference_motion",
-                "reference_exponent",
-                "chaotic",
-                "within",
-                "not_comparable",
+                ("gpu_motion", Text),
+                ("gpu_exponent", Exp),
+                ("reference_motion", Text),
+                ("reference_exponent", Exp),
+                ("chaotic", Text),
+                ("within", Text),
+                ("not_comparable", Text),
             ]
-            .map(String::from),
+            .map(|(n, k)| (n.to_string(), k)),
         );
-        w.write_record(&h)?;
+        let kinds: Vec<(&str, ColumnKind)> = h.iter().map(|(n, k)| (n.as_str(), *k)).collect();
+        let mut t = Frame::typed(&kinds);
+        let flag = |b: bool| Cell::Text(if b { "true" } else { "false" });
+        // an empty text is no value, as its empty CSV field reads
+        let text = |s: &str| {
+            if s.is_empty() {
+                Cell::Empty
+            } else {
+                Cell::Owned(s.to_string())
+            }
+        };
         for s in &self.samples {
-            let mut r: Vec<String> = vec![
-                s.model.to_string(),
-                format!("{}", s.speed_rpm),
-                format!("{}", s.viscosity),
+            let mut r = vec![
+                Cell::Text(s.model),
+                Cell::Real(s.speed_rpm),
+                Cell::Real(s.viscosity),
             ];
-            r.extend(s.extra.iter().map(|x| format!("{x}")));
+            r.extend(s.extra.iter().map(|&x| Cell::Real(x)));
             match &s.compared {
                 Ok(c) => {
                     let tol = if c.chaotic { CHAOTIC } else { TOLERANCES };
                     let within =
                         !c.motion_differs && c.diffs.iter().zip(tol).all(|(d, (_, t))| *d <= t);
-                    r.extend(c.diffs.iter().map(|d| format!("{d:e}")));
+                    r.extend(c.diffs.iter().map(|&d| Cell::Real(d)));
                     r.extend([
-                        c.gpu_motion.clone(),
-                        format!("{:e}", c.gpu_exponent),
-                        c.reference_motion.clone(),
-                        format!("{:e}", c.reference_exponent),
-                        c.chaotic.to_string(),
-                        within.to_string(),
-                        String::new(),
+                        text(&c.gpu_motion),
+                        Cell::Real(c.gpu_exponent),
+                        text(&c.reference_motion),
+                        Cell::Real(c.reference_exponent),
+                        flag(c.chaotic),
+                        flag(within),
+                        Cell::Empty,
                     ]);
                 }
                 Err((g, c)) => {
-                    r.extend((0..6).map(|_| String::new()));
-                    r.extend(
-                        ["", "", "", "", "", "false"]
-                            .map(String::from)
-                            .into_iter()
-                            .chain([format!("GPU {g} / CPU status {c}")]),
-                    );
+                    // no differences, motions, exponents nor `chaotic`
+                    r.extend((0..TOLERANCES.len() + 5).map(|_| Cell::Empty));
+                    r.push(flag(false));
+                    r.push(Cell::Owned(format!("GPU {g} / CPU status {c}")));
                 }
             }
-            w.write_record(&r)?;
+            t.push_row(r);
         }
-        Ok(w.into_inner()?)
+        t
     }
 }
 

@@ -440,9 +440,9 @@ fn grid(
     if census {
         let layout =
             report::csv_out::Layout::new(&extra, false, &cfg.sim.diag, out.info.rows_f32());
-        let (bytes, c, rows, json) =
-            crate::api::census_csv(&lanes, &out.rows, k, all_starts, &layout)?;
-        report::write_atomic(output, &bytes)?;
+        let (frame, c, rows, json) =
+            crate::api::census_table(&lanes, &out.rows, k, all_starts, &layout);
+        report::write_atomic(output, frame.csv().as_bytes())?;
         if job.poincare {
             report::write_atomic(
                 &report::sibling(output, "_poincare.csv"),

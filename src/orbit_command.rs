@@ -270,13 +270,16 @@ impl Found {
         }
     }
 
-    /// The one-period trace as CSV.
-    pub fn csv(&self) -> String {
-        let mut csv = String::from("t_s,dte,dte_rate\n");
+    /// The one-period trace, every number as `{:e}` writes it (the CLI's
+    /// CSV is written from it).
+    pub fn table(&self) -> crate::report::frame::Frame {
+        use crate::report::columns::Cell;
+        use crate::report::frame::{ColumnKind::Exp, Frame};
+        let mut t = Frame::typed(&[("t_s", Exp), ("dte", Exp), ("dte_rate", Exp)]);
         for row in &self.rows {
-            csv += &format!("{:e},{:e},{:e}\n", row[0], row[1], row[2]);
+            t.push_row(row.iter().map(|&x| Cell::Real(x)).collect());
         }
-        csv
+        t
     }
 
     pub fn manifest(&self, config_file: &str) -> serde_json::Value {
@@ -379,7 +382,7 @@ pub fn run(r: &Request) -> Result<(), Failure> {
         &|w| eprintln!("warning: {w}"),
     )?;
     f.print();
-    report::write_atomic(r.output, f.csv().as_bytes()).map_err(Failure::Run)?;
+    report::write_atomic(r.output, f.table().csv().as_bytes()).map_err(Failure::Run)?;
     let man = f.manifest(&r.config.display().to_string());
     report::write_atomic(
         &report::sibling(r.output, ".manifest.json"),

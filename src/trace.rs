@@ -327,40 +327,46 @@ pub fn compute(
         .collect()
 }
 
-fn num(x: f64) -> String {
-    if x.is_finite() {
-        format!("{x:e}")
-    } else {
-        "NaN".into()
-    }
-}
-
-/// The CSV as bytes: every number in the shortest form that reads back to
-/// the same f64.
-pub fn render_csv(traces: &[Trace]) -> anyhow::Result<Vec<u8>> {
-    let mut w = csv::Writer::from_writer(vec![]);
-    w.write_record(COLUMNS)?;
+/// The trace as a table: every number as `{:e}` writes it (the shortest
+/// form that reads back to the same f64), `NaN` where not finite; the CLI's
+/// CSV is written from it.
+pub fn table(traces: &[Trace]) -> report::frame::Frame {
+    use report::columns::Cell;
+    use report::frame::{ColumnKind, Frame};
+    let kinds: Vec<(&str, ColumnKind)> = COLUMNS
+        .iter()
+        .map(|&n| {
+            let k = match n {
+                "model" | "contact" => ColumnKind::Text,
+                "pairs" => ColumnKind::Int,
+                _ => ColumnKind::Exp,
+            };
+            (n, k)
+        })
+        .collect();
+    let mut t = Frame::typed(&kinds);
+    let num = |x: f64| Cell::Real(if x.is_finite() { x } else { f64::NAN });
     for tr in traces {
         for r in &tr.rows {
             let f = &r.forces;
-            w.write_record([
-                tr.model.name().to_string(),
+            t.push_row(vec![
+                Cell::Text(tr.model.name()),
                 num(r.t),
                 num(r.psi()),
                 num(r.dte),
                 num(r.dte_rate),
                 num(r.film),
-                contact_name(f.contact).to_string(),
-                f.pairs.to_string(),
+                Cell::Text(contact_name(f.contact)),
+                Cell::Int(f.pairs as u64),
                 num(f.f_en),
                 num(f.f_hn_squeeze),
                 num(f.f_hn_entrain),
                 num(f.f_friction),
                 num(f.t_mp),
-            ])?;
+            ]);
         }
     }
-    Ok(w.into_inner()?)
+    t
 }
 
 /// Output files besides the CSV: manifest, then the plots if asked for.
@@ -514,7 +520,7 @@ pub fn run(
     pb.finish_and_clear();
     let traces = traces?;
     let wall_s = t0.elapsed().as_secs_f64();
-    report::write_atomic(output, &render_csv(&traces)?)?;
+    report::write_atomic(output, table(&traces).csv().as_bytes())?;
     let man = manifest(&cfg, &plan, cycles, output, &traces, wall_s);
     report::write_manifest(output, &man)?;
     if plot {

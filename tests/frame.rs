@@ -1,8 +1,7 @@
 //! The in-memory tables of `api` (what the Python package's DataFrames are
 //! made of) hold what the CLI writes: a plain grid's columns, built block
-//! by block while the run goes, equal the CSV that `csv_out` renders of the
-//! same rows read back with the Layout's types; the job without an output
-//! leaves no file behind.
+//! by block while the run goes, write the very CSV that `csv_out` renders
+//! of the same rows; the job without an output leaves no file behind.
 
 mod common;
 
@@ -54,42 +53,12 @@ fn cli_cpu(dir: &std::path::Path, command: &str, text: &str) -> std::path::PathB
     out
 }
 
-/// The frame equals the CSV at `path` read back with `layout`'s types.
-fn same(frame: &Frame, path: &std::path::Path, layout: &gearlube_gpu::report::csv_out::Layout) {
-    let bytes = std::fs::read(path).unwrap();
-    let back = Frame::from_layout_csv(&bytes, layout).unwrap();
-    let names = |f: &Frame| f.columns.iter().map(|c| c.0.clone()).collect::<Vec<_>>();
-    assert_eq!(names(frame), names(&back));
-    assert_eq!(frame.rows(), back.rows());
-    for ((name, a), (_, b)) in frame.columns.iter().zip(&back.columns) {
-        match (a, b) {
-            (Values::F64(a), Values::F64(b)) => {
-                for (x, y) in a.iter().zip(b) {
-                    assert!(x == y || (x.is_nan() && y.is_nan()), "{name}: {x} != {y}");
-                }
-            }
-            (
-                Values::Text {
-                    codes: ca,
-                    categories: ka,
-                    ..
-                },
-                Values::Text {
-                    codes: cb,
-                    categories: kb,
-                    ..
-                },
-            ) => {
-                let text = |c: &[i32], k: &[String]| -> Vec<Option<String>> {
-                    c.iter()
-                        .map(|&i| (i >= 0).then(|| k[i as usize].clone()))
-                        .collect()
-                };
-                assert_eq!(text(ca, ka), text(cb, kb), "{name}");
-            }
-            (a, b) => assert_eq!(a, b, "{name}"),
-        }
-    }
+/// The frame's CSV is the CLI's file at `path`, byte for byte: the frame
+/// holds each cell the file says (every real's text is the shortest that
+/// reads back to its value).
+fn same(frame: &Frame, path: &std::path::Path) {
+    let bytes = std::fs::read_to_string(path).unwrap();
+    assert_eq!(frame.csv(), bytes);
 }
 
 #[test]
@@ -102,14 +71,12 @@ fn a_sweep_frame_is_the_cli_csv_as_values() {
     let (t, jumps) = api::sweep(&mut cfg, &run(Backend::Cpu, &knobs)).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let out = cli_cpu(dir.path(), "sweep", &text);
-    let diag = cfg.sim.diag.clone();
-    let layout = gearlube_gpu::report::csv_out::Layout::new(&[], true, &diag, false);
     // 2 viscosities x 2 directions x 8 speeds: each lane's speeds in order
     assert_eq!(t.frame.rows(), 32);
-    same(&t.frame, &out, &layout);
-    let j = std::fs::read(dir.path().join("sweep_jumps.csv")).unwrap();
-    assert_eq!(jumps, Frame::from_plain_csv(&j).unwrap());
+    same(&t.frame, &out);
+    same(&jumps, &dir.path().join("sweep_jumps.csv"));
     assert_eq!(jumps.rows(), 2);
+    assert!(matches!(jumps.column("up_lane"), Some(Values::I64 { .. })));
 }
 
 #[test]
@@ -121,31 +88,40 @@ fn a_grid_frame_is_the_cli_csv_as_values() {
     // the same config through the CLI, read back into a frame
     let dir = tempfile::tempdir().unwrap();
     let out = cli_cpu(dir.path(), "grid", CONFIG);
-    let diag = cfg.sim.diag.clone();
-    let layout = gearlube_gpu::report::csv_out::Layout::new(&[], false, &diag, false);
-    same(&t.frame, &out, &layout);
+    same(&t.frame, &out);
     assert_eq!(t.manifest["output"], "(in memory)");
     assert_eq!(t.manifest["rows"], 12);
     // nothing was written beside the working directory's files
     assert!(!std::path::Path::new("(in memory)").exists());
 }
 
+/// A GPU f32 run's table holds its reals as the f32 they were computed
+/// in (the Parquet file's types), and writes them as their shortest f32
+/// text, the CLI's.
 #[test]
-fn f32_columns_read_back_as_the_computed_values() {
-    // the shortest text of an f32 parsed as f32 is that f32: a GPU table
-    // read from its CSV is the table
-    let csv = b"rdte,period,model\n1.2345678e-4,3,DNF\n3.4028235e38,,MWF\nNaN,1,DNF\n";
-    let f = Frame::from_csv(
-        csv,
-        &|n| match n {
-            "rdte" => Some(gearlube_gpu::report::columns::Kind::Real),
-            "period" => Some(gearlube_gpu::report::columns::Kind::OptInt32),
-            _ => None,
-        },
-        true,
-    )
-    .unwrap();
-    match f.column("rdte").unwrap() {
+fn f32_columns_hold_the_computed_values() {
+    use gearlube_gpu::report::columns::Cell;
+    use gearlube_gpu::report::frame::ColumnKind;
+    let cfg = api::config_from_toml(CONFIG, "frame.toml").unwrap();
+    let layout = gearlube_gpu::report::csv_out::Layout::new(&[], false, &cfg.sim.diag, true);
+    let f = Frame::for_layout(&layout);
+    assert!(
+        matches!(f.column("rdte"), Some(Values::F32(_))),
+        "{:?}",
+        f.column("rdte")
+    );
+    assert_eq!(f.kind("rdte"), Some(ColumnKind::Real32));
+    assert!(matches!(f.column("speed_rpm"), Some(Values::F64(_))));
+    assert!(matches!(f.column("period"), Some(Values::I32 { .. })));
+    let mut t = Frame::typed(&[("rdte", ColumnKind::Real32), ("period", ColumnKind::Int32)]);
+    for (x, p) in [
+        (1.2345678e-4f32, Some(3)),
+        (f32::MAX, None),
+        (f32::NAN, Some(1)),
+    ] {
+        t.push_row(vec![Cell::Real(x as f64), p.map_or(Cell::Empty, Cell::Int)]);
+    }
+    match t.column("rdte").unwrap() {
         Values::F32(v) => {
             assert_eq!(v[0], 1.2345678e-4f32);
             assert_eq!(v[1], f32::MAX);
@@ -154,21 +130,16 @@ fn f32_columns_read_back_as_the_computed_values() {
         v => panic!("{v:?}"),
     }
     assert_eq!(
-        f.column("period").unwrap(),
+        t.column("period").unwrap(),
         &Values::I32 {
             values: vec![3, 0, 1],
             valid: vec![true, false, true]
         }
     );
-    match f.column("model").unwrap() {
-        Values::Text {
-            codes, categories, ..
-        } => {
-            assert_eq!(codes, &[0, 1, 0]);
-            assert_eq!(categories, &["DNF", "MWF"]);
-        }
-        v => panic!("{v:?}"),
-    }
+    assert_eq!(
+        t.csv(),
+        "rdte,period\n1.2345678e-4,3\n3.4028235e38,\nNaN,1\n"
+    );
 }
 
 #[test]

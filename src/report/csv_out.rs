@@ -7,6 +7,7 @@
 
 use super::columns::{Cell, Column, Source, cell, columns};
 use super::fastnum;
+use super::frame::{ColumnKind, Frame};
 use crate::engine::{Row, Status};
 use crate::observe::Diagnostics;
 use crate::schedule::Lane;
@@ -177,51 +178,69 @@ fn axis_len(l: &Layout) -> usize {
         .count()
 }
 
-/// A CSV of `records` (lane, row, the values of `cols`), `cols` inserted
-/// after the axis columns.
-fn render_with<'r>(
+/// The table of `records` (lane, row, the cells of `cols`), `cols`
+/// inserted after the axis columns: the Layout's cells of each row (its
+/// reals `NaN` where not finite, as its CSV says), typed as the Layout
+/// types them.
+fn table_with<'r>(
     l: &Layout,
-    cols: &[&str],
-    records: impl Iterator<Item = (&'r Lane, &'r Row, Vec<String>)>,
-) -> Result<Vec<u8>> {
+    cols: &[(&str, ColumnKind)],
+    records: impl Iterator<Item = (&'r Lane, &'r Row, Vec<Cell>)>,
+) -> Frame {
     let at = axis_len(l);
-    let mut h = header(l);
-    h.splice(at..at, cols.iter().map(|c| c.to_string()));
-    let mut w = csv::Writer::from_writer(vec![]);
-    w.write_record(h)?;
+    let mut kinds: Vec<(&str, ColumnKind)> = l
+        .columns
+        .iter()
+        .map(|c| (c.name.as_str(), ColumnKind::of(c.kind, l.f32)))
+        .collect();
+    kinds.splice(at..at, cols.iter().copied());
+    let mut f = Frame::typed(&kinds);
     for (lane, row, ins) in records {
-        let mut r = record(lane, 0, row, l);
+        let mut r: Vec<Cell> = l
+            .columns
+            .iter()
+            .map(|c| match cell(c.source, lane, 0, row) {
+                Cell::Real(x) if !x.is_finite() => Cell::Real(f64::NAN),
+                v => v,
+            })
+            .collect();
         r.splice(at..at, ins);
-        w.write_record(&r)?;
+        f.push_row(r);
     }
-    Ok(w.into_inner()?)
+    f
 }
 
 /// A grid with `[starts]`: one row per (operating point, attractor), after
 /// the axes `attractor` (0 = largest basin), `attractors` (how many at this
 /// point), `basin_fraction`, `starts` (how many of them), then the metrics
 /// of the attractor's representative (its lowest start).
-pub fn render_census(
+pub fn census_table(
     lanes: &[Lane],
     rows: &[Vec<Row>],
     census: &[super::census::PointCensus],
     l: &Layout,
-) -> Result<Vec<u8>> {
+) -> Frame {
     let records = census.iter().flat_map(|pc| {
         pc.attractors.iter().enumerate().map(move |(a, members)| {
             let i = pc.first + members[0];
             let ins = vec![
-                a.to_string(),
-                pc.attractors.len().to_string(),
-                format!("{:e}", members.len() as f64 / pc.count as f64),
-                members.len().to_string(),
+                Cell::Int(a as u64),
+                Cell::Int(pc.attractors.len() as u64),
+                Cell::Real(members.len() as f64 / pc.count as f64),
+                Cell::Int(members.len() as u64),
             ];
             (&lanes[i], &rows[i][0], ins)
         })
     });
-    render_with(
+    use ColumnKind::{Exp, Int};
+    table_with(
         l,
-        &["attractor", "attractors", "basin_fraction", "starts"],
+        &[
+            ("attractor", Int),
+            ("attractors", Int),
+            ("basin_fraction", Exp),
+            ("starts", Int),
+        ],
         records,
     )
 }
@@ -229,32 +248,36 @@ pub fn render_census(
 /// `--all-starts`: every instance, after the axes `start, dte0` (m, the
 /// starting DTE), `rate0` (m/s), `phase0` (cycles), `attractor` (its
 /// attractor in the census), then its own metrics.
-pub fn render_all_starts(
+pub fn all_starts_table(
     lanes: &[Lane],
     rows: &[Vec<Row>],
     census: &[super::census::PointCensus],
     l: &Layout,
-) -> Result<Vec<u8>> {
+) -> Frame {
     let records = census.iter().flat_map(|pc| {
         pc.of_start().into_iter().enumerate().map(move |(s, a)| {
             let i = pc.first + s;
             let lane = &lanes[i];
             let ins = vec![
-                lane.start.to_string(),
-                format!("{:e}", lane.phys.derived().dte_static + lane.init.e),
-                format!("{:e}", lane.init.v),
-                format!(
-                    "{:e}",
-                    crate::model::physics::phase_real::<f64>(lane.init.psi)
-                ),
-                a.to_string(),
+                Cell::Int(lane.start as u64),
+                Cell::Real(lane.phys.derived().dte_static + lane.init.e),
+                Cell::Real(lane.init.v),
+                Cell::Real(crate::model::physics::phase_real::<f64>(lane.init.psi)),
+                Cell::Int(a as u64),
             ];
             (lane, &rows[i][0], ins)
         })
     });
-    render_with(
+    use ColumnKind::{Exp, Int};
+    table_with(
         l,
-        &["start", "dte0", "rate0", "phase0", "attractor"],
+        &[
+            ("start", Int),
+            ("dte0", Exp),
+            ("rate0", Exp),
+            ("phase0", Exp),
+            ("attractor", Int),
+        ],
         records,
     )
 }

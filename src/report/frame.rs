@@ -4,20 +4,18 @@
 //! categories (codes and their names: a million rows hold a few model and
 //! status names, not a million strings) and absent values as a mask.
 //!
-//! A plain grid's or sweep's rows become columns straight from the rows
-//! (`Frame::push`), block by block while the run goes; the branches'
-//! tables are built cell by cell (`Frame::typed`, `push_row`) and their
-//! CSV written from the frame (`Frame::csv`); the other tables (census,
-//! jumps, traces, comparisons) are read back from the CSV the command
-//! renders (`Frame::from_csv`), so they hold exactly what the CSV says,
-//! each column typed as its Layout kind or, for the columns a Layout does
-//! not know, as its name says (`INTEGER_COLUMNS`) or its values read.
+//! Every table is built as columns from its cells, never read back from
+//! text: a plain grid's or sweep's rows straight from the rows
+//! (`Frame::push`), block by block while the run goes; the other tables
+//! (census, jumps, traces, orbits, comparisons, branches) cell by cell
+//! (`Frame::typed`, `push_row`), each column's kind saying how its CSV
+//! writes it, and their CSV written from the frame (`Frame::csv`), so what
+//! a program gets and what the file says are the same cells.
 
 use super::columns::{Cell, Kind, cell};
 use super::csv_out::Layout;
 use crate::engine::Row;
 use crate::schedule::Lane;
-use anyhow::{Context, Result};
 use std::collections::HashMap;
 
 /// One column's values.
@@ -115,103 +113,102 @@ impl Values {
             }
         }
     }
-
-    /// A CSV field into a column of this type; an empty field is no value.
-    fn push_field(&mut self, f: &str) -> Result<()> {
-        let real = |f: &str| -> Result<f64> {
-            if f.is_empty() {
-                Ok(f64::NAN)
-            } else {
-                f.parse::<f64>()
-                    .with_context(|| format!("{f:?} is not a number"))
-            }
-        };
-        match self {
-            v @ Values::Text { .. } => v.push_text((!f.is_empty()).then_some(f)),
-            Values::F64(v) => v.push(real(f)?),
-            // parsed as f32 directly: the shortest f32 text reads back to
-            // the very value the run computed
-            Values::F32(v) => v.push(if f.is_empty() {
-                f32::NAN
-            } else {
-                f.parse::<f32>()
-                    .with_context(|| format!("{f:?} is not a number"))?
-            }),
-            Values::I32 { values, valid } => {
-                values.push(if f.is_empty() { 0 } else { f.parse()? });
-                valid.push(!f.is_empty());
-            }
-            Values::I64 { values, valid } => {
-                values.push(if f.is_empty() { 0 } else { f.parse()? });
-                valid.push(!f.is_empty());
-            }
-        }
-        Ok(())
-    }
 }
 
-/// The empty column of a Layout kind.
-fn of_kind(k: Kind, f32: bool) -> Values {
-    match k {
-        Kind::Text | Kind::OptText => Values::text(),
-        Kind::Param => Values::F64(vec![]),
-        Kind::Real if f32 => Values::F32(vec![]),
-        Kind::Real => Values::F64(vec![]),
-        Kind::OptInt32 => Values::I32 {
-            values: vec![],
-            valid: vec![],
-        },
-        Kind::OptInt64 => Values::I64 {
-            values: vec![],
-            valid: vec![],
-        },
-    }
-}
-
-/// Columns outside a Layout that hold counts or indices (the census's, the
-/// sections', the traces' and the jumps'): integers, not the floats their
-/// values would read as.
-pub const INTEGER_COLUMNS: [&str; 11] = [
-    "attractor",
-    "attractors",
-    "starts",
-    "start",
-    "cycle",
-    "pairs",
-    "speed_points",
-    "primary_overlap_points",
-    "second_overlap_points",
-    "up_lane",
-    "down_lane",
-];
-
-/// A column's type in a table built cell by cell (`Frame::typed`).
+/// A column's type and how its CSV writes it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ColumnKind {
-    /// f64, NaN where absent
+    /// f64, the shortest text that reads back to it (`csv_out::num`, `NaN`
+    /// for none)
     Real,
+    /// a real computed in f32: f32, its shortest f32 text
+    Real32,
+    /// f64 as `{}` writes it: a parameter as the config gives it (0.05,
+    /// 1500)
+    Plain,
+    /// f64 as `{:e}` writes it
+    Exp,
+    /// f64 with this many decimals (`{:.N}`), held as the value that text
+    /// reads as
+    Fixed(usize),
+    /// i32 with a mask
+    Int32,
     /// i64 with a mask
     Int,
     /// categories
     Text,
 }
 
+impl ColumnKind {
+    /// The kind of a Layout column (`report::columns`), its reals computed
+    /// in f32 where `f32` says so.
+    pub fn of(k: Kind, f32: bool) -> Self {
+        match k {
+            Kind::Text | Kind::OptText => ColumnKind::Text,
+            Kind::Param => ColumnKind::Plain,
+            Kind::Real if f32 => ColumnKind::Real32,
+            Kind::Real => ColumnKind::Real,
+            Kind::OptInt32 => ColumnKind::Int32,
+            Kind::OptInt64 => ColumnKind::Int,
+        }
+    }
+
+    /// The empty column of this kind.
+    fn values(self) -> Values {
+        match self {
+            ColumnKind::Real | ColumnKind::Plain | ColumnKind::Exp | ColumnKind::Fixed(_) => {
+                Values::F64(vec![])
+            }
+            ColumnKind::Real32 => Values::F32(vec![]),
+            ColumnKind::Int32 => Values::I32 {
+                values: vec![],
+                valid: vec![],
+            },
+            ColumnKind::Int => Values::I64 {
+                values: vec![],
+                valid: vec![],
+            },
+            ColumnKind::Text => Values::text(),
+        }
+    }
+
+    /// A real of this kind as its CSV field.
+    fn real(self, x: f64) -> String {
+        match self {
+            ColumnKind::Plain => format!("{x}"),
+            ColumnKind::Exp => format!("{x:e}"),
+            ColumnKind::Fixed(n) => format!("{x:.n$}"),
+            ColumnKind::Real32 => super::csv_out::num(x, true),
+            _ => super::csv_out::num(x, false),
+        }
+    }
+}
+
+/// One column: its values, its kind, and the rows whose real is absent
+/// (`Cell::Empty`: NaN among the values, an empty CSV field), in order.
+#[derive(Clone, Debug, PartialEq)]
+struct Written {
+    kind: ColumnKind,
+    absent: Vec<usize>,
+}
+
 /// A table: named columns of equal length.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Frame {
     pub columns: Vec<(String, Values)>,
+    /// how each column is written (`csv`)
+    written: Vec<Written>,
 }
 
 impl Frame {
     /// The empty table of a Layout's columns.
     pub fn for_layout(l: &Layout) -> Self {
-        Frame {
-            columns: l
-                .columns
-                .iter()
-                .map(|c| (c.name.clone(), of_kind(c.kind, l.f32)))
-                .collect(),
-        }
+        let kinds: Vec<(&str, ColumnKind)> = l
+            .columns
+            .iter()
+            .map(|c| (c.name.as_str(), ColumnKind::of(c.kind, l.f32)))
+            .collect();
+        Frame::typed(&kinds)
     }
 
     pub fn rows(&self) -> usize {
@@ -222,13 +219,24 @@ impl Frame {
         self.columns.iter().find(|c| c.0 == name).map(|c| &c.1)
     }
 
+    /// The kind of column `name`.
+    pub fn kind(&self, name: &str) -> Option<ColumnKind> {
+        let j = self.columns.iter().position(|c| c.0 == name)?;
+        Some(self.written[j].kind)
+    }
+
     /// Every row of `items` (lane index, its rows), in order: what
     /// `csv_out::lines` writes of them, as values.
     pub fn push(&mut self, lanes: &[Lane], items: &[(usize, &[Row])], l: &Layout) {
-        for (c, (_, values)) in l.columns.iter().zip(self.columns.iter_mut()) {
+        for (c, (values, w)) in l.columns.iter().zip(
+            self.columns
+                .iter_mut()
+                .map(|c| &mut c.1)
+                .zip(&mut self.written),
+        ) {
             for (i, rows) in items {
                 for (k, row) in rows.iter().enumerate() {
-                    values.push_cell(cell(c.source, &lanes[*i], k, row));
+                    w.put(values, cell(c.source, &lanes[*i], k, row));
                 }
             }
         }
@@ -241,16 +249,13 @@ impl Frame {
         Frame {
             columns: columns
                 .iter()
-                .map(|&(name, k)| {
-                    let v = match k {
-                        ColumnKind::Real => Values::F64(vec![]),
-                        ColumnKind::Int => Values::I64 {
-                            values: vec![],
-                            valid: vec![],
-                        },
-                        ColumnKind::Text => Values::text(),
-                    };
-                    (name.to_string(), v)
+                .map(|&(name, k)| (name.to_string(), k.values()))
+                .collect(),
+            written: columns
+                .iter()
+                .map(|&(_, kind)| Written {
+                    kind,
+                    absent: vec![],
                 })
                 .collect(),
         }
@@ -259,26 +264,31 @@ impl Frame {
     /// One row, a cell per column in order.
     pub fn push_row(&mut self, cells: Vec<Cell>) {
         assert_eq!(cells.len(), self.columns.len(), "a cell per column");
-        for ((_, v), c) in self.columns.iter_mut().zip(cells) {
-            v.push_cell(c);
+        for (((_, v), w), c) in self.columns.iter_mut().zip(&mut self.written).zip(cells) {
+            w.put(v, c);
         }
     }
 
-    /// The table as CSV: its header, then every row's values as the
-    /// library writes numbers (`csv_out::num`: the shortest text that
-    /// reads back to the value, `NaN` for none), an absent integer or text
-    /// as an empty field.
+    /// The table as CSV: its header, then every row's values as its
+    /// columns' kinds write them, an absent value as an empty field.
     pub fn csv(&self) -> String {
         let mut w = csv::WriterBuilder::new().from_writer(vec![]);
         w.write_record(self.columns.iter().map(|c| c.0.as_str()))
             .expect("to memory");
         let mut rec: Vec<String> = Vec::with_capacity(self.columns.len());
+        // per column, the next of its absent rows
+        let mut next = vec![0usize; self.columns.len()];
         for i in 0..self.rows() {
             rec.clear();
-            for (_, v) in &self.columns {
+            for (((_, v), wr), at) in self.columns.iter().zip(&self.written).zip(&mut next) {
+                let absent = wr.absent.get(*at) == Some(&i);
+                if absent {
+                    *at += 1;
+                }
                 rec.push(match v {
-                    Values::F64(x) => super::csv_out::num(x[i], false),
-                    Values::F32(x) => super::csv_out::num(x[i] as f64, true),
+                    _ if absent => String::new(),
+                    Values::F64(x) => wr.kind.real(x[i]),
+                    Values::F32(x) => wr.kind.real(x[i] as f64),
                     Values::I32 { values, valid } => {
                         if valid[i] {
                             values[i].to_string()
@@ -305,53 +315,22 @@ impl Frame {
         }
         String::from_utf8(w.into_inner().expect("to memory")).expect("UTF-8")
     }
+}
 
-    /// A CSV the library rendered: each column typed by `kind` (a Layout's
-    /// columns), else an integer where `INTEGER_COLUMNS` names it, a float
-    /// where every field reads as one (f32 where `f32` says so), text
-    /// otherwise.
-    pub fn from_csv(bytes: &[u8], kind: &dyn Fn(&str) -> Option<Kind>, f32: bool) -> Result<Self> {
-        let mut r = csv::Reader::from_reader(bytes);
-        let names: Vec<String> = r.headers()?.iter().map(str::to_string).collect();
-        let records: Vec<csv::StringRecord> = r.records().collect::<Result<_, _>>()?;
-        let mut columns = Vec::with_capacity(names.len());
-        for (j, name) in names.iter().enumerate() {
-            let fields = || records.iter().map(move |rec| rec.get(j).unwrap_or(""));
-            let numeric = || {
-                fields().all(|f| f.is_empty() || f.parse::<f64>().is_ok())
-                    && fields().any(|f| !f.is_empty())
-            };
-            let mut values = match kind(name) {
-                Some(k) => of_kind(k, f32),
-                None if INTEGER_COLUMNS.contains(&name.as_str()) => Values::I64 {
-                    values: vec![],
-                    valid: vec![],
-                },
-                None if numeric() => Values::F64(vec![]),
-                None => Values::text(),
-            };
-            for f in fields() {
-                values
-                    .push_field(f)
-                    .with_context(|| format!("column {name}"))?;
+impl Written {
+    /// `c` appended to `v`, a column of this kind.
+    fn put(&mut self, v: &mut Values, c: Cell) {
+        let c = match (self.kind, c) {
+            (ColumnKind::Fixed(n), Cell::Real(x) | Cell::Param(x)) if x.is_finite() => {
+                Cell::Real(format!("{x:.n$}").parse().expect("a number"))
             }
-            columns.push((name.clone(), values));
-        }
-        Ok(Frame { columns })
-    }
-
-    /// A CSV whose columns a Layout types where it has them.
-    pub fn from_layout_csv(bytes: &[u8], l: &Layout) -> Result<Self> {
-        Frame::from_csv(
-            bytes,
-            &|name| l.columns.iter().find(|c| c.name == name).map(|c| c.kind),
-            l.f32,
-        )
-    }
-
-    /// A CSV with no Layout behind it (a trace, the jumps), f64 throughout.
-    pub fn from_plain_csv(bytes: &[u8]) -> Result<Self> {
-        Frame::from_csv(bytes, &|_| None, false)
+            (_, Cell::Empty) if matches!(v, Values::F64(_) | Values::F32(_)) => {
+                self.absent.push(v.len());
+                Cell::Empty
+            }
+            (_, c) => c,
+        };
+        v.push_cell(c);
     }
 }
 
@@ -359,9 +338,10 @@ impl Frame {
 mod tests {
     use super::*;
 
-    /// A table built cell by cell writes the CSV its cells say (the
-    /// shortest f64 text, `NaN`, empty fields for absent values, quoted
-    /// text), and that CSV read back with the same types is the same frame.
+    /// A table built cell by cell writes the CSV its cells say, each column
+    /// as its kind writes it (the shortest f64 text and `NaN`, a parameter
+    /// as `{}`, `{:e}`, fixed decimals), empty fields for absent values,
+    /// quoted text; a fixed column holds the value its text reads as.
     #[test]
     fn a_typed_frame_is_the_csv_it_writes() {
         let mut f = Frame::typed(&[
@@ -369,34 +349,42 @@ mod tests {
             ("speed_rpm", ColumnKind::Real),
             ("parent", ColumnKind::Int),
             ("detail", ColumnKind::Text),
+            ("viscosity", ColumnKind::Plain),
+            ("dte0", ColumnKind::Exp),
+            ("ratio", ColumnKind::Fixed(3)),
         ]);
         f.push_row(vec![
             Cell::Text("MWF"),
             Cell::Real(1623.4891),
             Cell::Empty,
             Cell::Owned("a, b".into()),
+            Cell::Param(0.05),
+            Cell::Real(1.5e-5),
+            Cell::Real(1.10049),
         ]);
         f.push_row(vec![
             Cell::Text("MWF"),
             Cell::Real(f64::NAN),
             Cell::Int(3),
             Cell::Empty,
+            Cell::Param(1500.0),
+            Cell::Empty,
+            Cell::Empty,
         ]);
-        let text = f.csv();
         assert_eq!(
-            text,
-            "model,speed_rpm,parent,detail\nMWF,1.6234891e3,,\"a, b\"\nMWF,NaN,3,\n"
+            f.csv(),
+            "model,speed_rpm,parent,detail,viscosity,dte0,ratio\n\
+             MWF,1.6234891e3,,\"a, b\",0.05,1.5e-5,1.100\n\
+             MWF,NaN,3,,1500,,\n"
         );
-        let kinds = |name: &str| match name {
-            "model" | "detail" => Some(Kind::Text),
-            "speed_rpm" => Some(Kind::Param),
-            _ => Some(Kind::OptInt64),
-        };
-        let back = Frame::from_csv(text.as_bytes(), &kinds, false).unwrap();
-        assert_eq!(back.csv(), text);
-        assert_eq!(back.rows(), 2);
+        assert_eq!(f.rows(), 2);
         assert!(
-            matches!(back.column("parent"), Some(Values::I64 { valid, .. }) if valid == &[false, true])
+            matches!(f.column("parent"), Some(Values::I64 { valid, .. }) if valid == &[false, true])
         );
+        match f.column("ratio") {
+            Some(Values::F64(v)) => assert!(v[0] == 1.1 && v[1].is_nan()),
+            v => panic!("{v:?}"),
+        }
+        assert_eq!(f.kind("ratio"), Some(ColumnKind::Fixed(3)));
     }
 }

@@ -30,6 +30,8 @@
 
 use crate::config::{Direction, param_spec};
 use crate::engine::{Row, Status};
+use crate::report::columns::Cell;
+use crate::report::frame::{ColumnKind, Frame};
 use crate::schedule::Lane;
 use anyhow::Result;
 
@@ -270,125 +272,121 @@ pub fn summarize(lanes: &[Lane], rows: &[Vec<Row>], overlap_tolerance: f64) -> V
         .collect()
 }
 
-fn opt(x: Option<f64>) -> String {
-    x.map(|v| format!("{v}")).unwrap_or_default()
+/// The jumps table: one row per lane pair (the CLI's CSV is written from
+/// it). `extra` are the swept scalar parameters beyond viscosity and film
+/// width (as in the rows CSV). `first_lane`: the global index of
+/// `lanes[0]` (a shard's first lane), so `up_lane`/`down_lane` name the
+/// same lanes in a shard as in one run.
+pub fn table(s: &[JumpSummary], lanes: &[Lane], extra: &[&str], first_lane: usize) -> Frame {
+    use ColumnKind::{Fixed, Int, Plain, Text};
+    let mut h: Vec<(String, ColumnKind)> = vec![
+        ("model".into(), Text),
+        ("viscosity".into(), Plain),
+        ("film_width".into(), Plain),
+    ];
+    h.extend(extra.iter().map(|x| (x.to_string(), Plain)));
+    h.extend(
+        [
+            ("film_in_contact", Text),
+            ("films", Text),
+            ("speed_from_rpm", Plain),
+            ("speed_to_rpm", Plain),
+            ("speed_points", Int),
+            ("speed_ratio", Fixed(6)),
+        ]
+        .map(|(n, k)| (n.to_string(), k)),
+    );
+    for r in ["primary", "second"] {
+        for (c, k) in [
+            ("jump_up_rpm", Plain),
+            ("jump_up_rise", Plain),
+            ("jump_down_rpm", Plain),
+            ("jump_down_drop", Plain),
+            ("overlap_from_rpm", Plain),
+            ("overlap_to_rpm", Plain),
+            ("overlap_width_rpm", Plain),
+            ("overlap_points", Int),
+            ("overlap_max_split", Plain),
+        ] {
+            h.push((format!("{r}_{c}"), k));
+        }
+    }
+    h.push(("overlap_regions".into(), Text));
+    h.push(("up_lane".into(), Int));
+    h.push(("down_lane".into(), Int));
+    let kinds: Vec<(&str, ColumnKind)> = h.iter().map(|(n, k)| (n.as_str(), *k)).collect();
+    let mut f = Frame::typed(&kinds);
+    let opt = |x: Option<f64>| x.map_or(Cell::Empty, Cell::Real);
+    for js in s {
+        let lane = &lanes[js.up.or(js.down).expect("a pair has a lane")];
+        let mut phys = lane.phys.clone();
+        let mut r = vec![
+            Cell::Text(lane.opt.model.name()),
+            Cell::Param(lane.phys.viscosity),
+            Cell::Param(lane.phys.film_width),
+        ];
+        for key in extra {
+            r.push(Cell::Param(*(param_spec(key).expect("known").field)(
+                &mut phys,
+            )));
+        }
+        r.push(Cell::Text(if lane.opt.film_in_contact {
+            "true"
+        } else {
+            "false"
+        }));
+        r.push(Cell::Owned(format!("{:?}", lane.opt.films).to_lowercase()));
+        let n = js.speeds.len();
+        r.push(opt(js.speeds.first().copied()));
+        r.push(opt(js.speeds.last().copied()));
+        r.push(Cell::Int(n as u64));
+        r.push(opt((n > 1).then(|| {
+            (js.speeds[n - 1] / js.speeds[0]).powf(1.0 / (n - 1) as f64)
+        })));
+        for g in [&js.primary, &js.second] {
+            let o = g.overlap.is_some();
+            r.push(opt(g.jump_up.map(|x| x.0)));
+            r.push(opt(g.jump_up.map(|x| x.1)));
+            r.push(opt(g.jump_down.map(|x| x.0)));
+            r.push(opt(g.jump_down.map(|x| x.1)));
+            r.push(opt(o.then_some(g.overlap_from_rpm)));
+            r.push(opt(o.then_some(g.overlap_to_rpm)));
+            r.push(if o {
+                Cell::Real(g.overlap_width_rpm)
+            } else if js.up.is_some() && js.down.is_some() {
+                Cell::Real(0.0)
+            } else {
+                Cell::Empty
+            });
+            r.push(Cell::Int(g.overlap_points as u64));
+            r.push(opt(o.then_some(g.max_split)));
+        }
+        let regions = js
+            .regions
+            .iter()
+            .map(|(a, b)| format!("{:.0}-{:.0}", js.speeds[*a], js.speeds[*b]))
+            .collect::<Vec<_>>()
+            .join(" ");
+        r.push(if regions.is_empty() {
+            Cell::Empty
+        } else {
+            Cell::Owned(regions)
+        });
+        let lane_cell =
+            |x: Option<usize>| x.map_or(Cell::Empty, |x| Cell::Int((first_lane + x) as u64));
+        r.push(lane_cell(js.up));
+        r.push(lane_cell(js.down));
+        f.push_row(r);
+    }
+    f
 }
 
-/// The jumps CSV: one row per lane pair. `extra` are the swept scalar
-/// parameters beyond viscosity and film width (as in the rows CSV).
-/// `first_lane`: the global index of `lanes[0]` (a shard's first lane), so
-/// `up_lane`/`down_lane` name the same lanes in a shard as in one run.
+/// The jumps CSV, written from `table`.
 pub fn render(
     s: &[JumpSummary],
     lanes: &[Lane],
     extra: &[&str],
     first_lane: usize,
 ) -> Result<Vec<u8>> {
-    let mut w = csv::Writer::from_writer(vec![]);
-    let mut h: Vec<String> = ["model", "viscosity", "film_width"]
-        .iter()
-        .map(|x| x.to_string())
-        .collect();
-    h.extend(extra.iter().map(|x| x.to_string()));
-    h.extend(
-        [
-            "film_in_contact",
-            "films",
-            "speed_from_rpm",
-            "speed_to_rpm",
-            "speed_points",
-            "speed_ratio",
-        ]
-        .iter()
-        .map(|x| x.to_string()),
-    );
-    for r in ["primary", "second"] {
-        for c in [
-            "jump_up_rpm",
-            "jump_up_rise",
-            "jump_down_rpm",
-            "jump_down_drop",
-            "overlap_from_rpm",
-            "overlap_to_rpm",
-            "overlap_width_rpm",
-            "overlap_points",
-            "overlap_max_split",
-        ] {
-            h.push(format!("{r}_{c}"));
-        }
-    }
-    h.push("overlap_regions".into());
-    h.push("up_lane".into());
-    h.push("down_lane".into());
-    w.write_record(&h)?;
-    for js in s {
-        let lane = &lanes[js.up.or(js.down).expect("a pair has a lane")];
-        let mut phys = lane.phys.clone();
-        let mut r = vec![
-            lane.opt.model.name().to_string(),
-            format!("{}", lane.phys.viscosity),
-            format!("{}", lane.phys.film_width),
-        ];
-        for key in extra {
-            r.push(format!(
-                "{}",
-                *(param_spec(key).expect("known").field)(&mut phys)
-            ));
-        }
-        r.push(format!("{}", lane.opt.film_in_contact));
-        r.push(format!("{:?}", lane.opt.films).to_lowercase());
-        let n = js.speeds.len();
-        r.push(opt(js.speeds.first().copied()));
-        r.push(opt(js.speeds.last().copied()));
-        r.push(n.to_string());
-        r.push(if n > 1 {
-            format!(
-                "{:.6}",
-                (js.speeds[n - 1] / js.speeds[0]).powf(1.0 / (n - 1) as f64)
-            )
-        } else {
-            String::new()
-        });
-        for g in [&js.primary, &js.second] {
-            r.push(opt(g.jump_up.map(|x| x.0)));
-            r.push(opt(g.jump_up.map(|x| x.1)));
-            r.push(opt(g.jump_down.map(|x| x.0)));
-            r.push(opt(g.jump_down.map(|x| x.1)));
-            let o = g.overlap.is_some();
-            r.push(if o {
-                format!("{}", g.overlap_from_rpm)
-            } else {
-                String::new()
-            });
-            r.push(if o {
-                format!("{}", g.overlap_to_rpm)
-            } else {
-                String::new()
-            });
-            r.push(if o {
-                format!("{}", g.overlap_width_rpm)
-            } else if js.up.is_some() && js.down.is_some() {
-                "0".into()
-            } else {
-                String::new()
-            });
-            r.push(g.overlap_points.to_string());
-            r.push(if o {
-                format!("{}", g.max_split)
-            } else {
-                String::new()
-            });
-        }
-        r.push(
-            js.regions
-                .iter()
-                .map(|(a, b)| format!("{:.0}-{:.0}", js.speeds[*a], js.speeds[*b]))
-                .collect::<Vec<_>>()
-                .join(" "),
-        );
-        r.push(opt(js.up.map(|x| (first_lane + x) as f64)));
-        r.push(opt(js.down.map(|x| (first_lane + x) as f64)));
-        w.write_record(&r)?;
-    }
-    Ok(w.into_inner()?)
+    Ok(table(s, lanes, extra, first_lane).csv().into_bytes())
 }
