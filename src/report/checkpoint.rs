@@ -433,3 +433,138 @@ impl Checkpoint {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::report::columns::{cell, columns};
+
+    /// Rows with every field a line keeps: ok with a converged orbit and
+    /// the plug-ins' columns, ok with an orbit that did not converge and
+    /// no exponent, a diverged row, a skipped one.
+    fn rows() -> Vec<Row> {
+        let reals = |k: f64| std::array::from_fn(|i| k + i as f64 / 7.0);
+        let orbit = OrbitCells {
+            dte: 1.5e-5,
+            rate: -2.25e-3,
+            residual: 3e-13,
+            iterations: 4,
+            converged: true,
+            multipliers: [[0.5, -0.25], [0.125, 0.0625]],
+            floquet: -12.5,
+            period: 2,
+        };
+        let diag = Diag {
+            period: 2,
+            spread: 1.25e-7,
+            amps: vec![1e-6, 2e-7],
+            lyapunov: Some(-3.5),
+            sections: vec![[1e-6, 2e-3], [-1e-6, 3e-3]],
+            extra: vec![0.75],
+            orbit: Some(orbit),
+        };
+        let row = |k: f64, status, kernel, diverged, diag| Row {
+            m: Metrics::from_reals(reals(k), kernel, diverged),
+            status,
+            diag,
+        };
+        vec![
+            row(1.0, Status::Ok, 0, 0, diag.clone()),
+            row(
+                2.0,
+                Status::Ok,
+                0,
+                0,
+                Diag {
+                    period: 0,
+                    lyapunov: None,
+                    extra: vec![],
+                    orbit: Some(OrbitCells {
+                        converged: false,
+                        ..orbit
+                    }),
+                    ..diag
+                },
+            ),
+            row(f64::NAN, Status::Diverged, 3, 1234, Diag::default()),
+            row(0.0, Status::Skipped, 0, 0, Diag::default()),
+        ]
+    }
+
+    fn line(rows: &[Row]) -> String {
+        let mut out = vec![];
+        lane_line(&mut out, 7, rows);
+        String::from_utf8(out).unwrap()
+    }
+
+    /// The line of these rows, as checkpoint format 3 writes it: a file
+    /// written before resumes.
+    #[test]
+    fn a_line_is_format_3() {
+        let l = line(&rows());
+        assert_eq!(l, GOLDEN, "{l}");
+    }
+
+    const GOLDEN: &str = concat!(
+        "7 4 80785995ad6ef900 3ff0000000000000 3ff2492492492492 ",
+        "3ff4924924924924 3ff6db6db6db6db7 3ff9249249249249 3ffb6db6db6db6dc ",
+        "3ffdb6db6db6db6e 4000000000000000 4001249249249249 4002492492492492 ",
+        "40036db6db6db6dc 4004924924924924 0 0 0 2 3e80c6f7a0b5ed8d 2 ",
+        "3eb0c6f7a0b5ed8d 3e8ad7f29abcaf48 c00c000000000000 2 ",
+        "3eb0c6f7a0b5ed8d 3f60624dd2f1a9fc beb0c6f7a0b5ed8d 3f689374bc6a7efa ",
+        "x 1 3fe8000000000000 o 3eef75104d551d69 bf626e978d4fdf3b ",
+        "3d551c51ce3718e1 4 1 3fe0000000000000 bfd0000000000000 ",
+        "3fc0000000000000 3fb0000000000000 c029000000000000 2 ",
+        "4000000000000000 4001249249249249 4002492492492492 40036db6db6db6db ",
+        "4004924924924924 4005b6db6db6db6e 4006db6db6db6db7 4008000000000000 ",
+        "4009249249249249 400a492492492492 400b6db6db6db6dc 400c924924924924 ",
+        "0 0 0 0 3e80c6f7a0b5ed8d 2 3eb0c6f7a0b5ed8d 3e8ad7f29abcaf48 - 2 ",
+        "3eb0c6f7a0b5ed8d 3f60624dd2f1a9fc beb0c6f7a0b5ed8d 3f689374bc6a7efa ",
+        "o 3eef75104d551d69 bf626e978d4fdf3b 3d551c51ce3718e1 4 0 ",
+        "3fe0000000000000 bfd0000000000000 3fc0000000000000 3fb0000000000000 ",
+        "c029000000000000 2 7ff8000000000000 7ff8000000000000 ",
+        "7ff8000000000000 7ff8000000000000 7ff8000000000000 7ff8000000000000 ",
+        "7ff8000000000000 7ff8000000000000 7ff8000000000000 7ff8000000000000 ",
+        "7ff8000000000000 7ff8000000000000 1 1234 3 0 0000000000000000 0 - 0 ",
+        "0000000000000000 3fc2492492492492 3fd2492492492492 3fdb6db6db6db6db ",
+        "3fe2492492492492 3fe6db6db6db6db7 3feb6db6db6db6db 3ff0000000000000 ",
+        "3ff2492492492492 3ff4924924924925 3ff6db6db6db6db7 3ff9249249249249 ",
+        "2 0 0 0 0000000000000000 0 - 0 \n",
+    );
+
+    /// Every column of a run with every diagnostic says the same of a row
+    /// read back from its line as of the row: the checkpoint keeps what
+    /// the column list reads (`kept_in`).
+    #[test]
+    fn every_column_survives_a_checkpoint() {
+        let diag = crate::observe::Diagnostics {
+            poincare_points: 8,
+            harmonics: vec![1.0, 0.5],
+            lyapunov: true,
+            observers: crate::observe::plugins::names()
+                .into_iter()
+                .map(String::from)
+                .collect(),
+            orbits: true,
+            ..Default::default()
+        };
+        let cfg = crate::config::parse_str(
+            "model = \"MWF\"\n[grid]\nspeed_rpm = [1500.0]\n",
+            "checkpoint.toml",
+        )
+        .unwrap();
+        let lane = &crate::schedule::grid_lanes(&cfg).unwrap()[0];
+        let rows = rows();
+        let l = line(&rows);
+        let (i, back) = parse_line(l.trim_end_matches('\n')).expect("a whole line");
+        assert_eq!((i, back.len()), (7, rows.len()));
+        let cols = columns(&[], true, &diag);
+        for c in &cols {
+            for (a, b) in rows.iter().zip(&back) {
+                let (x, y) = (cell(c.source, lane, 0, a), cell(c.source, lane, 0, b));
+                assert_eq!(format!("{x:?}"), format!("{y:?}"), "{}", c.name);
+            }
+        }
+        assert_eq!(format!("{rows:?}"), format!("{back:?}"));
+    }
+}
