@@ -9,7 +9,15 @@
 //! (a kill or power loss mid-write) is found and dropped. Plain tokens, not
 //! JSON: a million-lane grid appends a million lines. It is only ever
 //! replaced by renaming a new file over it, never truncated.
+//!
+//! A row's tokens are its fields (`Field`) in `FIELDS` order, written and
+//! read field by field. Every column of the result table
+//! (`report::columns`) names the fields its value is read from
+//! (`kept_in`, an exhaustive match: a column with a new source does not
+//! compile until it names them), and a test reads every column back from
+//! a line, so a column cannot be added and forgotten here.
 
+use super::columns::Source;
 use crate::engine::{Diag, OrbitCells, Row, Status};
 use crate::solver::Metrics;
 use anyhow::{Context, Result};
@@ -56,56 +64,125 @@ fn put_int(out: &mut Vec<u8>, x: u64) {
     out.push(b' ');
 }
 
-/// One row as space-separated tokens: the 12 reals, status, diverged
-/// sample, kernel status, period, spread, the amplitudes (count first), the
-/// exponent (`-` for none), the section points (count first), the plug-in
-/// observers' columns (`x` and count first, only where some run), the
-/// refined orbit (`o` first, only where there is one).
-fn put_row(out: &mut Vec<u8>, r: &Row) {
-    for x in r.m.reals() {
-        put_hex(out, x);
+/// What a line keeps of a row, in the order it writes them: every value a
+/// column of the run's table reads (`kept_in`) and what the section CSV,
+/// the census and the resumed run need besides (the kernel's status, the
+/// section points, the orbit's convergence and period).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Field {
+    /// the 12 reals (`Metrics::reals`)
+    Metrics,
+    Status,
+    DivergedSample,
+    /// the kernel's status word
+    KernelStatus,
+    Period,
+    Spread,
+    /// the amplitudes, count first
+    Amps,
+    /// the exponent, `-` for none
+    Lyapunov,
+    /// the section points, count first
+    Sections,
+    /// the plug-in observers' columns, `x` and count first, only where some
+    /// run (a row never starts with `x`, so a reader tells them apart)
+    Plugins,
+    /// the refined orbit, `o` first, only where there is one
+    Orbit,
+}
+
+/// A line's fields, in order.
+pub const FIELDS: [Field; 11] = [
+    Field::Metrics,
+    Field::Status,
+    Field::DivergedSample,
+    Field::KernelStatus,
+    Field::Period,
+    Field::Spread,
+    Field::Amps,
+    Field::Lyapunov,
+    Field::Sections,
+    Field::Plugins,
+    Field::Orbit,
+];
+
+/// The fields a column's value is read from (`columns::cell`): every
+/// column of `report::columns` names its own here (a new source does not
+/// compile without), so a resumed run writes each column as the run that
+/// was not stopped does; the axes are the lane's, not the row's.
+pub fn kept_in(s: Source) -> &'static [Field] {
+    match s {
+        Source::Model
+        | Source::Speed
+        | Source::Viscosity
+        | Source::FilmWidth
+        | Source::Param(_)
+        | Source::Direction => &[],
+        Source::Metric(_) => &[Field::Metrics, Field::Status],
+        Source::Period => &[Field::Period, Field::Status],
+        Source::Spread => &[Field::Spread, Field::Status],
+        Source::Lyapunov => &[Field::Lyapunov, Field::Status],
+        Source::Motion => &[Field::Period, Field::Lyapunov, Field::Orbit, Field::Status],
+        Source::Amp(_) => &[Field::Amps, Field::Status],
+        Source::Plugin(_) => &[Field::Plugins, Field::Status],
+        Source::Orbit(_) => &[Field::Orbit, Field::Status],
+        Source::Status => &[Field::Status],
+        Source::DivergedSample => &[Field::DivergedSample, Field::Status],
     }
-    put_int(out, status_code(r.status));
-    put_int(out, r.m.diverged_sample as u64);
-    put_int(out, r.m.status as u64);
+}
+
+/// One field of a row as space-separated tokens.
+fn put_field(out: &mut Vec<u8>, f: Field, r: &Row) {
     let d = &r.diag;
-    put_int(out, d.period as u64);
-    put_hex(out, d.spread);
-    put_int(out, d.amps.len() as u64);
-    for a in &d.amps {
-        put_hex(out, *a);
-    }
-    match d.lyapunov {
-        Some(l) => put_hex(out, l),
-        None => out.extend_from_slice(b"- "),
-    }
-    put_int(out, d.sections.len() as u64);
-    for p in &d.sections {
-        put_hex(out, p[0]);
-        put_hex(out, p[1]);
-    }
-    // the plug-ins' columns, only where some run: `x`, the count, the
-    // values (a row never starts with `x`, so a reader tells them apart)
-    if !d.extra.is_empty() {
-        out.extend_from_slice(b"x ");
-        put_int(out, d.extra.len() as u64);
-        for a in &d.extra {
-            put_hex(out, *a);
+    match f {
+        Field::Metrics => r.m.reals().into_iter().for_each(|x| put_hex(out, x)),
+        Field::Status => put_int(out, status_code(r.status)),
+        Field::DivergedSample => put_int(out, r.m.diverged_sample as u64),
+        Field::KernelStatus => put_int(out, r.m.status as u64),
+        Field::Period => put_int(out, d.period as u64),
+        Field::Spread => put_hex(out, d.spread),
+        Field::Amps => put_reals(out, &d.amps),
+        Field::Lyapunov => match d.lyapunov {
+            Some(l) => put_hex(out, l),
+            None => out.extend_from_slice(b"- "),
+        },
+        Field::Sections => {
+            put_int(out, d.sections.len() as u64);
+            d.sections.iter().flatten().for_each(|x| put_hex(out, *x));
+        }
+        Field::Plugins if d.extra.is_empty() => {}
+        Field::Plugins => {
+            out.extend_from_slice(b"x ");
+            put_reals(out, &d.extra);
+        }
+        Field::Orbit => {
+            let Some(o) = &d.orbit else { return };
+            out.extend_from_slice(b"o ");
+            for x in [o.dte, o.rate, o.residual] {
+                put_hex(out, x);
+            }
+            put_int(out, o.iterations as u64);
+            put_int(out, o.converged as u64);
+            o.multipliers
+                .iter()
+                .flatten()
+                .for_each(|m| put_hex(out, *m));
+            put_hex(out, o.floquet);
+            put_int(out, o.period as u64);
         }
     }
-    // the refined orbit, only where there is one: `o` and its cells
-    if let Some(o) = &d.orbit {
-        out.extend_from_slice(b"o ");
-        for x in [o.dte, o.rate, o.residual] {
-            put_hex(out, x);
-        }
-        put_int(out, o.iterations as u64);
-        put_int(out, o.converged as u64);
-        for m in o.multipliers.iter().flatten() {
-            put_hex(out, *m);
-        }
-        put_hex(out, o.floquet);
-        put_int(out, o.period as u64);
+}
+
+/// A count, then the reals.
+fn put_reals(out: &mut Vec<u8>, x: &[f64]) {
+    put_int(out, x.len() as u64);
+    x.iter().for_each(|a| put_hex(out, *a));
+}
+
+/// One row as its fields' tokens (`FIELDS`).
+fn put_row(out: &mut Vec<u8>, r: &Row) {
+    for f in FIELDS {
+        put_field(out, f, r);
     }
 }
 
@@ -120,75 +197,92 @@ impl Tokens<'_> {
             u64::from_str_radix(self.0.next()?, 16).ok()?,
         ))
     }
+    /// A count, then that many reals.
+    fn reals(&mut self) -> Option<Vec<f64>> {
+        let n = self.int()? as usize;
+        (0..n).map(|_| self.real()).collect()
+    }
+    /// Whether the next token is `mark`, taking it if so.
+    fn marked(&mut self, mark: &str) -> bool {
+        let m = self.0.clone().next() == Some(mark);
+        if m {
+            self.0.next();
+        }
+        m
+    }
+}
+
+/// A row as its line's fields fill it.
+#[derive(Default)]
+struct Parts {
+    reals: [f64; 12],
+    status: u64,
+    diverged: u32,
+    kernel: u32,
+    diag: Diag,
+}
+
+/// One field of a row, read as `put_field` wrote it.
+fn field_from(t: &mut Tokens, f: Field, p: &mut Parts) -> Option<()> {
+    let d = &mut p.diag;
+    match f {
+        Field::Metrics => {
+            for v in &mut p.reals {
+                *v = t.real()?;
+            }
+        }
+        Field::Status => p.status = t.int()?,
+        Field::DivergedSample => p.diverged = t.int()? as u32,
+        Field::KernelStatus => p.kernel = t.int()? as u32,
+        Field::Period => d.period = t.int()? as u32,
+        Field::Spread => d.spread = t.real()?,
+        Field::Amps => d.amps = t.reals()?,
+        Field::Lyapunov if t.marked("-") => d.lyapunov = None,
+        Field::Lyapunov => d.lyapunov = Some(t.real()?),
+        Field::Sections => {
+            let n = t.int()? as usize;
+            d.sections = (0..n)
+                .map(|_| Some([t.real()?, t.real()?]))
+                .collect::<Option<Vec<_>>>()?;
+        }
+        Field::Plugins if t.marked("x") => d.extra = t.reals()?,
+        Field::Plugins => d.extra = vec![],
+        Field::Orbit if t.marked("o") => {
+            let (dte, rate, residual) = (t.real()?, t.real()?, t.real()?);
+            let (iterations, converged) = (t.int()? as u32, t.int()? != 0);
+            let mut multipliers = [[0.0; 2]; 2];
+            for m in multipliers.iter_mut().flatten() {
+                *m = t.real()?;
+            }
+            d.orbit = Some(OrbitCells {
+                dte,
+                rate,
+                residual,
+                iterations,
+                converged,
+                multipliers,
+                floquet: t.real()?,
+                period: t.int()? as u32,
+            });
+        }
+        Field::Orbit => d.orbit = None,
+    }
+    Some(())
 }
 
 fn row_from(t: &mut Tokens) -> Option<Row> {
-    let mut x = [0f64; 12];
-    for v in &mut x {
-        *v = t.real()?;
+    let mut p = Parts::default();
+    for f in FIELDS {
+        field_from(t, f, &mut p)?;
     }
-    let status = match t.int()? {
-        0 => Status::Ok,
-        1 => Status::Diverged,
-        _ => Status::Skipped,
-    };
-    let diverged = t.int()? as u32;
-    let kstatus = t.int()? as u32;
-    let period = t.int()? as u32;
-    let spread = t.real()?;
-    let na = t.int()? as usize;
-    let amps = (0..na).map(|_| t.real()).collect::<Option<Vec<_>>>()?;
-    let lyapunov = match t.0.clone().next()? {
-        "-" => {
-            t.0.next();
-            None
-        }
-        _ => Some(t.real()?),
-    };
-    let ns = t.int()? as usize;
-    let sections = (0..ns)
-        .map(|_| Some([t.real()?, t.real()?]))
-        .collect::<Option<Vec<_>>>()?;
-    let extra = if t.0.clone().next() == Some("x") {
-        t.0.next();
-        let n = t.int()? as usize;
-        (0..n).map(|_| t.real()).collect::<Option<Vec<_>>>()?
-    } else {
-        vec![]
-    };
-    let orbit = if t.0.clone().next() == Some("o") {
-        t.0.next();
-        let (dte, rate, residual) = (t.real()?, t.real()?, t.real()?);
-        let (iterations, converged) = (t.int()? as u32, t.int()? != 0);
-        let mut multipliers = [[0.0; 2]; 2];
-        for m in multipliers.iter_mut().flatten() {
-            *m = t.real()?;
-        }
-        Some(OrbitCells {
-            dte,
-            rate,
-            residual,
-            iterations,
-            converged,
-            multipliers,
-            floquet: t.real()?,
-            period: t.int()? as u32,
-        })
-    } else {
-        None
-    };
     Some(Row {
-        m: Metrics::from_reals(x, kstatus, diverged),
-        status,
-        diag: Diag {
-            period,
-            spread,
-            amps,
-            lyapunov,
-            sections,
-            extra,
-            orbit,
+        m: Metrics::from_reals(p.reals, p.kernel, p.diverged),
+        status: match p.status {
+            0 => Status::Ok,
+            1 => Status::Diverged,
+            _ => Status::Skipped,
         },
+        diag: p.diag,
     })
 }
 
@@ -560,6 +654,7 @@ mod tests {
         assert_eq!((i, back.len()), (7, rows.len()));
         let cols = columns(&[], true, &diag);
         for c in &cols {
+            assert!(kept_in(c.source).iter().all(|f| FIELDS.contains(f)));
             for (a, b) in rows.iter().zip(&back) {
                 let (x, y) = (cell(c.source, lane, 0, a), cell(c.source, lane, 0, b));
                 assert_eq!(format!("{x:?}"), format!("{y:?}"), "{}", c.name);
