@@ -9,7 +9,15 @@
 //! (a kill or power loss mid-write) is found and dropped. Plain tokens, not
 //! JSON: a million-lane grid appends a million lines. It is only ever
 //! replaced by renaming a new file over it, never truncated.
+//!
+//! A row's tokens are its fields (`Field`) in `FIELDS` order, written and
+//! read field by field. Every column of the result table
+//! (`report::columns`) names the fields its value is read from
+//! (`kept_in`, an exhaustive match: a column with a new source does not
+//! compile until it names them), and a test reads every column back from
+//! a line, so a column cannot be added and forgotten here.
 
+use super::columns::Source;
 use crate::engine::{Diag, OrbitCells, Row, Status};
 use crate::solver::Metrics;
 use anyhow::{Context, Result};
@@ -56,56 +64,125 @@ fn put_int(out: &mut Vec<u8>, x: u64) {
     out.push(b' ');
 }
 
-/// One row as space-separated tokens: the 12 reals, status, diverged
-/// sample, kernel status, period, spread, the amplitudes (count first), the
-/// exponent (`-` for none), the section points (count first), the plug-in
-/// observers' columns (`x` and count first, only where some run), the
-/// refined orbit (`o` first, only where there is one).
-fn put_row(out: &mut Vec<u8>, r: &Row) {
-    for x in r.m.reals() {
-        put_hex(out, x);
+/// What a line keeps of a row, in the order it writes them: every value a
+/// column of the run's table reads (`kept_in`) and what the section CSV,
+/// the census and the resumed run need besides (the kernel's status, the
+/// section points, the orbit's convergence and period).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Field {
+    /// the 12 reals (`Metrics::reals`)
+    Metrics,
+    Status,
+    DivergedSample,
+    /// the kernel's status word
+    KernelStatus,
+    Period,
+    Spread,
+    /// the amplitudes, count first
+    Amps,
+    /// the exponent, `-` for none
+    Lyapunov,
+    /// the section points, count first
+    Sections,
+    /// the plug-in observers' columns, `x` and count first, only where some
+    /// run (a row never starts with `x`, so a reader tells them apart)
+    Plugins,
+    /// the refined orbit, `o` first, only where there is one
+    Orbit,
+}
+
+/// A line's fields, in order.
+pub const FIELDS: [Field; 11] = [
+    Field::Metrics,
+    Field::Status,
+    Field::DivergedSample,
+    Field::KernelStatus,
+    Field::Period,
+    Field::Spread,
+    Field::Amps,
+    Field::Lyapunov,
+    Field::Sections,
+    Field::Plugins,
+    Field::Orbit,
+];
+
+/// The fields a column's value is read from (`columns::cell`): every
+/// column of `report::columns` names its own here (a new source does not
+/// compile without), so a resumed run writes each column as the run that
+/// was not stopped does; the axes are the lane's, not the row's.
+pub fn kept_in(s: Source) -> &'static [Field] {
+    match s {
+        Source::Model
+        | Source::Speed
+        | Source::Viscosity
+        | Source::FilmWidth
+        | Source::Param(_)
+        | Source::Direction => &[],
+        Source::Metric(_) => &[Field::Metrics, Field::Status],
+        Source::Period => &[Field::Period, Field::Status],
+        Source::Spread => &[Field::Spread, Field::Status],
+        Source::Lyapunov => &[Field::Lyapunov, Field::Status],
+        Source::Motion => &[Field::Period, Field::Lyapunov, Field::Orbit, Field::Status],
+        Source::Amp(_) => &[Field::Amps, Field::Status],
+        Source::Plugin(_) => &[Field::Plugins, Field::Status],
+        Source::Orbit(_) => &[Field::Orbit, Field::Status],
+        Source::Status => &[Field::Status],
+        Source::DivergedSample => &[Field::DivergedSample, Field::Status],
     }
-    put_int(out, status_code(r.status));
-    put_int(out, r.m.diverged_sample as u64);
-    put_int(out, r.m.status as u64);
+}
+
+/// One field of a row as space-separated tokens.
+fn put_field(out: &mut Vec<u8>, f: Field, r: &Row) {
     let d = &r.diag;
-    put_int(out, d.period as u64);
-    put_hex(out, d.spread);
-    put_int(out, d.amps.len() as u64);
-    for a in &d.amps {
-        put_hex(out, *a);
-    }
-    match d.lyapunov {
-        Some(l) => put_hex(out, l),
-        None => out.extend_from_slice(b"- "),
-    }
-    put_int(out, d.sections.len() as u64);
-    for p in &d.sections {
-        put_hex(out, p[0]);
-        put_hex(out, p[1]);
-    }
-    // the plug-ins' columns, only where some run: `x`, the count, the
-    // values (a row never starts with `x`, so a reader tells them apart)
-    if !d.extra.is_empty() {
-        out.extend_from_slice(b"x ");
-        put_int(out, d.extra.len() as u64);
-        for a in &d.extra {
-            put_hex(out, *a);
+    match f {
+        Field::Metrics => r.m.reals().into_iter().for_each(|x| put_hex(out, x)),
+        Field::Status => put_int(out, status_code(r.status)),
+        Field::DivergedSample => put_int(out, r.m.diverged_sample as u64),
+        Field::KernelStatus => put_int(out, r.m.status as u64),
+        Field::Period => put_int(out, d.period as u64),
+        Field::Spread => put_hex(out, d.spread),
+        Field::Amps => put_reals(out, &d.amps),
+        Field::Lyapunov => match d.lyapunov {
+            Some(l) => put_hex(out, l),
+            None => out.extend_from_slice(b"- "),
+        },
+        Field::Sections => {
+            put_int(out, d.sections.len() as u64);
+            d.sections.iter().flatten().for_each(|x| put_hex(out, *x));
+        }
+        Field::Plugins if d.extra.is_empty() => {}
+        Field::Plugins => {
+            out.extend_from_slice(b"x ");
+            put_reals(out, &d.extra);
+        }
+        Field::Orbit => {
+            let Some(o) = &d.orbit else { return };
+            out.extend_from_slice(b"o ");
+            for x in [o.dte, o.rate, o.residual] {
+                put_hex(out, x);
+            }
+            put_int(out, o.iterations as u64);
+            put_int(out, o.converged as u64);
+            o.multipliers
+                .iter()
+                .flatten()
+                .for_each(|m| put_hex(out, *m));
+            put_hex(out, o.floquet);
+            put_int(out, o.period as u64);
         }
     }
-    // the refined orbit, only where there is one: `o` and its cells
-    if let Some(o) = &d.orbit {
-        out.extend_from_slice(b"o ");
-        for x in [o.dte, o.rate, o.residual] {
-            put_hex(out, x);
-        }
-        put_int(out, o.iterations as u64);
-        put_int(out, o.converged as u64);
-        for m in o.multipliers.iter().flatten() {
-            put_hex(out, *m);
-        }
-        put_hex(out, o.floquet);
-        put_int(out, o.period as u64);
+}
+
+/// A count, then the reals.
+fn put_reals(out: &mut Vec<u8>, x: &[f64]) {
+    put_int(out, x.len() as u64);
+    x.iter().for_each(|a| put_hex(out, *a));
+}
+
+/// One row as its fields' tokens (`FIELDS`).
+fn put_row(out: &mut Vec<u8>, r: &Row) {
+    for f in FIELDS {
+        put_field(out, f, r);
     }
 }
 
@@ -120,75 +197,92 @@ impl Tokens<'_> {
             u64::from_str_radix(self.0.next()?, 16).ok()?,
         ))
     }
+    /// A count, then that many reals.
+    fn reals(&mut self) -> Option<Vec<f64>> {
+        let n = self.int()? as usize;
+        (0..n).map(|_| self.real()).collect()
+    }
+    /// Whether the next token is `mark`, taking it if so.
+    fn marked(&mut self, mark: &str) -> bool {
+        let m = self.0.clone().next() == Some(mark);
+        if m {
+            self.0.next();
+        }
+        m
+    }
+}
+
+/// A row as its line's fields fill it.
+#[derive(Default)]
+struct Parts {
+    reals: [f64; 12],
+    status: u64,
+    diverged: u32,
+    kernel: u32,
+    diag: Diag,
+}
+
+/// One field of a row, read as `put_field` wrote it.
+fn field_from(t: &mut Tokens, f: Field, p: &mut Parts) -> Option<()> {
+    let d = &mut p.diag;
+    match f {
+        Field::Metrics => {
+            for v in &mut p.reals {
+                *v = t.real()?;
+            }
+        }
+        Field::Status => p.status = t.int()?,
+        Field::DivergedSample => p.diverged = t.int()? as u32,
+        Field::KernelStatus => p.kernel = t.int()? as u32,
+        Field::Period => d.period = t.int()? as u32,
+        Field::Spread => d.spread = t.real()?,
+        Field::Amps => d.amps = t.reals()?,
+        Field::Lyapunov if t.marked("-") => d.lyapunov = None,
+        Field::Lyapunov => d.lyapunov = Some(t.real()?),
+        Field::Sections => {
+            let n = t.int()? as usize;
+            d.sections = (0..n)
+                .map(|_| Some([t.real()?, t.real()?]))
+                .collect::<Option<Vec<_>>>()?;
+        }
+        Field::Plugins if t.marked("x") => d.extra = t.reals()?,
+        Field::Plugins => d.extra = vec![],
+        Field::Orbit if t.marked("o") => {
+            let (dte, rate, residual) = (t.real()?, t.real()?, t.real()?);
+            let (iterations, converged) = (t.int()? as u32, t.int()? != 0);
+            let mut multipliers = [[0.0; 2]; 2];
+            for m in multipliers.iter_mut().flatten() {
+                *m = t.real()?;
+            }
+            d.orbit = Some(OrbitCells {
+                dte,
+                rate,
+                residual,
+                iterations,
+                converged,
+                multipliers,
+                floquet: t.real()?,
+                period: t.int()? as u32,
+            });
+        }
+        Field::Orbit => d.orbit = None,
+    }
+    Some(())
 }
 
 fn row_from(t: &mut Tokens) -> Option<Row> {
-    let mut x = [0f64; 12];
-    for v in &mut x {
-        *v = t.real()?;
+    let mut p = Parts::default();
+    for f in FIELDS {
+        field_from(t, f, &mut p)?;
     }
-    let status = match t.int()? {
-        0 => Status::Ok,
-        1 => Status::Diverged,
-        _ => Status::Skipped,
-    };
-    let diverged = t.int()? as u32;
-    let kstatus = t.int()? as u32;
-    let period = t.int()? as u32;
-    let spread = t.real()?;
-    let na = t.int()? as usize;
-    let amps = (0..na).map(|_| t.real()).collect::<Option<Vec<_>>>()?;
-    let lyapunov = match t.0.clone().next()? {
-        "-" => {
-            t.0.next();
-            None
-        }
-        _ => Some(t.real()?),
-    };
-    let ns = t.int()? as usize;
-    let sections = (0..ns)
-        .map(|_| Some([t.real()?, t.real()?]))
-        .collect::<Option<Vec<_>>>()?;
-    let extra = if t.0.clone().next() == Some("x") {
-        t.0.next();
-        let n = t.int()? as usize;
-        (0..n).map(|_| t.real()).collect::<Option<Vec<_>>>()?
-    } else {
-        vec![]
-    };
-    let orbit = if t.0.clone().next() == Some("o") {
-        t.0.next();
-        let (dte, rate, residual) = (t.real()?, t.real()?, t.real()?);
-        let (iterations, converged) = (t.int()? as u32, t.int()? != 0);
-        let mut multipliers = [[0.0; 2]; 2];
-        for m in multipliers.iter_mut().flatten() {
-            *m = t.real()?;
-        }
-        Some(OrbitCells {
-            dte,
-            rate,
-            residual,
-            iterations,
-            converged,
-            multipliers,
-            floquet: t.real()?,
-            period: t.int()? as u32,
-        })
-    } else {
-        None
-    };
     Some(Row {
-        m: Metrics::from_reals(x, kstatus, diverged),
-        status,
-        diag: Diag {
-            period,
-            spread,
-            amps,
-            lyapunov,
-            sections,
-            extra,
-            orbit,
+        m: Metrics::from_reals(p.reals, p.kernel, p.diverged),
+        status: match p.status {
+            0 => Status::Ok,
+            1 => Status::Diverged,
+            _ => Status::Skipped,
         },
+        diag: p.diag,
     })
 }
 
@@ -431,5 +525,141 @@ impl Checkpoint {
         drop(self.file);
         std::fs::remove_file(&self.path).ok();
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::report::columns::{cell, columns};
+
+    /// Rows with every field a line keeps: ok with a converged orbit and
+    /// the plug-ins' columns, ok with an orbit that did not converge and
+    /// no exponent, a diverged row, a skipped one.
+    fn rows() -> Vec<Row> {
+        let reals = |k: f64| std::array::from_fn(|i| k + i as f64 / 7.0);
+        let orbit = OrbitCells {
+            dte: 1.5e-5,
+            rate: -2.25e-3,
+            residual: 3e-13,
+            iterations: 4,
+            converged: true,
+            multipliers: [[0.5, -0.25], [0.125, 0.0625]],
+            floquet: -12.5,
+            period: 2,
+        };
+        let diag = Diag {
+            period: 2,
+            spread: 1.25e-7,
+            amps: vec![1e-6, 2e-7],
+            lyapunov: Some(-3.5),
+            sections: vec![[1e-6, 2e-3], [-1e-6, 3e-3]],
+            extra: vec![0.75],
+            orbit: Some(orbit),
+        };
+        let row = |k: f64, status, kernel, diverged, diag| Row {
+            m: Metrics::from_reals(reals(k), kernel, diverged),
+            status,
+            diag,
+        };
+        vec![
+            row(1.0, Status::Ok, 0, 0, diag.clone()),
+            row(
+                2.0,
+                Status::Ok,
+                0,
+                0,
+                Diag {
+                    period: 0,
+                    lyapunov: None,
+                    extra: vec![],
+                    orbit: Some(OrbitCells {
+                        converged: false,
+                        ..orbit
+                    }),
+                    ..diag
+                },
+            ),
+            row(f64::NAN, Status::Diverged, 3, 1234, Diag::default()),
+            row(0.0, Status::Skipped, 0, 0, Diag::default()),
+        ]
+    }
+
+    fn line(rows: &[Row]) -> String {
+        let mut out = vec![];
+        lane_line(&mut out, 7, rows);
+        String::from_utf8(out).unwrap()
+    }
+
+    /// The line of these rows, as checkpoint format 3 writes it: a file
+    /// written before resumes.
+    #[test]
+    fn a_line_is_format_3() {
+        let l = line(&rows());
+        assert_eq!(l, GOLDEN, "{l}");
+    }
+
+    const GOLDEN: &str = concat!(
+        "7 4 80785995ad6ef900 3ff0000000000000 3ff2492492492492 ",
+        "3ff4924924924924 3ff6db6db6db6db7 3ff9249249249249 3ffb6db6db6db6dc ",
+        "3ffdb6db6db6db6e 4000000000000000 4001249249249249 4002492492492492 ",
+        "40036db6db6db6dc 4004924924924924 0 0 0 2 3e80c6f7a0b5ed8d 2 ",
+        "3eb0c6f7a0b5ed8d 3e8ad7f29abcaf48 c00c000000000000 2 ",
+        "3eb0c6f7a0b5ed8d 3f60624dd2f1a9fc beb0c6f7a0b5ed8d 3f689374bc6a7efa ",
+        "x 1 3fe8000000000000 o 3eef75104d551d69 bf626e978d4fdf3b ",
+        "3d551c51ce3718e1 4 1 3fe0000000000000 bfd0000000000000 ",
+        "3fc0000000000000 3fb0000000000000 c029000000000000 2 ",
+        "4000000000000000 4001249249249249 4002492492492492 40036db6db6db6db ",
+        "4004924924924924 4005b6db6db6db6e 4006db6db6db6db7 4008000000000000 ",
+        "4009249249249249 400a492492492492 400b6db6db6db6dc 400c924924924924 ",
+        "0 0 0 0 3e80c6f7a0b5ed8d 2 3eb0c6f7a0b5ed8d 3e8ad7f29abcaf48 - 2 ",
+        "3eb0c6f7a0b5ed8d 3f60624dd2f1a9fc beb0c6f7a0b5ed8d 3f689374bc6a7efa ",
+        "o 3eef75104d551d69 bf626e978d4fdf3b 3d551c51ce3718e1 4 0 ",
+        "3fe0000000000000 bfd0000000000000 3fc0000000000000 3fb0000000000000 ",
+        "c029000000000000 2 7ff8000000000000 7ff8000000000000 ",
+        "7ff8000000000000 7ff8000000000000 7ff8000000000000 7ff8000000000000 ",
+        "7ff8000000000000 7ff8000000000000 7ff8000000000000 7ff8000000000000 ",
+        "7ff8000000000000 7ff8000000000000 1 1234 3 0 0000000000000000 0 - 0 ",
+        "0000000000000000 3fc2492492492492 3fd2492492492492 3fdb6db6db6db6db ",
+        "3fe2492492492492 3fe6db6db6db6db7 3feb6db6db6db6db 3ff0000000000000 ",
+        "3ff2492492492492 3ff4924924924925 3ff6db6db6db6db7 3ff9249249249249 ",
+        "2 0 0 0 0000000000000000 0 - 0 \n",
+    );
+
+    /// Every column of a run with every diagnostic says the same of a row
+    /// read back from its line as of the row: the checkpoint keeps what
+    /// the column list reads (`kept_in`).
+    #[test]
+    fn every_column_survives_a_checkpoint() {
+        let diag = crate::observe::Diagnostics {
+            poincare_points: 8,
+            harmonics: vec![1.0, 0.5],
+            lyapunov: true,
+            observers: crate::observe::plugins::names()
+                .into_iter()
+                .map(String::from)
+                .collect(),
+            orbits: true,
+            ..Default::default()
+        };
+        let cfg = crate::config::parse_str(
+            "model = \"MWF\"\n[grid]\nspeed_rpm = [1500.0]\n",
+            "checkpoint.toml",
+        )
+        .unwrap();
+        let lane = &crate::schedule::grid_lanes(&cfg).unwrap()[0];
+        let rows = rows();
+        let l = line(&rows);
+        let (i, back) = parse_line(l.trim_end_matches('\n')).expect("a whole line");
+        assert_eq!((i, back.len()), (7, rows.len()));
+        let cols = columns(&[], true, &diag);
+        for c in &cols {
+            assert!(kept_in(c.source).iter().all(|f| FIELDS.contains(f)));
+            for (a, b) in rows.iter().zip(&back) {
+                let (x, y) = (cell(c.source, lane, 0, a), cell(c.source, lane, 0, b));
+                assert_eq!(format!("{x:?}"), format!("{y:?}"), "{}", c.name);
+            }
+        }
+        assert_eq!(format!("{rows:?}"), format!("{back:?}"));
     }
 }
