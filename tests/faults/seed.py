@@ -37,6 +37,7 @@ faults = [
  ("29-replay-wrong-period", "src/stepping/mesh_locked.rs", "            cycles: cycles.max(1),", "            cycles: cycles.max(1) + 1,"),
  ("30-corner-never-damped", "src/branches/continuation.rs", "const DAMPINGS: u32 = 6;", "const DAMPINGS: u32 = 0;"),
  ("31-tail-never-trimmed", "src/branches/mod.rs", "        let Some(k) = cut else {", "        let Some(k) = cut.filter(|_| false) else {"),
+ ("32-key-into-wrong-field", "src/config/starts.rs", "        cfg.starts.rate_range = Some(range(", "        cfg.starts.dte_range = Some(range("),
 ]
 os.makedirs('tests/faults', exist_ok=True)
 # only the patches made here: 28 (two hunks) is kept by hand
