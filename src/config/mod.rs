@@ -6,9 +6,10 @@
 //! the allowed range).
 //!
 //! One schema: each table is its list of keys (`Key`: a name and what its
-//! value sets), beside the physical scalars of `PARAMS`. The lists drive
-//! the parsing and the messages alike: a key is known exactly when a list
-//! holds it, and an unknown one is told the list.
+//! value sets), beside the physical scalars of `PARAMS` (and, in `[grid]`,
+//! `[sweep]` and `[branches]`, the axes). The lists drive the parsing and
+//! the messages alike: a key is known exactly when a list holds it, and an
+//! unknown one is told the list.
 
 use crate::model::{Options, Physical};
 use std::fmt;
@@ -235,11 +236,7 @@ pub fn parse_str(text: &str, file: &str) -> Result<Config, ConfigError> {
             }
         }
         if !axes && cfg.sim.samples_per_point() > u32::MAX as u64 {
-            let at = At {
-                table: "simulation",
-                key: "discard",
-                ..top
-            };
+            let at = top.key("simulation").inside().key("discard");
             return Err(at.err("discard + average must fit in 32 bits"));
         }
     }
