@@ -429,12 +429,13 @@ fn command_line_errors_exit_2() {
 #[test]
 fn chunk_samples_beyond_the_loop_cap_is_a_config_error() {
     let d = tempfile::tempdir().unwrap();
-    // sample-locked at one substep a sample costs 3 loop iterations: 30,000
-    // samples in a dispatch are 90,000, past lavapipe's 65,535
+    // sample-locked at three substeps a sample costs 3 loop iterations (one
+    // per leg): 30,000 samples in a dispatch are 90,000, past lavapipe's
+    // 65,535
     let cfg = write(
         d.path(),
         "c.toml",
-        "model = \"DNF\"\n[simulation]\ndiscard = 20000\naverage = 10000\nchunk_samples = 30000\nsubsteps = 1\nstepping = \"sample-locked\"\ncontact_events = \"stepped\"\n[grid]\nspeed_rpm = [1217.0]\n",
+        "model = \"DNF\"\n[simulation]\ndiscard = 20000\naverage = 10000\nchunk_samples = 30000\nsubsteps = 3\nstepping = \"sample-locked\"\ncontact_events = \"stepped\"\n[grid]\nspeed_rpm = [1217.0]\n",
     );
     // refused before anything runs, on either backend
     for backend in ["cpu", "gpu"] {
