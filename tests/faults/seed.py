@@ -21,7 +21,7 @@ faults = [
  ("12-phase-advance-rust", "src/model/params.rs", "        if *carry >= substeps {\n            *carry -= substeps;\n            self.inc_sub + 1\n        } else {\n            self.inc_sub\n        }", "        let adv = if *carry >= substeps {\n            *carry -= substeps;\n            self.inc_sub + 1\n        } else {\n            self.inc_sub\n        };\n        adv + (*carry == self.inc_rem) as u32"),
  ("13-hermite-theta-wgsl", "shaders/stepping/events.wgsl", "    let units = real(rel) + real(frac) * PHASE_SCALE;", "    let units = real(rel);"),
  ("14-pitch-cut-dropped", "src/stepping/cuts.rs", "    if p.flags & FLAG_FRICTION != 0 {\n        for psi in reversals(p) {", "    if p.flags & FLAG_FRICTION != 0 && false {\n        for psi in reversals(p) {"),
- ("15-section-interval-wgsl", "shaders/integrate.wgsl", "                    poincare_add(row, &sec, base.e, base.v, cycle_start && averaged);", "                    poincare_add(row, &sec, base.e, base.v, cycle_start && i > run.n_discard);"),
+ ("15-section-interval-wgsl", "shaders/stepping/mesh_locked.wgsl", "            poincare_add(row, sec, (*base).e, (*base).v, cycle_start && averaged);", "            poincare_add(row, sec, (*base).e, (*base).v, cycle_start && i > run.n_discard);"),
  ("16-orders-mean-kept-wgsl", "shaders/observe/orders.wgsl", "    let re = (a.tot[0] + a.blk[0]) - mean_s * (a.tot[2] + a.blk[2]);", "    let re = (a.tot[0] + a.blk[0]);"),
  ("17-crossing-at-start-wgsl", "shaders/stepping/events.wgsl", "                (*t).tgt_tau = select(at, tau0, qs == q0);", "                (*t).tgt_tau = tau0;"),
  ("18-crossing-region-rust", "src/stepping/events.rs", "    let entered = if below { lower.1 } else { upper.1 };", "    let entered = if below { upper.1 } else { lower.1 };"),
@@ -38,6 +38,7 @@ faults = [
  ("30-corner-never-damped", "src/branches/continuation.rs", "const DAMPINGS: u32 = 6;", "const DAMPINGS: u32 = 0;"),
  ("31-tail-never-trimmed", "src/branches/mod.rs", "        let Some(k) = cut else {", "        let Some(k) = cut.filter(|_| false) else {"),
  ("32-key-into-wrong-field", "src/config/starts.rs", "        cfg.starts.rate_range = Some(range(", "        cfg.starts.dte_range = Some(range("),
+ ("33-point-finish-orders-kept-wgsl", "shaders/integrate.wgsl", "            ord = orders_clear();\n", ""),
 ]
 os.makedirs('tests/faults', exist_ok=True)
 # only the patches made here: 28 (two hunks) is kept by hand
