@@ -79,192 +79,228 @@ fn parse_pair(s: &str) -> Result<(f64, f64), String> {
 #[derive(Subcommand)]
 pub enum Command {
     /// Run every combination of the [grid] axes, each from static equilibrium (or from every [starts] state: the attractor census); one CSV row per instance (per attractor with [starts])
-    Grid {
-        /// TOML config (see configs/ and the README's config reference)
-        config: PathBuf,
-        /// Output CSV; a manifest `<name>.manifest.json` is written beside it
-        #[arg(short, long, default_value = "results.csv")]
-        output: PathBuf,
-        #[command(flatten)]
-        backend: BackendArgs,
-        /// Overwrite an existing output
-        #[arg(long)]
-        force: bool,
-        /// Write PNG plots beside the CSV (a two-axis grid: the period map)
-        #[arg(long)]
-        plot: bool,
-        /// With [starts]: every instance, not one row per attractor
-        #[arg(long)]
-        all_starts: bool,
-        /// The rows' file format: CSV, or Apache Parquet (plain grids: not
-        /// with [starts], --plot or --poincare)
-        #[arg(long, value_enum, default_value_t = report::stream::Format::Csv)]
-        format: report::stream::Format,
-        #[command(flatten)]
-        job: JobArgs,
-    },
+    Grid(GridArgs),
     /// Join shard outputs (`--shard I/N`) into the file a single run would have written
-    Merge {
-        /// Shard CSVs, any order; their manifests must sit beside them
-        shards: Vec<PathBuf>,
-        #[arg(short, long)]
-        output: PathBuf,
-        #[arg(long)]
-        force: bool,
-    },
+    Merge(MergeArgs),
     /// Run a sample of the grid on the GPU and on the CPU's adaptive RK45 (f64) and compare
-    Check {
-        config: PathBuf,
-        /// How many grid instances to compare (spread evenly over the grid)
-        #[arg(long, default_value_t = 8)]
-        samples: usize,
-        /// Use the adapter whose name contains this text
-        #[arg(long)]
-        adapter: Option<String>,
-    },
+    Check(CheckArgs),
     /// Speed sweeps with continuation over the [sweep] table: each lane walks its speeds up (or down) carrying its state; writes rows, a jumps summary and, with --plot, figures
-    Sweep {
-        config: PathBuf,
-        /// Output CSV; `<name>_jumps.csv` and `<name>.manifest.json` are written beside it
-        #[arg(short, long, default_value = "sweep.csv")]
-        output: PathBuf,
-        #[command(flatten)]
-        backend: BackendArgs,
-        /// Overwrite existing outputs
-        #[arg(long)]
-        force: bool,
-        /// Write PNG plots beside the CSV
-        #[arg(long)]
-        plot: bool,
-        /// Also write SVG versions of the plots
-        #[arg(long)]
-        svg: bool,
-        #[command(flatten)]
-        job: JobArgs,
-    },
+    Sweep(SweepArgs),
     /// Every periodic branch of each [branches] family followed in speed, stable or not: folds, period doublings (switched onto up to max_period), tori and grazings located; the overlap where two stable orbits coexist
-    Branches {
-        config: PathBuf,
-        /// Output CSV, one row per continuation point; `<name>_events.csv`, `<name>_overlap.csv` and a manifest beside it
-        #[arg(short, long, default_value = "branches.csv")]
-        output: PathBuf,
-        #[command(flatten)]
-        backend: BackendArgs,
-        /// Draw ODTE against speed (`<name>_odte.png`), the multipliers (`<name>_multipliers.png`) and, over a swept axis, the bifurcation set (`<name>_set.png`)
-        #[arg(long)]
-        plot: bool,
-        /// Overwrite existing outputs
-        #[arg(long)]
-        force: bool,
-        /// A sweep's CSV of the same families: its rows on the ODTE plot, and how many of its periodic rows lie on a stable branch
-        #[arg(long)]
-        compare: Option<PathBuf>,
-        /// Follow only slice I of N (1-based) of the families, e.g. 3/8; join with `merge`
-        #[arg(long, value_parser = parse_shard)]
-        shard: Option<(usize, usize)>,
-        /// Go on from the checkpoint an interrupted run left beside the output (its finished families are not followed again)
-        #[arg(long)]
-        resume: bool,
-    },
+    Branches(BranchesArgs),
     /// One periodic orbit refined by shooting from a guess (stable or not), printed with its Floquet multipliers; its one-period trace as CSV and, with --plot, the phase plane
-    Orbit {
-        config: PathBuf,
-        /// Pinion speed (rpm)
-        #[arg(long)]
-        speed: f64,
-        /// The guess at mesh phase 0: DTE (m, not its deviation) and its rate (m/s); default the window's last section point from static equilibrium
-        #[arg(long, value_parser = parse_pair, allow_hyphen_values = true)]
-        start: Option<(f64, f64)>,
-        /// The period in mesh cycles (default: the window's, or 1 with --start)
-        #[arg(long)]
-        period: Option<u32>,
-        #[arg(short, long, default_value = "orbit.csv")]
-        output: PathBuf,
-        #[command(flatten)]
-        backend: BackendArgs,
-        /// Draw the orbit in the phase plane, `<name>_phase.png`
-        #[arg(long)]
-        plot: bool,
-        /// Overwrite existing outputs
-        #[arg(long)]
-        force: bool,
-    },
+    Orbit(OrbitArgs),
     /// Time series of one operating point (per model of the config): every sample of N mesh cycles
-    Trace {
-        config: PathBuf,
-        /// Pinion speed (rpm)
-        #[arg(long)]
-        speed: f64,
-        /// Reach the point by a sweep's up or down branch instead of from static equilibrium
-        #[arg(long, value_enum)]
-        branch: Option<crate::trace::Branch>,
-        /// Mesh cycles to record after the discard
-        #[arg(long, default_value_t = 20)]
-        cycles: u32,
-        #[arg(short, long, default_value = "trace.csv")]
-        output: PathBuf,
-        /// Write PNG plots beside the CSV
-        #[arg(long)]
-        plot: bool,
-        /// Overwrite existing outputs
-        #[arg(long)]
-        force: bool,
-    },
+    Trace(TraceArgs),
     /// The basins of attraction of one operating point: an N x N grid of starts over [starts] dte_range x rate_range, sorted into attractors; CSV of every start and, with --plot, the basin image
-    Basins {
-        config: PathBuf,
-        /// Pinion speed (rpm)
-        #[arg(long)]
-        speed: f64,
-        /// Starts a side (N x N in one pass)
-        #[arg(long, default_value_t = 64)]
-        resolution: u32,
-        #[arg(short, long, default_value = "basins.csv")]
-        output: PathBuf,
-        #[command(flatten)]
-        backend: BackendArgs,
-        /// Write the basin image `<name>.png` beside the CSV
-        #[arg(long)]
-        plot: bool,
-        /// Overwrite existing outputs
-        #[arg(long)]
-        force: bool,
-    },
+    Basins(BasinsArgs),
     /// Instance-steps/s per backend and precision on this machine, the
     /// GPU/CPU ratio in the same run, and the work per step
-    Bench {
-        /// Models to measure (DNF, DWF, MNF, MWF; repeat the flag)
-        #[arg(long = "model", default_values_t = ["DNF".to_string(), "MWF".to_string()])]
-        models: Vec<String>,
-        /// Instances per measurement (repeat the flag)
-        #[arg(long = "instances", default_values_t = [16384usize, 131072])]
-        instances: Vec<usize>,
-        /// Samples per instance (half discarded), the same at every N
-        #[arg(long, default_value_t = 2000)]
-        samples: u32,
-        #[command(flatten)]
-        backend: BackendArgs,
-        /// GPU precision (f32, f64; repeat the flag); f64 where the adapter offers it
-        #[arg(long = "precision", default_values_t = ["f32".to_string(), "f64".to_string()])]
-        precisions: Vec<String>,
-        /// Timed runs per measurement (min and median reported)
-        #[arg(long, default_value_t = 3)]
-        repeat: usize,
-        /// Print the report as JSON on stdout (the fields the README lists), the table on stderr
-        #[arg(long)]
-        json: bool,
-        /// Stepping scheme of every measurement
-        #[arg(long, value_enum, default_value_t = SteppingArg::MeshLocked)]
-        stepping: SteppingArg,
-        /// Contact events (stepped, located; repeat the flag: each measured, located against stepped in the same run)
-        #[arg(long = "contact-events", value_enum, default_values_t = [EventsArg::Located])]
-        contact_events: Vec<EventsArg>,
-        /// The instances measured: spread (η 0.25, 1000–7000 rpm), impacting (the census's box of starts over the viscosity–speed map), contact (flanks never part)
-        #[arg(long, value_enum, default_value_t = crate::bench::Grid::Spread)]
-        grid: crate::bench::Grid,
-    },
+    Bench(BenchArgs),
     /// List the GPU adapters wgpu can see
     Devices,
+}
+
+/// `grid`'s arguments.
+#[derive(clap::Args)]
+pub struct GridArgs {
+    /// TOML config (see configs/ and the README's config reference)
+    pub config: PathBuf,
+    /// Output CSV; a manifest `<name>.manifest.json` is written beside it
+    #[arg(short, long, default_value = "results.csv")]
+    pub output: PathBuf,
+    #[command(flatten)]
+    pub backend: BackendArgs,
+    /// Overwrite an existing output
+    #[arg(long)]
+    pub force: bool,
+    /// Write PNG plots beside the CSV (a two-axis grid: the period map)
+    #[arg(long)]
+    pub plot: bool,
+    /// With [starts]: every instance, not one row per attractor
+    #[arg(long)]
+    pub all_starts: bool,
+    /// The rows' file format: CSV, or Apache Parquet (plain grids: not
+    /// with [starts], --plot or --poincare)
+    #[arg(long, value_enum, default_value_t = report::stream::Format::Csv)]
+    pub format: report::stream::Format,
+    #[command(flatten)]
+    pub job: JobArgs,
+}
+
+/// `merge`'s arguments.
+#[derive(clap::Args)]
+pub struct MergeArgs {
+    /// Shard CSVs, any order; their manifests must sit beside them
+    pub shards: Vec<PathBuf>,
+    #[arg(short, long)]
+    pub output: PathBuf,
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// `check`'s arguments.
+#[derive(clap::Args)]
+pub struct CheckArgs {
+    pub config: PathBuf,
+    /// How many grid instances to compare (spread evenly over the grid)
+    #[arg(long, default_value_t = 8)]
+    pub samples: usize,
+    /// Use the adapter whose name contains this text
+    #[arg(long)]
+    pub adapter: Option<String>,
+}
+
+/// `sweep`'s arguments.
+#[derive(clap::Args)]
+pub struct SweepArgs {
+    pub config: PathBuf,
+    /// Output CSV; `<name>_jumps.csv` and `<name>.manifest.json` are written beside it
+    #[arg(short, long, default_value = "sweep.csv")]
+    pub output: PathBuf,
+    #[command(flatten)]
+    pub backend: BackendArgs,
+    /// Overwrite existing outputs
+    #[arg(long)]
+    pub force: bool,
+    /// Write PNG plots beside the CSV
+    #[arg(long)]
+    pub plot: bool,
+    /// Also write SVG versions of the plots
+    #[arg(long)]
+    pub svg: bool,
+    #[command(flatten)]
+    pub job: JobArgs,
+}
+
+/// `branches`'s arguments.
+#[derive(clap::Args)]
+pub struct BranchesArgs {
+    pub config: PathBuf,
+    /// Output CSV, one row per continuation point; `<name>_events.csv`, `<name>_overlap.csv` and a manifest beside it
+    #[arg(short, long, default_value = "branches.csv")]
+    pub output: PathBuf,
+    #[command(flatten)]
+    pub backend: BackendArgs,
+    /// Draw ODTE against speed (`<name>_odte.png`), the multipliers (`<name>_multipliers.png`) and, over a swept axis, the bifurcation set (`<name>_set.png`)
+    #[arg(long)]
+    pub plot: bool,
+    /// Overwrite existing outputs
+    #[arg(long)]
+    pub force: bool,
+    /// A sweep's CSV of the same families: its rows on the ODTE plot, and how many of its periodic rows lie on a stable branch
+    #[arg(long)]
+    pub compare: Option<PathBuf>,
+    /// Follow only slice I of N (1-based) of the families, e.g. 3/8; join with `merge`
+    #[arg(long, value_parser = parse_shard)]
+    pub shard: Option<(usize, usize)>,
+    /// Go on from the checkpoint an interrupted run left beside the output (its finished families are not followed again)
+    #[arg(long)]
+    pub resume: bool,
+}
+
+/// `orbit`'s arguments.
+#[derive(clap::Args)]
+pub struct OrbitArgs {
+    pub config: PathBuf,
+    /// Pinion speed (rpm)
+    #[arg(long)]
+    pub speed: f64,
+    /// The guess at mesh phase 0: DTE (m, not its deviation) and its rate (m/s); default the window's last section point from static equilibrium
+    #[arg(long, value_parser = parse_pair, allow_hyphen_values = true)]
+    pub start: Option<(f64, f64)>,
+    /// The period in mesh cycles (default: the window's, or 1 with --start)
+    #[arg(long)]
+    pub period: Option<u32>,
+    #[arg(short, long, default_value = "orbit.csv")]
+    pub output: PathBuf,
+    #[command(flatten)]
+    pub backend: BackendArgs,
+    /// Draw the orbit in the phase plane, `<name>_phase.png`
+    #[arg(long)]
+    pub plot: bool,
+    /// Overwrite existing outputs
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// `trace`'s arguments.
+#[derive(clap::Args)]
+pub struct TraceArgs {
+    pub config: PathBuf,
+    /// Pinion speed (rpm)
+    #[arg(long)]
+    pub speed: f64,
+    /// Reach the point by a sweep's up or down branch instead of from static equilibrium
+    #[arg(long, value_enum)]
+    pub branch: Option<crate::trace::Branch>,
+    /// Mesh cycles to record after the discard
+    #[arg(long, default_value_t = 20)]
+    pub cycles: u32,
+    #[arg(short, long, default_value = "trace.csv")]
+    pub output: PathBuf,
+    /// Write PNG plots beside the CSV
+    #[arg(long)]
+    pub plot: bool,
+    /// Overwrite existing outputs
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// `basins`'s arguments.
+#[derive(clap::Args)]
+pub struct BasinsArgs {
+    pub config: PathBuf,
+    /// Pinion speed (rpm)
+    #[arg(long)]
+    pub speed: f64,
+    /// Starts a side (N x N in one pass)
+    #[arg(long, default_value_t = 64)]
+    pub resolution: u32,
+    #[arg(short, long, default_value = "basins.csv")]
+    pub output: PathBuf,
+    #[command(flatten)]
+    pub backend: BackendArgs,
+    /// Write the basin image `<name>.png` beside the CSV
+    #[arg(long)]
+    pub plot: bool,
+    /// Overwrite existing outputs
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// `bench`'s arguments.
+#[derive(clap::Args)]
+pub struct BenchArgs {
+    /// Models to measure (DNF, DWF, MNF, MWF; repeat the flag)
+    #[arg(long = "model", default_values_t = ["DNF".to_string(), "MWF".to_string()])]
+    pub models: Vec<String>,
+    /// Instances per measurement (repeat the flag)
+    #[arg(long = "instances", default_values_t = [16384usize, 131072])]
+    pub instances: Vec<usize>,
+    /// Samples per instance (half discarded), the same at every N
+    #[arg(long, default_value_t = 2000)]
+    pub samples: u32,
+    #[command(flatten)]
+    pub backend: BackendArgs,
+    /// GPU precision (f32, f64; repeat the flag); f64 where the adapter offers it
+    #[arg(long = "precision", default_values_t = ["f32".to_string(), "f64".to_string()])]
+    pub precisions: Vec<String>,
+    /// Timed runs per measurement (min and median reported)
+    #[arg(long, default_value_t = 3)]
+    pub repeat: usize,
+    /// Print the report as JSON on stdout (the fields the README lists), the table on stderr
+    #[arg(long)]
+    pub json: bool,
+    /// Stepping scheme of every measurement
+    #[arg(long, value_enum, default_value_t = SteppingArg::MeshLocked)]
+    pub stepping: SteppingArg,
+    /// Contact events (stepped, located; repeat the flag: each measured, located against stepped in the same run)
+    #[arg(long = "contact-events", value_enum, default_values_t = [EventsArg::Located])]
+    pub contact_events: Vec<EventsArg>,
+    /// The instances measured: spread (η 0.25, 1000–7000 rpm), impacting (the census's box of starts over the viscosity–speed map), contact (flanks never part)
+    #[arg(long, value_enum, default_value_t = crate::bench::Grid::Spread)]
+    pub grid: crate::bench::Grid,
 }
 
 /// `bench --stepping`.
@@ -664,11 +700,40 @@ pub fn run(cli: Cli) -> i32 {
     // a job started with `&` by a script has SIGINT ignored, and would
     // otherwise run to its end through Ctrl-C. merge and devices keep the
     // default (a signal ends them at once: they have nothing to keep).
-    if !matches!(cli.command, Command::Merge { .. } | Command::Devices) {
+    if !matches!(cli.command, Command::Merge(_) | Command::Devices) {
         stop_flag();
     }
-    let r = match &cli.command {
-        Command::Grid {
+    let r = cli.command.run();
+    match r {
+        Ok(()) => 0,
+        Err(f) => {
+            eprintln!("{}", f.line());
+            f.exit_code()
+        }
+    }
+}
+
+impl Command {
+    /// The command, run: each its own arguments' `run`.
+    fn run(&self) -> Result<(), Failure> {
+        match self {
+            Command::Grid(a) => a.run(),
+            Command::Merge(a) => a.run(),
+            Command::Check(a) => a.run(),
+            Command::Sweep(a) => a.run(),
+            Command::Branches(a) => a.run(),
+            Command::Orbit(a) => a.run(),
+            Command::Trace(a) => a.run(),
+            Command::Basins(a) => a.run(),
+            Command::Bench(a) => a.run(),
+            Command::Devices => devices(),
+        }
+    }
+}
+
+impl GridArgs {
+    fn run(&self) -> Result<(), Failure> {
+        let GridArgs {
             config,
             output,
             backend,
@@ -677,7 +742,8 @@ pub fn run(cli: Cli) -> i32 {
             all_starts,
             format,
             job,
-        } => grid(
+        } = self;
+        grid(
             config,
             output,
             backend,
@@ -686,18 +752,35 @@ pub fn run(cli: Cli) -> i32 {
             *all_starts,
             *format,
             job,
-        ),
-        Command::Merge {
+        )
+    }
+}
+
+impl MergeArgs {
+    fn run(&self) -> Result<(), Failure> {
+        let MergeArgs {
             shards,
             output,
             force,
-        } => crate::report::merge::run(shards, output, *force),
-        Command::Check {
+        } = self;
+        crate::report::merge::run(shards, output, *force)
+    }
+}
+
+impl CheckArgs {
+    fn run(&self) -> Result<(), Failure> {
+        let CheckArgs {
             config,
             samples,
             adapter,
-        } => crate::check::run(config, *samples, adapter.as_deref(), &Knobs::from_env()),
-        Command::Sweep {
+        } = self;
+        crate::check::run(config, *samples, adapter.as_deref(), &Knobs::from_env())
+    }
+}
+
+impl SweepArgs {
+    fn run(&self) -> Result<(), Failure> {
+        let SweepArgs {
             config,
             output,
             backend,
@@ -705,8 +788,14 @@ pub fn run(cli: Cli) -> i32 {
             plot,
             svg,
             job,
-        } => sweep(config, output, backend, *force, *plot, *svg, job),
-        Command::Branches {
+        } = self;
+        sweep(config, output, backend, *force, *plot, *svg, job)
+    }
+}
+
+impl BranchesArgs {
+    fn run(&self) -> Result<(), Failure> {
+        let BranchesArgs {
             config,
             output,
             backend,
@@ -715,7 +804,8 @@ pub fn run(cli: Cli) -> i32 {
             compare,
             shard,
             resume,
-        } => crate::branches_command::run(&crate::branches_command::Request {
+        } = self;
+        crate::branches_command::run(&crate::branches_command::Request {
             config,
             output,
             backend: backend.backend,
@@ -726,8 +816,13 @@ pub fn run(cli: Cli) -> i32 {
             compare: compare.as_deref(),
             shard: *shard,
             resume: *resume,
-        }),
-        Command::Orbit {
+        })
+    }
+}
+
+impl OrbitArgs {
+    fn run(&self) -> Result<(), Failure> {
+        let OrbitArgs {
             config,
             speed,
             start,
@@ -736,7 +831,8 @@ pub fn run(cli: Cli) -> i32 {
             backend,
             plot,
             force,
-        } => crate::orbit_command::run(&crate::orbit_command::Request {
+        } = self;
+        crate::orbit_command::run(&crate::orbit_command::Request {
             config,
             speed: *speed,
             start: *start,
@@ -747,8 +843,13 @@ pub fn run(cli: Cli) -> i32 {
             knobs: &backend.knobs,
             plot: *plot,
             force: *force,
-        }),
-        Command::Trace {
+        })
+    }
+}
+
+impl TraceArgs {
+    fn run(&self) -> Result<(), Failure> {
+        let TraceArgs {
             config,
             speed,
             branch,
@@ -756,8 +857,14 @@ pub fn run(cli: Cli) -> i32 {
             output,
             plot,
             force,
-        } => crate::trace::run(config, *speed, *branch, *cycles, output, *plot, *force),
-        Command::Basins {
+        } = self;
+        crate::trace::run(config, *speed, *branch, *cycles, output, *plot, *force)
+    }
+}
+
+impl BasinsArgs {
+    fn run(&self) -> Result<(), Failure> {
+        let BasinsArgs {
             config,
             speed,
             resolution,
@@ -765,7 +872,8 @@ pub fn run(cli: Cli) -> i32 {
             backend,
             plot,
             force,
-        } => crate::basins::run(
+        } = self;
+        crate::basins::run(
             config,
             *speed,
             *resolution,
@@ -775,8 +883,13 @@ pub fn run(cli: Cli) -> i32 {
             &backend.knobs,
             *plot,
             *force,
-        ),
-        Command::Bench {
+        )
+    }
+}
+
+impl BenchArgs {
+    fn run(&self) -> Result<(), Failure> {
+        let BenchArgs {
             models,
             instances,
             samples,
@@ -787,7 +900,8 @@ pub fn run(cli: Cli) -> i32 {
             stepping,
             contact_events,
             grid,
-        } => bench(
+        } = self;
+        bench(
             models,
             instances,
             *samples,
@@ -798,14 +912,6 @@ pub fn run(cli: Cli) -> i32 {
             (*stepping).into(),
             &contact_events.iter().map(|&e| e.into()).collect::<Vec<_>>(),
             *grid,
-        ),
-        Command::Devices => devices(),
-    };
-    match r {
-        Ok(()) => 0,
-        Err(f) => {
-            eprintln!("{}", f.line());
-            f.exit_code()
-        }
+        )
     }
 }
