@@ -42,6 +42,12 @@ pub fn atan_pos<R: Real>(x: R) -> R {
     }
 }
 
+/// k[0] z^8 + k[1] z^7 + ... + k[8] by Horner's rule (the kernel's
+/// `horner8`, unrolled there for lavapipe's loop cap).
+fn horner8<R: Real>(z: R, k: [f64; 9]) -> R {
+    k[1..].iter().fold(R::c(k[0]), |s, &a| s * z + R::c(a))
+}
+
 /// (sin, cos) of 2 pi psi for psi in [0, 1].
 ///
 /// The quadrant comes from psi itself (exact: psi - q/4 has no rounding), so
@@ -51,26 +57,37 @@ pub fn sincos_2pi<R: Real>(psi: R) -> (R, R) {
     let q = (R::c(4.0) * psi + R::c(0.5)).floor();
     let th = R::c(2.0 * std::f64::consts::PI) * (psi - q * R::c(0.25));
     let z = th * th;
-    let mut s = R::c(1.0 / 355687428096000.0); // 1/17!
-    s = s * z - R::c(1.0 / 1307674368000.0); // 1/15!
-    s = s * z + R::c(1.0 / 6227020800.0);
-    s = s * z - R::c(1.0 / 39916800.0);
-    s = s * z + R::c(1.0 / 362880.0);
-    s = s * z - R::c(1.0 / 5040.0);
-    s = s * z + R::c(1.0 / 120.0);
-    s = s * z - R::c(1.0 / 6.0);
-    s = s * z + R::one();
-    s = s * th;
-    let mut c = R::c(1.0 / 6402373705728000.0); // 1/18!
-    c = c * z - R::c(1.0 / 20922789888000.0); // 1/16!
-    c = c * z + R::c(1.0 / 87178291200.0);
-    c = c * z - R::c(1.0 / 479001600.0);
-    c = c * z + R::c(1.0 / 3628800.0);
-    c = c * z - R::c(1.0 / 40320.0);
-    c = c * z + R::c(1.0 / 720.0);
-    c = c * z - R::c(1.0 / 24.0);
-    c = c * z + R::c(0.5);
-    c = R::one() - c * z;
+    // 1/17!, 1/15!, ... and 1/18!, 1/16!, ...: the Taylor terms, highest first
+    let s = th
+        * horner8(
+            z,
+            [
+                1.0 / 355687428096000.0,
+                -1.0 / 1307674368000.0,
+                1.0 / 6227020800.0,
+                -1.0 / 39916800.0,
+                1.0 / 362880.0,
+                -1.0 / 5040.0,
+                1.0 / 120.0,
+                -1.0 / 6.0,
+                1.0,
+            ],
+        );
+    let c = R::one()
+        - horner8(
+            z,
+            [
+                1.0 / 6402373705728000.0,
+                -1.0 / 20922789888000.0,
+                1.0 / 87178291200.0,
+                -1.0 / 479001600.0,
+                1.0 / 3628800.0,
+                -1.0 / 40320.0,
+                1.0 / 720.0,
+                -1.0 / 24.0,
+                0.5,
+            ],
+        ) * z;
     let qi = q.to_u32().unwrap_or(0);
     let (s, c) = if qi & 1 == 1 { (c, -s) } else { (s, c) };
     if qi & 2 == 2 { (-s, -c) } else { (s, c) }
