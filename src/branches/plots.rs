@@ -122,12 +122,15 @@ pub fn odte(
             ("sans-serif", 24),
         )
         .margin(14)
+        // room for the last speed tick, which sits on the right edge
+        .margin_right(40)
         .x_label_area_size(48)
         .y_label_area_size(80)
         .build_cartesian_2d(x0..x1, (y0 * 0.9).max(0.0)..(y1 * 1.05))
         .map_err(e)?;
     chart
         .configure_mesh()
+        .x_label_formatter(&|x| format!("{x:.0}"))
         .x_desc("pinion speed (rpm)")
         .y_desc("ODTE (µm)")
         .label_style(("sans-serif", 16))
@@ -233,12 +236,15 @@ pub fn multipliers(png: &Path, out: &Outcome, families: &[Family]) -> Result<()>
             ("sans-serif", 24),
         )
         .margin(14)
+        // room for the last speed tick, which sits on the right edge
+        .margin_right(40)
         .x_label_area_size(48)
         .y_label_area_size(70)
         .build_cartesian_2d(x0..x1, 0.0..y1)
         .map_err(e)?;
     chart
         .configure_mesh()
+        .x_label_formatter(&|x| format!("{x:.0}"))
         .x_desc("pinion speed (rpm)")
         .y_desc("|μ1|")
         .label_style(("sans-serif", 16))
@@ -322,12 +328,15 @@ pub fn set(
             ("sans-serif", 24),
         )
         .margin(14)
+        // room for the last speed tick, which sits on the right edge
+        .margin_right(40)
         .x_label_area_size(48)
         .y_label_area_size(90)
         .build_cartesian_2d(x0..x1, (y0 - pad)..(y1 + pad))
         .map_err(e)?;
     chart
         .configure_mesh()
+        .x_label_formatter(&|x| format!("{x:.0}"))
         .x_desc("pinion speed (rpm)")
         .y_desc({
             let unit = crate::config::param_spec(name)
