@@ -34,6 +34,10 @@ fn legend_and_present<'a, 'b: 'a>(
     Ok(())
 }
 
+/// Families named in a legend at most: past this a legend would cover the
+/// branches (a set of a hundred viscosities), and the colours repeat anyway.
+const MAX_LEGEND: usize = 12;
+
 const PALETTE: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
@@ -152,7 +156,7 @@ pub fn odte(
                         .draw_series(DashedLineSeries::new(v, 8, 6, style))
                         .map_err(e)?
                 };
-                if !labelled {
+                if !labelled && families.len() <= MAX_LEGEND {
                     s.label(family_label(f)).legend(move |(x, yy)| {
                         PathElement::new([(x, yy), (x + 20, yy)], col.stroke_width(3))
                     });
@@ -198,6 +202,10 @@ pub fn odte(
                 )
                 .map_err(e)?;
         }
+    }
+    if families.len() > MAX_LEGEND {
+        root.present().map_err(e)?;
+        return Ok(());
     }
     legend_and_present(&mut chart, &root, 15)
 }
@@ -259,22 +267,33 @@ pub fn multipliers(png: &Path, out: &Outcome, families: &[Family]) -> Result<()>
             BLACK.stroke_width(1),
         ))
         .map_err(e)?;
-    for b in &out.branches {
-        let col = PALETTE[b.family % PALETTE.len()];
-        for (stable, v) in runs(b, &|p| m(p).min(y1)) {
-            let style = col.stroke_width(2);
-            if stable {
-                chart.draw_series(LineSeries::new(v, style)).map_err(e)?;
-            } else {
-                chart
-                    .draw_series(DashedLineSeries::new(v, 8, 6, style))
-                    .map_err(e)?;
+    for (fi, f) in families.iter().enumerate() {
+        let col = PALETTE[fi % PALETTE.len()];
+        let mut labelled = false;
+        for b in out.branches.iter().filter(|b| b.family == fi) {
+            for (stable, v) in runs(b, &|p| m(p).min(y1)) {
+                let style = col.stroke_width(2);
+                let s = if stable {
+                    chart.draw_series(LineSeries::new(v, style)).map_err(e)?
+                } else {
+                    chart
+                        .draw_series(DashedLineSeries::new(v, 8, 6, style))
+                        .map_err(e)?
+                };
+                if !labelled && families.len() <= MAX_LEGEND {
+                    s.label(family_label(f)).legend(move |(x, yy)| {
+                        PathElement::new([(x, yy), (x + 20, yy)], col.stroke_width(3))
+                    });
+                    labelled = true;
+                }
             }
         }
     }
-    let _ = families;
-    root.present().map_err(e)?;
-    Ok(())
+    if families.len() > MAX_LEGEND {
+        root.present().map_err(e)?;
+        return Ok(());
+    }
+    legend_and_present(&mut chart, &root, 15)
 }
 
 /// The bifurcation set over the families' values of `axis` (its name and
