@@ -145,24 +145,9 @@ pub fn odte(
     let mut drawn: Vec<(i32, i32)> = vec![];
     for (fi, f) in families.iter().enumerate() {
         let col = PALETTE[fi % PALETTE.len()];
-        let mut labelled = false;
+        let mut label = (families.len() <= MAX_LEGEND).then(|| family_label(f));
         for b in out.branches.iter().filter(|b| b.family == fi) {
-            for (stable, v) in runs(b, &y) {
-                let style = col.stroke_width(if stable { 3 } else { 2 });
-                let s = if stable {
-                    chart.draw_series(LineSeries::new(v, style)).map_err(e)?
-                } else {
-                    chart
-                        .draw_series(DashedLineSeries::new(v, 8, 6, style))
-                        .map_err(e)?
-                };
-                if !labelled && families.len() <= MAX_LEGEND {
-                    s.label(family_label(f)).legend(move |(x, yy)| {
-                        PathElement::new([(x, yy), (x + 20, yy)], col.stroke_width(3))
-                    });
-                    labelled = true;
-                }
-            }
+            branch_lines(&mut chart, b, &y, col, 3, &mut label)?;
             for ev in b.events.iter().filter(|ev| ev.kind != Kind::End) {
                 let c = kind_colour(ev.kind);
                 let at = (ev.at.rpm, y(&ev.at));
@@ -208,6 +193,35 @@ pub fn odte(
         return Ok(());
     }
     legend_and_present(&mut chart, &root, 15)
+}
+
+/// A branch's runs in its family's colour, solid where stable (`width`)
+/// and dashed where not; the first run drawn takes `label` (the family's
+/// legend entry), if it is still there.
+fn branch_lines<'a, 'b: 'a>(
+    chart: &mut Chart<'a, 'b>,
+    b: &BranchOut,
+    y: &dyn Fn(&super::continuation::Point) -> f64,
+    col: RGBColor,
+    width: u32,
+    label: &mut Option<String>,
+) -> Result<()> {
+    for (stable, v) in runs(b, y) {
+        let style = col.stroke_width(if stable { width } else { 2 });
+        let s = if stable {
+            chart.draw_series(LineSeries::new(v, style)).map_err(e)?
+        } else {
+            chart
+                .draw_series(DashedLineSeries::new(v, 8, 6, style))
+                .map_err(e)?
+        };
+        if let Some(l) = label.take() {
+            s.label(l).legend(move |(x, yy)| {
+                PathElement::new([(x, yy), (x + 20, yy)], col.stroke_width(3))
+            });
+        }
+    }
+    Ok(())
 }
 
 fn short(k: Kind) -> &'static str {
@@ -269,24 +283,9 @@ pub fn multipliers(png: &Path, out: &Outcome, families: &[Family]) -> Result<()>
         .map_err(e)?;
     for (fi, f) in families.iter().enumerate() {
         let col = PALETTE[fi % PALETTE.len()];
-        let mut labelled = false;
+        let mut label = (families.len() <= MAX_LEGEND).then(|| family_label(f));
         for b in out.branches.iter().filter(|b| b.family == fi) {
-            for (stable, v) in runs(b, &|p| m(p).min(y1)) {
-                let style = col.stroke_width(2);
-                let s = if stable {
-                    chart.draw_series(LineSeries::new(v, style)).map_err(e)?
-                } else {
-                    chart
-                        .draw_series(DashedLineSeries::new(v, 8, 6, style))
-                        .map_err(e)?
-                };
-                if !labelled && families.len() <= MAX_LEGEND {
-                    s.label(family_label(f)).legend(move |(x, yy)| {
-                        PathElement::new([(x, yy), (x + 20, yy)], col.stroke_width(3))
-                    });
-                    labelled = true;
-                }
-            }
+            branch_lines(&mut chart, b, &|p| m(p).min(y1), col, 2, &mut label)?;
         }
     }
     if families.len() > MAX_LEGEND {
