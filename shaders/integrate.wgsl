@@ -189,9 +189,9 @@ fn lane_sample(p: Params, t: ptr<function, Track>, clock: Clock, acc: ptr<functi
 }
 
 // The lane loop (twin of solver/lane.rs `run_lane_stoppable`), one for both
-// steppings: `mesh` picks the scheme's segment start and leg step
-// (stepping/sample_locked.wgsl, stepping/mesh_locked.wgsl), a literal at
-// each entry point. The samples of a dispatch run in segments that end
+// steppings: the module's stepping gives its segment start and leg step
+// (`segment_start`, `leg_step`: stepping/sample_locked.wgsl `sl_`,
+// stepping/mesh_locked.wgsl `ml_`). The samples of a dispatch run in segments that end
 // where the phase changes (end of discard, end of an operating point), so
 // the hot loop has no exits and no stores: lavapipe runs a loop with a
 // conditional break and store about 3x slower. One iteration of the hot
@@ -201,13 +201,13 @@ fn lane_sample(p: Params, t: ptr<function, Track>, clock: Clock, acc: ptr<functi
 // crossing two legs), and a loop over samples with a loop of legs inside
 // would make every lane of a SIMD group wait for the one with most legs.
 // The same legs in the same order as the CPU twin.
-fn lane_run(inst: u32, st: ptr<function, State>, p: Params, mesh: bool) {
+fn lane_run(inst: u32, st: ptr<function, State>, p: Params) {
     var sp = speeds[p.speed_first + (*st).speed_k];
     let total = run.n_discard + run.n_average;
     var base = Traj((*st).e, (*st).v, (*st).a, (*st).tau, (*st).tgt_tau, (*st).region, (*st).q, (*st).tgt, (*st).next, (*st).n);
     var sh = Traj((*st).sh_e, (*st).sh_v, (*st).sh_a, (*st).sh_tau, (*st).sh_tgt_tau, (*st).sh_region, (*st).sh_q, (*st).sh_tgt, (*st).sh_next, (*st).sh_n);
     // sample-locked, the integration's clock is the sample clock
-    var clock = Clock(select((*st).psi, (*st).s_psi, mesh), (*st).psi_frac, select((*st).cycles, (*st).s_cycles, mesh));
+    var clock = Clock(select((*st).psi, (*st).s_psi, MESH_LOCKED), (*st).psi_frac, select((*st).cycles, (*st).s_cycles, MESH_LOCKED));
     // the next sample's clock (mesh-locked), the substep (sample-locked)
     var next = clock;
     var sub: Substep;
@@ -227,11 +227,7 @@ fn lane_run(inst: u32, st: ptr<function, State>, p: Params, mesh: bool) {
         let in_discard = (*st).sample < run.n_discard;
         let seg = min(left, select(total, run.n_discard, in_discard) - (*st).sample);
         let row = p.out_first + (*st).speed_k;
-        if mesh {
-            ml_segment_start(p, sp, &t, &base, &sh, &clock, &next, &sum, in_discard);
-        } else {
-            sl_segment_start(p, sp, &t, &base, &sh, &clock, &sub, &sum, in_discard);
-        }
+        segment_start(p, sp, &t, &base, &sh, &clock, &next, &sub, &sum, in_discard);
         // k counts the samples actually done: should a driver cut a loop
         // short, the point stays unfinished and the host reports it
         var k = 0u;
@@ -240,13 +236,7 @@ fn lane_run(inst: u32, st: ptr<function, State>, p: Params, mesh: bool) {
                 break;
             }
             let i = (*st).sample + k + 1u;
-            var took = false;
-            if mesh {
-                took = ml_leg_step(p, &sp, &t, &base, &sh, &clock, &next, &acc, &sec, &sum, &capped, i, total, row, inv_wn);
-            } else {
-                took = sl_leg_step(p, sp, &t, &base, &sh, &clock, &sub, &acc, &sec, &sum, &capped, i, total, row, inv_wn);
-            }
-            if took {
+            if leg_step(p, &sp, &t, &base, &sh, &clock, &next, &sub, &acc, &sec, &sum, &capped, i, total, row, inv_wn) {
                 lane_sample(p, &t, clock, &acc, &ord, &pl, i, !in_discard);
                 k = k + 1u;
             }
@@ -264,7 +254,7 @@ fn lane_run(inst: u32, st: ptr<function, State>, p: Params, mesh: bool) {
             break;
         }
         if (*st).sample == total {
-            let at = select(vec4<real>(base.e, base.v, sh.e, sh.v), t.mk, mesh);
+            let at = select(vec4<real>(base.e, base.v, sh.e, sh.v), t.mk, MESH_LOCKED);
             finish_point(p, row, acc, ord, pl, sec, sum, at.z, at.w, at.x, at.y);
             t.sh_on = false;
             // the next speed starts at this sample
@@ -287,8 +277,8 @@ fn lane_run(inst: u32, st: ptr<function, State>, p: Params, mesh: bool) {
         }
     }
     store_trajectories(st, base, sh);
-    (*st).psi = select(clock.psi, t.u, mesh);
-    (*st).cycles = select(clock.cycles, t.cyc, mesh);
+    (*st).psi = select(clock.psi, t.u, MESH_LOCKED);
+    (*st).cycles = select(clock.cycles, t.cyc, MESH_LOCKED);
     (*st).s_psi = clock.psi;
     (*st).psi_frac = clock.frac;
     (*st).s_cycles = clock.cycles;
@@ -349,10 +339,11 @@ fn store_trajectories(st: ptr<function, State>, base: Traj, sh: Traj) {
     (*st).sh_n = sh.n;
 }
 
-// One entry point per stepping (src/stepping), so that a pipeline compiles
-// only its own scheme: software drivers inline every call of an entry point
-// before they fold the constants (here `mesh`) that make the other one dead.
-fn lane_entry(gid: vec3<u32>, nwg: vec3<u32>, mesh: bool) {
+// The entry point. The stepping is the module's (MESH_LOCKED and the
+// scheme that `segment_start` and `leg_step` forward to: src/gpu/shader.rs
+// `stepping_glue`), so a pipeline compiles only its own scheme.
+@compute @workgroup_size(WORKGROUP)
+fn integrate(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = instance_index(gid, nwg);
     if i >= run.n_instances || states[i].lane != LANE_RUNNING {
         return;
@@ -362,18 +353,8 @@ fn lane_entry(gid: vec3<u32>, nwg: vec3<u32>, mesh: bool) {
         p.flags = FLAGS;
     }
     var st = states[i];
-    lane_run(i, &st, p, mesh);
+    lane_run(i, &st, p);
     states[i] = st;
-}
-
-@compute @workgroup_size(WORKGROUP)
-fn integrate_sample_locked(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    lane_entry(gid, nwg, false);
-}
-
-@compute @workgroup_size(WORKGROUP)
-fn integrate_mesh_locked(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    lane_entry(gid, nwg, true);
 }
 
 // ---- term-by-term probe: forces at given states -----------------------------

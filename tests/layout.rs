@@ -1,7 +1,7 @@
 //! The host's `#[repr(C)]` buffer elements and the kernel's WGSL structs must
 //! agree byte for byte, in both precisions: a field out of place makes the GPU
 //! read garbage without any error. naga parses the very source the runner
-//! compiles (`shader::source::<R>()`) and lays its structs out by the WGSL
+//! compiles (`shader::source::<R>(stepping)`) and lays its structs out by the WGSL
 //! rules; each struct is compared with the Rust side by field name, offset,
 //! size and alignment, and so is the stride of every runtime-sized array the
 //! kernel binds. The module is validated too, so a shader that no longer
@@ -13,6 +13,7 @@ use gearlube_gpu::model::physics::Forces;
 use gearlube_gpu::model::{Params, Real, Speed};
 use gearlube_gpu::observe::moments::{Acc, Metrics};
 use gearlube_gpu::observe::orders::OrderAcc;
+use gearlube_gpu::stepping::Stepping;
 use naga::{Module, Type, TypeInner};
 use std::mem::{align_of, offset_of, size_of};
 
@@ -234,7 +235,7 @@ fn parse_src<R: Real>(src: &str) -> Module {
 }
 
 fn parse<R: Real>() -> Module {
-    parse_src::<R>(&shader::source::<R>())
+    parse_src::<R>(&shader::source::<R>(Stepping::MeshLocked))
 }
 
 fn find_struct<'a>(module: &'a Module, name: &str) -> (naga::Handle<Type>, &'a Type) {
@@ -364,21 +365,26 @@ fn check_layouts<R: Real>() {
     );
 }
 
+/// Both modules, one per stepping (`shader::stepping_glue`).
 fn validate<R: Real>() {
-    let module = parse::<R>();
     let caps = if R::WGSL == "f64" {
         naga::valid::Capabilities::FLOAT64
     } else {
         naga::valid::Capabilities::empty()
     };
-    if let Err(e) =
-        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), caps).validate(&module)
-    {
-        panic!(
-            "the {} kernel fails naga validation:\n{}",
-            R::WGSL,
-            e.emit_to_string(&shader::source::<R>())
-        );
+    for stepping in [Stepping::SampleLocked, Stepping::MeshLocked] {
+        let src = shader::source::<R>(stepping);
+        let module = parse_src::<R>(&src);
+        if let Err(e) =
+            naga::valid::Validator::new(naga::valid::ValidationFlags::all(), caps).validate(&module)
+        {
+            panic!(
+                "the {} {} kernel fails naga validation:\n{}",
+                R::WGSL,
+                stepping.name(),
+                e.emit_to_string(&src)
+            );
+        }
     }
 }
 
@@ -426,7 +432,7 @@ fn f64_kernel_needs_float64() {
 #[test]
 fn layout_check_catches_mismatches() {
     fn mutated<R: Real>(from: &str, to: &str) -> Vec<String> {
-        let src = shader::source::<R>();
+        let src = shader::source::<R>(Stepping::MeshLocked);
         assert!(
             src.contains(from),
             "mutation target {from:?} is no longer in the kernel source; update this test"

@@ -194,7 +194,9 @@ impl Counter {
 /// Hermite (a step without a crossing is one leg; one with a crossing
 /// three).
 pub fn rk4_step<R: crate::model::Real>(located: bool) -> Result<Flops> {
-    let mut c = Counter::new(&super::shader::source::<R>())?;
+    let mut c = Counter::new(&super::shader::source::<R>(
+        crate::stepping::Stepping::MeshLocked,
+    ))?;
     let search = if located {
         c.function("crossing")?
     } else {
@@ -215,7 +217,10 @@ mod tests {
     /// widths or calls shows.
     #[test]
     fn counts_by_hand_agree() {
-        let mut c = Counter::new(&crate::gpu::shader::source::<f32>()).unwrap();
+        let mut c = Counter::new(&crate::gpu::shader::source::<f32>(
+            crate::stepping::Stepping::MeshLocked,
+        ))
+        .unwrap();
         // rk4_leg, its own work: half = 0.5h, sixth = h/6 (2); the three
         // stage arguments e0 + half k.x, v0 + half k.y (2 x 2 each: 12);
         // e0 + sixth (k1 + 2 k2 + 2 k3 + k4), and for v (7 each: 14) = 28

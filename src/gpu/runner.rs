@@ -34,7 +34,9 @@ pub struct Variant {
 /// Compiled pipelines for one precision: `integrate` once per variant,
 /// the probes general.
 pub struct Kernel<R> {
-    module: wgpu::ShaderModule,
+    /// sample-locked, mesh-locked (`shader::stepping_glue`); the probes
+    /// from the second
+    modules: [wgpu::ShaderModule; 2],
     layout: wgpu::BindGroupLayout,
     pipeline_layout: wgpu::PipelineLayout,
     integrate: Mutex<HashMap<Variant, wgpu::ComputePipeline>>,
@@ -88,12 +90,14 @@ fn order_constants(orders: &[u32]) -> Vec<(String, f64)> {
 impl<R: Real> Kernel<R> {
     pub fn new(gpu: &Gpu) -> Result<Self> {
         let scope = gpu.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let module = gpu
-            .device
-            .create_shader_module(wgpu::ShaderModuleDescriptor {
-                label: Some("gearlube kernel"),
-                source: wgpu::ShaderSource::Wgsl(source::<R>().into()),
-            });
+        let module = |stepping: Stepping| {
+            gpu.device
+                .create_shader_module(wgpu::ShaderModuleDescriptor {
+                    label: Some(stepping.name()),
+                    source: wgpu::ShaderSource::Wgsl(source::<R>(stepping).into()),
+                })
+        };
+        let modules = [module(Stepping::SampleLocked), module(Stepping::MeshLocked)];
         let entries: Vec<wgpu::BindGroupLayoutEntry> = INTEGRATE_BINDINGS
             .iter()
             .map(|&(b, ro)| {
@@ -128,7 +132,7 @@ impl<R: Real> Kernel<R> {
             });
         let probe = pipeline(
             gpu,
-            &module,
+            &modules[1],
             None,
             "probe",
             &[("WORKGROUP", gpu.workgroup as f64)],
@@ -141,7 +145,7 @@ impl<R: Real> Kernel<R> {
             );
         }
         Ok(Kernel {
-            module,
+            modules,
             layout,
             pipeline_layout,
             integrate: Mutex::default(),
@@ -173,11 +177,11 @@ impl<R: Real> Kernel<R> {
         constants.extend(order_constants(&v.orders));
         let c: Vec<(&str, f64)> = constants.iter().map(|(k, x)| (k.as_str(), *x)).collect();
         let scope = gpu.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let entry = match v.stepping {
-            Stepping::SampleLocked => "integrate_sample_locked",
-            Stepping::MeshLocked => "integrate_mesh_locked",
+        let module = match v.stepping {
+            Stepping::SampleLocked => &self.modules[0],
+            Stepping::MeshLocked => &self.modules[1],
         };
-        let p = pipeline(gpu, &self.module, Some(&self.pipeline_layout), entry, &c);
+        let p = pipeline(gpu, module, Some(&self.pipeline_layout), "integrate", &c);
         if let Some(e) = pollster::block_on(scope.pop()) {
             bail!(
                 "the {} kernel failed to compile on {} ({v:?}): {e}",
@@ -569,7 +573,7 @@ pub fn crossing_probe<R: Real>(
 ) -> Result<Vec<[R; 2]>> {
     let pl = pipeline(
         gpu,
-        &kernel.module,
+        &kernel.modules[1],
         None,
         "crossing_probe",
         &[("WORKGROUP", gpu.workgroup as f64)],
@@ -616,7 +620,7 @@ pub fn orders_probe<R: Real>(
             .or_insert_with(|| {
                 let c = order_constants(orders);
                 let c: Vec<(&str, f64)> = c.iter().map(|(k, x)| (k.as_str(), *x)).collect();
-                pipeline(gpu, &kernel.module, None, "orders_probe", &c)
+                pipeline(gpu, &kernel.modules[1], None, "orders_probe", &c)
             })
             .clone()
     };
