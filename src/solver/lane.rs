@@ -13,7 +13,7 @@ use crate::observe::orders::{OrderAcc, orders_add, orders_finish, orders_reset};
 use crate::observe::plugins::{self, Seen};
 use crate::observe::poincare::{chronological, poincare_add};
 use crate::observe::{Diagnostics, lyapunov};
-use crate::stepping::{Clock, Stepper};
+use crate::stepping::{Clock, Sampling, Stepper};
 
 /// State of an instance at a sample: deviation from static equilibrium,
 /// its rate, and the sample clock (`stepping::Clock`: phase, the fraction
@@ -181,7 +181,14 @@ pub fn run_lane_stoppable<R: Real, S: Stepper<R> + ?Sized>(
                     poincare_add(&mut ring, &mut count, se, sv);
                 }
             };
-            let so = stepper.sample(p, sp, &mut clock, &mut e, &mut v, i == total, &mut section);
+            let at = Sampling {
+                clock: &mut clock,
+                e: &mut e,
+                v: &mut v,
+                last: i == total,
+                section: &mut section,
+            };
+            let so = stepper.sample(p, sp, at);
             if !is_sane(p, e, v) {
                 out[k].m.status = STATUS_DIVERGED;
                 out[k].m.diverged_sample = i;

@@ -27,7 +27,7 @@ use crate::model::physics::{
 use crate::model::{Params, Speed};
 use crate::observe::lyapunov::{Shadow, shadow_finish, shadow_renormalize, shadow_start};
 use crate::stepping::events::graze;
-use crate::stepping::{Clock, StepOut, Stepper, cuts};
+use crate::stepping::{Clock, Sampling, StepOut, Stepper, cuts};
 
 pub const DEFAULT_RTOL: f64 = 1e-9;
 
@@ -242,24 +242,36 @@ impl Stepper<f64> for Rk45 {
         self.shadow.take().map(|b| shadow_finish(&b.0, e, v))
     }
 
-    fn sample(
-        &mut self,
-        p: &Params<f64>,
-        sp: &Speed<f64>,
-        clock: &mut Clock,
-        e: &mut f64,
-        v: &mut f64,
-        _last: bool,
-        section: &mut dyn FnMut(f64, f64),
-    ) -> StepOut<f64> {
+    fn sample(&mut self, p: &Params<f64>, sp: &Speed<f64>, at: Sampling<'_, f64>) -> StepOut<f64> {
+        let Sampling {
+            clock,
+            e,
+            v,
+            section,
+            ..
+        } = at;
         // a table for one substep: inc_sub is then the whole sample's advance
         debug_assert_eq!(sp.inc_rem, 0, "RK45 needs Speed::new(.., 1)");
         if let Some(mut b) = self.shadow.take() {
             let (sh, solver) = &mut *b;
             let mut c = *clock;
-            solver.sample(p, sp, &mut c, &mut sh.e, &mut sh.v, false, &mut |_, _| {});
+            let at = Sampling {
+                clock: &mut c,
+                e: &mut sh.e,
+                v: &mut sh.v,
+                last: false,
+                section: &mut |_, _| {},
+            };
+            solver.sample(p, sp, at);
             let cycles = clock.cycles;
-            let out = self.sample(p, sp, clock, e, v, false, section);
+            let at = Sampling {
+                clock,
+                e,
+                v,
+                last: false,
+                section,
+            };
+            let out = self.sample(p, sp, at);
             if clock.cycles != cycles {
                 shadow_renormalize(sh, *e, *v);
                 solver.reset();

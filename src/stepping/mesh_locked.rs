@@ -31,7 +31,7 @@ use super::events::{
     ContactEvents, Frame, LegCounts, LegOut, Traj, leg, leg_theta, region_of, segment_regime_in,
 };
 use super::hermite::hermite;
-use super::{StepOut, Stepper};
+use super::{Sampling, StepOut, Stepper};
 use crate::model::physics::{Forces, Regime, contact_state, forces_in, mesh_at, phase_real};
 use crate::model::{Params, Real, Speed};
 use crate::observe::lyapunov::{Shadow, shadow_finish, shadow_renormalize, shadow_start};
@@ -328,16 +328,14 @@ impl<R: Real> Stepper<R> for MeshLocked<R> {
         self.counts
     }
 
-    fn sample(
-        &mut self,
-        p: &Params<R>,
-        sp: &Speed<R>,
-        clock: &mut Clock,
-        e: &mut R,
-        v: &mut R,
-        last: bool,
-        section: &mut dyn FnMut(R, R),
-    ) -> StepOut<R> {
+    fn sample(&mut self, p: &Params<R>, sp: &Speed<R>, at: Sampling<'_, R>) -> StepOut<R> {
+        let Sampling {
+            clock,
+            e,
+            v,
+            last,
+            section,
+        } = at;
         debug_assert!(
             sp.n_seg >= 2,
             "a mesh-locked speed needs its schedule (Speed::with_cuts)"

@@ -59,22 +59,21 @@ impl Stepping {
     }
 }
 
+/// What a sample moves of its lane: the clock and the state (e, v); every
+/// cycle start passed on the way goes to `section` (its state). `last`:
+/// the operating point's last sample (a sweep continues from it).
+pub struct Sampling<'a, R> {
+    pub clock: &'a mut Clock,
+    pub e: &'a mut R,
+    pub v: &'a mut R,
+    pub last: bool,
+    pub section: &'a mut dyn FnMut(R, R),
+}
+
 /// Advances the state by one sample interval.
 pub trait Stepper<R: Real> {
-    /// Moves (e, v) and the clock to the next sample and reports it; every
-    /// cycle start passed on the way goes to `section` (its state). `last`:
-    /// the operating point's last sample (a sweep continues from it).
-    #[allow(clippy::too_many_arguments)]
-    fn sample(
-        &mut self,
-        p: &Params<R>,
-        sp: &Speed<R>,
-        clock: &mut Clock,
-        e: &mut R,
-        v: &mut R,
-        last: bool,
-        section: &mut dyn FnMut(R, R),
-    ) -> StepOut<R>;
+    /// Moves the lane to the next sample and reports it.
+    fn sample(&mut self, p: &Params<R>, sp: &Speed<R>, at: Sampling<'_, R>) -> StepOut<R>;
     /// The forces at the last sample (for observers that want them, such as
     /// `trace`), in the regime the scheme integrated it in.
     fn sample_forces(&self, p: &Params<R>, sp: &Speed<R>, clock: &Clock, e: R, v: R) -> Forces<R> {

@@ -7,7 +7,7 @@
 use super::clock::Clock;
 use super::events::{ContactEvents, Frame, LegCounts, Traj, leg, leg_theta, region_of};
 use super::hermite::hermite;
-use super::{StepOut, Stepper};
+use super::{Sampling, StepOut, Stepper};
 use crate::model::physics::{Forces, forces};
 use crate::model::{Params, Real, Speed};
 use crate::observe::lyapunov::{Shadow, shadow_finish, shadow_renormalize, shadow_start};
@@ -167,16 +167,14 @@ impl<R: Real> Stepper<R> for Rk4<R> {
         self.counts
     }
 
-    fn sample(
-        &mut self,
-        p: &Params<R>,
-        sp: &Speed<R>,
-        clock: &mut Clock,
-        e: &mut R,
-        v: &mut R,
-        _last: bool,
-        section: &mut dyn FnMut(R, R),
-    ) -> StepOut<R> {
+    fn sample(&mut self, p: &Params<R>, sp: &Speed<R>, at: Sampling<'_, R>) -> StepOut<R> {
+        let Sampling {
+            clock,
+            e,
+            v,
+            section,
+            ..
+        } = at;
         let mut base = traj_at(p, sp, clock.psi, *e, *v, self.known);
         let mut sh = self
             .shadow
