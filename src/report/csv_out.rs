@@ -144,30 +144,47 @@ pub fn render(lanes: &[Lane], rows: &[Vec<Row>], l: &Layout) -> Result<Vec<u8>> 
 /// (and direction), then `cycle` (1 = the oldest kept), `dte` (m) and
 /// `dte_rate` (m/s) at the cycle's start ψ = 0.
 pub fn render_sections(lanes: &[Lane], rows: &[Vec<Row>], l: &Layout) -> Result<Vec<u8>> {
-    let mut w = csv::Writer::from_writer(vec![]);
-    let mut h: Vec<String> = header(l).into_iter().take(axis_len(l)).collect();
-    h.extend(["cycle", "dte", "dte_rate"].map(String::from));
-    w.write_record(&h)?;
+    Ok(sections_table(lanes, rows, l).csv().into_bytes())
+}
+
+/// The section points as a table, typed as the Layout types its axes: one
+/// row per kept point of every row that finished.
+pub fn sections_table(lanes: &[Lane], rows: &[Vec<Row>], l: &Layout) -> Frame {
+    let axes = &l.columns[..axis_len(l)];
+    let mut kinds: Vec<(&str, ColumnKind)> = axes
+        .iter()
+        .map(|c| (c.name.as_str(), ColumnKind::of(c.kind, l.f32)))
+        .collect();
+    let rate = if l.f32 {
+        ColumnKind::Real32
+    } else {
+        ColumnKind::Real
+    };
+    kinds.extend([
+        ("cycle", ColumnKind::Int),
+        ("dte", ColumnKind::Real),
+        ("dte_rate", rate),
+    ]);
+    let mut f = Frame::typed(&kinds);
     for (lane, lr) in lanes.iter().zip(rows) {
         let dte_static = lane.phys.derived().dte_static;
         for (k, row) in lr.iter().enumerate() {
             if row.status != Status::Ok {
                 continue;
             }
-            let axes: Vec<String> = record(lane, k, row, l)
-                .into_iter()
-                .take(h.len() - 3)
-                .collect();
+            let at: Vec<Cell> = axes.iter().map(|c| cell(c.source, lane, k, row)).collect();
             for (c, x) in row.diag.sections.iter().enumerate() {
-                let mut r = axes.clone();
-                r.push((c + 1).to_string());
-                r.push(num(dte_static + x[0], false));
-                r.push(num(x[1], l.f32));
-                w.write_record(&r)?;
+                let mut r = at.clone();
+                r.extend([
+                    Cell::Int(c as u64 + 1),
+                    Cell::Real(dte_static + x[0]),
+                    Cell::Real(x[1]),
+                ]);
+                f.push_row(r);
             }
         }
     }
-    Ok(w.into_inner()?)
+    f
 }
 
 /// The axis columns (and direction) a record starts with.
