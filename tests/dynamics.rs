@@ -196,12 +196,14 @@ fn mesh_locked_rk4_is_closer_to_rk45() {
         .collect();
     let mut closer = 0;
     let mut worst_rdte = 0.0f64;
+    let mut worst_odte = 0.0f64;
     for (i, l) in lanes.iter().enumerate() {
         let r = &reference[i];
         let ds = (s[i].m.odte / r.odte - 1.0).abs();
         let dm = (m[i].m.odte / r.odte - 1.0).abs();
         let rd = (m[i].m.rdte / r.rdte - 1.0).abs();
         worst_rdte = worst_rdte.max(rd);
+        worst_odte = worst_odte.max(dm);
         closer += (dm < ds) as usize;
         eprintln!(
             "{}: ODTE off RK45 sample-locked {ds:.2e}, mesh-locked {dm:.2e}; mesh-locked RDTE {rd:.2e}; period {}",
@@ -210,7 +212,7 @@ fn mesh_locked_rk4_is_closer_to_rk45() {
         );
     }
     eprintln!(
-        "mesh-locked closer at {closer} of {}; worst RDTE {worst_rdte:.2e}",
+        "mesh-locked closer at {closer} of {}; worst RDTE {worst_rdte:.2e}, ODTE {worst_odte:.2e}",
         lanes.len()
     );
     assert!(
@@ -221,6 +223,14 @@ fn mesh_locked_rk4_is_closer_to_rk45() {
     // RK4's first-order error at the jumps it still straddles (contact
     // events) and its error in between: the 2e-5
     assert!(worst_rdte <= 2e-5, "RDTE {worst_rdte:e}");
+    // Since contact events are located (b80e53c) the CPU f64 scheme does
+    // far better than that [RDTE 6.3e-7 (MWF 1613 rpm), ODTE 1.06e-4 (DNF
+    // 6011 rpm)], and 2e-5 no longer sees a segment that spans a friction
+    // reversal (tests/FAULTS.md 14: RDTE 1.9e-5, ODTE 2.0e-2 at DWF 1217
+    // rpm). Three times the measured worst: a deterministic CPU run, so the
+    // margin is for a change of the scheme that is meant, not for noise.
+    assert!(worst_rdte <= 2e-6, "RDTE {worst_rdte:e} > 2e-6");
+    assert!(worst_odte <= 3e-4, "ODTE {worst_odte:e} > 3e-4");
 }
 
 // ---------------------------------------------------------------------------
