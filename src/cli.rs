@@ -199,13 +199,21 @@ pub struct BranchesArgs {
     pub resume: bool,
 }
 
-/// `orbit`'s arguments.
+/// The operating point of a one-point command (orbit, trace, basins): the
+/// config and the pinion speed.
 #[derive(clap::Args)]
-pub struct OrbitArgs {
+pub struct PointArgs {
     pub config: PathBuf,
     /// Pinion speed (rpm)
     #[arg(long)]
     pub speed: f64,
+}
+
+/// `orbit`'s arguments.
+#[derive(clap::Args)]
+pub struct OrbitArgs {
+    #[command(flatten)]
+    pub point: PointArgs,
     /// The guess at mesh phase 0: DTE (m, not its deviation) and its rate (m/s); default the window's last section point from static equilibrium
     #[arg(long, value_parser = parse_pair, allow_hyphen_values = true)]
     pub start: Option<(f64, f64)>,
@@ -227,10 +235,8 @@ pub struct OrbitArgs {
 /// `trace`'s arguments.
 #[derive(clap::Args)]
 pub struct TraceArgs {
-    pub config: PathBuf,
-    /// Pinion speed (rpm)
-    #[arg(long)]
-    pub speed: f64,
+    #[command(flatten)]
+    pub point: PointArgs,
     /// Reach the point by a sweep's up or down branch instead of from static equilibrium
     #[arg(long, value_enum)]
     pub branch: Option<crate::trace::Branch>,
@@ -250,10 +256,8 @@ pub struct TraceArgs {
 /// `basins`'s arguments.
 #[derive(clap::Args)]
 pub struct BasinsArgs {
-    pub config: PathBuf,
-    /// Pinion speed (rpm)
-    #[arg(long)]
-    pub speed: f64,
+    #[command(flatten)]
+    pub point: PointArgs,
     /// Starts a side (N x N in one pass)
     #[arg(long, default_value_t = 64)]
     pub resolution: u32,
@@ -823,8 +827,7 @@ impl BranchesArgs {
 impl OrbitArgs {
     fn run(&self) -> Result<(), Failure> {
         let OrbitArgs {
-            config,
-            speed,
+            point: PointArgs { config, speed },
             start,
             period,
             output,
@@ -850,8 +853,7 @@ impl OrbitArgs {
 impl TraceArgs {
     fn run(&self) -> Result<(), Failure> {
         let TraceArgs {
-            config,
-            speed,
+            point: PointArgs { config, speed },
             branch,
             cycles,
             output,
@@ -865,8 +867,7 @@ impl TraceArgs {
 impl BasinsArgs {
     fn run(&self) -> Result<(), Failure> {
         let BasinsArgs {
-            config,
-            speed,
+            point: PointArgs { config, speed },
             resolution,
             output,
             backend,
