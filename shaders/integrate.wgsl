@@ -11,14 +11,21 @@ struct Run {
     n_discard: u32,
     n_average: u32,
     substeps: u32,
-    // samples per dispatch, sized by the host to stay under the loop cap
+    // samples per dispatch at most
     chunk: u32,
     n_instances: u32,
     // section slots per row (0: no section)
     n_points: u32,
     // the Lyapunov offset d0, f32 bits
     d0_bits: u32,
-    _p: u32,
+    // loop iterations a dispatch may take (lavapipe's loop cap, with room
+    // to spare; 0xFFFFFFFF: none counted, the chunk keeps the dispatch
+    // under the cap), and the most that one sample can take
+    budget: u32,
+    sample_cost: u32,
+    _p0: u32,
+    _p1: u32,
+    _p2: u32,
 }
 
 // The model switches of this pipeline (Params.flags of every instance it
@@ -102,10 +109,13 @@ struct State {
 @group(0) @binding(2) var<storage, read> speeds: array<Speed>;
 @group(0) @binding(3) var<storage, read_write> states: array<State>;
 @group(0) @binding(4) var<storage, read_write> metrics: array<Metrics>;
-// [steps that reached CROSSING_CAP and were finished stepped, legs of no
-// time] (counters for the whole batch: rare, and the manifest reports the
-// totals)
-@group(0) @binding(13) var<storage, read_write> capped_steps: array<atomic<u32>>;
+// Counters of the whole batch, at COUNTER_* (gpu/layout.rs): steps that
+// reached CROSSING_CAP and were finished stepped, legs of no time (rare:
+// the manifest reports the totals), lanes finished, the fewest samples done
+// by a lane still running as 0xFFFFFFFF minus them (cleared by the host
+// before each dispatch; 0: none running), lane loops the driver cut short,
+// lanes still running that took no sample in a dispatch.
+@group(0) @binding(13) var<storage, read_write> counters: array<atomic<u32>>;
 
 fn instance_index(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
     return gid.x + gid.y * nwg.x * WORKGROUP;
@@ -220,29 +230,62 @@ fn lane_run(inst: u32, st: ptr<function, State>, p: Params) {
     var t = track_load(st);
     let inv_wn = inv_omega_n(p);
     var left = run.chunk;
+    // Loop iterations the invocation's SIMD group has taken in this
+    // dispatch, as lavapipe counts them against its cap: a group runs a loop
+    // until its last lane leaves it, so each inner loop adds the most any
+    // lane of the group took (group_max over the lanes in it; every lane
+    // still in the loop has seen each of its iterations, so inside it a
+    // lane's own count is the group's). The dispatch ends at the sample after
+    // which one more (`sample_cost` at most) could overrun the budget. The
+    // chunk the host asks for fits the cap at every sample's worst case
+    // with the refinement unrolled; the count is what covers the refinement
+    // as a loop (events.wgsl `newton_loop`: the counted budget), whose worst
+    // case is many times its usual once a leg. Without subgroup operations
+    // (the chunked budget) `run.budget` is 0xFFFFFFFF and nothing ends early.
+    var used = 0u;
+    var did = 0u;
     loop {
-        if left == 0u {
+        if left == 0u || used + run.sample_cost + LANE_LOOP_COST > run.budget {
             break;
         }
+        used = used + LANE_LOOP_COST;
         let in_discard = (*st).sample < run.n_discard;
         let seg = min(left, select(total, run.n_discard, in_discard) - (*st).sample);
         let row = p.out_first + (*st).speed_k;
         segment_start(p, sp, &t, &base, &sh, &clock, &next, &sub, &sum, in_discard);
-        // k counts the samples actually done: should a driver cut a loop
-        // short, the point stays unfinished and the host reports it
+        // k counts the samples actually done, j the loop's iterations; the
+        // segment ends at `until`, earlier where the budget runs out. Should
+        // a driver cut the loop short (k below `until`) the host is told.
         var k = 0u;
+        var j = 0u;
+        var until = seg;
         loop {
-            if k == seg {
+            j = j + 1u;
+            if k == until {
                 break;
             }
             let i = (*st).sample + k + 1u;
-            if leg_step(p, &sp, &t, &base, &sh, &clock, &next, &sub, &acc, &sec, &sum, &capped, i, total, row, inv_wn) {
+            refine_passes = 0u;
+            let stepped = leg_step(p, &sp, &t, &base, &sh, &clock, &next, &sub, &acc, &sec, &sum, &capped, i, total, row, inv_wn);
+            if REFINE_LOOP && EVENTS == 1u {
+                // each leg the iteration took (the instance's, and the
+                // shadow's where compiled in) ran its refinement loop at
+                // least once, as often as the group's slowest lane needed
+                j = j + select(1u, 2u, LYAPUNOV) * max(1u, group_max(refine_passes));
+            }
+            if stepped {
                 lane_sample(p, &t, clock, &acc, &ord, &pl, i, !in_discard);
                 k = k + 1u;
+                until = select(until, k, used + j + run.sample_cost + 1u > run.budget);
             }
         }
+        used = used + group_max(j);
+        if k != until {
+            atomicAdd(&counters[COUNTER_DRIVER_CUTS], 1u);
+        }
         (*st).sample = (*st).sample + k;
-        left = left - seg;
+        left = left - k;
+        did = did + k;
         if in_discard {
             acc_start_average(&acc, t.es);
         }
@@ -251,6 +294,7 @@ fn lane_run(inst: u32, st: ptr<function, State>, p: Params) {
             m.diverged_sample = t.bad;
             metrics[row] = m;
             (*st).lane = LANE_DIVERGED;
+            atomicAdd(&counters[COUNTER_LANES_FINISHED], 1u);
             break;
         }
         if (*st).sample == total {
@@ -267,6 +311,7 @@ fn lane_run(inst: u32, st: ptr<function, State>, p: Params) {
             (*st).sample = 0u;
             if (*st).speed_k == p.speed_count {
                 (*st).lane = LANE_DONE;
+                atomicAdd(&counters[COUNTER_LANES_FINISHED], 1u);
                 break;
             }
             sp = speeds[p.speed_first + (*st).speed_k];
@@ -294,10 +339,18 @@ fn lane_run(inst: u32, st: ptr<function, State>, p: Params) {
         plugins_store(inst, pl);
     }
     if capped.x > 0u {
-        atomicAdd(&capped_steps[0], capped.x);
+        atomicAdd(&counters[COUNTER_CAPPED_STEPS], capped.x);
     }
     if capped.y > 0u {
-        atomicAdd(&capped_steps[1], capped.y);
+        atomicAdd(&counters[COUNTER_ZERO_TIME_LEGS], capped.y);
+    }
+    if (*st).lane == LANE_RUNNING {
+        let points = (*st).speed_k;
+        let done = select(0xFFFFFFFEu, points * total + (*st).sample, points < 0xFFFFFFFEu / total);
+        atomicMax(&counters[COUNTER_FEWEST_SAMPLES], 0xFFFFFFFFu - done);
+        if did == 0u {
+            atomicAdd(&counters[COUNTER_STALLED], 1u);
+        }
     }
 }
 

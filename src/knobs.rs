@@ -20,6 +20,12 @@ pub struct Knobs {
     /// test of the guard that turns a lane the driver stopped short into an
     /// error
     pub unsafe_chunk: bool,
+    /// `GEARLUBE_CHUNKED=1`: the kernel as on an adapter without subgroup
+    /// operations (`gpu::Gpu::subgroups`, `gpu::Budget::Chunked`): the
+    /// refinement unrolled, a dispatch kept under the loop cap by its chunk
+    /// alone, so both kernels can be run and compared on one machine (the
+    /// same bytes)
+    pub chunked: bool,
     /// `GEARLUBE_CHECK_SKEW=key:factor`: `check` runs the GPU with one
     /// parameter skewed (the test that `check` fails on a wrong engine)
     pub check_skew: Option<String>,
@@ -32,6 +38,7 @@ impl Knobs {
             require_gpu: std::env::var("GEARLUBE_REQUIRE_GPU").is_ok_and(|v| v == "1"),
             workgroup: std::env::var("GEARLUBE_WORKGROUP").ok(),
             unsafe_chunk: std::env::var_os("GEARLUBE_UNSAFE_CHUNK").is_some(),
+            chunked: std::env::var("GEARLUBE_CHUNKED").is_ok_and(|v| v == "1"),
             check_skew: std::env::var("GEARLUBE_CHECK_SKEW").ok(),
         }
     }

@@ -1295,6 +1295,164 @@ fn one_full_chunk_completes() {
     );
 }
 
+/// Sample-locked lanes with contact events located through the kernel
+/// directly, `chunk` samples a dispatch at most: the rows and the
+/// dispatches taken.
+fn located_run(
+    gpu: &Gpu,
+    kernel: &Kernel<f32>,
+    params: &[Params<f32>],
+    speeds: &[Speed<f32>],
+    win: Window,
+    substeps: u32,
+    chunk: u32,
+) -> (Vec<Metrics<f32>>, u64) {
+    let start = vec![Start::<f32>::default(); params.len()];
+    let out = run_batch(
+        gpu,
+        kernel,
+        &Batch {
+            params,
+            speeds,
+            rows: speeds.len(),
+            discard: win.discard,
+            average: win.average,
+            substeps,
+            chunk,
+            shape: shader::LoopShape {
+                substeps,
+                mesh_cuts: None,
+                located: true,
+            },
+            start: &start,
+            ends: false,
+            stepping: Stepping::SampleLocked,
+            events: ContactEvents::Located,
+            points: 0,
+            orders: &[],
+            lyapunov: None,
+            plugins: 0,
+        },
+        &mut |_| {},
+        &|| false,
+    )
+    .unwrap_or_else(|e| panic!("GPU run failed: {e:#}"));
+    (out.metrics, out.dispatches)
+}
+
+/// The counted budget (`Budget::Counted`): the kernel counts its SIMD
+/// group's loop iterations with `subgroupMax`, the refinement of a located
+/// leg's crossing is a loop, and a dispatch ends at the sample after which
+/// one more could pass the budget. 24 lanes of every model over 1000–6000
+/// rpm, so the lanes of one SIMD group take different legs (impacts, film
+/// sub-legs, none), each six points of 3000 + 3000 samples (twelve
+/// segments, over which the lanes' counts drift apart) of 2 substeps with
+/// contact located: at least 72,000 legs a lane, past the cap, all asked
+/// of one dispatch. Checked:
+///
+/// - every row finishes, bit for bit the rows of the chunked kernel (the
+///   refinement unrolled, 697 samples a dispatch: every sample's worst
+///   case), in a tenth of its dispatches or fewer: the two refinements
+///   take the same iterations, and the count ends dispatches in time;
+/// - with the budget raised 10% past the cap, the driver cuts a dispatch
+///   and rows come back unfinished: the count follows the driver's to
+///   within 10%, so the first part is a check of it.
+///
+/// Measured when it was built: 4 dispatches against 63–64. With
+/// `group_max` a lane's own count, or with the refinement loops left out
+/// of the count, the counted run comes back with unfinished rows (one
+/// dispatch, cut by the driver): a light lane goes on while the group's
+/// count is already the heaviest lane's, or the refinements' iterations
+/// pass the cap unseen. On an adapter without subgroup operations (GL)
+/// there is no counted budget to check: it says so, and under CI=true the
+/// software Vulkan adapter, which has them, is required.
+#[test]
+fn a_counted_dispatch_ends_itself_under_the_cap() {
+    let mut gpu = open_gpu(false);
+    let sw = software(&gpu);
+    if std::env::var("CI").is_ok_and(|v| v == "true") {
+        assert!(
+            gpu.subgroups,
+            "{} ({}) offers no subgroup operations",
+            gpu.desc.name, gpu.desc.backend
+        );
+    }
+    if !gpu.subgroups {
+        eprintln!(
+            "{} has no subgroup operations: no counted budget",
+            gpu.desc.name
+        );
+        return;
+    }
+    let ns = 2;
+    let models = [Model::DNF, Model::DWF, Model::MNF, Model::MWF];
+    let specs: Vec<_> = (0..24)
+        .map(|k| {
+            let rpms = (0..6)
+                .map(|j| 1000.0 + 5000.0 * ((k * 7 + j * 5) % 24) as f64 / 23.0)
+                .collect();
+            (
+                physical(0.25),
+                options(models[k % 4], ContactProfile::Exact),
+                rpms,
+            )
+        })
+        .collect();
+    let (params, speeds) = lanes::<f32>(&specs, ns);
+    let win = Window {
+        discard: 3_000,
+        average: 3_000,
+    };
+    let spp = win.discard + win.average;
+    let all = 6 * spp;
+    let counted_kernel = Kernel::<f32>::new(&gpu).expect("f32 kernel compiles");
+    let t = Instant::now();
+    let (counted, counted_n) = located_run(&gpu, &counted_kernel, &params, &speeds, win, ns, all);
+    let counted_s = t.elapsed().as_secs_f64();
+    gpu.subgroups = false;
+    let chunked_kernel = Kernel::<f32>::new(&gpu).expect("f32 kernel compiles");
+    let shape = shader::LoopShape {
+        substeps: ns,
+        mesh_cuts: None,
+        located: true,
+    };
+    let chunk = shader::max_chunk(shape, spp);
+    let t = Instant::now();
+    let (chunked, chunked_n) = located_run(&gpu, &chunked_kernel, &params, &speeds, win, ns, chunk);
+    eprintln!(
+        "{} lanes x {all} samples: counted {counted_n} dispatches in {counted_s:.1} s, chunked ({chunk} samples) {chunked_n} in {:.1} s",
+        params.len(),
+        t.elapsed().as_secs_f64()
+    );
+    assert!(
+        chunked.iter().all(|m| m.status == STATUS_OK),
+        "chunked: {chunked:?}"
+    );
+    for (row, (a, b)) in counted.iter().zip(&chunked).enumerate() {
+        assert_eq!(
+            a, b,
+            "row {row}: the counted budget's row differs from the chunked one's"
+        );
+    }
+    assert!(
+        counted_n * 10 <= chunked_n,
+        "counted: {counted_n} dispatches, chunked: {chunked_n}"
+    );
+    if !sw {
+        eprintln!("{} has no loop cap to pass", gpu.desc.name);
+        return;
+    }
+    gpu.subgroups = true;
+    gpu.loop_budget = (shader::LOOP_CAP as f64 * 1.1) as u32;
+    let (over, _) = located_run(&gpu, &counted_kernel, &params, &speeds, win, ns, all);
+    let cut = over.iter().filter(|m| m.status == STATUS_NOT_RUN).count();
+    assert!(
+        cut > 0,
+        "a budget 10% past the cap ({}) let every dispatch finish: the kernel counts more loop iterations than the driver",
+        gpu.loop_budget
+    );
+}
+
 // ---------------------------------------------------------------------------
 // 5. divergence
 // ---------------------------------------------------------------------------

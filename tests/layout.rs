@@ -1,7 +1,7 @@
 //! The host's `#[repr(C)]` buffer elements and the kernel's WGSL structs must
 //! agree byte for byte, in both precisions: a field out of place makes the GPU
 //! read garbage without any error. naga parses the very source the runner
-//! compiles (`shader::source::<R>(stepping)`) and lays its structs out by the WGSL
+//! compiles (`shader::source::<R>(stepping, counted)`) and lays its structs out by the WGSL
 //! rules; each struct is compared with the Rust side by field name, offset,
 //! size and alignment, and so is the stride of every runtime-sized array the
 //! kernel binds. The module is validated too, so a shader that no longer
@@ -217,7 +217,11 @@ fn rust_layouts<R: Real>() -> Vec<RustLayout> {
         n_instances,
         n_points,
         d0_bits,
-        _p
+        budget,
+        sample_cost,
+        _p0,
+        _p1,
+        _p2
     );
     v.push(run);
     v
@@ -235,7 +239,7 @@ fn parse_src<R: Real>(src: &str) -> Module {
 }
 
 fn parse<R: Real>() -> Module {
-    parse_src::<R>(&shader::source::<R>(Stepping::MeshLocked))
+    parse_src::<R>(&shader::source::<R>(Stepping::MeshLocked, false))
 }
 
 fn find_struct<'a>(module: &'a Module, name: &str) -> (naga::Handle<Type>, &'a Type) {
@@ -365,25 +369,51 @@ fn check_layouts<R: Real>() {
     );
 }
 
-/// Both modules, one per stepping (`shader::stepping_glue`).
+/// Both modules, one per stepping (`shader::stepping_glue`), each as the
+/// chunked budget compiles it and as the counted one does (subgroup
+/// operations, the refinement as a loop: `shader::group_glue`); the
+/// counted one must need the subgroup capability, or its count would not
+/// be the group's.
 fn validate<R: Real>() {
+    use naga::valid::{
+        Capabilities, ShaderStages, SubgroupOperationSet, ValidationFlags, Validator,
+    };
     let caps = if R::WGSL == "f64" {
-        naga::valid::Capabilities::FLOAT64
+        Capabilities::FLOAT64
     } else {
-        naga::valid::Capabilities::empty()
+        Capabilities::empty()
     };
     for stepping in [Stepping::SampleLocked, Stepping::MeshLocked] {
-        let src = shader::source::<R>(stepping);
-        let module = parse_src::<R>(&src);
-        if let Err(e) =
-            naga::valid::Validator::new(naga::valid::ValidationFlags::all(), caps).validate(&module)
-        {
-            panic!(
-                "the {} {} kernel fails naga validation:\n{}",
-                R::WGSL,
-                stepping.name(),
-                e.emit_to_string(&src)
+        for counted in [false, true] {
+            let src = shader::source::<R>(stepping, counted);
+            let module = parse_src::<R>(&src);
+            let mut v = Validator::new(
+                ValidationFlags::all(),
+                caps | if counted {
+                    Capabilities::SUBGROUP
+                } else {
+                    Capabilities::empty()
+                },
             );
+            v.subgroup_stages(ShaderStages::COMPUTE)
+                .subgroup_operations(SubgroupOperationSet::all());
+            if let Err(e) = v.validate(&module) {
+                panic!(
+                    "the {} {} kernel (counted: {counted}) fails naga validation:\n{}",
+                    R::WGSL,
+                    stepping.name(),
+                    e.emit_to_string(&src)
+                );
+            }
+            if counted {
+                let r = Validator::new(ValidationFlags::all(), caps).validate(&module);
+                assert!(
+                    r.is_err(),
+                    "the counted {} {} kernel validated without Capabilities::SUBGROUP",
+                    R::WGSL,
+                    stepping.name()
+                );
+            }
         }
     }
 }
@@ -432,7 +462,7 @@ fn f64_kernel_needs_float64() {
 #[test]
 fn layout_check_catches_mismatches() {
     fn mutated<R: Real>(from: &str, to: &str) -> Vec<String> {
-        let src = shader::source::<R>(Stepping::MeshLocked);
+        let src = shader::source::<R>(Stepping::MeshLocked, false);
         assert!(
             src.contains(from),
             "mutation target {from:?} is no longer in the kernel source; update this test"

@@ -137,20 +137,52 @@ fn newton_steps4(x: Refine, g: Guard) -> Refine {
     return newton_step(newton_step(newton_step(newton_step(x, g), g), g), g);
 }
 
-// the root in [lo, hi], to G's rounding: at most CROSSING_ITERATIONS
-// (12 f32, 16 f64) iterations, unrolled (a loop would count against
-// lavapipe's loop cap), each skipped once converged, none where the cubic
-// stays inside (hi > 1: the result is not used)
-fn exit_refine(g: Guard) -> real {
-    let at_lo = guard_at(g, g.lo).x <= g.tol;
-    var x = Refine(select(refine_start(g), g.lo, at_lo), g.lo, g.hi, at_lo || g.hi > 1.0);
-    x = newton_steps4(x, g);
+// the loop iterations of the refinements (`exit_refine`) of the legs
+// this lane-loop iteration (integrate.wgsl `lane_run`, which clears and
+// counts it; counted budget only)
+var<private> refine_passes: u32;
+
+// The Newton iterations of a refinement, at most CROSSING_ITERATIONS (12
+// f32, 16 f64), each a no-op once converged, as the glue picks them
+// (`newton_iterations`, src/gpu/shader.rs `group_glue`): a software driver
+// runs every instruction whatever the lanes' masks, and leaves a loop only
+// when no lane is left in it. Unrolled, every leg of every lane pays for
+// all of them (on lavapipe 0.35x a stepped leg); as a loop they go round as
+// often as the group's slowest lane needs, once where none crosses, but a
+// loop counts against lavapipe's loop cap, so only where the lane loop
+// counts its group's iterations (the counted budget). The same iterations
+// either way.
+fn newton_unrolled(x0: Refine, g: Guard) -> Refine {
+    var x = newton_steps4(x0, g);
     x = newton_steps4(x, g);
     x = newton_steps4(x, g);
     if WIDE {
         x = newton_steps4(x, g);
     }
-    return x.th;
+    return x;
+}
+
+fn newton_loop(x0: Refine, g: Guard) -> Refine {
+    var x = x0;
+    let most = select(12u, 16u, WIDE);
+    var n = 0u;
+    loop {
+        n = n + 1u;
+        if x.done || n > most {
+            break;
+        }
+        x = newton_step(x, g);
+    }
+    refine_passes = refine_passes + n;
+    return x;
+}
+
+// the root in [lo, hi], to G's rounding, none where the cubic stays inside
+// (hi > 1: the result is not used)
+fn exit_refine(g: Guard) -> real {
+    let at_lo = guard_at(g, g.lo).x <= g.tol;
+    let x = Refine(select(refine_start(g), g.lo, at_lo), g.lo, g.hi, at_lo || g.hi > 1.0);
+    return newton_iterations(x, g).th;
 }
 
 // the region of a state: its contact and the flanks whose film is saturated

@@ -35,6 +35,14 @@ pub struct Gpu {
     pub workgroup: u32,
     /// chunks past the loop budget let through (`Knobs::unsafe_chunk`)
     pub unsafe_chunk: bool,
+    /// the device runs subgroup operations, so the kernel counts its SIMD
+    /// group's loop iterations and a located leg's refinement is a loop
+    /// (`runner::Budget::Counted`, `shader::group_glue`); off with
+    /// `Knobs::chunked` (GEARLUBE_CHUNKED=1), or where the adapter has none
+    pub subgroups: bool,
+    /// the loop iterations a counted dispatch may take: `shader::LOOP_BUDGET`
+    /// (a test raises it past the cap to see the driver cut the dispatch)
+    pub loop_budget: u32,
 }
 
 /// The integrate kernel's workgroup size on this adapter, a pipeline
@@ -179,11 +187,15 @@ impl Gpu {
         limits.max_storage_buffers_per_shader_stage =
             alimits.max_storage_buffers_per_shader_stage.max(6);
         limits.max_compute_workgroups_per_dimension = alimits.max_compute_workgroups_per_dimension;
-        let features = if need_f64 {
+        let mut features = if need_f64 {
             wgpu::Features::SHADER_F64
         } else {
             wgpu::Features::empty()
         };
+        let subgroups = !knobs.chunked && adapter.features().contains(wgpu::Features::SUBGROUP);
+        if subgroups {
+            features |= wgpu::Features::SUBGROUP;
+        }
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("gearlube"),
             required_features: features,
@@ -204,6 +216,8 @@ impl Gpu {
             limits,
             workgroup,
             unsafe_chunk: knobs.unsafe_chunk,
+            subgroups,
+            loop_budget: super::shader::LOOP_BUDGET as u32,
         })
     }
 }

@@ -196,6 +196,7 @@ impl Counter {
 pub fn rk4_step<R: crate::model::Real>(located: bool) -> Result<Flops> {
     let mut c = Counter::new(&super::shader::source::<R>(
         crate::stepping::Stepping::MeshLocked,
+        false,
     ))?;
     let search = if located {
         c.function("crossing")?
@@ -219,6 +220,7 @@ mod tests {
     fn counts_by_hand_agree() {
         let mut c = Counter::new(&crate::gpu::shader::source::<f32>(
             crate::stepping::Stepping::MeshLocked,
+            false,
         ))
         .unwrap();
         // rk4_leg, its own work: half = 0.5h, sixth = h/6 (2); the three

@@ -21,8 +21,28 @@ pub struct RunUniform {
     pub n_points: u32,
     /// the Lyapunov offset d0 as f32 bits (`lyapunov::offset_bits`)
     pub d0_bits: u32,
-    pub _p: u32,
+    /// loop iterations a dispatch may take (`runner::Budget`; u32::MAX: none
+    /// counted) and the most one sample can take
+    /// (`shader::loop_iterations_per_sample`)
+    pub budget: u32,
+    pub sample_cost: u32,
+    pub _p0: u32,
+    pub _p1: u32,
+    pub _p2: u32,
 }
+
+/// The batch's counters (integrate.wgsl `counters`), their indices: steps
+/// that reached the crossing cap, legs of no time, lanes finished, the
+/// fewest samples a running lane has done (as u32::MAX minus them, the last
+/// dispatch's), lane loops the driver cut short, running lanes that took no
+/// sample in a dispatch.
+pub const COUNTER_CAPPED_STEPS: u32 = 0;
+pub const COUNTER_ZERO_TIME_LEGS: u32 = 1;
+pub const COUNTER_LANES_FINISHED: u32 = 2;
+pub const COUNTER_FEWEST_SAMPLES: u32 = 3;
+pub const COUNTER_DRIVER_CUTS: u32 = 4;
+pub const COUNTER_STALLED: u32 = 5;
+pub const COUNTERS: usize = 6;
 
 pub const LANE_RUNNING: u32 = 0;
 pub const LANE_DONE: u32 = 1;

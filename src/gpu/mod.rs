@@ -8,5 +8,5 @@ pub mod shader;
 
 pub use context::{AdapterDesc, Gpu};
 pub use runner::{
-    Batch, BatchOut, Kernel, Variant, crossing_probe, orders_probe, probe, run_batch,
+    Batch, BatchOut, Budget, Kernel, Variant, crossing_probe, orders_probe, probe, run_batch,
 };

@@ -2,8 +2,8 @@
 //! as small as wgpu's own compute examples.
 
 use super::context::Gpu;
-use super::layout::{CrossingProbe, GpuState, LANE_RUNNING, OrderSample, Probe, RunUniform};
-use super::shader::{LoopShape, max_chunk, source};
+use super::layout::*;
+use super::shader::{LoopShape, loop_iterations_per_sample, max_chunk, source};
 use crate::model::{Forces, Params, Real, Speed};
 use crate::observe::moments::{Acc, Metrics, acc_reset};
 use crate::observe::orders::{MAX_ORDERS, OrderAcc};
@@ -42,6 +42,9 @@ pub struct Kernel<R> {
     integrate: Mutex<HashMap<Variant, wgpu::ComputePipeline>>,
     probe: wgpu::ComputePipeline,
     orders_probe: Mutex<HashMap<Vec<u32>, wgpu::ComputePipeline>>,
+    /// how its dispatches stay under the loop cap (`Budget::of` the GPU it
+    /// was built for): the refinements are loops only where it is counted
+    pub budget: Budget,
     _r: PhantomData<R>,
 }
 
@@ -90,11 +93,14 @@ fn order_constants(orders: &[u32]) -> Vec<(String, f64)> {
 impl<R: Real> Kernel<R> {
     pub fn new(gpu: &Gpu) -> Result<Self> {
         let scope = gpu.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let budget = Budget::of(gpu);
         let module = |stepping: Stepping| {
             gpu.device
                 .create_shader_module(wgpu::ShaderModuleDescriptor {
                     label: Some(stepping.name()),
-                    source: wgpu::ShaderSource::Wgsl(source::<R>(stepping).into()),
+                    source: wgpu::ShaderSource::Wgsl(
+                        source::<R>(stepping, budget == Budget::Counted).into(),
+                    ),
                 })
         };
         let modules = [module(Stepping::SampleLocked), module(Stepping::MeshLocked)];
@@ -146,6 +152,7 @@ impl<R: Real> Kernel<R> {
         }
         Ok(Kernel {
             modules,
+            budget,
             layout,
             pipeline_layout,
             integrate: Mutex::default(),
@@ -227,7 +234,8 @@ pub struct Batch<'a, R> {
     pub discard: u32,
     pub average: u32,
     pub substeps: u32,
-    /// samples per dispatch (<= max_chunk of `shape`)
+    /// samples per dispatch at most (<= max_chunk of `shape` unless the
+    /// budget is counted: `Budget::of`)
     pub chunk: u32,
     pub shape: LoopShape,
     /// starting state per lane
@@ -263,6 +271,8 @@ pub struct BatchOut<R> {
     pub legs: crate::stepping::events::LegCounts,
     /// per lane, where it ended (None: it diverged), when the batch asked
     pub ends: Vec<Option<Start<R>>>,
+    /// dispatches the batch took
+    pub dispatches: u64,
 }
 
 fn storage<T: bytemuck::Pod>(gpu: &Gpu, label: &str, data: &[T], write: bool) -> wgpu::Buffer {
@@ -320,6 +330,61 @@ fn read_back<T: bytemuck::Pod>(gpu: &Gpu, src: &wgpu::Buffer, n: usize) -> Resul
     Ok(out)
 }
 
+/// How a dispatch stays under the software driver's loop cap.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Budget {
+    /// The kernel counts its SIMD group's loop iterations (subgroup
+    /// operations: `shader::group_glue`) and ends a dispatch at the sample
+    /// after which one more could pass the budget; the host dispatches
+    /// until every lane is done. The count is what lets a located leg's
+    /// refinement be a loop (events.wgsl `exit_refine`), which the chunk's
+    /// worst case does not bound; any chunk is then safe, and the engine
+    /// still asks for `max_chunk` samples a dispatch, so dispatches stay
+    /// as short as the chunked budget's (progress, Ctrl-C).
+    Counted,
+    /// The chunk alone keeps the dispatch under the cap, at the worst case
+    /// of every sample (`max_chunk`), with the refinement unrolled: an
+    /// adapter without subgroup operations (wgpu's GL backend),
+    /// GEARLUBE_CHUNKED=1, or GEARLUBE_UNSAFE_CHUNK (which lets a chunk
+    /// past it, to find the cap).
+    Chunked,
+}
+
+impl Budget {
+    pub fn of(gpu: &Gpu) -> Budget {
+        if gpu.subgroups && !gpu.unsafe_chunk {
+            Budget::Counted
+        } else {
+            Budget::Chunked
+        }
+    }
+
+    /// `Run.budget`: the loop iterations a dispatch may take, or none
+    /// counted.
+    fn iterations(self, gpu: &Gpu) -> u32 {
+        match self {
+            Budget::Counted => gpu.loop_budget,
+            Budget::Chunked => u32::MAX,
+        }
+    }
+}
+
+/// The most loop iterations one sample can take, as the kernel counts them
+/// (`Run.sample_cost`): counted with contact located, each lane-loop
+/// iteration also runs the refinements of its two legs as loops, of up to
+/// `CROSSING_ITERATIONS` iterations and the exit each (events.wgsl
+/// `exit_refine`).
+fn sample_cost(budget: Budget, shape: LoopShape, wide: bool) -> u64 {
+    let per = loop_iterations_per_sample(shape);
+    match budget {
+        Budget::Counted if shape.located => {
+            let refine = crate::stepping::events::CROSSING_ITERATIONS[wide as usize] as u64 + 1;
+            per * (1 + 2 * refine)
+        }
+        _ => per,
+    }
+}
+
 /// Workgroups for n invocations: 2-D when one dimension is not enough.
 fn workgroups(gpu: &Gpu, n: usize) -> (u32, u32) {
     let wg = n.div_ceil(gpu.workgroup as usize) as u64;
@@ -372,8 +437,9 @@ pub fn run_batch<R: Real>(
             plugins: b.plugins,
         },
     )?;
+    let budget = kernel.budget;
     let cap = max_chunk(b.shape, b.discard + b.average);
-    if b.chunk == 0 || (b.chunk > cap && !gpu.unsafe_chunk) {
+    if b.chunk == 0 || (b.chunk > cap && budget == Budget::Chunked && !gpu.unsafe_chunk) {
         bail!(
             "chunk of {} samples per dispatch is outside 1..={cap} for {:?} (loop cap)",
             b.chunk,
@@ -408,7 +474,9 @@ pub fn run_batch<R: Real>(
         n_instances: n as u32,
         n_points: b.points,
         d0_bits: b.lyapunov.unwrap_or(0),
-        _p: 0,
+        budget: budget.iterations(gpu),
+        sample_cost: sample_cost(budget, b.shape, R::WIDE).min(u32::MAX as u64) as u32,
+        ..RunUniform::default()
     };
     let oom = gpu.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
     let uniform = gpu
@@ -445,8 +513,15 @@ pub fn run_batch<R: Real>(
     };
     let plugin_lanes = zeroed::<R>(gpu, "plug-in states", pl_lanes);
     let plugin_rows = zeroed::<R>(gpu, "plug-in rows", pl_rows);
-    // [steps that reached the crossing cap, legs of no time]
-    let capped = zeroed::<u32>(gpu, "leg counts", 2);
+    let counters = gpu
+        .device
+        .create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("counters"),
+            contents: bytemuck::cast_slice(&[0u32; COUNTERS]),
+            usage: wgpu::BufferUsages::STORAGE
+                | wgpu::BufferUsages::COPY_SRC
+                | wgpu::BufferUsages::COPY_DST,
+        });
     if let Some(e) = pollster::block_on(oom.pop()) {
         bail!("out of GPU memory for {n} instances: {e}");
     }
@@ -464,40 +539,80 @@ pub fn run_batch<R: Real>(
             entry(9, &order_acc),
             entry(10, &amps),
             entry(12, &lyap),
-            entry(13, &capped),
+            entry(13, &counters),
             entry(14, &plugin_lanes),
             entry(15, &plugin_rows),
         ],
     });
+    if b.params.iter().any(|p| p.speed_count == 0) {
+        bail!("a lane of the batch has no operating speed");
+    }
     let max_speeds = b.params.iter().map(|p| p.speed_count).max().unwrap_or(0) as u64;
     let samples = max_speeds * (b.discard as u64 + b.average as u64);
-    let dispatches = samples.div_ceil(b.chunk as u64);
     let (wx, wy) = workgroups(gpu, n);
-    // several dispatches per submission, grown until one takes ~0.2 s, so the
-    // progress bar moves and Ctrl-C is seen without per-dispatch overhead
+    // Dispatches until every lane is done. Several per submission, grown
+    // until one takes ~0.1 s and no more than the slowest lane's samples
+    // left seem to need, so the progress bar moves and Ctrl-C is seen
+    // without per-dispatch overhead; a lane already done returns at once.
     let mut per_submit = 1u64;
-    let mut done = 0u64;
-    while done < dispatches {
+    let mut dispatches = 0u64;
+    let mut fewest = 0u64;
+    let mut finished = 0u32;
+    // the fewest samples a dispatch has taken (the chunk, counted: at
+    // least one sample of every running lane)
+    let mut per_dispatch = u64::MAX;
+    while finished < n as u32 && n > 0 && samples > 0 {
         if stop() {
             return Err(crate::stop::Interrupted.into());
         }
-        let k = per_submit.min(dispatches - done);
+        let left = samples.saturating_sub(fewest);
+        let k = if per_dispatch == u64::MAX {
+            1
+        } else {
+            per_submit.min(left.div_ceil(per_dispatch.max(1)).max(1))
+        };
         let t0 = Instant::now();
         let mut enc = gpu.device.create_command_encoder(&Default::default());
-        {
+        for _ in 0..k {
+            // the fewest samples are the last dispatch's
+            enc.clear_buffer(
+                &counters,
+                (COUNTER_FEWEST_SAMPLES as usize * 4) as u64,
+                Some(4),
+            );
             let mut pass = enc.begin_compute_pass(&Default::default());
             pass.set_pipeline(&integrate);
             pass.set_bind_group(0, &bind, &[]);
-            for _ in 0..k {
-                pass.dispatch_workgroups(wx, wy, 1);
-            }
+            pass.dispatch_workgroups(wx, wy, 1);
         }
         gpu.queue.submit([enc.finish()]);
         gpu.device
             .poll(wgpu::PollType::wait_indefinitely())
             .map_err(|e| anyhow!("GPU failed during the run (device lost or timed out): {e}"))?;
-        done += k;
-        progress((done * b.chunk as u64).min(samples));
+        dispatches += k;
+        let c = read_back::<u32>(gpu, &counters, COUNTERS)?;
+        if c[COUNTER_DRIVER_CUTS as usize] > 0 {
+            // the lanes it cut come back unfinished (STATUS_NOT_RUN), which
+            // the engine reports; going on would integrate on from a
+            // sample's middle
+            break;
+        }
+        if c[COUNTER_STALLED as usize] > 0 {
+            bail!(
+                "{} lanes took no sample in a dispatch ({budget:?} budget, {} loop iterations a sample at most)",
+                c[COUNTER_STALLED as usize],
+                run.sample_cost
+            );
+        }
+        let was = fewest;
+        finished = c[COUNTER_LANES_FINISHED as usize];
+        // stored as u32::MAX - samples, by atomicMax; 0: no lane running
+        fewest = match c[COUNTER_FEWEST_SAMPLES as usize] {
+            0 => samples,
+            m => ((u32::MAX - m) as u64).min(samples),
+        };
+        per_dispatch = per_dispatch.min(fewest.saturating_sub(was).max(1).div_ceil(k));
+        progress(fewest);
         let dt = t0.elapsed().as_secs_f64();
         if dt < 0.1 && per_submit < 4096 {
             per_submit *= 2;
@@ -511,10 +626,10 @@ pub fn run_batch<R: Real>(
         lyap: read_back::<R>(gpu, &lyap, nl)?,
         extra: read_back::<R>(gpu, &plugin_rows, pl_rows)?,
         legs: {
-            let c = read_back::<u32>(gpu, &capped, 2)?;
+            let c = read_back::<u32>(gpu, &counters, COUNTERS)?;
             crate::stepping::events::LegCounts {
-                capped_steps: c[0] as u64,
-                zero_time_legs: c[1] as u64,
+                capped_steps: c[COUNTER_CAPPED_STEPS as usize] as u64,
+                zero_time_legs: c[COUNTER_ZERO_TIME_LEGS as usize] as u64,
             }
         },
         ends: if b.ends {
@@ -525,6 +640,7 @@ pub fn run_batch<R: Real>(
         } else {
             vec![]
         },
+        dispatches,
     })
 }
 
