@@ -70,6 +70,30 @@ fn gpu_run_from<R: Real>(
             ..Start::default()
         })
         .collect();
+    let lanes = (params, speeds, start.as_slice());
+    sample_locked_batch(
+        gpu,
+        kernel,
+        lanes,
+        win,
+        substeps,
+        chunk,
+        ContactEvents::Stepped,
+    )
+    .metrics
+}
+
+/// Sample-locked lanes (params, speeds, starts) through the kernel
+/// directly, `chunk` samples a dispatch at most.
+fn sample_locked_batch<R: Real>(
+    gpu: &Gpu,
+    kernel: &Kernel<R>,
+    (params, speeds, start): (&[Params<R>], &[Speed<R>], &[Start<R>]),
+    win: Window,
+    substeps: u32,
+    chunk: u32,
+    events: ContactEvents,
+) -> gearlube_gpu::gpu::BatchOut<R> {
     run_batch(
         gpu,
         kernel,
@@ -81,11 +105,15 @@ fn gpu_run_from<R: Real>(
             average: win.average,
             substeps,
             chunk,
-            shape: shader::sample_locked(substeps),
-            start: &start,
+            shape: shader::LoopShape {
+                substeps,
+                mesh_cuts: None,
+                located: events == ContactEvents::Located,
+            },
+            start,
             ends: false,
             stepping: Stepping::SampleLocked,
-            events: ContactEvents::Stepped,
+            events,
             points: 0,
             orders: &[],
             lyapunov: None,
@@ -95,11 +123,8 @@ fn gpu_run_from<R: Real>(
         &|| false,
     )
     .unwrap_or_else(|e| panic!("GPU run failed: {e:#}"))
-    .metrics
 }
 
-/// The same lanes through the CPU twin (`run_lane` with RK4), rows in the
-/// same order as the GPU's.
 fn cpu_run<R: Real>(
     params: &[Params<R>],
     speeds: &[Speed<R>],
@@ -1295,51 +1320,6 @@ fn one_full_chunk_completes() {
     );
 }
 
-/// Sample-locked lanes with contact events located through the kernel
-/// directly, `chunk` samples a dispatch at most: the rows and the
-/// dispatches taken.
-fn located_run(
-    gpu: &Gpu,
-    kernel: &Kernel<f32>,
-    params: &[Params<f32>],
-    speeds: &[Speed<f32>],
-    win: Window,
-    substeps: u32,
-    chunk: u32,
-) -> (Vec<Metrics<f32>>, u64) {
-    let start = vec![Start::<f32>::default(); params.len()];
-    let out = run_batch(
-        gpu,
-        kernel,
-        &Batch {
-            params,
-            speeds,
-            rows: speeds.len(),
-            discard: win.discard,
-            average: win.average,
-            substeps,
-            chunk,
-            shape: shader::LoopShape {
-                substeps,
-                mesh_cuts: None,
-                located: true,
-            },
-            start: &start,
-            ends: false,
-            stepping: Stepping::SampleLocked,
-            events: ContactEvents::Located,
-            points: 0,
-            orders: &[],
-            lyapunov: None,
-            plugins: 0,
-        },
-        &mut |_| {},
-        &|| false,
-    )
-    .unwrap_or_else(|e| panic!("GPU run failed: {e:#}"));
-    (out.metrics, out.dispatches)
-}
-
 /// The counted budget (`Budget::Counted`): the kernel counts its SIMD
 /// group's loop iterations with `subgroupMax`, the refinement of a located
 /// leg's crossing is a loop, and a dispatch ends at the sample after which
@@ -1407,7 +1387,11 @@ fn a_counted_dispatch_ends_itself_under_the_cap() {
     let all = 6 * spp;
     let counted_kernel = Kernel::<f32>::new(&gpu).expect("f32 kernel compiles");
     let t = Instant::now();
-    let (counted, counted_n) = located_run(&gpu, &counted_kernel, &params, &speeds, win, ns, all);
+    let rest = vec![Start::<f32>::default(); params.len()];
+    let lanes = (&params[..], &speeds[..], &rest[..]);
+    let located = ContactEvents::Located;
+    let out = sample_locked_batch(&gpu, &counted_kernel, lanes, win, ns, all, located);
+    let (counted, counted_n) = (out.metrics, out.dispatches);
     let counted_s = t.elapsed().as_secs_f64();
     gpu.subgroups = false;
     let chunked_kernel = Kernel::<f32>::new(&gpu).expect("f32 kernel compiles");
@@ -1418,7 +1402,8 @@ fn a_counted_dispatch_ends_itself_under_the_cap() {
     };
     let chunk = shader::max_chunk(shape, spp);
     let t = Instant::now();
-    let (chunked, chunked_n) = located_run(&gpu, &chunked_kernel, &params, &speeds, win, ns, chunk);
+    let out = sample_locked_batch(&gpu, &chunked_kernel, lanes, win, ns, chunk, located);
+    let (chunked, chunked_n) = (out.metrics, out.dispatches);
     eprintln!(
         "{} lanes x {all} samples: counted {counted_n} dispatches in {counted_s:.1} s, chunked ({chunk} samples) {chunked_n} in {:.1} s",
         params.len(),
@@ -1444,7 +1429,7 @@ fn a_counted_dispatch_ends_itself_under_the_cap() {
     }
     gpu.subgroups = true;
     gpu.loop_budget = (shader::LOOP_CAP as f64 * 1.1) as u32;
-    let (over, _) = located_run(&gpu, &counted_kernel, &params, &speeds, win, ns, all);
+    let over = sample_locked_batch(&gpu, &counted_kernel, lanes, win, ns, all, located).metrics;
     let cut = over.iter().filter(|m| m.status == STATUS_NOT_RUN).count();
     assert!(
         cut > 0,
