@@ -83,12 +83,15 @@ fn gpu_run_from<R: Real>(
     .metrics
 }
 
-/// Sample-locked lanes (params, speeds, starts) through the kernel
-/// directly, `chunk` samples a dispatch at most.
+/// A batch's lanes: their parameters, speeds and starts.
+type Lanes<'a, R> = (&'a [Params<R>], &'a [Speed<R>], &'a [Start<R>]);
+
+/// Sample-locked lanes through the kernel directly, `chunk` samples a
+/// dispatch at most.
 fn sample_locked_batch<R: Real>(
     gpu: &Gpu,
     kernel: &Kernel<R>,
-    (params, speeds, start): (&[Params<R>], &[Speed<R>], &[Start<R>]),
+    (params, speeds, start): Lanes<'_, R>,
     win: Window,
     substeps: u32,
     chunk: u32,
