@@ -1347,13 +1347,16 @@ fn one_full_chunk_completes() {
 /// dispatch, cut by the driver): a light lane goes on while the group's
 /// count is already the heaviest lane's, or the refinements' iterations
 /// pass the cap unseen. On an adapter without subgroup operations (GL)
-/// there is no counted budget to check: it says so, and under CI=true the
-/// software Vulkan adapter, which has them, is required.
+/// there is no counted budget to check: it says so, and under CI=true (or
+/// GEARLUBE_REQUIRE_GPU=1) the software Vulkan adapter, which has them, is
+/// required.
 #[test]
 fn a_counted_dispatch_ends_itself_under_the_cap() {
     let mut gpu = open_gpu(false);
     let sw = software(&gpu);
-    if std::env::var("CI").is_ok_and(|v| v == "true") {
+    let required = std::env::var("CI").is_ok_and(|v| v == "true")
+        || std::env::var("GEARLUBE_REQUIRE_GPU").is_ok_and(|v| v == "1");
+    if required {
         assert!(
             gpu.subgroups,
             "{} ({}) offers no subgroup operations",

@@ -143,7 +143,8 @@ fn newton_steps4(x: Refine, g: Guard) -> Refine {
 var<private> refine_passes: u32;
 
 // The Newton iterations of a refinement, at most CROSSING_ITERATIONS (12
-// f32, 16 f64), each a no-op once converged, as the glue picks them
+// f32, 16 f64: four times `newton_steps4` unrolled), each a no-op once
+// converged, as the glue picks them
 // (`newton_iterations`, src/gpu/shader.rs `group_glue`): a software driver
 // runs every instruction whatever the lanes' masks, and leaves a loop only
 // when no lane is left in it. Unrolled, every leg of every lane pays for
@@ -164,11 +165,10 @@ fn newton_unrolled(x0: Refine, g: Guard) -> Refine {
 
 fn newton_loop(x0: Refine, g: Guard) -> Refine {
     var x = x0;
-    let most = select(12u, 16u, WIDE);
     var n = 0u;
     loop {
         n = n + 1u;
-        if x.done || n > most {
+        if x.done || n > CROSSING_ITERATIONS {
             break;
         }
         x = newton_step(x, g);

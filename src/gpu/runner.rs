@@ -3,7 +3,9 @@
 
 use super::context::Gpu;
 use super::layout::*;
-use super::shader::{LoopShape, loop_iterations_per_sample, max_chunk, source};
+use super::shader::{
+    LoopShape, counted_iterations_per_sample, loop_iterations_per_sample, max_chunk, source,
+};
 use crate::model::{Forces, Params, Real, Speed};
 use crate::observe::moments::{Acc, Metrics, acc_reset};
 use crate::observe::orders::{MAX_ORDERS, OrderAcc};
@@ -369,22 +371,6 @@ impl Budget {
     }
 }
 
-/// The most loop iterations one sample can take, as the kernel counts them
-/// (`Run.sample_cost`): counted with contact located, each lane-loop
-/// iteration also runs the refinements of its two legs as loops, of up to
-/// `CROSSING_ITERATIONS` iterations and the exit each (events.wgsl
-/// `exit_refine`).
-fn sample_cost(budget: Budget, shape: LoopShape, wide: bool) -> u64 {
-    let per = loop_iterations_per_sample(shape);
-    match budget {
-        Budget::Counted if shape.located => {
-            let refine = crate::stepping::events::CROSSING_ITERATIONS[wide as usize] as u64 + 1;
-            per * (1 + 2 * refine)
-        }
-        _ => per,
-    }
-}
-
 /// Workgroups for n invocations: 2-D when one dimension is not enough.
 fn workgroups(gpu: &Gpu, n: usize) -> (u32, u32) {
     let wg = n.div_ceil(gpu.workgroup as usize) as u64;
@@ -475,7 +461,11 @@ pub fn run_batch<R: Real>(
         n_points: b.points,
         d0_bits: b.lyapunov.unwrap_or(0),
         budget: budget.iterations(gpu),
-        sample_cost: sample_cost(budget, b.shape, R::WIDE).min(u32::MAX as u64) as u32,
+        sample_cost: match budget {
+            Budget::Counted => counted_iterations_per_sample(b.shape, R::WIDE),
+            Budget::Chunked => loop_iterations_per_sample(b.shape),
+        }
+        .min(u32::MAX as u64) as u32,
         ..RunUniform::default()
     };
     let oom = gpu.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);

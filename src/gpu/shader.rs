@@ -124,6 +124,10 @@ pub fn header<R: Real>() -> String {
         events::NO_BOUND,
         events::FILM_LEG_FRACTION
     );
+    h += &format!(
+        "// a crossing's Newton iterations at most (events.rs)\nconst CROSSING_ITERATIONS: u32 = {}u;\n",
+        events::CROSSING_ITERATIONS[R::WIDE as usize]
+    );
     for (name, value) in shared_constants() {
         h += &format!("const {name}: u32 = {value}u;\n");
     }
@@ -308,6 +312,21 @@ pub fn loop_iterations_per_sample(shape: LoopShape) -> u64 {
         (Some(cuts), false) => n + cuts as u64 + 3,
         (None, true) => n * legs + film + 2,
         (Some(cuts), true) => (n + cuts as u64 + 1) * legs + film + 2,
+    }
+}
+
+/// The most loop iterations one sample can take as a counted kernel counts
+/// them (`Run.sample_cost`, `runner::Budget::Counted`): with contact events
+/// located, each lane-loop iteration also runs the refinements of its two
+/// legs (the instance's, the shadow's) as loops of up to
+/// `CROSSING_ITERATIONS` iterations and the exit each (events.wgsl
+/// `newton_loop`).
+pub fn counted_iterations_per_sample(shape: LoopShape, wide: bool) -> u64 {
+    let per = loop_iterations_per_sample(shape);
+    if shape.located {
+        per * (1 + 2 * (events::CROSSING_ITERATIONS[wide as usize] as u64 + 1))
+    } else {
+        per
     }
 }
 
