@@ -128,6 +128,8 @@ fn sample_locked_batch<R: Real>(
     .unwrap_or_else(|e| panic!("GPU run failed: {e:#}"))
 }
 
+/// The same lanes through the CPU twin (`run_lane` with RK4), rows in the
+/// same order as the GPU's.
 fn cpu_run<R: Real>(
     params: &[Params<R>],
     speeds: &[Speed<R>],
@@ -1354,9 +1356,7 @@ fn one_full_chunk_completes() {
 fn a_counted_dispatch_ends_itself_under_the_cap() {
     let mut gpu = open_gpu(false);
     let sw = software(&gpu);
-    let required = std::env::var("CI").is_ok_and(|v| v == "true")
-        || std::env::var("GEARLUBE_REQUIRE_GPU").is_ok_and(|v| v == "1");
-    if required {
+    if gpu_required() {
         assert!(
             gpu.subgroups,
             "{} ({}) offers no subgroup operations",

@@ -227,9 +227,16 @@ pub fn test_env(c: &mut std::process::Command) {
     // under CI a missing adapter fails a test whatever runs it (scripts/
     // test.sh sets this too; `CI=true cargo test` alone must not let
     // `--backend auto` fall back to the CPU and pass)
-    if std::env::var("CI").as_deref() == Ok("true") {
+    if gpu_required() {
         c.env("GEARLUBE_REQUIRE_GPU", "1");
     }
+}
+
+/// Whether this run must have the GPU and all it offers (CI=true, or
+/// GEARLUBE_REQUIRE_GPU=1): a missing adapter or feature fails, never skips.
+pub fn gpu_required() -> bool {
+    std::env::var("CI").as_deref() == Ok("true")
+        || std::env::var("GEARLUBE_REQUIRE_GPU").as_deref() == Ok("1")
 }
 
 /// Writes `text` to `dir/name` and returns the path.
